@@ -1,0 +1,4 @@
+//! Subcommands, one module each.
+
+pub mod model;
+pub mod simulate_input;

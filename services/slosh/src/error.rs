@@ -1,0 +1,32 @@
+//! One error type for every subcommand: a one-line message and an exit code.
+
+use std::fmt;
+
+/// A failed command: bad input (exit 2) or a failure while running (exit 1).
+#[derive(Debug)]
+pub enum CliError {
+    /// The user's input is wrong: file, field and reason in one line.
+    Input(String),
+    /// The command ran and failed (I/O, infeasible problem, solver failure).
+    Failed(String),
+}
+
+impl CliError {
+    /// Process exit code for this error.
+    pub fn exit_code(&self) -> i32 {
+        match self {
+            CliError::Input(_) => 2,
+            CliError::Failed(_) => 1,
+        }
+    }
+}
+
+impl fmt::Display for CliError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            CliError::Input(m) | CliError::Failed(m) => f.write_str(m),
+        }
+    }
+}
+
+impl std::error::Error for CliError {}

@@ -1,0 +1,1 @@
+//! ESO, SMC, TSMC, LQR, LMPC and CBF safety filter.

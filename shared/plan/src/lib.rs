@@ -1,0 +1,1 @@
+//! Flatness-based motion planning: rest-to-rest, via-point, time-optimal, baselines.

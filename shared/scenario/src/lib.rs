@@ -1,0 +1,10 @@
+//! slosh-scenario: the TOML scenario format. Defaults are the thesis'
+//! Table 4.1 and Chapter 4 gains; [`Scenario::load`] validates every field
+//! and reports the first bad one as `file: field: reason`.
+#![warn(missing_docs)]
+
+mod types;
+mod validate;
+
+pub use types::*;
+pub use validate::ScenarioError;

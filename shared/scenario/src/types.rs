@@ -1,0 +1,463 @@
+//! The scenario data: plain serde structs, all SI units.
+
+use serde::{Deserialize, Serialize};
+pub use slosh_model::ModelConfig;
+
+/// A 2D point (m).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Point {
+    /// x (m).
+    pub x: f64,
+    /// y (m).
+    pub y: f64,
+}
+
+/// One complete scenario: container, limits, task, planner, control, loop.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scenario {
+    /// Short name, used in run names and reports.
+    #[serde(default = "default_name")]
+    pub name: String,
+    /// Container and liquid.
+    #[serde(default)]
+    pub model: ModelConfig,
+    /// Actuator and sloshing limits.
+    #[serde(default)]
+    pub limits: Limits,
+    /// Container start position (m).
+    pub start: Point,
+    /// Container goal position (m).
+    pub goal: Point,
+    /// Optional intermediate point of the via-point path (2.59)-(2.61).
+    #[serde(default)]
+    pub via: Option<Point>,
+    /// Keep-out regions for the container centre.
+    #[serde(default)]
+    pub obstacles: Vec<Obstacle>,
+    /// Planner choice and settings.
+    #[serde(default)]
+    pub planner: Planner,
+    /// Observer settings.
+    #[serde(default)]
+    pub eso: Eso,
+    /// Controller gains.
+    #[serde(default)]
+    pub controller: Controllers,
+    /// CBF safety filter settings.
+    #[serde(default)]
+    pub cbf: Cbf,
+    /// Disturbance and model mismatch of the simulated plant.
+    #[serde(default)]
+    pub disturbance: Disturbance,
+    /// Loop timing.
+    #[serde(default, rename = "loop")]
+    pub loop_: Loop,
+    /// Fault handling of the multi-process stack.
+    #[serde(default)]
+    pub faults: Faults,
+}
+
+fn default_name() -> String {
+    "scenario".into()
+}
+
+/// Limits the plan and the safety filter respect.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Limits {
+    /// Container acceleration bound per axis |ux|, |uy| (m/s²).
+    pub u_max: [f64; 2],
+    /// Container velocity bound per axis (m/s). Table 4.1 gives none; the
+    /// default 3 m/s is a belt-drive figure that does not bind in the thesis cases.
+    pub v_max: [f64; 2],
+    /// Maximum sloshing height η̄ max (m).
+    pub eta_max: f64,
+    /// Actuator bound the safety filter enforces on any command (m/s²);
+    /// commands beyond it are vetoed. Defaults to 4 × u_max when 0.
+    pub u_hard: f64,
+}
+
+impl Default for Limits {
+    fn default() -> Self {
+        Self {
+            u_max: [0.5, 0.5],
+            v_max: [3.0, 3.0],
+            eta_max: 0.0025,
+            u_hard: 0.0,
+        }
+    }
+}
+
+impl Limits {
+    /// The actuator bound in use by the safety filter (m/s²).
+    pub fn u_hard(&self) -> f64 {
+        if self.u_hard > 0.0 {
+            self.u_hard
+        } else {
+            4.0 * self.u_max[0].max(self.u_max[1])
+        }
+    }
+}
+
+/// A keep-out region; obstacles are inflated by the container radius plus
+/// [`Planner::margin`] before planning.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum Obstacle {
+    /// Axis-aligned rectangle x_min < x < x_max, y_min < y < y_max (2.65).
+    Rect {
+        /// Left edge (m).
+        x_min: f64,
+        /// Right edge (m).
+        x_max: f64,
+        /// Bottom edge (m).
+        y_min: f64,
+        /// Top edge (m).
+        y_max: f64,
+    },
+    /// Disc (x − cx)² + (y − cy)² < r² (2.67).
+    Circle {
+        /// Centre x (m).
+        cx: f64,
+        /// Centre y (m).
+        cy: f64,
+        /// Radius (m).
+        r: f64,
+    },
+}
+
+impl Obstacle {
+    /// Signed distance from p to the obstacle grown by `inflate` (negative inside).
+    pub fn clearance(&self, p: Point, inflate: f64) -> f64 {
+        match *self {
+            Obstacle::Rect {
+                x_min,
+                x_max,
+                y_min,
+                y_max,
+            } => {
+                let dx = (x_min - inflate - p.x).max(p.x - x_max - inflate);
+                let dy = (y_min - inflate - p.y).max(p.y - y_max - inflate);
+                if dx <= 0.0 && dy <= 0.0 {
+                    dx.max(dy)
+                } else {
+                    dx.max(0.0).hypot(dy.max(0.0))
+                }
+            }
+            Obstacle::Circle { cx, cy, r } => (p.x - cx).hypot(p.y - cy) - (r + inflate),
+        }
+    }
+}
+
+/// Which planner produces the reference.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum PlanMethod {
+    /// Time-optimal flatness-based trajectory with obstacles (2.62)-(2.68).
+    TimeOptimal,
+    /// Polynomial rest-to-rest (2.56)-(2.58), straight line or through `via`.
+    RestToRest,
+}
+
+/// Planner settings.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Planner {
+    /// Method.
+    pub method: PlanMethod,
+    /// Number of segments N of the time-optimal problem.
+    pub segments: usize,
+    /// Fixed transfer time T (s): the time-optimal planner then minimises
+    /// the peak η̄ instead of T; required for rest-to-rest.
+    pub t_f: Option<f64>,
+    /// Order r of the rest-to-rest polynomial (r = 3 for this system).
+    pub r: usize,
+    /// Safety margin added to the container radius when inflating obstacles (m).
+    pub margin: f64,
+}
+
+impl Default for Planner {
+    fn default() -> Self {
+        Self {
+            method: PlanMethod::TimeOptimal,
+            segments: 200,
+            t_f: None,
+            r: 3,
+            margin: 0.05,
+        }
+    }
+}
+
+/// Extended state observer (3.3)/(3.4); Chapter 4 values.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Eso {
+    /// Linear (3.4) or nonlinear fal-type (3.3).
+    pub kind: EsoKind,
+    /// σ1, σ2, σ3 of (3.4) (the thesis' α1, α2, α3 of Ch. 4).
+    pub sigma: [f64; 3],
+    /// δ of (3.4) (the thesis' ε of Ch. 4).
+    pub delta: f64,
+    /// fal exponent a and linear zone d of the nonlinear ESO.
+    pub fal_alpha: f64,
+    /// fal linear zone half-width.
+    pub fal_delta: f64,
+}
+
+/// ESO variant.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum EsoKind {
+    /// Linear ESO (3.4).
+    Linear,
+    /// Nonlinear ESO (3.3) with fal-type g_i.
+    Nonlinear,
+}
+
+impl Default for Eso {
+    fn default() -> Self {
+        Self {
+            kind: EsoKind::Linear,
+            sigma: [50.0, 50.0, 100.0],
+            delta: 0.0005,
+            fal_alpha: 0.5,
+            fal_delta: 0.01,
+        }
+    }
+}
+
+/// Gains of every controller law; Chapter 4 values as defaults.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct Controllers {
+    /// Terminal sliding mode control (3.32)-(3.36).
+    pub tsmc: Tsmc,
+    /// Sliding mode control (3.20)-(3.23).
+    pub smc: Smc,
+    /// LQR on (4.1)-(4.2).
+    pub lqr: Lqr,
+    /// Lyapunov MPC (3.29).
+    pub lmpc: Lmpc,
+}
+
+/// TSMC gains (Chapter 4).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Tsmc {
+    /// k_s (k_1 of (3.33), the integral gain).
+    pub k_s: [f64; 4],
+    /// k_p (k_2 of (3.33)).
+    pub k_p: [f64; 4],
+    /// λ.
+    pub lambda: [f64; 4],
+    /// μ1 (the |s|^α term).
+    pub mu1: [f64; 4],
+    /// μ2 (the sign term).
+    pub mu2: [f64; 4],
+    /// Exponent α, 0 < α < 1.
+    pub alpha: f64,
+    /// Boundary layer width of sgn (0: pure sign).
+    pub boundary_layer: f64,
+}
+
+impl Default for Tsmc {
+    fn default() -> Self {
+        Self {
+            k_s: [2.625, 2.625, 0.5, 0.5],
+            k_p: [0.7875; 4],
+            lambda: [1.575, 1.575, 0.3, 0.3],
+            mu1: [4.2, 4.2, 0.8, 0.8],
+            mu2: [0.015, 0.015, 0.3, 0.3],
+            alpha: 0.3,
+            boundary_layer: 0.0,
+        }
+    }
+}
+
+/// SMC gains (Chapter 4).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Smc {
+    /// λ of (3.20).
+    pub lambda: [f64; 4],
+    /// μ1 of (3.22).
+    pub mu1: [f64; 4],
+    /// μ2 of (3.22).
+    pub mu2: [f64; 4],
+    /// Boundary layer width replacing sgn(s) by sat(s/φ) (0: pure sign).
+    pub boundary_layer: f64,
+}
+
+impl Default for Smc {
+    fn default() -> Self {
+        Self {
+            lambda: [1.1, 1.1, 0.2, 0.2],
+            mu1: [2.75, 2.75, 0.5, 0.5],
+            mu2: [1.5, 1.5, 0.5, 0.5],
+            boundary_layer: 0.0,
+        }
+    }
+}
+
+/// LQR weights (Chapter 4).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Lqr {
+    /// Diagonal of Q over [q, q̇].
+    pub q: [f64; 8],
+    /// R = r I2.
+    pub r: f64,
+    /// Add the ESO's disturbance compensation of Chapter 4.
+    pub compensate: bool,
+}
+
+impl Default for Lqr {
+    fn default() -> Self {
+        Self {
+            q: [1000.0, 1000.0, 100.0, 100.0, 5.0, 5.0, 5.0, 5.0],
+            r: 0.01,
+            compensate: true,
+        }
+    }
+}
+
+/// Lyapunov MPC settings. Q_mpc of Chapter 4 has 7 entries for 8 states; the
+/// default repeats the last (5) for ẏ0.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Lmpc {
+    /// Diagonal of Q_mpc over [q, q̇].
+    pub q: [f64; 8],
+    /// Diagonal of R_mpc.
+    pub r: [f64; 2],
+    /// Prediction horizon (steps).
+    pub horizon: usize,
+    /// Prediction step (s).
+    pub step: f64,
+    /// Enforce η̄ ≤ η̄ max as a hard constraint.
+    pub eta_constraint: bool,
+}
+
+impl Default for Lmpc {
+    fn default() -> Self {
+        Self {
+            q: [1000.0, 1000.0, 100.0, 100.0, 5.0, 5.0, 5.0, 5.0],
+            r: [0.1, 0.1],
+            horizon: 10,
+            step: 0.01,
+            eta_constraint: true,
+        }
+    }
+}
+
+/// CBF safety filter settings (3.55)-(3.70).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Cbf {
+    /// c_ε of (3.55), weight of the velocity term (s²).
+    pub c_eps: f64,
+    /// α_cbf of γ(h) = α_cbf h (1/s).
+    pub alpha: f64,
+    /// Use the ESO-robust margin of (3.59).
+    pub robust: bool,
+}
+
+impl Default for Cbf {
+    fn default() -> Self {
+        Self {
+            c_eps: 1e-4,
+            alpha: 20.0,
+            robust: false,
+        }
+    }
+}
+
+/// Disturbance of the simulated plant.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Disturbance {
+    /// Seed of the white-noise generator.
+    pub seed: u64,
+    /// Standard deviation σ of the lumped disturbance D per component (m/s²);
+    /// 0 switches it off.
+    pub sigma: f64,
+    /// Band limit of the noise (Hz): white noise held for 1/(2 band) s.
+    pub band_hz: f64,
+    /// Apply the multiplicative (4.4) mismatch to the plant.
+    pub mismatch: bool,
+}
+
+impl Default for Disturbance {
+    fn default() -> Self {
+        Self {
+            seed: 1,
+            sigma: 0.0,
+            band_hz: 50.0,
+            mismatch: false,
+        }
+    }
+}
+
+/// Loop timing.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Loop {
+    /// Control rate (Hz).
+    pub rate_hz: f64,
+    /// RK4 sub-steps of the plant per control period.
+    pub plant_substeps: usize,
+    /// Time simulated after the planned arrival (s), to see residual sloshing.
+    pub settle_s: f64,
+}
+
+impl Default for Loop {
+    fn default() -> Self {
+        Self {
+            rate_hz: 1000.0,
+            plant_substeps: 4,
+            settle_s: 2.0,
+        }
+    }
+}
+
+/// What the supervisor does when the active controller goes silent.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum SilencePolicy {
+    /// Restart the same law.
+    Restart,
+    /// Swap to the named law.
+    SwapTo(String),
+    /// Stop the run (safe stop).
+    Stop,
+}
+
+/// Fault handling of the multi-process stack.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Faults {
+    /// Cycles without a fresh command before the fallback takes over.
+    pub controller_timeout_cycles: u32,
+    /// Cycles without an estimate before the safety filter propagates its own.
+    pub observer_timeout_cycles: u32,
+    /// Cycles without actuation before the plant runs its safe stop.
+    pub safety_timeout_cycles: u32,
+    /// Cycles of fresh valid shadow commands before a swap takes effect.
+    pub swap_warmup_cycles: u32,
+    /// What to do when the controller is silent.
+    pub on_controller_silent: SilencePolicy,
+}
+
+impl Default for Faults {
+    fn default() -> Self {
+        Self {
+            controller_timeout_cycles: 5,
+            observer_timeout_cycles: 5,
+            safety_timeout_cycles: 20,
+            swap_warmup_cycles: 50,
+            on_controller_silent: SilencePolicy::Restart,
+        }
+    }
+}

@@ -1,0 +1,1 @@
+//! Fixed-size zero-copy samples and service names of the slosh loop.
