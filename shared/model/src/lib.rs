@@ -18,6 +18,6 @@ pub mod linear;
 pub mod params;
 pub mod reference;
 
-pub use dynamics::{Input, Plant, PlantOptions, Q4, State};
+pub use dynamics::{Input, Plant, PlantOptions, State, Q4};
 pub use params::{ModelConfig, ParamError, Params};
 pub use reference::{RefPoint, Reference};

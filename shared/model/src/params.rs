@@ -149,10 +149,7 @@ impl Params {
             if wh <= c.fill_height {
                 return Err(ParamError::new(
                     "wall_height",
-                    format!(
-                        "must exceed fill_height {} m, got {wh}",
-                        c.fill_height
-                    ),
+                    format!("must exceed fill_height {} m, got {wh}", c.fill_height),
                 ));
             }
         }

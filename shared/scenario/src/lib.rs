@@ -7,4 +7,4 @@ mod types;
 mod validate;
 
 pub use types::*;
-pub use validate::ScenarioError;
+pub use validate::{ScenarioError, CONTROLLER_LAWS};

@@ -102,9 +102,10 @@ impl Limits {
 }
 
 /// A keep-out region; obstacles are inflated by the container radius plus
-/// [`Planner::margin`] before planning.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+/// [`Planner::margin`] before planning. Written as a table with
+/// `kind = "rect"` or `kind = "circle"` and that kind's fields.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
 pub enum Obstacle {
     /// Axis-aligned rectangle x_min < x < x_max, y_min < y < y_max (2.65).
     Rect {
@@ -126,6 +127,80 @@ pub enum Obstacle {
         /// Radius (m).
         r: f64,
     },
+}
+
+/// The obstacle as written: one flat table, so that a bad or missing field is
+/// reported by name (serde's internally tagged enums lose the field path).
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ObstacleToml {
+    kind: ObstacleKind,
+    x_min: Option<f64>,
+    x_max: Option<f64>,
+    y_min: Option<f64>,
+    y_max: Option<f64>,
+    cx: Option<f64>,
+    cy: Option<f64>,
+    r: Option<f64>,
+}
+
+#[derive(Deserialize)]
+#[serde(rename_all = "snake_case")]
+enum ObstacleKind {
+    Rect,
+    Circle,
+}
+
+impl TryFrom<ObstacleToml> for Obstacle {
+    type Error = String;
+
+    fn try_from(o: ObstacleToml) -> Result<Self, String> {
+        let need = |v: Option<f64>, name: &str| v.ok_or_else(|| format!("missing field `{name}`"));
+        let forbid = |fields: [(Option<f64>, &str); 4], kind: &str| match fields
+            .iter()
+            .find(|(v, _)| v.is_some())
+        {
+            Some((_, name)) => Err(format!(
+                "unknown field `{name}`, not a field of kind = \"{kind}\""
+            )),
+            None => Ok(()),
+        };
+        match o.kind {
+            ObstacleKind::Rect => {
+                forbid([(o.cx, "cx"), (o.cy, "cy"), (o.r, "r"), (None, "")], "rect")?;
+                Ok(Obstacle::Rect {
+                    x_min: need(o.x_min, "x_min")?,
+                    x_max: need(o.x_max, "x_max")?,
+                    y_min: need(o.y_min, "y_min")?,
+                    y_max: need(o.y_max, "y_max")?,
+                })
+            }
+            ObstacleKind::Circle => {
+                forbid(
+                    [
+                        (o.x_min, "x_min"),
+                        (o.x_max, "x_max"),
+                        (o.y_min, "y_min"),
+                        (o.y_max, "y_max"),
+                    ],
+                    "circle",
+                )?;
+                Ok(Obstacle::Circle {
+                    cx: need(o.cx, "cx")?,
+                    cy: need(o.cy, "cy")?,
+                    r: need(o.r, "r")?,
+                })
+            }
+        }
+    }
+}
+
+impl<'de> Deserialize<'de> for Obstacle {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        ObstacleToml::deserialize(d)?
+            .try_into()
+            .map_err(serde::de::Error::custom)
+    }
 }
 
 impl Obstacle {

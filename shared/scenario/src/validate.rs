@@ -1,8 +1,9 @@
-//! Loading and validation: the first bad field is reported in one line.
+//! Loading and validation: the first bad field is reported in one line,
+//! `file: dotted.field: reason`.
 
 use std::path::Path;
 
-use crate::types::Scenario;
+use crate::types::{Obstacle, PlanMethod, Point, Scenario, SilencePolicy};
 
 /// A scenario that cannot be used, with the file, the field and the reason.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -34,7 +35,9 @@ impl Scenario {
 
     /// Parse and validate scenario text; `file` names it in errors.
     pub fn from_toml(text: &str, file: &str) -> Result<Self, ScenarioError> {
-        let s: Scenario = toml::from_str(text).map_err(|e| parse_error(file, text, e))?;
+        let de = toml::Deserializer::parse(text).map_err(|e| syntax_error(file, text, &e))?;
+        let s: Scenario =
+            serde_path_to_error::deserialize(de).map_err(|e| field_error(file, text, e))?;
         s.validate().map_err(|(field, reason)| ScenarioError {
             file: file.into(),
             field,
@@ -50,22 +53,391 @@ impl Scenario {
         params
             .check_eta_max(self.limits.eta_max, self.model.wall_height)
             .map_err(|e| (format!("limits.{}", e.field), e.reason))?;
-        // The rest of the checks are filled in by validate_rest.
-        crate::validate::validate_rest(self, &params)
+        validate_rest(self, &params)
+    }
+
+    /// How far obstacles are grown before planning: container radius plus
+    /// the planner's margin (the thesis treats the container as a point).
+    pub fn obstacle_inflation(&self) -> f64 {
+        self.model.radius + self.planner.margin
     }
 }
 
-fn parse_error(file: &str, _text: &str, e: toml::de::Error) -> ScenarioError {
+/// 1-based line and column of a byte offset.
+fn line_col(text: &str, offset: usize) -> (usize, usize) {
+    let offset = offset.min(text.len());
+    let before = &text[..offset];
+    let line = before.matches('\n').count() + 1;
+    let col = before.rfind('\n').map_or(offset, |i| offset - i - 1) + 1;
+    (line, col)
+}
+
+/// TOML that is not even a document: no field to name, so name the place.
+fn syntax_error(file: &str, text: &str, e: &toml::de::Error) -> ScenarioError {
+    let field = match e.span() {
+        Some(sp) => {
+            let (l, c) = line_col(text, sp.start);
+            format!("line {l} column {c}")
+        }
+        None => "(syntax)".into(),
+    };
     ScenarioError {
         file: file.into(),
-        field: "(parse)".into(),
-        reason: e.message().replace('\n', " "),
+        field,
+        reason: one_line(e.message()),
     }
 }
 
-pub(crate) fn validate_rest(
-    _s: &Scenario,
-    _p: &slosh_model::Params,
-) -> Result<(), (String, String)> {
+/// A document whose fields do not fit the scenario types: name the field.
+fn field_error(
+    file: &str,
+    text: &str,
+    e: serde_path_to_error::Error<toml::de::Error>,
+) -> ScenarioError {
+    let path = e.path().to_string();
+    let inner = e.into_inner();
+    let msg = one_line(inner.message());
+    // The path may or may not already end in the key the message names.
+    let join = |name: &str| {
+        if path == "." {
+            name.to_string()
+        } else if path == name || path.ends_with(&format!(".{name}")) {
+            path.clone()
+        } else {
+            format!("{path}.{name}")
+        }
+    };
+    // serde names the missing / unknown key in the message, not in the path.
+    let (field, reason) = if let Some(name) = backticked(&msg, "missing field ") {
+        (join(name), "required field is missing".to_string())
+    } else if let Some(name) = backticked(&msg, "unknown field ") {
+        let rest = msg.split_once(", ").map_or("", |(_, r)| r);
+        let reason = if rest.is_empty() {
+            "unknown field".to_string()
+        } else {
+            format!("unknown field ({rest})")
+        };
+        (join(name), reason)
+    } else if path == "." {
+        let at = inner.span().map(|sp| line_col(text, sp.start));
+        match at {
+            Some((l, c)) => (format!("line {l} column {c}"), msg),
+            None => ("(document)".into(), msg),
+        }
+    } else {
+        (path, msg)
+    };
+    ScenarioError {
+        file: file.into(),
+        field,
+        reason,
+    }
+}
+
+/// `name` out of a message that starts with `prefix` followed by `` `name` ``.
+fn backticked<'a>(msg: &'a str, prefix: &str) -> Option<&'a str> {
+    let rest = msg.strip_prefix(prefix)?.strip_prefix('`')?;
+    rest.split_once('`').map(|(name, _)| name)
+}
+
+fn one_line(s: &str) -> String {
+    s.split_whitespace().collect::<Vec<_>>().join(" ")
+}
+
+type Bad = (String, String);
+
+fn bad(field: impl Into<String>, reason: impl Into<String>) -> Bad {
+    (field.into(), reason.into())
+}
+
+fn finite(field: &str, v: f64) -> Result<(), Bad> {
+    if v.is_finite() {
+        Ok(())
+    } else {
+        Err(bad(field, format!("must be finite, got {v}")))
+    }
+}
+
+fn positive(field: &str, v: f64) -> Result<(), Bad> {
+    finite(field, v)?;
+    if v > 0.0 {
+        Ok(())
+    } else {
+        Err(bad(field, format!("must be > 0, got {v}")))
+    }
+}
+
+fn non_negative(field: &str, v: f64) -> Result<(), Bad> {
+    finite(field, v)?;
+    if v >= 0.0 {
+        Ok(())
+    } else {
+        Err(bad(field, format!("must be >= 0, got {v}")))
+    }
+}
+
+fn positive_all(field: &str, v: &[f64]) -> Result<(), Bad> {
+    v.iter()
+        .enumerate()
+        .try_for_each(|(i, &x)| positive(&format!("{field}[{i}]"), x))
+}
+
+fn non_negative_all(field: &str, v: &[f64]) -> Result<(), Bad> {
+    v.iter()
+        .enumerate()
+        .try_for_each(|(i, &x)| non_negative(&format!("{field}[{i}]"), x))
+}
+
+fn point(field: &str, p: Point) -> Result<(), Bad> {
+    finite(&format!("{field}.x"), p.x)?;
+    finite(&format!("{field}.y"), p.y)
+}
+
+fn count_at_least(field: &str, v: u32, min: u32) -> Result<(), Bad> {
+    if v >= min {
+        Ok(())
+    } else {
+        Err(bad(field, format!("must be >= {min}, got {v}")))
+    }
+}
+
+/// Controller laws that have gains in `[controller]` (targets of a swap).
+pub const CONTROLLER_LAWS: [&str; 4] = ["tsmc", "smc", "lqr", "lmpc"];
+
+/// Everything after the model and η̄ max: limits, task, planner, control, loop.
+pub(crate) fn validate_rest(s: &Scenario, _p: &slosh_model::Params) -> Result<(), Bad> {
+    if s.name.is_empty()
+        || !s
+            .name
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || "-_.".contains(c))
+    {
+        return Err(bad(
+            "name",
+            format!(
+                "must be non-empty ASCII letters, digits, '-', '_' or '.' (it names run files), got {:?}",
+                s.name
+            ),
+        ));
+    }
+
+    // Limits (η̄ max is checked against the geometry in `validate`).
+    let l = &s.limits;
+    positive_all("limits.u_max", &l.u_max)?;
+    positive_all("limits.v_max", &l.v_max)?;
+    non_negative("limits.u_hard", l.u_hard)?;
+    let u_plan = l.u_max[0].max(l.u_max[1]);
+    if l.u_hard > 0.0 && l.u_hard < u_plan {
+        return Err(bad(
+            "limits.u_hard",
+            format!(
+                "must be 0 (= 4 x u_max) or >= u_max {u_plan} m/s^2, else the safety filter vetoes the plan, got {}",
+                l.u_hard
+            ),
+        ));
+    }
+
+    // Planner (before the task: the inflation uses the margin).
+    let pl = &s.planner;
+    if !(10..=2000).contains(&pl.segments) {
+        return Err(bad(
+            "planner.segments",
+            format!("must be in [10, 2000], got {}", pl.segments),
+        ));
+    }
+    if let Some(t_f) = pl.t_f {
+        positive("planner.t_f", t_f)?;
+    } else if pl.method == PlanMethod::RestToRest {
+        return Err(bad(
+            "planner.t_f",
+            "required for method rest-to-rest (the transfer time, s)",
+        ));
+    }
+    if pl.r < 1 {
+        return Err(bad("planner.r", format!("must be >= 1, got {}", pl.r)));
+    }
+    non_negative("planner.margin", pl.margin)?;
+
+    // Obstacles must be well-formed before anything is tested against them.
+    for (i, o) in s.obstacles.iter().enumerate() {
+        let f = format!("obstacles[{i}]");
+        match *o {
+            Obstacle::Rect {
+                x_min,
+                x_max,
+                y_min,
+                y_max,
+            } => {
+                finite(&format!("{f}.x_min"), x_min)?;
+                finite(&format!("{f}.x_max"), x_max)?;
+                finite(&format!("{f}.y_min"), y_min)?;
+                finite(&format!("{f}.y_max"), y_max)?;
+                if x_min >= x_max {
+                    return Err(bad(
+                        format!("{f}.x_max"),
+                        format!("must be > x_min {x_min}, got {x_max}"),
+                    ));
+                }
+                if y_min >= y_max {
+                    return Err(bad(
+                        format!("{f}.y_max"),
+                        format!("must be > y_min {y_min}, got {y_max}"),
+                    ));
+                }
+            }
+            Obstacle::Circle { cx, cy, r } => {
+                finite(&format!("{f}.cx"), cx)?;
+                finite(&format!("{f}.cy"), cy)?;
+                positive(&format!("{f}.r"), r)?;
+            }
+        }
+    }
+
+    // Task: start, goal, via; none of them inside an inflated obstacle.
+    point("start", s.start)?;
+    point("goal", s.goal)?;
+    if (s.goal.x - s.start.x).hypot(s.goal.y - s.start.y) < 1e-9 {
+        return Err(bad(
+            "goal",
+            format!(
+                "must differ from start ({}, {}), got ({}, {})",
+                s.start.x, s.start.y, s.goal.x, s.goal.y
+            ),
+        ));
+    }
+    let mut points = vec![("start", s.start), ("goal", s.goal)];
+    if let Some(v) = s.via {
+        point("via", v)?;
+        for (name, p) in [("start", s.start), ("goal", s.goal)] {
+            if (v.x - p.x).hypot(v.y - p.y) < 1e-9 {
+                return Err(bad("via", format!("must differ from {name}")));
+            }
+        }
+        points.push(("via", v));
+    }
+    let inflate = s.obstacle_inflation();
+    for (name, p) in points {
+        for (i, o) in s.obstacles.iter().enumerate() {
+            let c = o.clearance(p, inflate);
+            if c <= 0.0 {
+                return Err(bad(
+                    name,
+                    format!(
+                        "({}, {}) is inside obstacles[{i}] grown by {inflate} m (container radius {} + planner.margin {}), {:.3} m deep",
+                        p.x, p.y, s.model.radius, s.planner.margin, -c
+                    ),
+                ));
+            }
+        }
+    }
+
+    // Observer: per channel the error dynamics (3.6) have the characteristic
+    // polynomial s^3 + σ1 s^2 + σ2 s + σ3; Routh-Hurwitz: σi > 0 and σ1 σ2 > σ3.
+    let e = &s.eso;
+    positive_all("eso.sigma", &e.sigma)?;
+    positive("eso.delta", e.delta)?;
+    let [s1, s2, s3] = e.sigma;
+    if s1 * s2 <= s3 {
+        return Err(bad(
+            "eso.sigma",
+            format!(
+                "not Hurwitz (3.7): needs sigma[0]*sigma[1] > sigma[2], got {s1}*{s2} = {} <= {s3}",
+                s1 * s2
+            ),
+        ));
+    }
+    finite("eso.fal_alpha", e.fal_alpha)?;
+    if !(e.fal_alpha > 0.0 && e.fal_alpha <= 1.0) {
+        return Err(bad(
+            "eso.fal_alpha",
+            format!("must be in (0, 1], got {}", e.fal_alpha),
+        ));
+    }
+    positive("eso.fal_delta", e.fal_delta)?;
+
+    // Controllers.
+    let t = &s.controller.tsmc;
+    positive_all("controller.tsmc.k_s", &t.k_s)?;
+    positive_all("controller.tsmc.k_p", &t.k_p)?;
+    positive_all("controller.tsmc.lambda", &t.lambda)?;
+    positive_all("controller.tsmc.mu1", &t.mu1)?;
+    positive_all("controller.tsmc.mu2", &t.mu2)?;
+    finite("controller.tsmc.alpha", t.alpha)?;
+    if !(t.alpha > 0.0 && t.alpha < 1.0) {
+        return Err(bad(
+            "controller.tsmc.alpha",
+            format!("must be in (0, 1), got {}", t.alpha),
+        ));
+    }
+    non_negative("controller.tsmc.boundary_layer", t.boundary_layer)?;
+    let m = &s.controller.smc;
+    positive_all("controller.smc.lambda", &m.lambda)?;
+    positive_all("controller.smc.mu1", &m.mu1)?;
+    positive_all("controller.smc.mu2", &m.mu2)?;
+    non_negative("controller.smc.boundary_layer", m.boundary_layer)?;
+    // Q only has to be positive semi-definite; R must be definite.
+    non_negative_all("controller.lqr.q", &s.controller.lqr.q)?;
+    positive("controller.lqr.r", s.controller.lqr.r)?;
+    let mp = &s.controller.lmpc;
+    non_negative_all("controller.lmpc.q", &mp.q)?;
+    positive_all("controller.lmpc.r", &mp.r)?;
+    if mp.horizon < 1 {
+        return Err(bad(
+            "controller.lmpc.horizon",
+            format!("must be >= 1, got {}", mp.horizon),
+        ));
+    }
+    positive("controller.lmpc.step", mp.step)?;
+
+    // Safety filter.
+    non_negative("cbf.c_eps", s.cbf.c_eps)?;
+    positive("cbf.alpha", s.cbf.alpha)?;
+
+    // Disturbance.
+    non_negative("disturbance.sigma", s.disturbance.sigma)?;
+    positive("disturbance.band_hz", s.disturbance.band_hz)?;
+
+    // Loop.
+    let lp = &s.loop_;
+    finite("loop.rate_hz", lp.rate_hz)?;
+    if !(10.0..=20000.0).contains(&lp.rate_hz) {
+        return Err(bad(
+            "loop.rate_hz",
+            format!("must be in [10, 20000] Hz, got {}", lp.rate_hz),
+        ));
+    }
+    if lp.plant_substeps < 1 {
+        return Err(bad(
+            "loop.plant_substeps",
+            format!("must be >= 1, got {}", lp.plant_substeps),
+        ));
+    }
+    non_negative("loop.settle_s", lp.settle_s)?;
+
+    // Faults.
+    let f = &s.faults;
+    count_at_least(
+        "faults.controller_timeout_cycles",
+        f.controller_timeout_cycles,
+        1,
+    )?;
+    count_at_least(
+        "faults.observer_timeout_cycles",
+        f.observer_timeout_cycles,
+        1,
+    )?;
+    count_at_least("faults.safety_timeout_cycles", f.safety_timeout_cycles, 1)?;
+    count_at_least("faults.swap_warmup_cycles", f.swap_warmup_cycles, 1)?;
+    if let SilencePolicy::SwapTo(law) = &f.on_controller_silent {
+        if !CONTROLLER_LAWS.contains(&law.as_str()) {
+            return Err(bad(
+                "faults.on_controller_silent",
+                format!(
+                    "swap-to must name one of {}, got {law:?}",
+                    CONTROLLER_LAWS.join(", ")
+                ),
+            ));
+        }
+    }
     Ok(())
 }

@@ -1,0 +1,203 @@
+//! Bad input to the `slosh` binary: exactly one stderr line naming the file,
+//! the field and the reason, and exit code 2.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn slosh(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_slosh"))
+        .args(args)
+        .output()
+        .expect("run slosh")
+}
+
+fn table41() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../deploy/scenarios/table41.toml")
+}
+
+/// Assert exit 2 and one stderr line containing every `parts`; return it.
+fn one_line_error(out: &Output, parts: &[&str]) -> String {
+    let err = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert_eq!(out.status.code(), Some(2), "stderr: {err}");
+    assert_eq!(err.lines().count(), 1, "not one line: {err:?}");
+    for p in parts {
+        assert!(err.contains(p), "{err:?} lacks {p:?}");
+    }
+    assert!(out.stdout.is_empty(), "stdout on error: {:?}", out.stdout);
+    err.trim_end().to_string()
+}
+
+const GOOD: &str = "start = { x = 0.0, y = 3.0 }\ngoal = { x = 10.0, y = 2.0 }\n";
+const RECT: &str =
+    "[[obstacles]]\nkind = \"rect\"\nx_min = 1.0\nx_max = 2.0\ny_min = 1.0\ny_max = 5.0\n";
+
+#[test]
+fn bad_scenarios_give_one_line_file_field_reason() {
+    let dir = tempfile::tempdir().unwrap();
+    let cases: [(&str, String, &str, &str); 7] = [
+        (
+            "missing.toml",
+            "start = { x = 0.0, y = 0.0 }\n".into(),
+            "goal",
+            "missing",
+        ),
+        (
+            "wrongtype.toml",
+            format!("{GOOD}[limits]\neta_max = \"0.01\"\n"),
+            "limits.eta_max",
+            "invalid type",
+        ),
+        (
+            "negradius.toml",
+            format!("{GOOD}[model]\nradius = -0.05\n"),
+            "model.radius",
+            "must be > 0, got -0.05",
+        ),
+        (
+            "goalinside.toml",
+            format!("start = {{ x = 0.0, y = 3.0 }}\ngoal = {{ x = 1.5, y = 3.0 }}\n{RECT}"),
+            "goal",
+            "obstacles[0]",
+        ),
+        (
+            "etageom.toml",
+            format!("{GOOD}[limits]\neta_max = 0.09\n"),
+            "limits.eta_max",
+            "largest sloshing height",
+        ),
+        (
+            "unknown.toml",
+            format!("{GOOD}[planner]\nsegmentz = 100\n"),
+            "planner.segmentz",
+            "unknown field",
+        ),
+        (
+            "sec43.toml",
+            format!("{GOOD}[limits]\neta_max = -0.01\n"),
+            "limits.eta_max",
+            "must be > 0, got -0.01",
+        ),
+    ];
+    for (name, text, field, reason) in &cases {
+        let path = dir.path().join(name);
+        std::fs::write(&path, text).unwrap();
+        let out = slosh(&["model", path.to_str().unwrap(), "--json"]);
+        let line = one_line_error(&out, &[name, field, reason]);
+        // The line is `slosh: FILE: field: reason`.
+        assert!(line.contains(&format!("{name}: {field}: ")), "{line}");
+    }
+    // The example of the issue, verbatim.
+    let out = slosh(&["model", dir.path().join("sec43.toml").to_str().unwrap()]);
+    let line = one_line_error(&out, &[]);
+    assert_eq!(
+        line,
+        "slosh: sec43.toml: limits.eta_max: must be > 0, got -0.01"
+    );
+    // simulate-input validates the scenario the same way.
+    let csv = dir.path().join("u.csv");
+    std::fs::write(&csv, "t,ux,uy\n0,0,0\n1,0,0\n").unwrap();
+    let out = slosh(&[
+        "simulate-input",
+        dir.path().join("negradius.toml").to_str().unwrap(),
+        "--input",
+        csv.to_str().unwrap(),
+        "--out",
+        dir.path().join("x.csv").to_str().unwrap(),
+    ]);
+    one_line_error(&out, &["negradius.toml", "model.radius"]);
+    let out = slosh(&["model", dir.path().join("absent.toml").to_str().unwrap()]);
+    one_line_error(&out, &["absent.toml"]);
+}
+
+fn files_in(dir: &Path) -> Vec<String> {
+    let mut v: Vec<String> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    v.sort();
+    v
+}
+
+#[test]
+fn bad_input_csv_names_file_line_and_column_and_leaves_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let cases = [
+        (
+            "nonmono.csv",
+            "t,ux,uy\n0,0,0\n0.2,0.1,0\n0.1,0.1,0\n",
+            "line 4, column t",
+            "increasing",
+        ),
+        (
+            "equal.csv",
+            "t,ux,uy\n0,0,0\n0,0.1,0\n",
+            "line 3, column t",
+            "increasing",
+        ),
+        (
+            "nan.csv",
+            "t,ux,uy\n0,0,0\n0.1,NaN,0\n",
+            "line 3, column ux",
+            "finite",
+        ),
+        (
+            "text.csv",
+            "t,ux,uy\n0,0,0\n0.1,0,fast\n",
+            "line 3, column uy",
+            "not a number",
+        ),
+        (
+            "nocol.csv",
+            "t,ux\n0,0\n0.1,0\n",
+            "line 1",
+            "missing column \"uy\"",
+        ),
+        ("short.csv", "t,ux,uy\n0,0,0\n0.1,0\n", "line 3", "fields"),
+        ("empty.csv", "t,ux,uy\n", "empty.csv", "no data rows"),
+    ];
+    for (name, text, at, reason) in cases {
+        let input = dir.path().join(name);
+        std::fs::write(&input, text).unwrap();
+        let out_path = dir.path().join("x.csv");
+        let before = files_in(dir.path());
+        let out = slosh(&[
+            "simulate-input",
+            table41().to_str().unwrap(),
+            "--input",
+            input.to_str().unwrap(),
+            "--out",
+            out_path.to_str().unwrap(),
+        ]);
+        one_line_error(&out, &[name, at, reason]);
+        assert_eq!(files_in(dir.path()), before, "{name}: files left behind");
+    }
+    // An --out directory that does not exist is the user's error too.
+    let input = dir.path().join("ok.csv");
+    std::fs::write(&input, "t,ux,uy\n0,0,0\n0.1,0,0\n").unwrap();
+    let out = slosh(&[
+        "simulate-input",
+        table41().to_str().unwrap(),
+        "--input",
+        input.to_str().unwrap(),
+        "--out",
+        dir.path().join("no/such/dir/x.csv").to_str().unwrap(),
+    ]);
+    one_line_error(&out, &["x.csv"]);
+}
+
+#[test]
+fn bad_arguments_exit_2() {
+    let out = slosh(&["model"]);
+    assert_eq!(out.status.code(), Some(2));
+    let out = slosh(&[
+        "simulate-input",
+        "a.toml",
+        "--input",
+        "u.csv",
+        "--out",
+        "x.csv",
+        "--integrator",
+        "euler",
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+}
