@@ -24,6 +24,10 @@ enum Command {
     Model(cmd::model::Args),
     /// Integrate the nonlinear plant from rest under a given acceleration profile.
     SimulateInput(cmd::simulate_input::Args),
+    /// Plan a motion with the scenario's planner (time-optimal, rest-to-rest).
+    Plan(cmd::plan::Args),
+    /// Section 4.1 open-loop comparison: 2-1-2, ZV, ZVD, R2R, TO through the nonlinear plant.
+    Compare(cmd::compare::Args),
 }
 
 fn main() {
@@ -31,6 +35,8 @@ fn main() {
     let result = match cli.command {
         Command::Model(a) => cmd::model::run(a),
         Command::SimulateInput(a) => cmd::simulate_input::run(a),
+        Command::Plan(a) => cmd::plan::run(a),
+        Command::Compare(a) => cmd::compare::run(a),
     };
     if let Err(e) = result {
         eprintln!("slosh: {e}");

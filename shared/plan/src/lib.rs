@@ -1,1 +1,259 @@
-//! Flatness-based motion planning: rest-to-rest, via-point, time-optimal, baselines.
+//! slosh-plan: flatness-based motion planning for the sloshing container
+//! (thesis Chapter 2.3-2.5) and the classic baselines of Section 4.1.
+//!
+//! * [`flat`]: the approximate flat output (2.39), its inverse (2.40)-(2.43),
+//!   (2.51)-(2.52) and the closed-form inversion of the cubic (2.32).
+//! * [`r2r`]: rest-to-rest polynomials of any order (2.56)-(2.58) and the
+//!   via-point path (2.59)-(2.61).
+//! * [`timeopt`]: the time-optimal planner with obstacles (2.62)-(2.68) on
+//!   clarabel, and its fixed-T variant that minimises the peak η̄.
+//! * [`baseline`]: 2-1-2 profile and ZV/ZVD input shapers.
+//! * [`trajectory`]: the fixed-capacity [`Trajectory`] every planner returns.
+//!
+//! Entry point: [`plan_scenario`].
+#![warn(missing_docs)]
+
+pub mod baseline;
+pub mod check;
+pub mod compare;
+pub mod flat;
+pub mod geometry;
+pub mod r2r;
+pub mod sim;
+pub mod timeopt;
+pub mod trajectory;
+
+use std::time::Instant;
+
+use slosh_model::Params;
+use slosh_scenario::{PlanMethod, Point, Scenario};
+
+pub use flat::{FlatDerivs, FlatModel};
+pub use trajectory::{Trajectory, TrajectoryData, MAX_SEGMENTS};
+
+/// Why no plan was produced. Every message is one line.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum PlanError {
+    /// A scenario field the planner cannot use.
+    #[error("{field}: {reason}")]
+    Invalid {
+        /// Dotted field path, e.g. `planner.t_f`.
+        field: &'static str,
+        /// Why.
+        reason: String,
+    },
+    /// The goal cannot be reached (inside an obstacle, or walled off).
+    #[error("infeasible: goal unreachable: {0}")]
+    GoalUnreachable(String),
+    /// The limits admit no motion (e.g. the fixed T is too short for them).
+    #[error("infeasible: limits contradictory: {0}")]
+    LimitsContradictory(String),
+    /// The start lies inside an (inflated) obstacle.
+    #[error("infeasible: start inside obstacle {index} (clearance {clearance:.4} m after inflation by {inflate:.3} m)")]
+    StartInsideObstacle {
+        /// Index in `obstacles`.
+        index: usize,
+        /// Signed clearance (negative: inside).
+        clearance: f64,
+        /// Inflation used (m).
+        inflate: f64,
+    },
+    /// The numerical solver failed.
+    #[error("solver failure: {0}")]
+    Solver(String),
+    /// A received trajectory sample is malformed.
+    #[error("invalid trajectory: {0}")]
+    InvalidTrajectory(String),
+}
+
+/// A plan and what it cost.
+#[derive(Debug, Clone)]
+pub struct Plan {
+    /// The reference (fixed capacity, ~180 kB, hence boxed).
+    pub trajectory: Box<Trajectory>,
+    /// `"time-optimal"`, `"min-peak-eta"` (time-optimal machinery with T fixed),
+    /// `"rest-to-rest"` or `"rest-to-rest-via"`.
+    pub method: &'static str,
+    /// Transfer time (s).
+    pub t_f: f64,
+    /// Segments of the representation (N for the time-optimal planner, 1 for r2r).
+    pub segments: usize,
+    /// Wall time of planning (ms).
+    pub solve_ms: f64,
+    /// Peak planned η̄ (m), dense check at 1 ms.
+    pub max_eta_planned: f64,
+    /// Smallest clearance of the container centre to an inflated obstacle (m),
+    /// dense check at 1 ms; `None` without obstacles.
+    pub min_clearance: Option<f64>,
+    /// Every limit holds (η̄, u, velocity, obstacles), dense check at 1 ms.
+    pub feasible: bool,
+    /// Peaks of the dense check.
+    pub peaks: check::Peaks,
+    /// SOCPs solved (0 for r2r).
+    pub socp_solves: usize,
+    /// Minimum time only: the optimum T of the stated problem (2.64) on the
+    /// approximate model, before the true-η̄ guard (equal to `t_f` when the
+    /// guard did not act).
+    pub t_f_nominal: Option<f64>,
+    /// η̄max actually planned with divided by the scenario's (1: unguarded).
+    pub eta_guard: f64,
+    /// Peak true η̄ with u_r applied open loop to the nonlinear plant (2.19)
+    /// from rest, over [0, t_f + 2 s] (m).
+    pub max_eta_true: f64,
+}
+
+/// Relative margin the true-η̄ guard keeps below η̄max.
+const GUARD_MARGIN: f64 = 1e-5;
+
+/// Inflation of every obstacle: container radius plus the planner margin.
+pub fn inflation(s: &Scenario) -> f64 {
+    s.model.radius + s.planner.margin
+}
+
+/// Plan the scenario with its planner settings.
+///
+/// Time-optimal without `planner.t_f`: minimum T (2.64), see [`timeopt`];
+/// then, with [`timeopt::ToOptions::guard_true_eta`] (default), u_r is run
+/// open loop through the nonlinear plant and, while the true η̄ exceeds
+/// η̄max (the plan is exact only on the approximate model (2.38); the
+/// neglected d1 is O(ε³)), η̄max is scaled down by the excess and the plan
+/// redone: `t_f_nominal` is the stated problem's optimum, `t_f` the returned
+/// plan's. Time-optimal with `planner.t_f`: same constraints, T fixed, peak η̄
+/// minimised. Rest-to-rest: (2.58) on the straight line, or through `via`
+/// (2.60), over `planner.t_f`. `feasible` is the dense (1 ms) check of every
+/// limit on the returned reference.
+pub fn plan_scenario(s: &Scenario) -> Result<Plan, PlanError> {
+    plan_scenario_with(s, &timeopt::ToOptions::default())
+}
+
+/// [`plan_scenario`] with explicit time-optimal solver options.
+pub fn plan_scenario_with(s: &Scenario, opts: &timeopt::ToOptions) -> Result<Plan, PlanError> {
+    let t0 = Instant::now();
+    let params = Params::from_config(&s.model).map_err(|e| PlanError::Invalid {
+        field: "model",
+        reason: e.to_string(),
+    })?;
+    let model = FlatModel::from_params(&params);
+    let inflate = inflation(s);
+    check_endpoints(s, inflate)?;
+    let start = [s.start.x, s.start.y];
+    let goal = [s.goal.x, s.goal.y];
+    let mut t_f_nominal = None;
+    let mut eta_guard = 1.0;
+    let (traj, method, segments, solves) = match s.planner.method {
+        PlanMethod::RestToRest => {
+            let t_f = s.planner.t_f.ok_or(PlanError::Invalid {
+                field: "planner.t_f",
+                reason: "rest-to-rest needs a transfer time".into(),
+            })?;
+            positive_time(t_f)?;
+            let r = s.planner.r;
+            let alpha = r2r::r2r_coefficients(r)?;
+            let via = s
+                .via
+                .map(|v| r2r::via_cubic(start, goal, [v.x, v.y]))
+                .transpose()?;
+            let m = if via.is_some() {
+                "rest-to-rest-via"
+            } else {
+                "rest-to-rest"
+            };
+            (
+                Trajectory::r2r(&model, start, goal, t_f, r, &alpha, via)?,
+                m,
+                1,
+                0,
+            )
+        }
+        PlanMethod::TimeOptimal => {
+            let prob = timeopt::ToProblem::from_scenario(s, &model, opts.clone())?;
+            match s.planner.t_f {
+                None => {
+                    let mut sol = timeopt::min_time(&prob)?;
+                    let mut solves = sol.solves;
+                    t_f_nominal = Some(sol.t_f);
+                    if opts.guard_true_eta {
+                        // The plan meets η̄max on the approximate model (2.38); the
+                        // neglected d1 (O(ε³)) can push the true η̄ just over it.
+                        let lim = s.limits.eta_max * (1.0 - GUARD_MARGIN);
+                        for _ in 0..6 {
+                            let run =
+                                sim::simulate_trajectory(&params, &sol.trajectory, 2.0, 1e-4)?;
+                            let peak = run.iter().map(|r| r.eta).fold(0.0, f64::max);
+                            if peak <= lim {
+                                break;
+                            }
+                            eta_guard *= lim / peak * (1.0 - GUARD_MARGIN);
+                            let mut p2 = prob.clone();
+                            p2.eta_max = s.limits.eta_max * eta_guard;
+                            sol = timeopt::min_time_warm(&p2, &sol.warm)?;
+                            solves += sol.solves;
+                        }
+                    }
+                    (sol.trajectory, "time-optimal", prob.segments, solves)
+                }
+                Some(t_f) => {
+                    positive_time(t_f)?;
+                    let sol = timeopt::min_peak_eta(&prob, t_f)?;
+                    (sol.trajectory, "min-peak-eta", prob.segments, sol.solves)
+                }
+            }
+        }
+    };
+    let solve_ms = t0.elapsed().as_secs_f64() * 1e3;
+    let run = sim::simulate_trajectory(&params, &traj, 2.0, 1e-4)?;
+    let max_eta_true = run.iter().map(|r| r.eta).fold(0.0, f64::max);
+    let pk = check::peaks(&*traj, 1e-3, &s.obstacles, inflate);
+    let tol = 1e-9;
+    let feasible = pk.eta <= s.limits.eta_max * (1.0 + tol)
+        && (0..2).all(|a| {
+            pk.u[a] <= s.limits.u_max[a] * (1.0 + tol) && pk.v[a] <= s.limits.v_max[a] * (1.0 + tol)
+        })
+        && pk.clearance >= -tol;
+    Ok(Plan {
+        t_f: traj.t_f,
+        trajectory: traj,
+        method,
+        segments,
+        solve_ms,
+        max_eta_planned: pk.eta,
+        min_clearance: (!s.obstacles.is_empty()).then_some(pk.clearance),
+        feasible,
+        peaks: pk,
+        socp_solves: solves,
+        t_f_nominal,
+        eta_guard,
+        max_eta_true,
+    })
+}
+
+fn positive_time(t_f: f64) -> Result<(), PlanError> {
+    if !(t_f.is_finite() && t_f > 0.0) {
+        return Err(PlanError::Invalid {
+            field: "planner.t_f",
+            reason: format!("must be finite and > 0, got {t_f}"),
+        });
+    }
+    Ok(())
+}
+
+fn check_endpoints(s: &Scenario, inflate: f64) -> Result<(), PlanError> {
+    for (i, o) in s.obstacles.iter().enumerate() {
+        let c = o.clearance(s.start, inflate);
+        if c <= 0.0 {
+            return Err(PlanError::StartInsideObstacle {
+                index: i,
+                clearance: c,
+                inflate,
+            });
+        }
+        let c = o.clearance(s.goal, inflate);
+        if c <= 0.0 {
+            return Err(PlanError::GoalUnreachable(format!(
+                "goal inside obstacle {i} (clearance {c:.4} m after inflation by {inflate:.3} m)"
+            )));
+        }
+    }
+    let _ = Point::default();
+    Ok(())
+}

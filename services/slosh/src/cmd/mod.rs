@@ -2,3 +2,5 @@
 
 pub mod model;
 pub mod simulate_input;
+pub mod plan;
+pub mod compare;

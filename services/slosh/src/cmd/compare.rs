@@ -1,0 +1,88 @@
+//! `slosh compare SCENARIO [--json]`: the Section 4.1 open-loop comparison of
+//! 2-1-2, ZV, ZVD, rest-to-rest and time-optimal references over the same
+//! distance and time, through the nonlinear plant (DP54).
+
+use std::path::PathBuf;
+
+use serde_json::{json, Map, Value};
+use slosh_plan::compare::section41;
+use slosh_scenario::Scenario;
+
+use crate::cmd::plan::plan_error;
+use crate::CliError;
+
+/// Arguments of `slosh compare`.
+#[derive(clap::Args)]
+pub struct Args {
+    /// Scenario file (TOML); T is planner.t_f, or the time-optimal T if unset.
+    pub scenario: PathBuf,
+    /// Print exactly one JSON object instead of the table.
+    #[arg(long)]
+    pub json: bool,
+    /// Residual window after arrival (s).
+    #[arg(long, default_value_t = 2.0)]
+    pub window: f64,
+}
+
+/// Run `slosh compare`.
+pub fn run(a: Args) -> Result<(), CliError> {
+    if !(a.window.is_finite() && a.window > 0.0) {
+        return Err(CliError::Input(format!(
+            "--window: must be finite and > 0, got {}",
+            a.window
+        )));
+    }
+    let s = Scenario::load(&a.scenario).map_err(|e| CliError::Input(e.to_string()))?;
+    let c = section41(&s, a.window).map_err(|e| plan_error(&a.scenario, e))?;
+    if a.json {
+        let mut m = Map::new();
+        m.insert("scenario".into(), json!(s.name));
+        m.insert("t_f".into(), json!(c.t_f));
+        m.insert("distance".into(), json!(c.distance));
+        m.insert("window_s".into(), json!(c.window));
+        m.insert("a_212".into(), json!(c.a_212));
+        m.insert("to_limits_relaxed".into(), json!(c.to_limits_relaxed));
+        for r in &c.rows {
+            m.insert(
+                r.key.into(),
+                json!({
+                    "max_eta_mm": r.max_eta * 1e3,
+                    "residual_eta_mm": r.residual_eta * 1e3,
+                    "peak_u": r.peak_u,
+                    "peak_v": r.peak_v,
+                }),
+            );
+        }
+        println!("{}", Value::Object(m));
+        return Ok(());
+    }
+    println!(
+        "scenario {}: {:.3} m in T = {:.4} s, open loop through the nonlinear plant (DP54)",
+        s.name, c.distance, c.t_f
+    );
+    println!(
+        "{:<6} {:>14} {:>18} {:>16} {:>14}",
+        "method", "max eta (mm)", "residual eta (mm)", "peak |u| (m/s2)", "peak |v| (m/s)"
+    );
+    for r in &c.rows {
+        println!(
+            "{:<6} {:>14.4} {:>18.5} {:>16.3} {:>14.3}",
+            r.key,
+            r.max_eta * 1e3,
+            r.residual_eta * 1e3,
+            r.peak_u[0].max(r.peak_u[1]),
+            r.peak_v[0].max(r.peak_v[1])
+        );
+    }
+    println!(
+        "residual = max eta over {:.1} s after arrival; 2-1-2 peak line acceleration {:.3} m/s2{}",
+        c.window,
+        c.a_212,
+        if c.to_limits_relaxed {
+            "; TO without u/v limits (they admit no motion in T)"
+        } else {
+            ""
+        }
+    );
+    Ok(())
+}

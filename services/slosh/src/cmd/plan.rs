@@ -1,0 +1,177 @@
+//! `slosh plan SCENARIO [--json] [--out TRAJ.csv]`: plan with the scenario's method.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use serde::Serialize;
+use slosh_model::Reference;
+use slosh_plan::{plan_scenario, Plan, PlanError};
+use slosh_scenario::Scenario;
+
+use crate::CliError;
+
+/// Arguments of `slosh plan`.
+#[derive(clap::Args)]
+pub struct Args {
+    /// Scenario file (TOML).
+    pub scenario: PathBuf,
+    /// Print exactly one JSON object instead of the summary.
+    #[arg(long)]
+    pub json: bool,
+    /// Write the reference at 1 ms: t,x0,y0,dx0,dy0,ux,uy,x1,y1,eta (SI units).
+    #[arg(long, value_name = "TRAJ.csv")]
+    pub out: Option<PathBuf>,
+}
+
+#[derive(Serialize)]
+struct Report<'a> {
+    scenario: &'a str,
+    method: &'a str,
+    t_f: f64,
+    segments: usize,
+    solve_ms: f64,
+    socp_solves: usize,
+    feasible: bool,
+    max_eta_planned: f64,
+    eta_max: f64,
+    min_clearance: Option<f64>,
+    max_abs_u: [f64; 2],
+    max_abs_v: [f64; 2],
+    /// Optimum T of the stated problem on the approximate model (time-optimal only).
+    t_f_nominal: Option<f64>,
+    /// η̄max planned with / scenario η̄max (< 1 when the true-η̄ guard acted).
+    eta_guard: f64,
+    /// Peak true η̄, u_r open loop through the nonlinear plant over [0, t_f + 2 s].
+    max_eta_true: f64,
+    /// eta_max − max_eta_true (m).
+    true_eta_margin: f64,
+}
+
+/// Map a planner error: bad input is exit 2, an infeasible or failed solve exit 1.
+pub fn plan_error(file: &Path, e: PlanError) -> CliError {
+    let msg = format!("{}: {e}", file.display());
+    match e {
+        PlanError::Invalid { .. } | PlanError::InvalidTrajectory(_) => CliError::Input(msg),
+        _ => CliError::Failed(msg),
+    }
+}
+
+/// Write the 1 ms reference as CSV atomically (temp file in the same directory, then rename).
+pub fn write_csv(path: &Path, plan: &Plan) -> Result<(), CliError> {
+    let name = path.display().to_string();
+    let dir = match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    let tmp = tempfile::NamedTempFile::new_in(&dir)
+        .map_err(|e| CliError::Input(format!("{name}: cannot write there: {e}")))?;
+    {
+        let mut w = csv::Writer::from_writer(std::io::BufWriter::new(tmp.as_file()));
+        let io = |e: csv::Error| CliError::Failed(format!("{name}: {e}"));
+        w.write_record(["t", "x0", "y0", "dx0", "dy0", "ux", "uy", "x1", "y1", "eta"])
+            .map_err(io)?;
+        let tr = &*plan.trajectory;
+        let n = (tr.duration() / 1e-3).round() as usize;
+        for i in 0..=n {
+            let t = i as f64 * 1e-3;
+            let r = tr.at(t);
+            let row = [
+                t, r.q[2], r.q[3], r.dq[2], r.dq[3], r.u.x, r.u.y, r.q[0], r.q[1], r.eta,
+            ];
+            w.write_record(row.iter().map(|v| format!("{:.9e}", v + 0.0)))
+                .map_err(io)?;
+        }
+        w.flush()
+            .map_err(|e| CliError::Failed(format!("{name}: {e}")))?;
+    }
+    tmp.as_file()
+        .sync_all()
+        .map_err(|e| CliError::Failed(format!("{name}: {e}")))?;
+    tmp.persist(path)
+        .map_err(|e| CliError::Failed(format!("{name}: {}", e.error)))?;
+    Ok(())
+}
+
+/// Run `slosh plan`.
+pub fn run(a: Args) -> Result<(), CliError> {
+    let s = Scenario::load(&a.scenario).map_err(|e| CliError::Input(e.to_string()))?;
+    let plan = plan_scenario(&s).map_err(|e| plan_error(&a.scenario, e))?;
+    if let Some(out) = &a.out {
+        write_csv(out, &plan)?;
+    }
+    let r = Report {
+        scenario: &s.name,
+        method: plan.method,
+        t_f: plan.t_f,
+        segments: plan.segments,
+        solve_ms: plan.solve_ms,
+        socp_solves: plan.socp_solves,
+        feasible: plan.feasible,
+        max_eta_planned: plan.max_eta_planned,
+        eta_max: s.limits.eta_max,
+        min_clearance: plan.min_clearance,
+        max_abs_u: plan.peaks.u,
+        max_abs_v: plan.peaks.v,
+        t_f_nominal: plan.t_f_nominal,
+        eta_guard: plan.eta_guard,
+        max_eta_true: plan.max_eta_true,
+        true_eta_margin: s.limits.eta_max - plan.max_eta_true,
+    };
+    if a.json {
+        let text = serde_json::to_string(&r).map_err(|e| CliError::Failed(e.to_string()))?;
+        println!("{text}");
+        return Ok(());
+    }
+    let mut o = std::io::stdout().lock();
+    let _ = writeln!(o, "scenario {} ({})", r.scenario, a.scenario.display());
+    let _ = writeln!(o, "  method           {}", r.method);
+    let _ = writeln!(o, "  t_f              {:.6} s", r.t_f);
+    if let Some(t) = r.t_f_nominal {
+        let _ = writeln!(
+            o,
+            "  t_f nominal      {t:.6} s (stated problem, approximate model; guard x{:.6} on eta_max)",
+            r.eta_guard
+        );
+    }
+    let _ = writeln!(o, "  segments         {}", r.segments);
+    let _ = writeln!(
+        o,
+        "  solve            {:.1} ms ({} SOCPs)",
+        r.solve_ms, r.socp_solves
+    );
+    let _ = writeln!(
+        o,
+        "  max eta planned  {:.4} mm (limit {:.4} mm)",
+        r.max_eta_planned * 1e3,
+        r.eta_max * 1e3
+    );
+    let _ = writeln!(
+        o,
+        "  max eta true     {:.4} mm (nonlinear plant, open loop; margin {:.4} mm)",
+        r.max_eta_true * 1e3,
+        r.true_eta_margin * 1e3
+    );
+    let _ = writeln!(
+        o,
+        "  max |u|          {:.4}, {:.4} m/s^2",
+        r.max_abs_u[0], r.max_abs_u[1]
+    );
+    let _ = writeln!(
+        o,
+        "  max |v|          {:.4}, {:.4} m/s",
+        r.max_abs_v[0], r.max_abs_v[1]
+    );
+    match r.min_clearance {
+        Some(c) => {
+            let _ = writeln!(o, "  min clearance    {c:.4} m (after inflation)");
+        }
+        None => {
+            let _ = writeln!(o, "  min clearance    - (no obstacles)");
+        }
+    }
+    let _ = writeln!(o, "  feasible         {}", r.feasible);
+    if let Some(out) = &a.out {
+        let _ = writeln!(o, "  wrote            {}", out.display());
+    }
+    Ok(())
+}

@@ -1,0 +1,46 @@
+//! Dense checks of a planned reference against the limits: what every planner
+//! reports (`max_eta_planned`, `min_clearance`) and what the tests assert.
+
+use slosh_model::Reference;
+use slosh_scenario::{Obstacle, Point};
+
+/// Peaks of a reference sampled densely over [0, t_f].
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Peaks {
+    /// max η̄ planned (m).
+    pub eta: f64,
+    /// max |u_x|, |u_y| (m/s²).
+    pub u: [f64; 2],
+    /// max |ẋ0|, |ẏ0| (m/s).
+    pub v: [f64; 2],
+    /// Smallest clearance to an inflated obstacle (m), +∞ without obstacles.
+    pub clearance: f64,
+}
+
+/// Sample `r` every `dt` seconds on [0, t_f] (both ends included) and at
+/// the instants just before each `extra` time, and take the peaks.
+pub fn peaks(r: &impl Reference, dt: f64, obstacles: &[Obstacle], inflate: f64) -> Peaks {
+    let tf = r.duration();
+    let n = ((tf / dt).ceil() as usize).max(1);
+    let mut p = Peaks {
+        clearance: f64::INFINITY,
+        ..Default::default()
+    };
+    for i in 0..=n {
+        let t = (i as f64 * dt).min(tf);
+        let rp = r.at(t);
+        p.eta = p.eta.max(rp.eta);
+        for a in 0..2 {
+            p.u[a] = p.u[a].max(rp.u[a].abs());
+            p.v[a] = p.v[a].max(rp.dq[2 + a].abs());
+        }
+        let pt = Point {
+            x: rp.q[2],
+            y: rp.q[3],
+        };
+        for o in obstacles {
+            p.clearance = p.clearance.min(o.clearance(pt, inflate));
+        }
+    }
+    p
+}

@@ -1,0 +1,1020 @@
+//! The time-optimal planner (2.62)-(2.68) and its fixed-T variant.
+//!
+//! Problem, per axis, with the flat output z of (2.39):
+//! * N segments of length h = T/N, snap z⁽⁴⁾ held constant on each: the chain
+//!   of four integrators (2.53) discretised exactly (its matrix exponential,
+//!   not the continuous A_flat of (2.63)).
+//! * Rest at both ends: z = start/goal, ż = z̈ = z⁽³⁾ = 0; with
+//!   [`ToOptions::rest_input`] also u = 0 at both ends, i.e. z⁽⁴⁾ = 0 on the
+//!   first and last segment (a rest input needs zero snap there).
+//! * η̄ ≤ η̄max through v = −z̈/ω²: |(v_x, v_y)| ≤ r(1 + βr²/12), r = η̄max/eta_gain
+//!   (see [`FlatModel::v_bound`]), a second-order cone.
+//! * |q̇0,i| ≤ v_max,i and |u_i| ≤ u_max,i per axis.
+//! * All of these hold for every t, not only at nodes: within a segment u
+//!   is a quadratic in time, q̇0 a cubic and v a planar quadratic curve. The
+//!   constraints are imposed at the nodes (both one-sided values of u) and
+//!   at the interior extrema of the previous solution, and the set of
+//!   interior points grows until no interior extremum violates (an exchange
+//!   method for the semi-infinite problem). An interior excess below half
+//!   the margin is tolerated: with ρ ≤ 1 − margin (and hard limits scaled by
+//!   1 − margin at fixed T) every limit still holds strictly for every t.
+//! * Obstacles grown by container radius + margin: each chord between two
+//!   nodes must lie in the separating half-plane of the previous iterate's
+//!   chord (sequential convexification), shifted by |u|max h²/8 so that the
+//!   curve between the nodes, which departs from its chord by at most that
+//!   much, clears the obstacle too. Each half-plane excludes the whole
+//!   obstacle, so every iterate is collision-free, and the previous iterate
+//!   stays feasible after re-linearising, so T never increases.
+//!
+//! At fixed T everything is an SOCP (clarabel). Minimum time: for fixed T,
+//! ρ(T) = the smallest common scale of all limits that admits a trajectory
+//! (an SOCP with an epigraph variable); the optimum is the smallest T with
+//! ρ(T) ≤ 1, found by a safeguarded secant on log ρ vs log T (ρ ~ T⁻²),
+//! bracketed, to ρ ∈ [1 − 1e-5, 1 − 1e-6], i.e. T within ~1e-5 T of the optimum.
+//! Fixed T: minimise the peak of |v| (the planned η̄) with the other limits hard.
+
+use clarabel::algebra::CscMatrix;
+use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
+use slosh_scenario::Scenario;
+
+use crate::flat::{FlatDerivs, FlatModel};
+use crate::geometry::{self, HalfPlane, Inflated, P2};
+use crate::trajectory::{Trajectory, MAX_SEGMENTS};
+use crate::PlanError;
+
+/// Solver options.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ToOptions {
+    /// Require u = 0 at both ends (zero snap on the first and last segment), so
+    /// that every derivative of z up to the 4th is zero at both ends.
+    pub rest_input: bool,
+    /// Enforce the limits between nodes, not only at them.
+    pub between_nodes: bool,
+    /// Largest ρ accepted at the returned T is 1 − `rho_margin`.
+    pub rho_margin: f64,
+    /// Sequential-convexification iterations at most.
+    pub max_scp_iters: usize,
+    /// Exchange (interior-point) rounds at most per convexification.
+    pub max_exchange_rounds: usize,
+    /// Print progress to stderr.
+    pub verbose: bool,
+    /// Minimum time only: after solving the stated problem (on the
+    /// approximate model), run u_r open loop through the nonlinear plant
+    /// and, while the true η̄ exceeds η̄max, re-plan with η̄max scaled down by
+    /// the excess (see [`crate::plan_scenario`]).
+    pub guard_true_eta: bool,
+}
+
+impl Default for ToOptions {
+    fn default() -> Self {
+        Self {
+            rest_input: true,
+            between_nodes: true,
+            rho_margin: 1e-6,
+            max_scp_iters: 40,
+            max_exchange_rounds: 12,
+            verbose: false,
+            guard_true_eta: true,
+        }
+    }
+}
+
+/// A time-optimal planning problem.
+#[derive(Debug, Clone)]
+pub struct ToProblem {
+    /// Model constants.
+    pub model: FlatModel,
+    /// Start (m).
+    pub start: P2,
+    /// Goal (m).
+    pub goal: P2,
+    /// N.
+    pub segments: usize,
+    /// Acceleration bound per axis (m/s²).
+    pub u_max: [f64; 2],
+    /// Velocity bound per axis (m/s).
+    pub v_max: [f64; 2],
+    /// η̄ max (m).
+    pub eta_max: f64,
+    /// Obstacles, grown.
+    pub obstacles: Vec<Inflated>,
+    /// Initial guess through this point, if any.
+    pub via: Option<P2>,
+    /// Options.
+    pub options: ToOptions,
+}
+
+/// The solution.
+#[derive(Debug, Clone)]
+pub struct ToSolution {
+    /// The trajectory.
+    pub trajectory: Box<Trajectory>,
+    /// T (s).
+    pub t_f: f64,
+    /// Epigraph value at T: the common limit scale (min time) or the peak
+    /// |v| / v_bound (fixed T).
+    pub rho: f64,
+    /// Largest T seen with ρ > 1 − margin (min time), a lower bracket.
+    pub t_lower: f64,
+    /// SOCPs solved.
+    pub solves: usize,
+    /// Convexification iterations.
+    pub scp_iters: usize,
+    /// Interior constraint points added by the exchange.
+    pub interior_points: usize,
+    /// For [`min_time_warm`].
+    pub warm: WarmStart,
+}
+
+impl ToProblem {
+    /// The problem a scenario states.
+    pub fn from_scenario(
+        s: &Scenario,
+        model: &FlatModel,
+        options: ToOptions,
+    ) -> Result<Self, PlanError> {
+        let n = s.planner.segments;
+        if !(10..=MAX_SEGMENTS).contains(&n) {
+            return Err(PlanError::Invalid {
+                field: "planner.segments",
+                reason: format!("must be in 10..={MAX_SEGMENTS}, got {n}"),
+            });
+        }
+        for a in 0..2 {
+            for (field, v) in [
+                ("limits.u_max", s.limits.u_max[a]),
+                ("limits.v_max", s.limits.v_max[a]),
+            ] {
+                if !(v.is_finite() && v > 0.0) {
+                    return Err(PlanError::LimitsContradictory(format!(
+                        "{field}[{a}] must be finite and > 0, got {v}"
+                    )));
+                }
+            }
+        }
+        let em = s.limits.eta_max;
+        if !(em.is_finite() && em > 0.0) {
+            return Err(PlanError::LimitsContradictory(format!(
+                "limits.eta_max must be finite and > 0, got {em}"
+            )));
+        }
+        let inflate = crate::inflation(s);
+        Ok(Self {
+            model: *model,
+            start: [s.start.x, s.start.y],
+            goal: [s.goal.x, s.goal.y],
+            segments: n,
+            u_max: s.limits.u_max,
+            v_max: s.limits.v_max,
+            eta_max: em,
+            obstacles: s
+                .obstacles
+                .iter()
+                .map(|o| Inflated::new(o, inflate))
+                .collect(),
+            via: s.via.map(|p| [p.x, p.y]),
+            options,
+        })
+    }
+}
+
+/// Minimum transfer time.
+pub fn min_time(p: &ToProblem) -> Result<ToSolution, PlanError> {
+    Solver::new(p, Mode::MinTime)?.run(None, None)
+}
+
+/// Minimum transfer time, starting from a previous solution of a nearby
+/// problem (same N and obstacles, e.g. a slightly different η̄ max).
+pub fn min_time_warm(p: &ToProblem, warm: &WarmStart) -> Result<ToSolution, PlanError> {
+    Solver::new(p, Mode::MinTime)?.run(None, Some(warm))
+}
+
+/// Fixed transfer time `t_f`: minimise the peak planned η̄.
+pub fn min_peak_eta(p: &ToProblem, t_f: f64) -> Result<ToSolution, PlanError> {
+    Solver::new(p, Mode::MinPeakEta)?.run(Some(t_f), None)
+}
+
+/// What a solve leaves for the next one: interior constraint points, the
+/// node positions (for the keep-out half-planes), T and d log ρ / d log T.
+#[derive(Debug, Clone)]
+pub struct WarmStart {
+    pts: Points,
+    positions: Vec<P2>,
+    t: f64,
+    slope: f64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Mode {
+    MinTime,
+    MinPeakEta,
+}
+
+/// Node states and snaps of a solution, physical units.
+#[derive(Debug, Clone)]
+struct NodeSol {
+    /// xi[k][a] = [z, ż, z̈, z⁽³⁾], k = 0..=N.
+    xi: Vec<[[f64; 4]; 2]>,
+    /// s[k][a], k = 0..N.
+    s: Vec<[f64; 2]>,
+    /// Epigraph variable.
+    t: f64,
+    h: f64,
+}
+
+impl NodeSol {
+    fn positions(&self, m: &FlatModel) -> Vec<P2> {
+        self.xi
+            .iter()
+            .map(|x| {
+                let q = |a: usize| x[a][0] + m.c1() * x[a][1] + m.c2() * x[a][2];
+                [q(0), q(1)]
+            })
+            .collect()
+    }
+}
+
+/// Where interior constraints are imposed: (segment, τ/h).
+#[derive(Debug, Clone, Default)]
+struct Points {
+    u: Vec<(usize, f64)>,
+    vel: Vec<(usize, f64)>,
+    eta: Vec<(usize, f64)>,
+}
+
+impl Points {
+    fn len(&self) -> usize {
+        self.u.len() + self.vel.len() + self.eta.len()
+    }
+
+    /// These points minus those already in `have` (same segment, τ/h within 1e-9).
+    fn without(self, have: &Points) -> Points {
+        let f = |new: Vec<(usize, f64)>, old: &[(usize, f64)]| -> Vec<(usize, f64)> {
+            new.into_iter()
+                .filter(|&(k, x)| !old.iter().any(|&(k2, x2)| k2 == k && (x2 - x).abs() < 1e-9))
+                .collect()
+        };
+        Points {
+            u: f(self.u, &have.u),
+            vel: f(self.vel, &have.vel),
+            eta: f(self.eta, &have.eta),
+        }
+    }
+}
+
+struct Solver<'a> {
+    p: &'a ToProblem,
+    mode: Mode,
+    n: usize,
+    vb: f64,
+    /// Variable scales S_j for z⁽ʲ⁾, j = 0..4.
+    sc: [f64; 5],
+    solves: usize,
+}
+
+/// A linear expression Σ c_i x_i.
+type Lin = Vec<(usize, f64)>;
+
+#[derive(Default)]
+struct Block {
+    rows: usize,
+    i: Vec<usize>,
+    j: Vec<usize>,
+    v: Vec<f64>,
+    b: Vec<f64>,
+}
+
+impl Block {
+    /// Row: Σ c x (scaled by `w`) with right-hand side b·w.
+    fn row(&mut self, e: &Lin, b: f64, w: f64) {
+        for &(j, c) in e {
+            if c != 0.0 {
+                self.i.push(self.rows);
+                self.j.push(j);
+                self.v.push(c * w);
+            }
+        }
+        self.b.push(b * w);
+        self.rows += 1;
+    }
+}
+
+impl<'a> Solver<'a> {
+    fn new(p: &'a ToProblem, mode: Mode) -> Result<Self, PlanError> {
+        let m = &p.model;
+        if m.omega1.is_nan() || m.omega1 <= 0.0 {
+            return Err(PlanError::Invalid {
+                field: "model",
+                reason: "omega1 must be > 0".into(),
+            });
+        }
+        let d = (p.goal[0] - p.start[0]).hypot(p.goal[1] - p.start[1]);
+        if d.is_nan() || d <= 1e-9 {
+            return Err(PlanError::Invalid {
+                field: "goal",
+                reason: "equals start: nothing to plan".into(),
+            });
+        }
+        let vb = m.v_bound(p.eta_max);
+        let w2 = m.omega1 * m.omega1;
+        let a = (w2 * vb).min(p.u_max[0].max(p.u_max[1]));
+        let l = d.max(0.1);
+        Ok(Self {
+            p,
+            mode,
+            n: p.segments,
+            vb,
+            sc: [l, (l * a).sqrt(), a, a * m.omega1, a * w2],
+            solves: 0,
+        })
+    }
+
+    fn nvar(&self) -> usize {
+        10 * self.n + 9
+    }
+    fn xi(&self, k: usize, a: usize, j: usize) -> usize {
+        10 * k + 4 * a + j
+    }
+    fn sv(&self, k: usize, a: usize) -> usize {
+        10 * k + 8 + a
+    }
+    fn tv(&self) -> usize {
+        10 * self.n + 8
+    }
+
+    /// z⁽ᵐ⁾ of axis a at time τ into segment k (k = N only with τ = 0).
+    fn zexpr(&self, k: usize, a: usize, tau: f64, m: usize) -> Lin {
+        let mut e = Lin::with_capacity(5);
+        let mut fact = 1.0;
+        let mut pw = 1.0;
+        for j in m..=4 {
+            if j > m {
+                fact *= (j - m) as f64;
+                pw *= tau;
+            }
+            let c = self.sc[j] * pw / fact;
+            if j < 4 {
+                e.push((self.xi(k, a, j), c));
+            } else if k < self.n {
+                e.push((self.sv(k, a), c));
+            }
+        }
+        e
+    }
+
+    fn combo(&self, k: usize, a: usize, tau: f64, m0: usize) -> Lin {
+        // z⁽ᵐ⁰⁾ + c1 z⁽ᵐ⁰⁺¹⁾ + c2 z⁽ᵐ⁰⁺²⁾: q0 (m0 = 0), q̇0 (1), u (2).
+        let (c1, c2) = (self.p.model.c1(), self.p.model.c2());
+        let mut e = self.zexpr(k, a, tau, m0);
+        for (f, m) in [(c1, m0 + 1), (c2, m0 + 2)] {
+            for (j, c) in self.zexpr(k, a, tau, m) {
+                e.push((j, c * f));
+            }
+        }
+        e
+    }
+
+    fn build_and_solve(
+        &mut self,
+        t_f: f64,
+        pts: &Points,
+        planes: &[Vec<HalfPlane>],
+    ) -> Result<NodeSol, PlanError> {
+        let n = self.n;
+        let h = t_f / n as f64;
+        let nv = self.nvar();
+        let tv = self.tv();
+        let m = self.p.model;
+        let mut eq = Block::default();
+        // Exact ZOH of the 4-integrator chain: z⁽ʲ⁾(k+1) = Σ_{i≥j} h^{i−j}/(i−j)! z⁽ⁱ⁾(k).
+        for k in 0..n {
+            for a in 0..2 {
+                for j in 0..4 {
+                    let mut e = self.zexpr(k, a, h, j);
+                    for x in e.iter_mut() {
+                        x.1 = -x.1;
+                    }
+                    e.push((self.xi(k + 1, a, j), self.sc[j]));
+                    eq.row(&e, 0.0, 1.0 / self.sc[j]);
+                }
+            }
+        }
+        for a in 0..2 {
+            for (k, z) in [(0, self.p.start[a]), (n, self.p.goal[a])] {
+                eq.row(&vec![(self.xi(k, a, 0), self.sc[0])], z, 1.0 / self.sc[0]);
+                for j in 1..4 {
+                    eq.row(&vec![(self.xi(k, a, j), 1.0)], 0.0, 1.0);
+                }
+            }
+            if self.p.options.rest_input {
+                eq.row(&vec![(self.sv(0, a), 1.0)], 0.0, 1.0);
+                eq.row(&vec![(self.sv(n - 1, a), 1.0)], 0.0, 1.0);
+            }
+        }
+        let mut ineq = Block::default();
+        let min_time = self.mode == Mode::MinTime;
+        // Hard limits (fixed T) keep the same relative margin the T search keeps on ρ.
+        let hard = 1.0 - self.p.options.rho_margin;
+        let bound = |blk: &mut Block, e: Lin, lim: f64| {
+            // |e| ≤ lim (· t in min-time mode).
+            for sgn in [1.0, -1.0] {
+                let mut r: Lin = e.iter().map(|&(j, c)| (j, sgn * c)).collect();
+                let rhs = if min_time {
+                    r.push((tv, -lim));
+                    0.0
+                } else {
+                    lim * hard
+                };
+                blk.row(&r, rhs, 1.0 / lim);
+            }
+        };
+        for k in 0..n {
+            for a in 0..2 {
+                for tau in [0.0, h] {
+                    bound(&mut ineq, self.combo(k, a, tau, 2), self.p.u_max[a]);
+                }
+                if k > 0 {
+                    bound(&mut ineq, self.combo(k, a, 0.0, 1), self.p.v_max[a]);
+                }
+            }
+        }
+        for &(k, f) in &pts.u {
+            for a in 0..2 {
+                bound(&mut ineq, self.combo(k, a, f * h, 2), self.p.u_max[a]);
+            }
+        }
+        for &(k, f) in &pts.vel {
+            for a in 0..2 {
+                bound(&mut ineq, self.combo(k, a, f * h, 1), self.p.v_max[a]);
+            }
+        }
+        // Keep-out: both ends of chord k in its half-plane, tightened for the bulge.
+        let umax = self.p.u_max[0].hypot(self.p.u_max[1]);
+        let bulge = umax * h * h / 8.0;
+        for (k, hs) in planes.iter().enumerate() {
+            for hp in hs {
+                for node in [k, k + 1] {
+                    let mut e = Lin::new();
+                    for a in 0..2 {
+                        for (j, c) in self.combo(node, a, 0.0, 0) {
+                            e.push((j, -hp.n[a] * c));
+                        }
+                    }
+                    ineq.row(&e, -(hp.d + bulge), 1.0 / self.sc[0]);
+                }
+            }
+        }
+        // η̄: (V ω² t, z̈_x, z̈_y) ∈ SOC, scaled by 1/S2.
+        let mut soc = Block::default();
+        let w2 = m.omega1 * m.omega1;
+        let ws = 1.0 / self.sc[2];
+        let mut n_soc = 0;
+        let mut eta_at = |soc: &mut Block, k: usize, tau: f64| {
+            soc.row(&vec![(tv, -self.vb * w2)], 0.0, ws);
+            for a in 0..2 {
+                let e: Lin = self
+                    .zexpr(k, a, tau, 2)
+                    .into_iter()
+                    .map(|(j, c)| (j, -c))
+                    .collect();
+                soc.row(&e, 0.0, ws);
+            }
+            n_soc += 1;
+        };
+        for k in 1..n {
+            eta_at(&mut soc, k, 0.0);
+        }
+        for &(k, f) in &pts.eta {
+            eta_at(&mut soc, k, f * h);
+        }
+        // Assemble [eq; ineq; soc].
+        let (ne, ni) = (eq.rows, ineq.rows);
+        let mut ai = eq.i;
+        let mut aj = eq.j;
+        let mut av = eq.v;
+        let mut b = eq.b;
+        ai.extend(ineq.i.iter().map(|r| r + ne));
+        aj.extend(ineq.j);
+        av.extend(ineq.v);
+        b.extend(ineq.b);
+        ai.extend(soc.i.iter().map(|r| r + ne + ni));
+        aj.extend(soc.j);
+        av.extend(soc.v);
+        b.extend(soc.b);
+        let mrows = b.len();
+        let amat = CscMatrix::new_from_triplets(mrows, nv, ai, aj, av);
+        let pmat = CscMatrix::<f64>::zeros((nv, nv));
+        let mut q = vec![0.0; nv];
+        q[tv] = 1.0;
+        let mut cones = vec![
+            SupportedConeT::ZeroConeT(ne),
+            SupportedConeT::NonnegativeConeT(ni),
+        ];
+        cones.extend(std::iter::repeat_n(
+            SupportedConeT::SecondOrderConeT(3),
+            n_soc,
+        ));
+        let settings = DefaultSettings {
+            verbose: false,
+            max_iter: 200,
+            ..DefaultSettings::default()
+        };
+        let mut solver = DefaultSolver::new(&pmat, &q, &amat, &b, &cones, settings)
+            .map_err(|e| PlanError::Solver(format!("clarabel setup: {e:?}")))?;
+        solver.solve();
+        self.solves += 1;
+        if self.p.options.verbose {
+            eprintln!(
+                "  socp T = {t_f:.7}: {:?} t = {:.9} in {} iterations, {:.1} ms ({} rows, {} vars)",
+                solver.solution.status,
+                solver.solution.x[tv],
+                solver.solution.iterations,
+                solver.solution.solve_time * 1e3,
+                mrows,
+                nv
+            );
+        }
+        let st = solver.solution.status;
+        match st {
+            SolverStatus::Solved | SolverStatus::AlmostSolved => {}
+            SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => {
+                return Err(PlanError::LimitsContradictory(format!(
+                    "no trajectory meets the acceleration/velocity limits{} in T = {t_f:.4} s",
+                    if planes.is_empty() {
+                        ""
+                    } else {
+                        " and keep-out constraints"
+                    }
+                )))
+            }
+            other => {
+                return Err(PlanError::Solver(format!(
+                    "clarabel status {other:?} at T = {t_f:.4} s"
+                )))
+            }
+        }
+        let x = &solver.solution.x;
+        let xi = (0..=n)
+            .map(|k| {
+                let mut v = [[0.0; 4]; 2];
+                for (a, va) in v.iter_mut().enumerate() {
+                    for (j, vj) in va.iter_mut().enumerate() {
+                        *vj = x[self.xi(k, a, j)] * self.sc[j];
+                    }
+                }
+                v
+            })
+            .collect();
+        let s = (0..n)
+            .map(|k| [x[self.sv(k, 0)] * self.sc[4], x[self.sv(k, 1)] * self.sc[4]])
+            .collect();
+        Ok(NodeSol { xi, s, t: x[tv], h })
+    }
+
+    /// Interior extrema of the previous solution that violate a limit.
+    fn violations(&self, sol: &NodeSol, tol: f64) -> Points {
+        let m = &self.p.model;
+        let (c1, c2) = (m.c1(), m.c2());
+        let h = sol.h;
+        let hard = 1.0 - self.p.options.rho_margin;
+        let scale = |lim: f64, is_eta: bool| {
+            if self.mode == Mode::MinTime || is_eta {
+                lim * sol.t
+            } else {
+                lim * hard
+            }
+        };
+        let mut out = Points::default();
+        for k in 0..self.n {
+            let s = sol.s[k];
+            let x = sol.xi[k];
+            let mut u_hit = false;
+            let mut v_hit = false;
+            for a in 0..2 {
+                let [_, z1, z2, z3] = x[a];
+                let sa = s[a];
+                // u(τ) = u0 + u1 τ + u2 τ²: stationary where u1 + 2 u2 τ = 0.
+                let u0 = z2 + c1 * z3 + c2 * sa;
+                let u1 = z3 + c1 * sa;
+                let u2 = 0.5 * sa;
+                let ub = scale(self.p.u_max[a], false);
+                if u2 != 0.0 {
+                    let tau = -u1 / (2.0 * u2);
+                    if tau > 0.0 && tau < h {
+                        let val = u0 + u1 * tau + u2 * tau * tau;
+                        if val.abs() > ub * (1.0 + tol) && !u_hit {
+                            out.u.push((k, tau / h));
+                            u_hit = true;
+                        }
+                    }
+                }
+                // q̇0(τ): stationary where u(τ) = 0.
+                let vb = scale(self.p.v_max[a], false);
+                for tau in quad_roots(u2, u1, u0, 0.0, h) {
+                    let val = z1
+                        + c1 * z2
+                        + c2 * z3
+                        + (z2 + c1 * z3 + c2 * sa) * tau
+                        + (z3 + c1 * sa) * tau * tau / 2.0
+                        + sa * tau * tau * tau / 6.0;
+                    if val.abs() > vb * (1.0 + tol) && !v_hit {
+                        out.vel.push((k, tau / h));
+                        v_hit = true;
+                    }
+                }
+            }
+            // |w(τ)|², w = z̈(τ) = A + Bτ + Cτ²/2: stationary where w·w' = 0.
+            let (ax, bx, cx) = (x[0][2], x[0][3], s[0]);
+            let (ay, by, cy) = (x[1][2], x[1][3], s[1]);
+            let d0 = ax * bx + ay * by;
+            let d1 = ax * cx + ay * cy + bx * bx + by * by;
+            let d2 = 1.5 * (bx * cx + by * cy);
+            let d3 = 0.5 * (cx * cx + cy * cy);
+            let wb = scale(self.vb, true) * m.omega1 * m.omega1;
+            let mut worst: Option<(f64, f64)> = None;
+            for tau in cubic_roots([d0, d1, d2, d3], 0.0, h) {
+                let wx = ax + bx * tau + 0.5 * cx * tau * tau;
+                let wy = ay + by * tau + 0.5 * cy * tau * tau;
+                let val = wx.hypot(wy);
+                if val > wb * (1.0 + tol) && worst.is_none_or(|w| val > w.1) {
+                    worst = Some((tau, val));
+                }
+            }
+            if let Some((tau, _)) = worst {
+                out.eta.push((k, tau / h));
+            }
+        }
+        out
+    }
+
+    fn planes_for(&self, pos: &[P2]) -> Vec<Vec<HalfPlane>> {
+        if self.p.obstacles.is_empty() {
+            return Vec::new();
+        }
+        pos.windows(2)
+            .map(|w| {
+                self.p
+                    .obstacles
+                    .iter()
+                    .map(|o| o.separating(w[0], w[1]))
+                    .collect()
+            })
+            .collect()
+    }
+
+    fn initial_path(&self) -> Result<Vec<P2>, PlanError> {
+        let p = self.p;
+        let obs = &p.obstacles;
+        let poly = match p.via {
+            Some(v)
+                if obs.is_empty()
+                    || [[p.start, v], [v, p.goal]].iter().all(|s| {
+                        obs.iter().all(|o| {
+                            let (a, c) = o.closest_to_segment(s[0], s[1]);
+                            (a[0] - c[0]).hypot(a[1] - c[1]) > o.rho
+                        })
+                    }) =>
+            {
+                vec![p.start, v, p.goal]
+            }
+            _ if obs.is_empty() => vec![p.start, p.goal],
+            _ => {
+                let extra = 0.05f64.max(0.02 * obs.iter().map(|o| o.rho).fold(0.0, f64::max));
+                geometry::visibility_path(p.start, p.goal, obs, extra).ok_or_else(|| {
+                    PlanError::GoalUnreachable("no collision-free path around the obstacles".into())
+                })?
+            }
+        };
+        Ok(poly)
+    }
+
+    fn run(
+        mut self,
+        fixed_t: Option<f64>,
+        warm: Option<&WarmStart>,
+    ) -> Result<ToSolution, PlanError> {
+        let poly = self.initial_path()?;
+        let len = geometry::length(&poly);
+        let warm = warm.filter(|w| w.positions.len() == self.n + 1);
+        let mut planes = match warm {
+            Some(w) => self.planes_for(&w.positions),
+            None => self.planes_for(&geometry::resample(&poly, self.n)),
+        };
+        let mut pts = warm.map_or_else(Points::default, |w| w.pts.clone());
+        let m = self.p.model;
+        let margin = self.p.options.rho_margin;
+        let target_hi = 1.0 - margin;
+        let target_lo = 1.0 - 10.0 * margin;
+        // A first guess for T: bang-bang at the binding acceleration plus a sloshing period.
+        let a_eff = (m.omega1 * m.omega1 * self.vb).min(self.p.u_max[0].min(self.p.u_max[1]));
+        let vmin = self.p.v_max[0].min(self.p.v_max[1]);
+        let mut t_cur = fixed_t.unwrap_or_else(|| {
+            let t_move = if (len * a_eff).sqrt() <= vmin {
+                2.0 * (len / a_eff).sqrt()
+            } else {
+                len / vmin + vmin / a_eff
+            };
+            t_move + 2.0 * std::f64::consts::PI / m.omega1
+        });
+        let mut t_lower = 0.0f64;
+        let mut last: Option<NodeSol> = None;
+        let mut scp_iters = 0;
+        let mut prev_t = f64::INFINITY;
+        let mut slope = warm.map_or(-2.0, |w| w.slope);
+        if let (Some(w), None) = (warm, fixed_t) {
+            t_cur = w.t;
+        }
+        // While the path still moves a lot, solve each convexification only
+        // roughly (T within ~0.1 %, no exchange): the half-planes change anyway.
+        let max_it = self.p.options.max_scp_iters.max(1);
+        let mut loose = !planes.is_empty() && warm.is_none();
+        for it in 0..max_it {
+            scp_iters = it + 1;
+            if it + 1 == max_it {
+                loose = false;
+            }
+            let lo_now = if loose { 1.0 - 3e-3 } else { target_lo };
+            // Exchange rounds at these half-planes.
+            let mut sol;
+            let mut rounds = 0;
+            loop {
+                sol = match fixed_t {
+                    Some(t) => self.build_and_solve(t, &pts, &planes)?,
+                    None => {
+                        let (t, s, lo, sl) =
+                            self.search_t(t_cur, slope, lo_now, target_hi, &pts, &planes)?;
+                        t_cur = t;
+                        // A lower bracket stays one when constraints are added.
+                        t_lower = if lo < t { t_lower.max(lo) } else { t_lower };
+                        slope = sl;
+                        s
+                    }
+                };
+                rounds += 1;
+                if loose
+                    || !self.p.options.between_nodes
+                    || rounds > self.p.options.max_exchange_rounds
+                {
+                    break;
+                }
+                // Interior excess below half the margin on ρ still leaves every
+                // limit strictly met: ρ (1 + tol) ≤ (1 − m)(1 + m/2) < 1.
+                let v = self.violations(&sol, 0.5 * margin);
+                if self.p.options.verbose {
+                    eprintln!(
+                        "  exchange: {} u, {} velocity, {} eta points violate",
+                        v.u.len(),
+                        v.vel.len(),
+                        v.eta.len()
+                    );
+                }
+                if v.len() == 0 {
+                    break;
+                }
+                let v = v.without(&pts);
+                pts.u.extend(v.u);
+                pts.vel.extend(v.vel);
+                pts.eta.extend(v.eta);
+            }
+            let pos = sol.positions(&m);
+            let moved = last.as_ref().map_or(f64::INFINITY, |l| {
+                l.positions(&m)
+                    .iter()
+                    .zip(&pos)
+                    .map(|(a, b)| (a[0] - b[0]).hypot(a[1] - b[1]))
+                    .fold(0.0, f64::max)
+            });
+            let obj = if fixed_t.is_some() { sol.t } else { t_cur };
+            if self.p.options.verbose {
+                eprintln!(
+                    "scp {it}: T = {t_cur:.6} rho = {:.8} moved = {moved:.2e} pts = {} solves = {}",
+                    sol.t,
+                    pts.len(),
+                    self.solves
+                );
+            }
+            last = Some(sol);
+            let was_loose = loose;
+            if moved < 2e-2 {
+                loose = false;
+            }
+            if planes.is_empty()
+                || (!was_loose && (prev_t - obj).abs() <= 1e-7 * obj.abs() && moved < 1e-5)
+            {
+                break;
+            }
+            prev_t = obj;
+            planes = self.planes_for(&pos);
+            // New half-planes: earlier brackets do not carry over.
+            t_lower = 0.0;
+        }
+        let mut sol = last.ok_or_else(|| PlanError::Solver("no iterate".into()))?;
+        let t_f = fixed_t.unwrap_or(t_cur);
+        if fixed_t.is_none() && t_f - t_lower > 1e-4 {
+            // Certify: just below t_f no trajectory meets the limits.
+            let tc = t_f - 5e-5;
+            let below = self.build_and_solve(tc, &pts, &planes)?;
+            if below.t > 1.0 {
+                t_lower = tc;
+            }
+        }
+        // The boundary conditions hold to solver precision: store them exactly.
+        for a in 0..2 {
+            sol.xi[0][a] = [self.p.start[a], 0.0, 0.0, 0.0];
+            if self.p.options.rest_input {
+                sol.s[0][a] = 0.0;
+                sol.s[self.n - 1][a] = 0.0;
+            }
+        }
+        let seg: Vec<[FlatDerivs; 2]> = (0..self.n)
+            .map(|k| {
+                let f = |a: usize| {
+                    let x = sol.xi[k][a];
+                    [x[0], x[1], x[2], x[3], sol.s[k][a]]
+                };
+                [f(0), f(1)]
+            })
+            .collect();
+        let breaks: Vec<f64> = (0..=self.n)
+            .map(|k| t_f * k as f64 / self.n as f64)
+            .collect();
+        let trajectory = Trajectory::segments(&m, self.p.start, self.p.goal, &breaks, &seg)?;
+        let warm = WarmStart {
+            positions: sol.positions(&m),
+            pts: pts.clone(),
+            t: t_f,
+            slope,
+        };
+        Ok(ToSolution {
+            warm,
+            trajectory,
+            t_f,
+            rho: sol.t,
+            t_lower,
+            solves: self.solves,
+            scp_iters,
+            interior_points: pts.len(),
+        })
+    }
+
+    /// Smallest T with ρ(T) ≤ hi (aiming into [lo, hi]); returns (T, solution,
+    /// largest T seen with ρ > hi, d log ρ / d log T).
+    fn search_t(
+        &mut self,
+        t0: f64,
+        slope0: f64,
+        lo: f64,
+        hi: f64,
+        pts: &Points,
+        planes: &[Vec<HalfPlane>],
+    ) -> Result<(f64, NodeSol, f64, f64), PlanError> {
+        let aim = (lo * hi).sqrt();
+        let mut below: Option<(f64, f64, NodeSol)> = None; // feasible: (T, ρ, sol)
+        let mut above: Option<(f64, f64)> = None; // infeasible: (T, ρ)
+        let mut t = t0;
+        let mut slope = slope0;
+        let mut prev: Option<(f64, f64)> = None;
+        let mut side_count = 0i32;
+        for _ in 0..60 {
+            let sol = self.build_and_solve(t, pts, planes)?;
+            let r = sol.t;
+            if !(r.is_finite() && r > 0.0) {
+                return Err(PlanError::Solver(format!("epigraph value {r} at T = {t}")));
+            }
+            if let Some((tp, rp)) = prev {
+                let s = (r.ln() - rp.ln()) / (t.ln() - tp.ln());
+                if s.is_finite() && s < -0.05 {
+                    slope = s.clamp(-8.0, -0.3);
+                }
+            }
+            prev = Some((t, r));
+            if r <= hi {
+                if below.as_ref().is_none_or(|b| t < b.0) {
+                    below = Some((t, r, sol));
+                }
+                side_count = if side_count > 0 { side_count + 1 } else { 1 };
+            } else {
+                if above.is_none_or(|a| t > a.0) {
+                    above = Some((t, r));
+                }
+                side_count = if side_count < 0 { side_count - 1 } else { -1 };
+            }
+            if let Some((tb, rb, _)) = &below {
+                if *rb >= lo {
+                    break;
+                }
+                if let Some((ta, _)) = above {
+                    if tb - ta <= 1e-9 * tb {
+                        break;
+                    }
+                }
+            }
+            // Secant step in log-log towards ρ = aim.
+            let mut tn = t * ((aim.ln() - r.ln()) / slope).exp();
+            if let (Some((tb, rb, _)), Some((ta, ra))) = (&below, above) {
+                // Bracketed: regula falsi in log-log, Illinois-style pull when one side repeats.
+                let (la, lb) = (ta.ln(), tb.ln());
+                let (fa, fb) = (ra.ln() - aim.ln(), rb.ln() - aim.ln());
+                let mut w = fa / (fa - fb);
+                if side_count >= 2 {
+                    w *= 0.5;
+                } else if side_count <= -2 {
+                    w = 1.0 - 0.5 * (1.0 - w);
+                }
+                let w = w.clamp(0.02, 0.98);
+                let x = la + w * (lb - la);
+                tn = x.exp();
+                let _ = rb;
+            } else {
+                tn = tn.clamp(0.25 * t, 4.0 * t);
+            }
+            if tn > 1e5 {
+                return Err(PlanError::LimitsContradictory(
+                    "no trajectory meets the limits even for T = 1e5 s".into(),
+                ));
+            }
+            t = tn;
+        }
+        let (tb, _, sol) =
+            below.ok_or_else(|| PlanError::Solver("T search did not converge".into()))?;
+        Ok((tb, sol, above.map_or(0.0, |a| a.0), slope))
+    }
+}
+
+/// Real roots of c2 τ² + c1 τ + c0 in (lo, hi).
+fn quad_roots(c2: f64, c1: f64, c0: f64, lo: f64, hi: f64) -> Vec<f64> {
+    let mut r = Vec::new();
+    if c2.abs() < 1e-300 {
+        if c1 != 0.0 {
+            r.push(-c0 / c1);
+        }
+    } else {
+        let disc = c1 * c1 - 4.0 * c2 * c0;
+        if disc >= 0.0 {
+            let sq = disc.sqrt();
+            let qq = -0.5 * (c1 + c1.signum() * sq);
+            if qq != 0.0 {
+                r.push(qq / c2);
+                r.push(c0 / qq);
+            } else {
+                r.push(0.0);
+            }
+        }
+    }
+    r.retain(|&x| x > lo && x < hi);
+    r
+}
+
+/// Real roots of Σ c_i τ^i (degree ≤ 3) in (lo, hi): split at the roots of
+/// the derivative, then bisect each monotone piece.
+fn cubic_roots(c: [f64; 4], lo: f64, hi: f64) -> Vec<f64> {
+    let f = |x: f64| c[0] + x * (c[1] + x * (c[2] + x * c[3]));
+    let mut knots = vec![lo];
+    let mut crit = quad_roots(3.0 * c[3], 2.0 * c[2], c[1], lo, hi);
+    crit.sort_by(f64::total_cmp);
+    knots.extend(crit);
+    knots.push(hi);
+    let mut out = Vec::new();
+    for w in knots.windows(2) {
+        let (mut a, mut b) = (w[0], w[1]);
+        let (mut fa, fb) = (f(a), f(b));
+        if fa == 0.0 && a > lo {
+            out.push(a);
+            continue;
+        }
+        if fa * fb >= 0.0 {
+            continue;
+        }
+        for _ in 0..100 {
+            let mid = 0.5 * (a + b);
+            let fm = f(mid);
+            if (fm < 0.0) == (fa < 0.0) {
+                a = mid;
+                fa = fm;
+            } else {
+                b = mid;
+            }
+            if b - a <= 1e-15 * (hi - lo).max(1e-300) {
+                break;
+            }
+        }
+        out.push(0.5 * (a + b));
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn cubic_roots_finds_all_three() {
+        // (x − 0.1)(x − 0.5)(x − 0.8)
+        let c = [-0.04, 0.53, -1.4, 1.0];
+        let r = cubic_roots(c, 0.0, 1.0);
+        assert_eq!(r.len(), 3);
+        for (x, e) in r.iter().zip([0.1, 0.5, 0.8]) {
+            assert!((x - e).abs() < 1e-12, "{x} vs {e}");
+        }
+    }
+}
