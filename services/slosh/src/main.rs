@@ -4,6 +4,7 @@
 //! parses arguments and turns errors into one line on stderr and an exit code.
 
 mod cmd;
+mod csv_out;
 mod error;
 
 use clap::{Parser, Subcommand};
@@ -28,6 +29,14 @@ enum Command {
     Plan(cmd::plan::Args),
     /// Section 4.1 open-loop comparison: 2-1-2, ZV, ZVD, R2R, TO through the nonlinear plant.
     Compare(cmd::compare::Args),
+    /// Closed loop in-process: plan, then plant + ESO + controller (+ CBF) at the loop rate.
+    Sim(cmd::sim::Args),
+    /// Print the controller and observer gains a scenario uses (LQR K, ESO poles, ...).
+    Gains(cmd::gains::Args),
+    /// The multi-process stack over iceoryx2: plant, ESO, controller, safety filter, planner.
+    Run(cmd::run::Args),
+    /// Live controller swap in a running `slosh run` (shadow warm-up, bumpless switch).
+    Swap(cmd::swap::Args),
 }
 
 fn main() {
@@ -37,6 +46,10 @@ fn main() {
         Command::SimulateInput(a) => cmd::simulate_input::run(a),
         Command::Plan(a) => cmd::plan::run(a),
         Command::Compare(a) => cmd::compare::run(a),
+        Command::Sim(a) => cmd::sim::run(a),
+        Command::Gains(a) => cmd::gains::run(a),
+        Command::Run(a) => cmd::run::run(a),
+        Command::Swap(a) => cmd::swap::run(a),
     };
     if let Err(e) = result {
         eprintln!("slosh: {e}");

@@ -194,4 +194,8 @@ fn sec44_plan_is_the_via_path_and_is_reported_against_its_limits() {
         && p.peaks.u[1] <= s.limits.u_max[1]
         && p.min_clearance.is_some_and(|c| c >= 0.0);
     assert_eq!(p.feasible, ok);
+    // The shipped via point keeps the path clear of the inflated rectangle,
+    // while the plan's η̄ deliberately exceeds η̄ max (the CBF case of §4.4).
+    assert!(p.min_clearance.unwrap() > 0.5, "{:?}", p.min_clearance);
+    assert!(p.peaks.eta > s.limits.eta_max);
 }

@@ -321,9 +321,9 @@ pub struct Controllers {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Tsmc {
-    /// k_s (k_1 of (3.33), the integral gain).
+    /// k_s = k_1 + k_2 of (3.32)-(3.33), the gain on the tracking error.
     pub k_s: [f64; 4],
-    /// k_p (k_2 of (3.33)).
+    /// k_p = k_1 k_2 of (3.32)-(3.33), the gain on the error integral.
     pub k_p: [f64; 4],
     /// λ.
     pub lambda: [f64; 4],
@@ -399,7 +399,8 @@ impl Default for Lqr {
 }
 
 /// Lyapunov MPC settings. Q_mpc of Chapter 4 has 7 entries for 8 states; the
-/// default repeats the last (5) for ẏ0.
+/// default repeats the last (5) for ẏ0. The horizon, 8 steps of 12.5 ms
+/// (0.1 s), keeps the per-cycle solve p99 under 500 µs on this machine.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Lmpc {
@@ -420,8 +421,8 @@ impl Default for Lmpc {
         Self {
             q: [1000.0, 1000.0, 100.0, 100.0, 5.0, 5.0, 5.0, 5.0],
             r: [0.1, 0.1],
-            horizon: 10,
-            step: 0.01,
+            horizon: 8,
+            step: 0.0125,
             eta_constraint: true,
         }
     }

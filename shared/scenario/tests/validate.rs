@@ -502,7 +502,9 @@ fn shipped_scenarios_match_the_thesis() {
     );
     assert!(s43.disturbance.sigma > 0.0 && !s43.disturbance.mismatch);
     let s44 = load("sec44.toml");
-    assert_eq!(s44.via.map(|v| (v.x, v.y)), Some((3.0, 0.0)));
+    // The thesis' (3, 0) makes the (2.59)-(2.61) cubic cut the rectangle; the
+    // shipped file uses (5, 0), under its centre (see the file's comment).
+    assert_eq!(s44.via.map(|v| (v.x, v.y)), Some((5.0, 0.0)));
     assert_eq!(s44.planner.method, PlanMethod::RestToRest);
     assert!(s44.disturbance.sigma > 0.0 && s44.disturbance.mismatch);
     assert_eq!(s44.limits.eta_max, 0.01);

@@ -1,6 +1,10 @@
 //! Subcommands, one module each.
 
-pub mod model;
-pub mod simulate_input;
-pub mod plan;
 pub mod compare;
+pub mod gains;
+pub mod model;
+pub mod plan;
+pub mod run;
+pub mod sim;
+pub mod simulate_input;
+pub mod swap;

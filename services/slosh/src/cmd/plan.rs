@@ -58,18 +58,8 @@ pub fn plan_error(file: &Path, e: PlanError) -> CliError {
 
 /// Write the 1 ms reference as CSV atomically (temp file in the same directory, then rename).
 pub fn write_csv(path: &Path, plan: &Plan) -> Result<(), CliError> {
-    let name = path.display().to_string();
-    let dir = match path.parent() {
-        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
-        _ => PathBuf::from("."),
-    };
-    let tmp = tempfile::NamedTempFile::new_in(&dir)
-        .map_err(|e| CliError::Input(format!("{name}: cannot write there: {e}")))?;
-    {
-        let mut w = csv::Writer::from_writer(std::io::BufWriter::new(tmp.as_file()));
-        let io = |e: csv::Error| CliError::Failed(format!("{name}: {e}"));
-        w.write_record(["t", "x0", "y0", "dx0", "dy0", "ux", "uy", "x1", "y1", "eta"])
-            .map_err(io)?;
+    let header = ["t", "x0", "y0", "dx0", "dy0", "ux", "uy", "x1", "y1", "eta"];
+    crate::csv_out::write_atomic(path, &header, |w| {
         let tr = &*plan.trajectory;
         let n = (tr.duration() / 1e-3).round() as usize;
         for i in 0..=n {
@@ -78,18 +68,10 @@ pub fn write_csv(path: &Path, plan: &Plan) -> Result<(), CliError> {
             let row = [
                 t, r.q[2], r.q[3], r.dq[2], r.dq[3], r.u.x, r.u.y, r.q[0], r.q[1], r.eta,
             ];
-            w.write_record(row.iter().map(|v| format!("{:.9e}", v + 0.0)))
-                .map_err(io)?;
+            w.write_record(row.iter().map(|v| format!("{:.9e}", v + 0.0)))?;
         }
-        w.flush()
-            .map_err(|e| CliError::Failed(format!("{name}: {e}")))?;
-    }
-    tmp.as_file()
-        .sync_all()
-        .map_err(|e| CliError::Failed(format!("{name}: {e}")))?;
-    tmp.persist(path)
-        .map_err(|e| CliError::Failed(format!("{name}: {}", e.error)))?;
-    Ok(())
+        Ok(())
+    })
 }
 
 /// Run `slosh plan`.

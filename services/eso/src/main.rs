@@ -1,0 +1,157 @@
+//! slosh-eso: the extended state observer process.
+//!
+//! Sleeps on the Measurement listener (WaitSet deadline = the plant's
+//! silence watchdog); for every Measurement{k} it runs
+//! `est_k = eso.step(dt, q_k, u_{k−1})` with the observer built (and reset
+//! to q_0) by `sim::ClosedLoop`, and publishes Estimate{k}.
+
+use std::path::PathBuf;
+use std::time::Duration;
+
+use clap::Parser;
+use iceoryx2::prelude::*;
+use iceoryx2::waitset::WaitSetRunResult;
+use serde_json::json;
+use slosh_control::sim::ClosedLoop;
+use slosh_control::Law;
+use slosh_model::{Input, Q4};
+use slosh_scenario::Scenario;
+use slosh_wire::clock::now_ns;
+use slosh_wire::process::{main_with, out_dir, wait_start, write_json};
+use slosh_wire::stats::Latency;
+use slosh_wire::*;
+
+/// The observer process of the slosh stack.
+#[derive(Parser)]
+#[command(name = "slosh-eso", version, about)]
+struct Args {
+    /// Run name (services slosh/<run>/...).
+    #[arg(long)]
+    run: String,
+    /// Scenario TOML.
+    #[arg(long)]
+    scenario: PathBuf,
+    /// Directory for statistics (default runs/<run>).
+    #[arg(long)]
+    out: Option<PathBuf>,
+}
+
+#[global_allocator]
+static ALLOC: slosh_wire::alloc::Counting = slosh_wire::alloc::Counting;
+
+fn main() {
+    main_with("slosh-eso", || run(Args::parse()))
+}
+
+fn run(args: Args) -> Result<(), ProcError> {
+    let scenario = Scenario::load(&args.scenario).map_err(|e| ProcError::Input(e.to_string()))?;
+    // The stage exactly as the in-process loop builds it (reset to q_0).
+    let mut eso = ClosedLoop::new(&scenario, Law::Tsmc, None, 0, 0.0)
+        .map_err(|e| ProcError::Input(e.to_string()))?
+        .eso;
+    let dt = 1.0 / scenario.loop_.rate_hz;
+    let run = RunName::new(&args.run)?;
+    let out = out_dir(&args.out, run.as_str())?;
+
+    let member = Member::join(&run, ProcessKind::Eso, 0)?;
+    let meas = member.stack().subscriber::<Measurement>()?;
+    let est_pub = member.stack().publisher::<Estimate>()?;
+    let _start = wait_start(&member)?;
+
+    let ws = WaitSetBuilder::new()
+        .create::<ipc::Service>()
+        .map_err(|e| ProcError::Failed(format!("waitset: {e}")))?;
+    // No measurement for this long = the plant is silent (counted).
+    let silence = Duration::from_secs_f64(
+        (scenario.faults.observer_timeout_cycles.max(1) as f64 * dt).max(0.05),
+    );
+    let g_meas = ws
+        .attach_deadline(meas.listener().expect("listener"), silence)
+        .map_err(|e| ProcError::Failed(format!("waitset: {e}")))?;
+    let g_ctl = ws
+        .attach_notification(member.control().listener().expect("listener"))
+        .map_err(|e| ProcError::Failed(format!("waitset: {e}")))?;
+
+    let heartbeat_every = (scenario.loop_.rate_hz / 10.0).round().max(1.0) as u64;
+    let mut compute = Latency::new();
+    let (mut cycles, mut last_seq, mut silent, mut skipped) = (0u64, None::<u64>, 0u64, 0u64);
+    let mut started = false;
+    let mut stop = false;
+    let mut fail: Option<String> = None;
+    let alloc0 = slosh_wire::alloc::allocations();
+    while !stop {
+        let r = ws.wait_and_process_once(|id| {
+            if id.has_event_from(&g_meas) {
+                meas.clear_events();
+                while let Some(m) = meas.next() {
+                    let recv = now_ns();
+                    let q = Q4::new(m.q[0], m.q[1], m.q[2], m.q[3]);
+                    started = true;
+                    if let Some(l) = last_seq {
+                        skipped += m.seq.saturating_sub(l + 1);
+                    }
+                    let e = eso.step(dt, q, Input::new(m.u_applied[0], m.u_applied[1]));
+                    let mut chain = m.chain;
+                    chain.e_recv = recv;
+                    chain.e_pub = now_ns();
+                    if let Err(err) = est_pub.send(Estimate {
+                        seq: m.seq,
+                        t: m.t,
+                        q1: e.q1.into(),
+                        q2: e.q2.into(),
+                        q3: e.q3.into(),
+                        chain,
+                    }) {
+                        fail = Some(format!("estimate {}: {err}", m.seq));
+                        return CallbackProgression::Stop;
+                    }
+                    compute.record_span(recv, chain.e_pub);
+                    cycles += 1;
+                    if cycles.is_multiple_of(heartbeat_every) {
+                        member.status(status_state::RUNNING, cycles, m.seq);
+                    }
+                    last_seq = Some(m.seq);
+                }
+            } else if id.has_missed_deadline(&g_meas) && started {
+                silent += 1;
+            }
+            if id.has_event_from(&g_ctl) {
+                while let Some(c) = member.next_control() {
+                    if c.kind == control_kind::STOP {
+                        stop = true;
+                    }
+                }
+            }
+            CallbackProgression::Continue
+        });
+        match r {
+            Ok(WaitSetRunResult::Interrupt) | Ok(WaitSetRunResult::TerminationRequest) => {
+                stop = true
+            }
+            Err(e) => return Err(ProcError::Failed(format!("waitset: {e}"))),
+            _ => {}
+        }
+        if let Some(f) = fail.take() {
+            return Err(ProcError::Failed(f));
+        }
+    }
+    drop(g_meas);
+    drop(g_ctl);
+    let loop_allocations = slosh_wire::alloc::allocations() - alloc0;
+    compute.write_hgrm(&out.join("eso_compute.hgrm")).ok();
+    write_json(
+        &out,
+        "eso.json",
+        &json!({
+            "process": "eso",
+            "pid": std::process::id(),
+            "cycles": cycles,
+            "loop_allocations": loop_allocations,
+            "skipped_measurements": skipped,
+            "plant_silent_events": silent,
+            "compute_us": compute.summary(),
+        }),
+    )?;
+    member.status(status_state::EXITED, cycles, last_seq.unwrap_or(0));
+    Ok(())
+}

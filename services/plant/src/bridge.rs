@@ -1,0 +1,225 @@
+//! The servo bridge: what the plant process talks to. The simulated
+//! nonlinear model is the default backend; a real drive implements the same
+//! trait later.
+//!
+//! A real drive in acceleration mode gets u_k directly. In velocity mode it
+//! gets the integrated velocity set-point v_set(t_{k+1}) = v_set(t_k) + u_k·dt
+//! (per axis), sent at the start of the period, so the drive's own velocity
+//! loop reproduces the commanded acceleration over [t_k, t_{k+1}].
+
+use slosh_control::{PlantSim, WhiteNoise};
+use slosh_model::{Input, State, Q4};
+
+/// The plant side of one cycle.
+pub trait ServoBridge {
+    /// Sample q = [x1, y1, x0, y0] at the start of the current period t_k.
+    fn measure(&mut self) -> Q4;
+    /// Apply u_k over [t_k, t_{k+1}] (k = the period just measured).
+    fn apply(&mut self, k: u64, u: Input);
+    /// The full state x_k if the backend knows it (the simulation does; a
+    /// real rig reports what its sensors give).
+    fn state(&self) -> State;
+    /// Container velocity [ẋ0, ẏ0] (m/s), for the bridge's own safe stop.
+    fn container_velocity(&self) -> [f64; 2];
+}
+
+/// The nonlinear model (2.19) integrated with the same RK4 sub-steps and the
+/// same seeded disturbance as `slosh sim`, so lockstep reproduces it.
+pub struct SimBridge {
+    plant: PlantSim,
+    noise: WhiteNoise,
+}
+
+impl SimBridge {
+    /// From the plant and disturbance stages of `sim::ClosedLoop`.
+    pub fn new(plant: PlantSim, noise: WhiteNoise) -> Self {
+        Self { plant, noise }
+    }
+}
+
+impl ServoBridge for SimBridge {
+    #[inline]
+    fn measure(&mut self) -> Q4 {
+        self.plant.measure()
+    }
+
+    #[inline]
+    fn apply(&mut self, k: u64, u: Input) {
+        // Same order as sim::ClosedLoop::cycle: d_k from the seeded noise,
+        // then the RK4 sub-steps through the actuator saturation.
+        let d = self.noise.sample(k);
+        self.plant.step(u, d);
+    }
+
+    #[inline]
+    fn state(&self) -> State {
+        self.plant.state()
+    }
+
+    #[inline]
+    fn container_velocity(&self) -> [f64; 2] {
+        let x = self.plant.state();
+        [x[6], x[7]]
+    }
+}
+
+/// The bridge's own safe stop when the safety filter is silent: a
+/// ZV-shaped constant deceleration to rest, per axis, then a slow velocity
+/// hold.
+///
+/// The container velocity v0 at the start is removed by a deceleration
+/// step of magnitude `a` ≤ u_max lasting T = |v0|/a, convolved with the ZV
+/// shaper tuned to the first sloshing mode (ω1, ζ1): impulses A1 = 1/(1+K)
+/// at 0 and A2 = K/(1+K) at half the damped period Td/2 = π/(ω1√(1−ζ²)),
+/// K = exp(−ζπ/√(1−ζ²)). The two pulses sum to the full Δv, never exceed
+/// a, and the sloshing they excite cancels at the mode (the residual of the
+/// linear mode is zero). Afterwards u = −v0/τ_hold (τ_hold = 1 s) holds the
+/// container at rest against the disturbance without exciting the liquid.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SafeStop {
+    /// Deceleration per axis (signed, m/s²).
+    a: [f64; 2],
+    /// Pulse length per axis (s).
+    len: [f64; 2],
+    /// Half damped period Td/2 (s).
+    half: f64,
+    /// Shaper amplitudes.
+    a1: f64,
+    a2: f64,
+}
+
+/// Time constant of the hold after the shaped stop (s).
+pub const HOLD_TAU: f64 = 1.0;
+
+impl SafeStop {
+    /// The largest deceleration whose own sloshing transient stays within
+    /// `eta_budget` (m): a ZV-shaped step of magnitude a deflects the first
+    /// mode by at most A1·a·2/ω1² ≤ a/ω1² (the second impulse cancels at the
+    /// peak), and η̄ ≈ eta_gain·r for small r.
+    pub fn a_for_budget(eta_budget: f64, omega1: f64, eta_gain: f64) -> f64 {
+        eta_budget * omega1 * omega1 / eta_gain
+    }
+
+    /// Plan the stop from container velocity `v` with decelerations up to
+    /// `a_max` per axis, for the mode (ω1, ζ1).
+    pub fn plan(v: [f64; 2], a_max: [f64; 2], omega1: f64, zeta1: f64) -> Self {
+        let wd = (1.0 - zeta1 * zeta1).max(1e-12).sqrt();
+        let k = (-zeta1 * core::f64::consts::PI / wd).exp();
+        let mut a = [0.0; 2];
+        let mut len = [0.0; 2];
+        for i in 0..2 {
+            let am = a_max[i].abs();
+            if v[i].is_finite() && am > 0.0 {
+                a[i] = -v[i].signum() * am;
+                len[i] = v[i].abs() / am;
+            }
+        }
+        Self {
+            a,
+            len,
+            half: core::f64::consts::PI / (omega1 * wd),
+            a1: 1.0 / (1.0 + k),
+            a2: k / (1.0 + k),
+        }
+    }
+
+    /// When the shaped part is over (s after the start).
+    pub fn duration(&self) -> f64 {
+        self.half + self.len[0].max(self.len[1])
+    }
+
+    /// Input over [τ, τ + dt) after the start (τ in s), given the current
+    /// container velocity (used only in the hold phase). The shaped part
+    /// integrates exactly per period (pulse edges inside a period are
+    /// averaged), so the velocity removed is exactly v0.
+    pub fn input(&self, tau: f64, dt: f64, v: [f64; 2], u_max: [f64; 2]) -> Input {
+        let overlap = |a: f64, b: f64| ((tau + dt).min(b) - tau.max(a)).max(0.0) / dt;
+        let mut u = [0.0; 2];
+        for i in 0..2 {
+            if tau >= self.duration() {
+                let h = -v[i] / HOLD_TAU;
+                u[i] = if h.is_finite() {
+                    h.clamp(-u_max[i], u_max[i])
+                } else {
+                    0.0
+                };
+            } else {
+                let l = self.len[i];
+                u[i] = self.a[i]
+                    * (self.a1 * overlap(0.0, l) + self.a2 * overlap(self.half, self.half + l));
+            }
+        }
+        Input::new(u[0], u[1])
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use slosh_model::integrate::rk4_step;
+    use slosh_model::{Params, Plant, State};
+
+    /// Container moving at v0, liquid at rest; run `stop` and return the
+    /// final state and the largest |u|.
+    fn brake(v0: [f64; 2], shaped: bool) -> (State, f64, Params) {
+        let p = Params::from_config(&slosh_model::ModelConfig::default()).unwrap();
+        let plant = Plant::new(p);
+        let zeta = p.zeta1;
+        let stop = SafeStop::plan(v0, [0.5, 0.5], p.omega1, if shaped { zeta } else { 0.0 });
+        let unshaped = SafeStop {
+            a1: 1.0,
+            a2: 0.0,
+            ..stop
+        };
+        let s = if shaped { stop } else { unshaped };
+        let mut x = State::zeros();
+        x[6] = v0[0];
+        x[7] = v0[1];
+        let dt = 1e-3;
+        let mut umax: f64 = 0.0;
+        // Shaped part only (no hold), then coast 2 s to see the residual.
+        let n = ((stop.duration() + 2.0) / dt) as usize;
+        for k in 0..n {
+            let tau = k as f64 * dt;
+            let u = if tau < stop.duration() {
+                s.input(tau, dt, [x[6], x[7]], [0.5, 0.5])
+            } else {
+                Input::zeros()
+            };
+            umax = umax.max(u.amax());
+            let d = slosh_model::Q4::zeros();
+            let mut f = |t: f64, s: &State| plant.deriv(t, s, &u, &d);
+            x = rk4_step(&mut f, tau, &x, dt);
+        }
+        (x, umax, p)
+    }
+
+    fn residual(x: &State, p: &Params) -> f64 {
+        // Amplitude of the free first mode: sqrt(x1² + (ẋ1/ω1)²), both axes.
+        let ax = (x[0].powi(2) + (x[4] / p.omega1).powi(2)).sqrt();
+        let ay = (x[1].powi(2) + (x[5] / p.omega1).powi(2)).sqrt();
+        ax.max(ay)
+    }
+
+    #[test]
+    fn zv_stop_comes_to_rest_within_u_max_and_leaves_little_sloshing() {
+        let v0 = [0.4, -0.25];
+        let (xs, umax, p) = brake(v0, true);
+        let (xu, _, _) = brake(v0, false);
+        assert!(umax <= 0.5 + 1e-12, "within u_max: {umax}");
+        assert!(xs[6].abs() < 1e-9 && xs[7].abs() < 1e-9, "at rest: {xs:?}");
+        let (rs, ru) = (residual(&xs, &p), residual(&xu, &p));
+        // The unshaped step leaves a free oscillation of ~a/ω1²·|2 sin(ω1 T/2)|;
+        // the ZV shaper cancels it up to the nonlinear terms and the damping.
+        assert!(ru > 1e-3, "the unshaped stop does slosh: {ru}");
+        assert!(rs < 0.1 * ru, "ZV residual {rs} vs unshaped {ru}");
+    }
+
+    #[test]
+    fn hold_opposes_velocity_within_bounds() {
+        let s = SafeStop::plan([0.0, 0.0], [0.5, 0.5], 17.0, 0.004);
+        let u = s.input(s.duration() + 1.0, 1e-3, [1.0, -0.01], [0.5, 0.5]);
+        assert_eq!(u.x, -0.5); // −1 m/s² clamped to −0.5
+        assert!((u.y - 0.01 / HOLD_TAU).abs() < 1e-15);
+    }
+}

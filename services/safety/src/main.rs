@@ -1,0 +1,551 @@
+//! slosh-safety: the safety filter, the only publisher of Actuation.
+//!
+//! The decisions are `slosh_control::gate::Gate`'s (pure, stepped, tested in
+//! slosh-control): per cycle k it takes the commands that answer Estimate{k}
+//! and the newest estimate, vetoes what is non-finite, out of bounds, stale,
+//! from a controller that is not the active one, or modified by the CBF, and
+//! publishes the one Actuation{k} the plant applies (CBF-filtered command or
+//! CBF-filtered fallback law, always finite and within the actuator bound).
+//! This process only decides *when* cycle k is complete:
+//!
+//! * the active controller's Command{k} arrived and, during a swap, the
+//!   shadow's Command{k} too; or
+//! * give-up: realtime at 70 % of the period after the plant published
+//!   Measurement{k} (the plant needs Actuation{k} by the next period); in
+//!   lockstep 500 ms after the cycle was first seen (a dead controller).
+//!
+//! Cycle k is learnt from the commands, or from the Measurement (quiet
+//! subscriber) when no command comes (controller or observer dead). Swaps,
+//! alarms and silent controllers are reported to the launcher as Status
+//! samples; everything is logged in safety.json.
+
+use std::path::PathBuf;
+use std::time::Duration;
+
+use clap::{Parser, ValueEnum};
+use iceoryx2::prelude::*;
+use iceoryx2::waitset::WaitSetRunResult;
+use serde_json::json;
+use slosh_control::cbf::CbfFilter;
+use slosh_control::gate::{AlarmKind, CommandIn, Gate, GateConfig, SwapOutcome, Veto};
+use slosh_control::sim::ClosedLoop;
+use slosh_control::{CbfForm, Law};
+use slosh_model::{Input, Params, Q4};
+use slosh_scenario::Scenario;
+use slosh_wire::actuation_flags::{MODIFIED, REFUSED, SILENT, VETO};
+use slosh_wire::clock::now_ns;
+use slosh_wire::process::{main_with, out_dir, wait_start, write_json};
+use slosh_wire::stats::Latency;
+use slosh_wire::*;
+
+/// Filter form.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+#[allow(clippy::enum_variant_names)] // the CLI names are the thesis' forms
+enum Form {
+    /// Explicit solution (3.68)-(3.70).
+    ClosedForm,
+    /// QP (3.67) with clarabel.
+    Qp,
+    /// No CBF: valid commands pass; the checks and the fallback remain.
+    None,
+}
+
+/// Loop mode (decides the give-up rule).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum Mode {
+    /// Give up on a command at 70 % of the period.
+    Realtime,
+    /// Wait for commands (500 ms give-up for a dead controller).
+    Lockstep,
+}
+
+/// The safety filter process of the slosh stack.
+#[derive(Parser)]
+#[command(name = "slosh-safety", version, about)]
+struct Args {
+    /// Run name (services slosh/<run>/...).
+    #[arg(long)]
+    run: String,
+    /// Scenario TOML.
+    #[arg(long)]
+    scenario: PathBuf,
+    /// CBF form: closed-form, qp or none.
+    #[arg(long, value_enum, default_value_t = Form::ClosedForm)]
+    cbf: Form,
+    /// Id of the controller whose commands are applied first.
+    #[arg(long, default_value_t = 1)]
+    active: u32,
+    /// realtime or lockstep.
+    #[arg(long, value_enum, default_value_t = Mode::Realtime)]
+    mode: Mode,
+    /// Directory for statistics (default runs/<run>).
+    #[arg(long)]
+    out: Option<PathBuf>,
+}
+
+fn to_est(e: &Estimate) -> slosh_control::Estimate {
+    slosh_control::Estimate {
+        q1: Q4::from(e.q1),
+        q2: Q4::from(e.q2),
+        q3: Q4::from(e.q3),
+    }
+}
+
+/// Commands at most per cycle (active, shadow, strangers).
+const SLOTS: usize = 8;
+
+/// The cycle being collected.
+struct Pending {
+    k: u64,
+    /// Plant's Measurement{k} publish stamp (the realtime give-up origin).
+    m_pub: u64,
+    first_seen: u64,
+    chain: Chain,
+    cmds: [CommandIn; SLOTS],
+    n: usize,
+    /// When the active controller's answer arrived (lockstep shadow wait).
+    active_at: Option<u64>,
+}
+
+impl Pending {
+    fn new(k: u64, chain: Chain, now: u64) -> Self {
+        let none = CommandIn {
+            controller_id: 0,
+            seq: 0,
+            u: Input::zeros(),
+            published_ns: 0,
+        };
+        Self {
+            k,
+            m_pub: chain.m_pub,
+            first_seen: now,
+            chain,
+            cmds: [none; SLOTS],
+            n: 0,
+            active_at: None,
+        }
+    }
+
+    fn push(&mut self, c: &Command, active: u32, u_hard: f64, now: u64) {
+        if self.n < SLOTS {
+            let u = Input::new(c.u[0], c.u[1]);
+            let law = Input::new(c.u_law[0], c.u_law[1]);
+            // A shadow sends u_{k−1} (bumpless) and is judged on its law's
+            // own output: an invalid law output is what the gate sees.
+            let invalid = |v: &Input| !v.iter().all(|x| x.is_finite()) || v.amax() > u_hard;
+            let u = if c.controller_id != active && invalid(&law) {
+                law
+            } else {
+                u
+            };
+            self.cmds[self.n] = CommandIn {
+                controller_id: c.controller_id,
+                seq: c.seq,
+                u,
+                published_ns: c.chain.c_pub,
+            };
+            self.n += 1;
+        }
+        if c.controller_id == active {
+            self.chain = c.chain;
+            self.active_at.get_or_insert(now);
+        }
+    }
+
+    fn has(&self, id: u32) -> bool {
+        self.cmds[..self.n].iter().any(|c| c.controller_id == id)
+    }
+}
+
+#[derive(Default)]
+struct Counts {
+    cycles: u64,
+    shadow: u64,
+    late: u64,
+    propagated: u64,
+}
+
+/// The deciding half: the gate plus its inputs and outputs.
+struct Fx<'a> {
+    gate: Gate,
+    member: &'a Member,
+    est_sub: &'a Sub<Estimate>,
+    act_pub: &'a Pub<Actuation>,
+    held_est: Option<Estimate>,
+    fed_seq: Option<u64>,
+    alarms_seen: usize,
+    n: Counts,
+    compute: Latency,
+    dt: f64,
+}
+
+impl Fx<'_> {
+    /// Decide and publish Actuation{p.k}; report swaps and alarms.
+    fn decide(&mut self, p: &Pending, now: u64) -> Result<Option<Veto>, ProcError> {
+        if let Some(e) = self.est_sub.latest() {
+            self.held_est = Some(e);
+        }
+        // Feed each received estimate once (re-feeding an old one would
+        // restart the gate's propagation from it).
+        if let Some(e) = self.held_est {
+            if e.seq <= p.k && self.fed_seq.is_none_or(|f| e.seq > f) {
+                self.gate.on_estimate(e.seq, to_est(&e));
+                self.fed_seq = Some(e.seq);
+            }
+        }
+        let before = self.gate.active();
+        let d = self.gate.decide(p.k, now, &p.cmds[..p.n]);
+        let mut flags = 0;
+        match d.veto {
+            Some(Veto::CbfModified) => flags |= MODIFIED,
+            Some(Veto::Missing) => flags |= VETO | SILENT,
+            Some(_) => flags |= VETO | REFUSED,
+            None => {}
+        }
+        if d.fallback {
+            flags |= VETO;
+        }
+        let u_nominal = p.cmds[..p.n]
+            .iter()
+            .find(|c| c.controller_id == d.active)
+            .map_or([f64::NAN; 2], |c| [c.u.x, c.u.y]);
+        let mut chain = p.chain;
+        chain.a_recv = now;
+        chain.a_pub = now_ns();
+        self.act_pub
+            .send(Actuation {
+                seq: p.k,
+                t: p.k as f64 * self.dt,
+                u: [d.u.x, d.u.y],
+                u_nominal,
+                h: d.h,
+                flags,
+                active_controller: if d.fallback { 0 } else { d.active },
+                chain,
+            })
+            .map_err(|e| ProcError::Failed(format!("actuation {}: {e}", p.k)))?;
+        self.compute.record_span(now, chain.a_pub);
+        self.n.cycles += 1;
+        self.n.propagated += d.propagated as u64;
+        // Report what the launcher acts on.
+        if let Some(ev) = d.swap {
+            match ev.outcome {
+                // `cycles`: the previous id, and |Δu| in µm/s² above bit 32.
+                SwapOutcome::Switched => self.member.status_with(
+                    status_state::SWITCHED,
+                    ev.to,
+                    before as u64
+                        | (((ev.du * 1e6).round().clamp(0.0, u32::MAX as f64) as u64) << 32),
+                    ev.cycle,
+                ),
+                _ => self.member.status_with(
+                    status_state::SWAP_REFUSED,
+                    ev.to,
+                    ev.from as u64,
+                    ev.cycle,
+                ),
+            }
+        }
+        let mut new_alarms = 0;
+        for a in self.gate.alarms.iter().skip(self.alarms_seen) {
+            new_alarms += 1;
+            match a.kind {
+                AlarmKind::ControllerSilent => self.member.status_with(
+                    status_state::CONTROLLER_SILENT,
+                    self.gate.active(),
+                    0,
+                    a.cycle,
+                ),
+                AlarmKind::ControllerRecovered => self.member.status_with(
+                    status_state::CONTROLLER_RECOVERED,
+                    self.gate.active(),
+                    0,
+                    a.cycle,
+                ),
+                AlarmKind::ObserverSilent => {
+                    self.member
+                        .status_with(status_state::OBSERVER_SILENT, 0, 0, a.cycle)
+                }
+                _ => {}
+            }
+        }
+        self.alarms_seen += new_alarms;
+        Ok(d.veto)
+    }
+}
+
+#[global_allocator]
+static ALLOC: slosh_wire::alloc::Counting = slosh_wire::alloc::Counting;
+
+fn main() {
+    main_with("slosh-safety", || run(Args::parse()))
+}
+
+fn run(args: Args) -> Result<(), ProcError> {
+    let scenario = Scenario::load(&args.scenario).map_err(|e| ProcError::Input(e.to_string()))?;
+    let form = match args.cbf {
+        Form::ClosedForm => Some(CbfForm::ClosedForm),
+        Form::Qp => Some(CbfForm::Qp),
+        Form::None => None,
+    };
+    let params =
+        Params::from_config(&scenario.model).map_err(|e| ProcError::Input(e.to_string()))?;
+    // The filter exactly as the in-process loop builds it; without a CBF
+    // the gate still needs one for the bounds and the fallback law.
+    let cbf = match ClosedLoop::new(&scenario, Law::Tsmc, form, 0, 0.0)
+        .map_err(|e| ProcError::Input(e.to_string()))?
+        .cbf
+    {
+        Some(f) => f,
+        None => CbfFilter::new(
+            CbfForm::ClosedForm,
+            &scenario.cbf,
+            &scenario.limits,
+            &params,
+        )
+        .map_err(|e| ProcError::Input(e.to_string()))?,
+    };
+    let rate = scenario.loop_.rate_hz;
+    let dt = 1.0 / rate;
+    let period_ns = (1e9 / rate).round() as u64;
+    let realtime = args.mode == Mode::Realtime;
+    let f = &scenario.faults;
+    let cfg = GateConfig {
+        dt,
+        controller_timeout: f.controller_timeout_cycles.max(1),
+        observer_timeout: f.observer_timeout_cycles.max(1),
+        warmup: f.swap_warmup_cycles.max(1),
+        // Lockstep has no wall clock to be late against.
+        max_age_ns: if realtime {
+            2 * period_ns
+        } else {
+            u64::MAX / 4
+        },
+    };
+    let u_hard = cbf.u_hard();
+    let mut gate = Gate::new(cfg, cbf, &params, args.active);
+    gate.set_filtering(form.is_some());
+    let run = RunName::new(&args.run)?;
+    let out = out_dir(&args.out, run.as_str())?;
+
+    let member = Member::join(&run, ProcessKind::Safety, 0)?;
+    let cmd_sub = member.stack().subscriber::<Command>()?;
+    let est_sub = member.stack().subscriber_quiet::<Estimate>()?;
+    let meas_sub = member.stack().subscriber_quiet::<Measurement>()?;
+    // Taking the one publisher slot of Actuation: a second filter (or any
+    // other would-be driver of the plant) fails here, and if one holds the
+    // slot already, this filter refuses to start.
+    let act_pub = member.stack().publisher::<Actuation>()?;
+    let _start = wait_start(&member)?;
+
+    let ws = WaitSetBuilder::new()
+        .create::<ipc::Service>()
+        .map_err(|e| ProcError::Failed(format!("waitset: {e}")))?;
+    let g_cmd = ws
+        .attach_notification(cmd_sub.listener().expect("listener"))
+        .map_err(|e| ProcError::Failed(format!("waitset: {e}")))?;
+    let g_ctl = ws
+        .attach_notification(member.control().listener().expect("listener"))
+        .map_err(|e| ProcError::Failed(format!("waitset: {e}")))?;
+
+    let give_up_rt = period_ns * 7 / 10;
+    let give_up_lock: u64 = 500_000_000;
+    let shadow_wait_lock: u64 = 20_000_000;
+    let heartbeat_every = (rate / 10.0).round().max(1.0) as u64;
+
+    let mut fx = Fx {
+        gate,
+        member: &member,
+        est_sub: &est_sub,
+        act_pub: &act_pub,
+        held_est: None,
+        fed_seq: None,
+        alarms_seen: 0,
+        n: Counts::default(),
+        compute: Latency::new(),
+        dt,
+    };
+    let mut pending: Option<Pending> = None;
+    let mut last_decided: Option<u64> = None;
+    let mut last_m_pub = 0u64;
+    let mut silent_mode = false;
+    let mut stop = false;
+    let mut inbox: [Command; 16] = [Command::default(); 16];
+    let alloc0 = slosh_wire::alloc::allocations();
+
+    while !stop {
+        let now = now_ns();
+        let wake_at = match &pending {
+            Some(p) if realtime => p.m_pub + give_up_rt,
+            Some(p) => match p.active_at {
+                Some(t) => t + shadow_wait_lock,
+                None => p.first_seen + give_up_lock,
+            },
+            None if realtime && silent_mode => last_m_pub + period_ns + give_up_rt,
+            None => now + 2 * period_ns,
+        };
+        let timeout = Duration::from_nanos(wake_at.saturating_sub(now).max(20_000));
+        let mut got = 0usize;
+        let r = ws.wait_and_process_once_with_timeout(
+            |id| {
+                if id.has_event_from(&g_cmd) {
+                    cmd_sub.clear_events();
+                    while let Some(c) = cmd_sub.next() {
+                        if got < inbox.len() {
+                            inbox[got] = c;
+                            got += 1;
+                        }
+                    }
+                }
+                if id.has_event_from(&g_ctl) {
+                    while let Some(c) = fx.member.next_control() {
+                        match c.kind {
+                            control_kind::STOP => stop = true,
+                            control_kind::SWAP => {
+                                let k = last_decided.map_or(0, |l| l + 1);
+                                if c.arg == 0 {
+                                    if let Some(ev) = fx.gate.abort_swap(k) {
+                                        fx.member.status_with(
+                                            status_state::SWAP_REFUSED,
+                                            ev.to,
+                                            ev.from as u64,
+                                            k,
+                                        );
+                                    }
+                                } else {
+                                    fx.gate.request_swap(c.arg as u32, k);
+                                }
+                            }
+                            _ => {}
+                        }
+                    }
+                }
+                CallbackProgression::Continue
+            },
+            timeout,
+        );
+        match r {
+            Ok(WaitSetRunResult::Interrupt) | Ok(WaitSetRunResult::TerminationRequest) => {
+                stop = true
+            }
+            Err(e) => return Err(ProcError::Failed(format!("waitset: {e}"))),
+            _ => {}
+        }
+        if stop {
+            break;
+        }
+        let now = now_ns();
+        for c in &inbox[..got] {
+            let active = fx.gate.active();
+            let done = last_decided.is_some_and(|l| c.seq <= l);
+            // The cycle this command answers: its seq, or for a command
+            // with an old seq (stale) the first cycle not yet decided.
+            let k = if done {
+                if c.controller_id != active {
+                    fx.n.late += 1;
+                    continue;
+                }
+                last_decided.map_or(0, |l| l + 1)
+            } else {
+                c.seq
+            };
+            match &pending {
+                Some(p) if p.k == k => {}
+                Some(p) if p.k > k => {
+                    fx.n.late += 1;
+                    continue;
+                }
+                _ => {
+                    if let Some(p) = pending.take() {
+                        fx.decide(&p, now)?;
+                        last_decided = Some(p.k);
+                        last_m_pub = p.m_pub;
+                    }
+                    pending = Some(Pending::new(k, c.chain, now));
+                }
+            }
+            if let Some(p) = pending.as_mut() {
+                if c.controller_id != fx.gate.active() {
+                    fx.n.shadow += 1;
+                }
+                p.push(c, fx.gate.active(), u_hard, now);
+            }
+        }
+        if pending.is_none() {
+            // No command: learn the cycle from the plant (dead controller
+            // or observer).
+            if let Some(m) = meas_sub.latest() {
+                if last_decided.is_none_or(|l| m.seq > l) {
+                    pending = Some(Pending::new(m.seq, m.chain, now));
+                }
+            }
+        }
+        let Some(p) = pending.as_ref() else { continue };
+        let active = fx.gate.active();
+        let answered = p.has(active) && fx.gate.shadow().is_none_or(|s| p.has(s));
+        let give_up = if realtime {
+            now >= p.m_pub + give_up_rt
+        } else {
+            match p.active_at {
+                Some(t) => now >= t + shadow_wait_lock,
+                None => now >= p.first_seen + give_up_lock,
+            }
+        };
+        if !(answered || give_up) {
+            continue;
+        }
+        let p = pending.take().expect("pending");
+        let veto = fx.decide(&p, now)?;
+        last_decided = Some(p.k);
+        last_m_pub = p.m_pub;
+        silent_mode = veto == Some(Veto::Missing);
+        if fx.n.cycles.is_multiple_of(heartbeat_every) {
+            fx.member.status(status_state::RUNNING, fx.n.cycles, p.k);
+        }
+    }
+    let Fx {
+        gate, n, compute, ..
+    } = fx;
+    drop(g_cmd);
+    drop(g_ctl);
+    let loop_allocations = slosh_wire::alloc::allocations() - alloc0;
+    let alarms: Vec<_> = gate
+        .alarms
+        .iter()
+        .map(|a| json!({"cycle": a.cycle, "source": "safety", "kind": a.kind, "text": a.kind.text()}))
+        .collect();
+    let swaps: Vec<_> = gate
+        .swaps
+        .iter()
+        .map(|s| json!({"cycle": s.cycle, "from": s.from, "to": s.to, "du": s.du, "outcome": s.outcome}))
+        .collect();
+    let v = gate.vetoes;
+    write_json(
+        &out,
+        "safety.json",
+        &json!({
+            "process": "safety",
+            "pid": std::process::id(),
+            "cbf": match form { Some(f) => f.name(), None => "none" },
+            "active_first": args.active,
+            "active_last": gate.active(),
+            "cycles": n.cycles,
+            "loop_allocations": loop_allocations,
+            "vetoes": v.total(),
+            "vetoes_by_reason": v,
+            "modified": v.cbf_modified,
+            "fallback_cycles": gate.fallback_cycles,
+            "propagated_cycles": n.propagated,
+            "max_abs_u_applied": gate.max_abs_u,
+            "shadow_commands": n.shadow,
+            "late_commands": n.late,
+            "alarms": alarms,
+            "alarms_dropped": gate.alarms.dropped(),
+            "swaps": swaps,
+            "compute_us": compute.summary(),
+        }),
+    )?;
+    compute.write_hgrm(&out.join("safety_compute.hgrm")).ok();
+    member.status(status_state::EXITED, n.cycles, last_decided.unwrap_or(0));
+    Ok(())
+}

@@ -1,0 +1,133 @@
+//! The canary: a bare absolute-deadline sleep loop beside the stack, on the
+//! chain's core, at the loop period. Its lateness is the machine's floor; a
+//! stack deadline miss while the canary was also late is the machine's.
+
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::thread::JoinHandle;
+
+use slosh_wire::clock::{now_ns, set_affinity, set_fifo, sleep_until, SleepMode};
+use slosh_wire::stats::Latency;
+
+/// What the canary saw.
+pub struct CanaryLog {
+    /// Lateness of every wake-up (ns).
+    pub lateness: Latency,
+    /// (scheduled, woke) of every wake-up later than `late_ns`, in order.
+    pub late_spans: Vec<(u64, u64)>,
+    /// Periods skipped by re-phasing (woke more than a period late).
+    pub rephased: u64,
+    /// Placement errors (affinity/FIFO not permitted).
+    pub errors: Vec<String>,
+}
+
+/// A running canary thread.
+pub struct Canary {
+    stop: Arc<AtomicBool>,
+    handle: JoinHandle<CanaryLog>,
+}
+
+impl Canary {
+    /// Start at `t0_ns` with period `period_ns`, pinned to `cpu`, SCHED_FIFO
+    /// `fifo` if given; wake-ups later than `late_ns` are kept as spans.
+    pub fn start(
+        t0_ns: u64,
+        period_ns: u64,
+        cpu: Option<usize>,
+        fifo: Option<i32>,
+        late_ns: u64,
+        capacity: usize,
+    ) -> Self {
+        let stop = Arc::new(AtomicBool::new(false));
+        let s = stop.clone();
+        let handle = std::thread::spawn(move || {
+            let mut errors = Vec::new();
+            if let Some(c) = cpu {
+                if let Err(e) = set_affinity(0, c) {
+                    errors.push(format!("canary: {e}"));
+                }
+            }
+            if let Some(p) = fifo {
+                if let Err(e) = set_fifo(0, p) {
+                    errors.push(format!("canary: {e}"));
+                }
+            }
+            let mut log = CanaryLog {
+                lateness: Latency::new(),
+                late_spans: Vec::with_capacity(capacity),
+                rephased: 0,
+                errors,
+            };
+            let mut t0 = t0_ns;
+            let mut k = 0u64;
+            while !s.load(Ordering::Relaxed) {
+                let mut d = t0 + k * period_ns;
+                sleep_until(d, SleepMode::Sleep);
+                let woke = now_ns();
+                let late = woke.saturating_sub(d);
+                log.lateness.record(late.max(1));
+                if late > late_ns && log.late_spans.len() < log.late_spans.capacity() {
+                    log.late_spans.push((d, woke));
+                }
+                // Re-phase exactly as the plant does.
+                if late > period_ns {
+                    let skip = late / period_ns;
+                    log.rephased += skip;
+                    t0 += skip * period_ns;
+                    d += skip * period_ns;
+                }
+                let _ = d;
+                k += 1;
+            }
+            log
+        });
+        Self { stop, handle }
+    }
+
+    /// Stop and return the log.
+    pub fn finish(self) -> CanaryLog {
+        self.stop.store(true, Ordering::Relaxed);
+        self.handle.join().unwrap_or_else(|_| CanaryLog {
+            lateness: Latency::new(),
+            late_spans: Vec::new(),
+            rephased: 0,
+            errors: vec!["canary thread panicked".into()],
+        })
+    }
+}
+
+/// Split deadline misses into (machine, stack): a miss whose period
+/// [D − T, D] overlaps a span in which the canary was late (scheduled →
+/// woke) is the machine's; the others are the stack's.
+pub fn attribute(miss_deadlines: &[u64], spans: &[(u64, u64)], period_ns: u64) -> (u64, u64) {
+    let (mut machine, mut stack) = (0, 0);
+    for &d in miss_deadlines {
+        let a = d.saturating_sub(period_ns);
+        // spans are sorted by scheduled time; any span scheduled after d
+        // cannot overlap.
+        let end = spans.partition_point(|s| s.0 <= d);
+        if spans[..end].iter().rev().any(|&(s, w)| s <= d && w >= a) {
+            machine += 1;
+        } else {
+            stack += 1;
+        }
+    }
+    (machine, stack)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn misses_overlapping_a_late_canary_are_the_machines() {
+        let t = 1_000_000;
+        // Canary late from 10.2 ms to 13.5 ms (one outage), and 20.0-20.3 ms.
+        let spans = [(10_200_000, 13_500_000), (20_000_000, 20_300_000)];
+        // Deadlines: 12 ms (inside outage), 14 ms (period 13-14 overlaps
+        // the end 13.5), 16 ms (clear), 21 ms (period 20-21 overlaps).
+        let (m, s) = attribute(&[12_000_000, 14_000_000, 16_000_000, 21_000_000], &spans, t);
+        assert_eq!((m, s), (3, 1));
+        assert_eq!(attribute(&[5_000_000], &[], t), (0, 1));
+    }
+}

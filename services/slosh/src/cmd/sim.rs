@@ -1,0 +1,210 @@
+//! `slosh sim SCENARIO --controller LAW [--cbf FORM] [--seed N] [--json] [--out RUN.csv]`:
+//! plan the scenario, then run the closed loop (plant, ESO, controller,
+//! optional CBF filter) in-process at the loop rate and print the indices.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use serde::Serialize;
+use slosh_control::sim::{self, SimResult};
+use slosh_control::{AxisIndices, CbfForm, Law};
+use slosh_plan::plan_scenario;
+use slosh_scenario::Scenario;
+
+use crate::cmd::plan::plan_error;
+use crate::CliError;
+
+/// Arguments of `slosh sim`.
+#[derive(clap::Args)]
+pub struct Args {
+    /// Scenario file (TOML).
+    pub scenario: PathBuf,
+    /// Tracking law: tsmc, smc, lqr or lmpc.
+    #[arg(long, value_parser = clap::builder::ValueParser::new(parse_law))]
+    pub controller: Law,
+    /// CBF safety filter: closed-form (3.68)-(3.70) or qp (3.67).
+    #[arg(long, value_parser = clap::builder::ValueParser::new(parse_cbf))]
+    pub cbf: Option<CbfForm>,
+    /// Disturbance seed (default: the scenario's disturbance.seed).
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Print exactly one JSON object instead of the summary.
+    #[arg(long)]
+    pub json: bool,
+    /// Write every cycle as CSV (SI units).
+    #[arg(long, value_name = "RUN.csv")]
+    pub out: Option<PathBuf>,
+}
+
+fn parse_law(s: &str) -> Result<Law, String> {
+    s.parse()
+}
+
+fn parse_cbf(s: &str) -> Result<CbfForm, String> {
+    s.parse()
+}
+
+#[derive(Serialize)]
+struct Indices4 {
+    x1: AxisIndices,
+    y1: AxisIndices,
+    x0: AxisIndices,
+    y0: AxisIndices,
+}
+
+#[derive(Serialize)]
+struct Report<'a> {
+    scenario: &'a str,
+    controller: &'a str,
+    cbf: Option<&'a str>,
+    seed: u64,
+    t_f: f64,
+    indices: Indices4,
+    max_eta: f64,
+    eta_max: f64,
+    violation_s: f64,
+    final_error: f64,
+    residual_eta: f64,
+    min_h: Option<f64>,
+    modified_cycles: usize,
+    refused_cycles: usize,
+    steps: usize,
+    plan_ms: f64,
+    wall_ms: f64,
+    peak_rss_kb: Option<u64>,
+}
+
+/// Peak resident set size of this process (VmHWM of /proc/self/status), kB.
+pub fn peak_rss_kb() -> Option<u64> {
+    let s = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = s.lines().find(|l| l.starts_with("VmHWM:"))?;
+    line.split_whitespace().nth(1)?.parse().ok()
+}
+
+/// Write the run as CSV atomically (temp file in the same directory, then rename).
+fn write_csv(path: &Path, res: &SimResult) -> Result<(), CliError> {
+    let header = [
+        "t", "x1", "y1", "x0", "y0", "dx1", "dy1", "dx0", "dy0", "x1_r", "y1_r", "x0_r", "y0_r",
+        "ux_nom", "uy_nom", "ux", "uy", "eta", "eta_r", "h", "modified", "refused", "dx1_hat",
+        "dy1_hat", "dx0_hat", "dy0_hat",
+    ];
+    crate::csv_out::write_atomic(path, &header, |w| {
+        for r in &res.rows {
+            let mut row: Vec<String> = Vec::with_capacity(header.len());
+            row.push(format!("{:.6}", r.t));
+            row.extend(r.x.iter().map(|v| format!("{v:.9e}")));
+            row.extend(r.r.q.iter().map(|v| format!("{v:.9e}")));
+            row.extend(
+                [r.u_nom.x, r.u_nom.y, r.u.x, r.u.y, r.eta, r.r.eta, r.h]
+                    .iter()
+                    .map(|v| format!("{v:.9e}")),
+            );
+            row.push((r.modified as u8).to_string());
+            row.push((r.refused as u8).to_string());
+            row.extend(r.est.q2.iter().map(|v| format!("{v:.9e}")));
+            w.write_record(&row)?;
+        }
+        Ok(())
+    })
+}
+
+/// Run `slosh sim`.
+pub fn run(a: Args) -> Result<(), CliError> {
+    let s = Scenario::load(&a.scenario).map_err(|e| CliError::Input(e.to_string()))?;
+    let plan = plan_scenario(&s).map_err(|e| plan_error(&a.scenario, e))?;
+    let seed = a.seed.unwrap_or(s.disturbance.seed);
+    let t0 = Instant::now();
+    let res = sim::run(&s, &*plan.trajectory, a.controller, a.cbf, seed)
+        .map_err(|e| CliError::Input(format!("{}: {e}", a.scenario.display())))?;
+    let wall_ms = t0.elapsed().as_secs_f64() * 1e3;
+    if let Some(out) = &a.out {
+        write_csv(out, &res)?;
+    }
+    let i = res.indices;
+    let min_h = a
+        .cbf
+        .map(|_| res.rows.iter().map(|r| r.h).fold(f64::INFINITY, f64::min));
+    let r = Report {
+        scenario: &s.name,
+        controller: res.controller,
+        cbf: a.cbf.map(|c| c.name()),
+        seed,
+        t_f: plan.t_f,
+        indices: Indices4 {
+            x1: i.x1,
+            y1: i.y1,
+            x0: i.x0,
+            y0: i.y0,
+        },
+        max_eta: i.max_eta,
+        eta_max: i.eta_max,
+        violation_s: i.violation_s,
+        final_error: i.final_error,
+        residual_eta: i.residual_eta,
+        min_h,
+        modified_cycles: res.modified_cycles,
+        refused_cycles: res.refused_cycles,
+        steps: res.steps,
+        plan_ms: plan.solve_ms,
+        wall_ms,
+        peak_rss_kb: peak_rss_kb(),
+    };
+    if a.json {
+        let text = serde_json::to_string(&r).map_err(|e| CliError::Failed(e.to_string()))?;
+        let _ = writeln!(std::io::stdout().lock(), "{text}");
+        return Ok(());
+    }
+    let mut o = std::io::stdout().lock();
+    let _ = writeln!(
+        o,
+        "scenario {} ({}), controller {}, cbf {}, seed {}",
+        r.scenario,
+        a.scenario.display(),
+        r.controller,
+        r.cbf.unwrap_or("none"),
+        seed
+    );
+    let _ = writeln!(o, "  output   ISE          ITSE         IAE          ITAE");
+    for (n, x) in [("x1", &i.x1), ("y1", &i.y1), ("x0", &i.x0), ("y0", &i.y0)] {
+        let _ = writeln!(
+            o,
+            "  {n:<6}   {:.4e}   {:.4e}   {:.4e}   {:.4e}",
+            x.ise, x.itse, x.iae, x.itae
+        );
+    }
+    let _ = writeln!(
+        o,
+        "  max eta          {:.4} mm (limit {:.4} mm), above the limit {:.3} s",
+        r.max_eta * 1e3,
+        r.eta_max * 1e3,
+        r.violation_s
+    );
+    let _ = writeln!(o, "  final error      {:.4} mm", r.final_error * 1e3);
+    let _ = writeln!(
+        o,
+        "  residual eta     {:.4} mm (after t_f = {:.4} s)",
+        r.residual_eta * 1e3,
+        r.t_f
+    );
+    if let Some(h) = r.min_h {
+        let _ = writeln!(
+            o,
+            "  filter           modified {} cycles, refused {}, min h {:.3e}",
+            r.modified_cycles, r.refused_cycles, h
+        );
+    }
+    let _ = writeln!(o, "  steps            {}", r.steps);
+    let _ = writeln!(
+        o,
+        "  wall             {:.1} ms (plan {:.1} ms)",
+        r.wall_ms, r.plan_ms
+    );
+    if let Some(kb) = r.peak_rss_kb {
+        let _ = writeln!(o, "  peak RSS         {kb} kB");
+    }
+    if let Some(out) = &a.out {
+        let _ = writeln!(o, "  wrote            {}", out.display());
+    }
+    Ok(())
+}

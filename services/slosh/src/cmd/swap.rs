@@ -1,0 +1,175 @@
+//! `slosh swap --run NAME --to LAW [--gains FILE]`: live controller swap in
+//! a running stack, through the launcher's control plane (iceoryx2).
+//!
+//! Sends a SWAP_REQUEST Control sample to the launcher of run NAME; the
+//! launcher starts a controller of LAW in shadow under a new id and answers
+//! with that id (Status SWAP_STARTED); the safety filter switches after the
+//! warm-up (Status SWITCHED, with the cycle and |Δu|) or refuses (Status
+//! SWAP_REFUSED, the old controller stays). This command waits for the
+//! outcome and prints it.
+
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+use serde_json::json;
+use slosh_control::Law;
+use slosh_wire::clock::now_ns;
+use slosh_wire::{control_kind, status_state, Control, ProcessKind, RunName, Stack, Status};
+
+use super::run::{swap_gains_path, RunLock};
+use crate::CliError;
+
+/// Arguments of `slosh swap`.
+#[derive(clap::Args)]
+pub struct Args {
+    /// Run name of the running `slosh run` (its --run).
+    #[arg(long)]
+    pub run: String,
+    /// Law to swap to: tsmc, smc, lqr or lmpc.
+    #[arg(long, value_parser = clap::builder::ValueParser::new(|s: &str| s.parse::<Law>()))]
+    pub to: Law,
+    /// Gains TOML for the new controller ([tsmc], [smc], ... tables).
+    #[arg(long)]
+    pub gains: Option<PathBuf>,
+    /// Give up waiting for the outcome after this many seconds.
+    #[arg(long, default_value_t = 30.0)]
+    pub timeout: f64,
+    /// Print one JSON object.
+    #[arg(long)]
+    pub json: bool,
+}
+
+fn law_code(l: Law) -> u32 {
+    (match l {
+        Law::Tsmc => slosh_wire::Law::Tsmc,
+        Law::Smc => slosh_wire::Law::Smc,
+        Law::Lqr => slosh_wire::Law::Lqr,
+        Law::Lmpc => slosh_wire::Law::Lmpc,
+    }) as u32
+}
+
+/// Run `slosh swap`.
+pub fn run(a: Args) -> Result<(), CliError> {
+    let run = RunName::new(&a.run).map_err(|e| CliError::Input(format!("--run: {e}")))?;
+    if !(a.timeout.is_finite() && a.timeout > 0.0) {
+        return Err(CliError::Input(format!(
+            "--timeout: must be a positive number of seconds, got {}",
+            a.timeout
+        )));
+    }
+    // If we can take the launcher's lock, no launcher runs this name.
+    if let Ok(lock) = RunLock::take(&run) {
+        drop(lock);
+        return Err(CliError::Input(format!(
+            "run '{}' is not running (start it with slosh run --run {})",
+            run.as_str(),
+            run.as_str()
+        )));
+    }
+    if let Some(g) = &a.gains {
+        let text = std::fs::read_to_string(g)
+            .map_err(|e| CliError::Input(format!("--gains {}: {e}", g.display())))?;
+        let _: slosh_scenario::Controllers = toml::from_str(&text)
+            .map_err(|e| CliError::Input(format!("--gains {}: {e}", g.display())))?;
+    }
+    let wire = |e: slosh_wire::WireError| CliError::Failed(e.to_string());
+    let stack = Stack::join(&run, &format!("swap-{}", std::process::id())).map_err(wire)?;
+    let status = stack.subscriber::<Status>().map_err(wire)?;
+    let control = stack.publisher::<Control>().map_err(wire)?;
+    // A request id no other tool uses.
+    let seq = ((std::process::id() as u64) << 32) | (now_ns() & 0xffff_ffff);
+    if let Some(g) = &a.gains {
+        std::fs::copy(g, swap_gains_path(&run, seq))
+            .map_err(|e| CliError::Failed(format!("--gains {}: {e}", g.display())))?;
+    }
+    control
+        .send(Control {
+            seq,
+            stamp_ns: now_ns(),
+            kind: control_kind::SWAP_REQUEST,
+            target: ProcessKind::Launcher as u32,
+            arg: law_code(a.to) as u64,
+            arg_ns: 0,
+            arg_f64: 0.0,
+        })
+        .map_err(|e| CliError::Failed(format!("swap request: {e}")))?;
+    let t0 = Instant::now();
+    let limit = Duration::from_secs_f64(a.timeout);
+    let mut id: Option<u32> = None;
+    let result = loop {
+        let mut done = None;
+        while let Some(s) = status.next() {
+            match (id, s.state) {
+                (None, status_state::SWAP_STARTED) if s.cycles == seq => {
+                    if s.id == 0 {
+                        done = Some(Err(CliError::Failed(
+                            "the launcher could not start the controller (a swap is under way?)"
+                                .into(),
+                        )));
+                        break;
+                    }
+                    id = Some(s.id);
+                }
+                (Some(i), status_state::SWITCHED) if s.id == i => {
+                    let du = (s.cycles >> 32) as f64 * 1e-6;
+                    done = Some(Ok(json!({
+                        "run": run.as_str(), "to": a.to.name(), "id": i, "outcome": "switched",
+                        "cycle": s.last_seq, "from_id": s.cycles & 0xffff_ffff, "du": du,
+                    })));
+                    break;
+                }
+                (Some(i), status_state::SWAP_REFUSED) if s.id == i => {
+                    done = Some(Ok(json!({
+                        "run": run.as_str(), "to": a.to.name(), "id": i, "outcome": "refused",
+                        "cycle": s.last_seq, "active_id": s.cycles,
+                    })));
+                    break;
+                }
+                _ => {}
+            }
+        }
+        if let Some(d) = done {
+            break d;
+        }
+        if t0.elapsed() > limit {
+            break Err(CliError::Failed(format!(
+                "no answer within {} s ({})",
+                a.timeout,
+                if id.is_some() {
+                    "the new controller is still warming up"
+                } else {
+                    "is the launcher of this run alive?"
+                }
+            )));
+        }
+        if stack.node().wait(Duration::from_millis(10)).is_err() {
+            break Err(CliError::Failed("interrupted".into()));
+        }
+    };
+    let _ = std::fs::remove_file(swap_gains_path(&run, seq));
+    let v = result?;
+    if a.json {
+        println!("{v}");
+    } else if v["outcome"] == "switched" {
+        println!(
+            "swapped to {} (controller {}) at cycle {}, |du| {:.4} m/s^2",
+            a.to.name(),
+            v["id"],
+            v["cycle"],
+            v["du"].as_f64().unwrap_or(f64::NAN)
+        );
+    } else {
+        println!(
+            "swap to {} (controller {}) refused at cycle {}: controller {} stays active",
+            a.to.name(),
+            v["id"],
+            v["cycle"],
+            v["active_id"]
+        );
+    }
+    if v["outcome"] == "switched" {
+        Ok(())
+    } else {
+        Err(CliError::Failed(format!("swap to {} refused", a.to.name())))
+    }
+}

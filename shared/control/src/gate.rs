@@ -1,0 +1,597 @@
+//! The safety gate: the pure decision logic of the safety-filter process.
+//!
+//! Every cycle it gets the estimate (if one arrived) and the commands that
+//! arrived, and decides the one actuation the plant will see: the active
+//! controller's command if it is fresh and valid (CBF-filtered), else the
+//! fallback law (also CBF-filtered). It also runs the watchdogs and the live
+//! swap. Time is an argument (cycle index and monotonic ns): the gate has no
+//! clock, no I/O and no allocation, so it is tested by stepping it.
+
+use serde::{Deserialize, Serialize};
+use slosh_model::{Input, Params, Plant, State};
+
+use crate::cbf::CbfFilter;
+use crate::Estimate;
+
+/// Why a command was not applied as sent (the keys of `vetoes_by_reason`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Veto {
+    /// NaN or infinite component.
+    NonFinite,
+    /// A component beyond the actuator bound.
+    OutOfBounds,
+    /// For another cycle (seq) or older than the age limit.
+    Stale,
+    /// From a controller that is not the active one.
+    WrongController,
+    /// Valid, but the CBF had to modify it (the filtered command is applied).
+    CbfModified,
+    /// The active controller sent nothing for this cycle.
+    Missing,
+}
+
+/// Count of vetoes per reason.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct VetoCounts {
+    /// NaN or infinite.
+    pub non_finite: u64,
+    /// Beyond the actuator bound.
+    pub out_of_bounds: u64,
+    /// Wrong seq or too old.
+    pub stale: u64,
+    /// Not from the active controller.
+    pub wrong_controller: u64,
+    /// Modified by the CBF.
+    pub cbf_modified: u64,
+    /// Nothing from the active controller.
+    pub missing: u64,
+}
+
+impl VetoCounts {
+    fn add(&mut self, v: Veto) {
+        match v {
+            Veto::NonFinite => self.non_finite += 1,
+            Veto::OutOfBounds => self.out_of_bounds += 1,
+            Veto::Stale => self.stale += 1,
+            Veto::WrongController => self.wrong_controller += 1,
+            Veto::CbfModified => self.cbf_modified += 1,
+            Veto::Missing => self.missing += 1,
+        }
+    }
+
+    /// All vetoes together.
+    pub fn total(&self) -> u64 {
+        self.non_finite
+            + self.out_of_bounds
+            + self.stale
+            + self.wrong_controller
+            + self.cbf_modified
+            + self.missing
+    }
+}
+
+/// One command as the gate sees it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CommandIn {
+    /// Id of the controller process that sent it (never 0).
+    pub controller_id: u32,
+    /// Cycle the command is meant for.
+    pub seq: u64,
+    /// Commanded container acceleration (m/s²).
+    pub u: Input,
+    /// When it was published (monotonic ns).
+    pub published_ns: u64,
+}
+
+/// What raised an alarm.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum AlarmKind {
+    /// The active controller has been silent for the timeout: fallback runs.
+    ControllerSilent,
+    /// The active controller is back after a silence.
+    ControllerRecovered,
+    /// No estimate for the timeout: the gate propagates its own.
+    ObserverSilent,
+    /// Estimates arrive again.
+    ObserverRecovered,
+    /// A swap took effect.
+    SwapDone,
+    /// A swap was refused; the old controller stays active.
+    SwapRefused,
+}
+
+impl AlarmKind {
+    /// Human text for reports.
+    pub fn text(self) -> &'static str {
+        match self {
+            AlarmKind::ControllerSilent => "active controller silent: fallback law engaged",
+            AlarmKind::ControllerRecovered => "active controller back: fallback released",
+            AlarmKind::ObserverSilent => "observer silent: propagating the last estimate",
+            AlarmKind::ObserverRecovered => "observer back",
+            AlarmKind::SwapDone => "swap took effect",
+            AlarmKind::SwapRefused => "swap refused: old controller stays active",
+        }
+    }
+}
+
+/// An alarm at a cycle.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Alarm {
+    /// Cycle it was raised at.
+    pub cycle: u64,
+    /// What happened.
+    pub kind: AlarmKind,
+}
+
+/// How a swap ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SwapOutcome {
+    /// The new controller became active.
+    Switched,
+    /// Its commands were invalid during warm-up.
+    RefusedInvalid,
+    /// It was silent or stale too long during warm-up.
+    RefusedSilent,
+}
+
+/// One swap attempt, logged when it ends.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct SwapEvent {
+    /// Cycle the swap took effect (or was refused) at.
+    pub cycle: u64,
+    /// Controller id active before.
+    pub from: u32,
+    /// Controller id asked to take over.
+    pub to: u32,
+    /// |u_new − u_old| at the switch (m/s²); 0 for a refusal.
+    pub du: f64,
+    /// How it ended.
+    pub outcome: SwapOutcome,
+}
+
+/// Gate settings (cycles and ns).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GateConfig {
+    /// Control period (s), for the observer-silent propagation.
+    pub dt: f64,
+    /// Cycles without a command before the ControllerSilent alarm.
+    pub controller_timeout: u32,
+    /// Cycles without an estimate before the ObserverSilent alarm.
+    pub observer_timeout: u32,
+    /// Consecutive fresh valid shadow commands before a swap takes effect.
+    pub warmup: u32,
+    /// Oldest a command may be when the gate decides (ns).
+    pub max_age_ns: u64,
+}
+
+/// What the gate decided for one cycle.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Decision {
+    /// The actuation to publish.
+    pub u: Input,
+    /// h(x̂) of (3.55).
+    pub h: f64,
+    /// Why the active command was not applied as sent (None: applied as is).
+    pub veto: Option<Veto>,
+    /// The fallback law produced `u`.
+    pub fallback: bool,
+    /// Active controller id after this cycle.
+    pub active: u32,
+    /// A swap that ended this cycle.
+    pub swap: Option<SwapEvent>,
+    /// The estimate used was propagated by the gate (observer silent).
+    pub propagated: bool,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Shadow {
+    id: u32,
+    good: u32,
+    silent: u32,
+    started: u64,
+}
+
+const LOG: usize = 64;
+
+/// Fixed-capacity log (keeps the first `LOG` entries, counts the rest).
+#[derive(Debug, Clone, Copy)]
+pub struct Log<T: Copy> {
+    items: [Option<T>; LOG],
+    len: usize,
+    dropped: u64,
+}
+
+impl<T: Copy> Default for Log<T> {
+    fn default() -> Self {
+        Self {
+            items: [None; LOG],
+            len: 0,
+            dropped: 0,
+        }
+    }
+}
+
+impl<T: Copy> Log<T> {
+    fn push(&mut self, t: T) {
+        if self.len < LOG {
+            self.items[self.len] = Some(t);
+            self.len += 1;
+        } else {
+            self.dropped += 1;
+        }
+    }
+
+    /// Logged entries in order.
+    pub fn iter(&self) -> impl Iterator<Item = &T> {
+        self.items[..self.len].iter().flatten()
+    }
+
+    /// Entries beyond the capacity that were counted but not kept.
+    pub fn dropped(&self) -> u64 {
+        self.dropped
+    }
+}
+
+/// The gate's state.
+pub struct Gate {
+    cfg: GateConfig,
+    cbf: CbfFilter,
+    plant: Plant,
+    active: u32,
+    shadow: Option<Shadow>,
+    est: Option<Estimate>,
+    /// Cycle the stored estimate is valid for (advanced by propagation).
+    est_cycle: u64,
+    /// Cycle of the last estimate actually received.
+    received_cycle: u64,
+    observer_alarm: bool,
+    controller_silent: u32,
+    controller_alarm: bool,
+    u_prev: Input,
+    /// Pass valid commands through the CBF (false: `--cbf none`, only the
+    /// checks, the fallback and the actuator clamp remain).
+    filtering: bool,
+    /// Vetoes per reason.
+    pub vetoes: VetoCounts,
+    /// Cycles in which the fallback law drove the plant.
+    pub fallback_cycles: u64,
+    /// Largest |u_i| ever published.
+    pub max_abs_u: f64,
+    /// Alarms raised.
+    pub alarms: Log<Alarm>,
+    /// Swaps that ended.
+    pub swaps: Log<SwapEvent>,
+}
+
+impl Gate {
+    /// A gate with `active` as the controller in charge.
+    pub fn new(cfg: GateConfig, cbf: CbfFilter, params: &Params, active: u32) -> Self {
+        Self {
+            cfg,
+            cbf,
+            plant: Plant::new(*params),
+            active,
+            shadow: None,
+            est: None,
+            est_cycle: 0,
+            received_cycle: 0,
+            observer_alarm: false,
+            controller_silent: 0,
+            controller_alarm: false,
+            u_prev: Input::zeros(),
+            filtering: true,
+            vetoes: VetoCounts::default(),
+            fallback_cycles: 0,
+            max_abs_u: 0.0,
+            alarms: Log::default(),
+            swaps: Log::default(),
+        }
+    }
+
+    /// Switch the CBF off (valid commands pass unmodified; vetoed ones
+    /// still get the unfiltered fallback law and the actuator clamp).
+    pub fn set_filtering(&mut self, on: bool) {
+        self.filtering = on;
+    }
+
+    /// Abort the swap under way (its shadow process died): logged as
+    /// refused at `cycle`, the active controller stays.
+    pub fn abort_swap(&mut self, cycle: u64) -> Option<SwapEvent> {
+        let sh = self.shadow.take()?;
+        let ev = SwapEvent {
+            cycle,
+            from: self.active,
+            to: sh.id,
+            du: 0.0,
+            outcome: SwapOutcome::RefusedSilent,
+        };
+        self.swaps.push(ev);
+        self.alarms.push(Alarm {
+            cycle,
+            kind: AlarmKind::SwapRefused,
+        });
+        Some(ev)
+    }
+
+    /// The input applied last (u_{k−1}).
+    pub fn u_prev(&self) -> Input {
+        self.u_prev
+    }
+
+    /// Controller id in charge.
+    pub fn active(&self) -> u32 {
+        self.active
+    }
+
+    /// Controller id warming up in shadow, if any.
+    pub fn shadow(&self) -> Option<u32> {
+        self.shadow.map(|s| s.id)
+    }
+
+    /// The active controller is silent past the timeout (the supervisor
+    /// should restart or replace it).
+    pub fn controller_silent(&self) -> bool {
+        self.controller_alarm
+    }
+
+    /// Start a swap to controller `to` at `cycle`; a swap already under way
+    /// is replaced. Asking for the active id does nothing.
+    pub fn request_swap(&mut self, to: u32, cycle: u64) {
+        if to != self.active && to != 0 {
+            self.shadow = Some(Shadow {
+                id: to,
+                good: 0,
+                silent: 0,
+                started: cycle,
+            });
+        }
+    }
+
+    /// The estimate for cycle `k` arrived.
+    pub fn on_estimate(&mut self, k: u64, est: Estimate) {
+        self.est = Some(est);
+        self.est_cycle = k;
+        self.received_cycle = k;
+    }
+
+    fn classify(&self, c: &CommandIn, k: u64, now_ns: u64) -> Option<Veto> {
+        if c.seq != k || now_ns.saturating_sub(c.published_ns) > self.cfg.max_age_ns {
+            Some(Veto::Stale)
+        } else if !c.u.iter().all(|v| v.is_finite()) {
+            Some(Veto::NonFinite)
+        } else if c.u.amax() > self.cbf.u_hard() {
+            Some(Veto::OutOfBounds)
+        } else {
+            None
+        }
+    }
+
+    /// The estimate to act on at cycle `k`: the received one, or after the
+    /// observer timeout the last one propagated by the model with u_{k−1}.
+    fn estimate(&mut self, k: u64) -> (Option<Estimate>, bool) {
+        let Some(est) = self.est else {
+            return (None, false);
+        };
+        if k == self.received_cycle {
+            if self.observer_alarm {
+                self.observer_alarm = false;
+                self.alarms.push(Alarm {
+                    cycle: k,
+                    kind: AlarmKind::ObserverRecovered,
+                });
+            }
+            return (Some(est), false);
+        }
+        let missed = k.saturating_sub(self.received_cycle);
+        if missed >= self.cfg.observer_timeout as u64 && !self.observer_alarm {
+            self.observer_alarm = true;
+            self.alarms.push(Alarm {
+                cycle: k,
+                kind: AlarmKind::ObserverSilent,
+            });
+        }
+        if k <= self.est_cycle {
+            return (Some(est), true);
+        }
+        // Propagate one period: the stored estimate advances by one cycle.
+        let mut x = State::zeros();
+        x.fixed_rows_mut::<4>(0).copy_from(&est.q1);
+        x.fixed_rows_mut::<4>(4).copy_from(&est.q2);
+        let zero = slosh_model::Q4::zeros();
+        let u = self.u_prev;
+        let plant = self.plant;
+        let mut f = |t: f64, s: &State| plant.deriv(t, s, &u, &zero);
+        let x1 = slosh_model::integrate::rk4_step(&mut f, 0.0, &x, self.cfg.dt);
+        let next = Estimate {
+            q1: x1.fixed_rows::<4>(0).into_owned(),
+            q2: x1.fixed_rows::<4>(4).into_owned(),
+            q3: zero,
+        };
+        self.est = Some(next);
+        self.est_cycle = k;
+        (Some(next), true)
+    }
+
+    /// Decide the actuation of cycle `k` from the commands that arrived.
+    pub fn decide(&mut self, k: u64, now_ns: u64, cmds: &[CommandIn]) -> Decision {
+        let (est, propagated) = self.estimate(k);
+        let Some(est) = est else {
+            // No estimate has ever arrived: hold still.
+            return self.finish(
+                k,
+                Input::zeros(),
+                f64::NAN,
+                Some(Veto::Missing),
+                true,
+                None,
+                false,
+            );
+        };
+        // The active controller's latest command, and the shadow's.
+        let mut active_cmd = None;
+        let mut shadow_cmd = None;
+        for c in cmds {
+            if c.controller_id == self.active {
+                active_cmd = Some(*c);
+            } else if Some(c.controller_id) == self.shadow.map(|s| s.id) {
+                shadow_cmd = Some(*c);
+            } else {
+                self.vetoes.add(Veto::WrongController);
+            }
+        }
+        let swap = self.advance_swap(k, now_ns, shadow_cmd, &est);
+        if let Some(ev) = swap {
+            if ev.outcome == SwapOutcome::Switched {
+                active_cmd = shadow_cmd;
+            }
+        }
+        let veto = match active_cmd {
+            None => Some(Veto::Missing),
+            Some(c) => self.classify(&c, k, now_ns),
+        };
+        self.watch_controller(k, veto);
+        match (veto, active_cmd) {
+            (None, Some(c)) if !self.filtering => {
+                let h = self.cbf.h(&est);
+                let mut swap = swap;
+                if let Some(ev) = swap.as_mut().filter(|e| e.outcome == SwapOutcome::Switched) {
+                    ev.du = (c.u - self.u_prev).norm();
+                }
+                self.finish(k, c.u, h, None, false, swap, propagated)
+            }
+            (v, _) if !self.filtering => {
+                let fb = self.cbf.fallback(&est);
+                let h = self.cbf.h(&est);
+                self.finish(k, fb, h, v, true, swap, propagated)
+            }
+            (None, Some(c)) => {
+                let o = self.cbf.filter(c.u, &est);
+                let veto = o.modified.then_some(Veto::CbfModified);
+                let mut swap = swap;
+                if let Some(ev) = swap.as_mut().filter(|e| e.outcome == SwapOutcome::Switched) {
+                    ev.du = (o.u - self.u_prev).norm();
+                }
+                self.finish(k, o.u, o.h, veto, false, swap, propagated)
+            }
+            (v, _) => {
+                let fb = self.cbf.fallback(&est);
+                let o = self.cbf.filter(fb, &est);
+                self.finish(k, o.u, o.h, v, true, swap, propagated)
+            }
+        }
+    }
+
+    fn advance_swap(
+        &mut self,
+        k: u64,
+        now_ns: u64,
+        cmd: Option<CommandIn>,
+        _est: &Estimate,
+    ) -> Option<SwapEvent> {
+        let mut sh = self.shadow?;
+        let verdict = cmd.map(|c| self.classify(&c, k, now_ns));
+        let outcome = match verdict {
+            Some(None) => {
+                sh.good += 1;
+                sh.silent = 0;
+                (sh.good >= self.cfg.warmup).then_some(SwapOutcome::Switched)
+            }
+            Some(Some(Veto::NonFinite | Veto::OutOfBounds)) => Some(SwapOutcome::RefusedInvalid),
+            Some(Some(_)) | None => {
+                sh.good = 0;
+                sh.silent += 1;
+                // A shadow still starting up gets a grace period of a few
+                // warm-up windows before its silence counts as failure.
+                let grace = k.saturating_sub(sh.started) < 4 * self.cfg.warmup as u64 + 1000;
+                (!grace && sh.silent >= self.cfg.controller_timeout)
+                    .then_some(SwapOutcome::RefusedSilent)
+            }
+        };
+        self.shadow = Some(sh);
+        let outcome = outcome?;
+        let ev = SwapEvent {
+            cycle: k,
+            from: self.active,
+            to: sh.id,
+            du: 0.0,
+            outcome,
+        };
+        self.shadow = None;
+        if outcome == SwapOutcome::Switched {
+            self.active = sh.id;
+            self.controller_silent = 0;
+            self.controller_alarm = false;
+            self.alarms.push(Alarm {
+                cycle: k,
+                kind: AlarmKind::SwapDone,
+            });
+        } else {
+            self.alarms.push(Alarm {
+                cycle: k,
+                kind: AlarmKind::SwapRefused,
+            });
+        }
+        Some(ev)
+    }
+
+    fn watch_controller(&mut self, k: u64, veto: Option<Veto>) {
+        if matches!(veto, Some(Veto::Missing | Veto::Stale)) {
+            self.controller_silent = self.controller_silent.saturating_add(1);
+            if self.controller_silent >= self.cfg.controller_timeout && !self.controller_alarm {
+                self.controller_alarm = true;
+                self.alarms.push(Alarm {
+                    cycle: k,
+                    kind: AlarmKind::ControllerSilent,
+                });
+            }
+        } else {
+            self.controller_silent = 0;
+            if self.controller_alarm {
+                self.controller_alarm = false;
+                self.alarms.push(Alarm {
+                    cycle: k,
+                    kind: AlarmKind::ControllerRecovered,
+                });
+            }
+        }
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn finish(
+        &mut self,
+        _k: u64,
+        u: Input,
+        h: f64,
+        veto: Option<Veto>,
+        fallback: bool,
+        swap: Option<SwapEvent>,
+        propagated: bool,
+    ) -> Decision {
+        // Last line of defence: the plant never sees a non-finite or
+        // out-of-bounds value, whatever happened above.
+        let u = crate::sim::actuator(u, self.cbf.u_hard());
+        if let Some(v) = veto {
+            self.vetoes.add(v);
+        }
+        if fallback {
+            self.fallback_cycles += 1;
+        }
+        if let Some(ev) = swap {
+            self.swaps.push(ev);
+        }
+        self.max_abs_u = self.max_abs_u.max(u.amax());
+        self.u_prev = u;
+        Decision {
+            u,
+            h,
+            veto,
+            fallback,
+            active: self.active,
+            swap,
+            propagated,
+        }
+    }
+}

@@ -1,0 +1,448 @@
+//! Lyapunov-based MPC (3.29), one clarabel solve per cycle.
+//!
+//! Prediction: the tracking-error dynamics of the linearised model (4.1)-(4.2),
+//! ė = A e + B ũ + c, ũ = u − u_r, with the affine term c = d̂ − d_r held over
+//! the horizon: d̂ = q̂₃ + M_J(q̂)u_r − (A x̂ + B u_r)|_accel is what the ESO says
+//! the plant does beyond the linear model (nonlinearity and disturbance), d_r
+//! the same for the reference. Exact zero-order-hold discretisation with the
+//! prediction step `lmpc.step`, `lmpc.horizon` steps, condensed to the 2N
+//! inputs ũ₀..ũ_{N−1}. The reference over the horizon is the second-order
+//! Taylor extrapolation of the current RefPoint (q, q̇, q̈; u_r held), because
+//! the controller sees one RefPoint per cycle.
+//!
+//! Problem (3.29): min Σ_{j=1..N} e_jᵀ Q e_j + e_Nᵀ (X/h) e_N + Σ_{j=0..N−1} ũ_jᵀ R ũ_j
+//! (X: the CARE solution for Q, R, a terminal cost the thesis does not state)
+//! s.t. |u_r + ũ_j| ≤ u_hard per axis (the actuator bound every controller
+//! meets at the plant: a time-optimal plan already rides limits.u_max, so a
+//! box at u_max would leave no room for feedback), the η̄ hard constraint
+//! ‖(x1, y1)_j‖ ≤ η̄max / g for j = 1..N as second-order cones (exact on the
+//! linear prediction), and the Lyapunov contraction against SMC on the first
+//! move: V̇(u) = sᵀ(w + M_J u) ≤ V̇(u_smc) ⇔ sᵀ M_J u₀ ≤ sᵀ M_J u_smc, with s and
+//! u_smc of (3.20)-(3.23) (u_smc saturated to the box so the two constraints
+//! are jointly feasible when the cones allow). The cones are
+//! ‖p_j‖ ≤ r_max + σ with one slack σ ≥ 0 priced by an exact L1 penalty: hard
+//! whenever the constraint can be met, and minimising the excess once the
+//! state is already beyond the limit (a strictly hard constraint is then
+//! infeasible and would leave only the fallback); [`Lmpc::slack_cycles`]
+//! counts those cycles. If a solve fails, the saturated u_smc is applied and
+//! counted in [`Lmpc::failures`].
+//!
+//! Per cycle only q (linear cost), one row of A and b change: the Hessian is
+//! constant, so the solver is built once and its data overwritten in place
+//! (`update_q`/`update_A`/`update_b`; presolve and zero-dropping disabled).
+//! clarabel 0.11 is an interior-point solver without warm starts, so "warm
+//! start" here is the reused solver and KKT structure; each solve still
+//! starts from clarabel's own initial point.
+
+use clarabel::algebra::CscMatrix;
+use clarabel::solver::{
+    DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
+};
+use nalgebra::{SMatrix, Vector4};
+use slosh_model::linear::{a_linear, b_linear};
+use slosh_model::{Input, Params, RefPoint, State};
+
+use crate::common::FadeOffset;
+use crate::mj::MjAt;
+use crate::smc::Smc;
+use crate::{ControlError, Controller, Estimate};
+
+/// LMPC controller.
+pub struct Lmpc {
+    params: Params,
+    n: usize,
+    h: f64,
+    u_max: [f64; 2],
+    r_max: f64,
+    eta_constraint: bool,
+    smc: Smc,
+    /// Condensed cost: f = fe·e0 + fc·c (row-major, 2N×8 and 2N×4).
+    fe: Vec<f64>,
+    fc: Vec<f64>,
+    /// Sloshing position prediction p_j = pe·e0 + pc·c + (Γ_p U), row-major 2N×8, 2N×4.
+    pe: Vec<f64>,
+    pc: Vec<f64>,
+    solver: DefaultSolver<f64>,
+    q: Vec<f64>,
+    a_nz: Vec<f64>,
+    b: Vec<f64>,
+    /// Positions in a_nz of the Lyapunov row entries (columns 0 and 1).
+    lyap_idx: [usize; 2],
+    fade: FadeOffset,
+    failures: u64,
+    solves: u64,
+    slack_cycles: u64,
+    iterations: u64,
+}
+
+type M14 = SMatrix<f64, 14, 14>;
+
+/// L1 price of the η̄ slack σ (cost units per metre of sloshing radius): far
+/// above any multiplier of the cone constraints, so σ = 0 whenever the hard
+/// constraint is feasible (exact penalty) and σ > 0 only once the state is
+/// already beyond the limit, where a strictly hard constraint is infeasible.
+const SLACK_PENALTY: f64 = 1e7;
+
+impl Lmpc {
+    /// Build from the scenario's LMPC settings, the SMC gains of the Lyapunov
+    /// constraint, and the limits.
+    pub fn new(
+        c: &slosh_scenario::Lmpc,
+        smc: &slosh_scenario::Smc,
+        limits: &slosh_scenario::Limits,
+        params: &Params,
+    ) -> Result<Self, ControlError> {
+        let n = c.horizon;
+        if !(1..=100).contains(&n) {
+            return Err(ControlError::config(
+                "controller.lmpc.horizon",
+                format!("must be in 1..=100 steps, got {n}"),
+            ));
+        }
+        if !c.step.is_finite() || c.step <= 0.0 {
+            return Err(ControlError::config(
+                "controller.lmpc.step",
+                format!("must be finite and > 0, got {}", c.step),
+            ));
+        }
+        if c.q.iter().any(|v| !v.is_finite() || *v < 0.0) {
+            return Err(ControlError::config(
+                "controller.lmpc.q",
+                format!("entries must be finite and >= 0, got {:?}", c.q),
+            ));
+        }
+        if c.r.iter().any(|v| !v.is_finite() || *v <= 0.0) {
+            return Err(ControlError::config(
+                "controller.lmpc.r",
+                format!("entries must be finite and > 0, got {:?}", c.r),
+            ));
+        }
+        let u_bound = limits.u_hard();
+        if !u_bound.is_finite() || u_bound <= 0.0 {
+            return Err(ControlError::config(
+                "limits.u_hard",
+                format!("must be finite and > 0, got {u_bound}"),
+            ));
+        }
+        let h = c.step;
+        // Exact ZOH of ė = A e + B ũ + E c with E = [0; I4].
+        let a = a_linear(params);
+        let b = b_linear();
+        let mut m = M14::zeros();
+        m.fixed_view_mut::<8, 8>(0, 0).copy_from(&a);
+        m.fixed_view_mut::<8, 2>(0, 8).copy_from(&b);
+        for i in 0..4 {
+            m[(4 + i, 10 + i)] = 1.0;
+        }
+        let md = (m * h).exp();
+        let ad: SMatrix<f64, 8, 8> = md.fixed_view::<8, 8>(0, 0).into_owned();
+        let bd: SMatrix<f64, 8, 2> = md.fixed_view::<8, 2>(0, 8).into_owned();
+        let ed: SMatrix<f64, 8, 4> = md.fixed_view::<8, 4>(0, 10).into_owned();
+        // Stacked predictions e_j = Φ_j e0 + Σ_{i<j} A^{j−1−i} B ũ_i + Ψ_j c, j = 1..N.
+        let nx = 8 * n;
+        let nu = 2 * n;
+        let mut phi = vec![SMatrix::<f64, 8, 8>::identity(); n + 1];
+        let mut psi = vec![SMatrix::<f64, 8, 4>::zeros(); n + 1];
+        for j in 1..=n {
+            phi[j] = ad * phi[j - 1];
+            psi[j] = ad * psi[j - 1] + ed;
+        }
+        // Γ (nx × nu), dense.
+        let mut gam = nalgebra::DMatrix::<f64>::zeros(nx, nu);
+        for j in 1..=n {
+            for i in 0..j {
+                let blk = phi[j - 1 - i] * bd;
+                gam.view_mut((8 * (j - 1), 2 * i), (8, 2)).copy_from(&blk);
+            }
+        }
+        // Stage weights Q on e_1..e_N, plus the terminal weight X/h on e_N with X
+        // the CARE solution for (Q, R): the discrete sum Σ(eᵀQe + ũᵀRũ) is
+        // ≈ (1/h)∫(·)dt, whose cost-to-go is eᵀXe/h. Without it a 0.1 s horizon
+        // is far shorter than the tracking dynamics and the feedback is weak.
+        let qd = SMatrix::<f64, 8, 8>::from_diagonal(&nalgebra::SVector::<f64, 8>::from(c.q));
+        let rd = SMatrix::<f64, 2, 2>::from_diagonal(&nalgebra::Vector2::new(c.r[0], c.r[1]));
+        let xterm = crate::lqr::care(&a, &b, &qd, &rd)? / h;
+        let mut qbar = nalgebra::DMatrix::<f64>::zeros(nx, nx);
+        for j in 0..n {
+            for i in 0..8 {
+                qbar[(8 * j + i, 8 * j + i)] = c.q[i];
+            }
+        }
+        qbar.view_mut((8 * (n - 1), 8 * (n - 1)), (8, 8))
+            .zip_apply(&xterm, |q, x| *q += x);
+        let mut phis = nalgebra::DMatrix::<f64>::zeros(nx, 8);
+        let mut psis = nalgebra::DMatrix::<f64>::zeros(nx, 4);
+        for j in 1..=n {
+            phis.view_mut((8 * (j - 1), 0), (8, 8)).copy_from(&phi[j]);
+            psis.view_mut((8 * (j - 1), 0), (8, 4)).copy_from(&psi[j]);
+        }
+        let gq = gam.transpose() * &qbar;
+        let mut hess = &gq * &gam;
+        for j in 0..n {
+            hess[(2 * j, 2 * j)] += c.r[0];
+            hess[(2 * j + 1, 2 * j + 1)] += c.r[1];
+        }
+        // Objective ½UᵀPU + qᵀU with P = 2H, q = 2f.
+        let fe_m = &gq * &phis * 2.0;
+        let fc_m = &gq * &psis * 2.0;
+        let row_major = |mm: &nalgebra::DMatrix<f64>| {
+            let mut v = Vec::with_capacity(mm.nrows() * mm.ncols());
+            for i in 0..mm.nrows() {
+                for j in 0..mm.ncols() {
+                    v.push(mm[(i, j)]);
+                }
+            }
+            v
+        };
+        // Sloshing positions (x1, y1) of each predicted step.
+        let mut pe_m = nalgebra::DMatrix::<f64>::zeros(nu, 8);
+        let mut pc_m = nalgebra::DMatrix::<f64>::zeros(nu, 4);
+        let mut gp = nalgebra::DMatrix::<f64>::zeros(nu, nu);
+        for j in 0..n {
+            for k in 0..2 {
+                pe_m.row_mut(2 * j + k).copy_from(&phis.row(8 * j + k));
+                pc_m.row_mut(2 * j + k).copy_from(&psis.row(8 * j + k));
+                gp.row_mut(2 * j + k).copy_from(&gam.row(8 * j + k));
+            }
+        }
+        // P, upper triangle in CSC.
+        let mut pcol = vec![0usize];
+        let mut prow = Vec::new();
+        let mut pval = Vec::new();
+        for j in 0..nu {
+            for i in 0..=j {
+                prow.push(i);
+                pval.push(2.0 * 0.5 * (hess[(i, j)] + hess[(j, i)]));
+            }
+            pcol.push(prow.len());
+        }
+        pcol.push(prow.len()); // slack σ: no quadratic cost
+        let p = CscMatrix::new(nu + 1, nu + 1, pcol, prow, pval);
+        // A rows: 0 Lyapunov; 1..=4N box (+ũ_j ≤ ub, −ũ_j ≤ lb); 4N+1: σ ≥ 0;
+        // then N SOC blocks of 3 rows from SOC0 = 4N + 2: [r_max + σ; p_j].
+        let soc0 = 2 + 4 * n;
+        let m_rows = soc0 + 3 * n;
+        let mut acol = vec![0usize];
+        let mut arow = Vec::new();
+        let mut aval = Vec::new();
+        let mut lyap_idx = [0usize; 2];
+        for col in 0..nu {
+            let (jstep, axis) = (col / 2, col % 2);
+            if jstep == 0 {
+                lyap_idx[axis] = arow.len();
+                arow.push(0);
+                aval.push(1.0);
+            }
+            // Box rows: upper bound row 1 + 4j + axis, lower bound 1 + 4j + 2 + axis.
+            arow.push(1 + 4 * jstep + axis);
+            aval.push(1.0);
+            arow.push(1 + 4 * jstep + 2 + axis);
+            aval.push(-1.0);
+            // SOC rows: block j' (step j'+1) row 1+axis: −Γ_p.
+            for jp in 0..n {
+                let g = gp[(2 * jp + axis, col)];
+                if jp >= jstep {
+                    arow.push(soc0 + 3 * jp + 1 + axis);
+                    aval.push(-g);
+                }
+            }
+            acol.push(arow.len());
+        }
+        // Slack column: −σ ≤ 0, and s₀ = r_max + σ in every cone.
+        arow.push(1 + 4 * n);
+        aval.push(-1.0);
+        for jp in 0..n {
+            arow.push(soc0 + 3 * jp);
+            aval.push(-1.0);
+        }
+        acol.push(arow.len());
+        let amat = CscMatrix::new(m_rows, nu + 1, acol, arow, aval.clone());
+        let mut cones = vec![SupportedConeT::NonnegativeConeT(2 + 4 * n)];
+        for _ in 0..n {
+            cones.push(SupportedConeT::SecondOrderConeT(3));
+        }
+        let r_max = limits.eta_max / params.eta_gain;
+        let mut bvec = vec![0.0; m_rows];
+        bvec[0] = 1e9;
+        for j in 0..n {
+            for k in 0..4 {
+                bvec[1 + 4 * j + k] = u_bound;
+            }
+            bvec[soc0 + 3 * j] = if c.eta_constraint { r_max } else { 1e9 };
+        }
+        let settings: DefaultSettings<f64> = DefaultSettingsBuilder::default()
+            .verbose(false)
+            .presolve_enable(false)
+            .input_sparse_dropzeros(false)
+            .max_iter(60)
+            .tol_gap_abs(1e-7)
+            .tol_gap_rel(1e-7)
+            .tol_feas(1e-7)
+            .build()
+            .map_err(|e| ControlError::Numerical(format!("LMPC settings: {e}")))?;
+        let mut qv = vec![0.0; nu + 1];
+        qv[nu] = SLACK_PENALTY;
+        let solver = DefaultSolver::new(&p, &qv, &amat, &bvec, &cones, settings)
+            .map_err(|e| ControlError::Numerical(format!("LMPC setup: {e}")))?;
+        Ok(Self {
+            params: *params,
+            n,
+            h,
+            u_max: [u_bound; 2],
+            r_max,
+            eta_constraint: c.eta_constraint,
+            smc: Smc::new(smc, params)?,
+            fe: row_major(&fe_m),
+            fc: row_major(&fc_m),
+            pe: row_major(&pe_m),
+            pc: row_major(&pc_m),
+            solver,
+            q: qv,
+            a_nz: aval,
+            b: bvec,
+            lyap_idx,
+            fade: FadeOffset::default(),
+            failures: 0,
+            solves: 0,
+            slack_cycles: 0,
+            iterations: 0,
+        })
+    }
+
+    /// Solves that failed (the saturated SMC law was applied instead).
+    pub fn failures(&self) -> u64 {
+        self.failures
+    }
+
+    /// Cycles in which the η̄ constraint could not be met (slack σ > 0).
+    pub fn slack_cycles(&self) -> u64 {
+        self.slack_cycles
+    }
+
+    /// Interior-point iterations summed over all solves.
+    pub fn iterations(&self) -> u64 {
+        self.iterations
+    }
+
+    /// Solves attempted.
+    pub fn solves(&self) -> u64 {
+        self.solves
+    }
+
+    /// Horizon (steps) and prediction step (s).
+    pub fn horizon(&self) -> (usize, f64) {
+        (self.n, self.h)
+    }
+
+    fn sat(&self, u: Input) -> Input {
+        Input::new(
+            u.x.clamp(-self.u_max[0], self.u_max[0]),
+            u.y.clamp(-self.u_max[1], self.u_max[1]),
+        )
+    }
+
+    fn law(&mut self, est: &Estimate, r: &RefPoint) -> Input {
+        let p = &self.params;
+        let w2 = p.omega1 * p.omega1;
+        let cz = 2.0 * p.zeta1 * p.omega1;
+        // e0 = x̂ − x_r.
+        let mut e0 = State::zeros();
+        for i in 0..4 {
+            e0[i] = est.q1[i] - r.q[i];
+            e0[i + 4] = est.q2[i] - r.dq[i];
+        }
+        let ur = r.u;
+        let mj = MjAt::at(p, &est.q1);
+        let lin = |q: &slosh_model::Q4, dq: &slosh_model::Q4, u: &Input| {
+            Vector4::new(
+                -w2 * q[0] - cz * dq[0] - u.x,
+                -w2 * q[1] - cz * dq[1] - u.y,
+                u.x,
+                u.y,
+            )
+        };
+        let dhat = est.q3 + mj.apply(&ur) - lin(&est.q1, &est.q2, &ur);
+        let dref = r.ddq - lin(&r.q, &r.dq, &ur);
+        let c = dhat - dref;
+        if !(e0.iter().all(|v| v.is_finite()) && c.iter().all(|v| v.is_finite())) {
+            return self.sat(ur);
+        }
+        let u_smc_raw = self.smc.law(est, r);
+        let u_smc = self.sat(u_smc_raw);
+        let s = self.smc.sliding();
+        let nu = 2 * self.n;
+        for i in 0..nu {
+            let mut acc = 0.0;
+            for k in 0..8 {
+                acc += self.fe[i * 8 + k] * e0[k];
+            }
+            for k in 0..4 {
+                acc += self.fc[i * 4 + k] * c[k];
+            }
+            self.q[i] = acc;
+        }
+        // Lyapunov row: sᵀM_J ũ₀ ≤ sᵀM_J (u_smc − u_r).
+        let smj = mj.matrix().transpose() * s;
+        self.a_nz[self.lyap_idx[0]] = smj.x;
+        self.a_nz[self.lyap_idx[1]] = smj.y;
+        self.b[0] = smj.dot(&(u_smc - ur));
+        let n = self.n;
+        for j in 0..n {
+            for k in 0..2 {
+                self.b[1 + 4 * j + k] = self.u_max[k] - ur[k];
+                self.b[1 + 4 * j + 2 + k] = self.u_max[k] + ur[k];
+            }
+            // Reference sloshing position at step j+1 (Taylor), plus the free response.
+            let tau = (j + 1) as f64 * self.h;
+            for k in 0..2 {
+                let row = 2 * j + k;
+                let mut acc = r.q[k] + r.dq[k] * tau + 0.5 * r.ddq[k] * tau * tau;
+                for m in 0..8 {
+                    acc += self.pe[row * 8 + m] * e0[m];
+                }
+                for m in 0..4 {
+                    acc += self.pc[row * 4 + m] * c[m];
+                }
+                self.b[2 + 4 * n + 3 * j + 1 + k] = acc;
+            }
+            self.b[2 + 4 * n + 3 * j] = if self.eta_constraint { self.r_max } else { 1e9 };
+        }
+        self.solves += 1;
+        let sv = &mut self.solver;
+        let ok = sv.update_q(&self.q).is_ok()
+            && sv.update_A(&self.a_nz).is_ok()
+            && sv.update_b(&self.b).is_ok();
+        if ok {
+            sv.solve();
+            self.iterations += sv.solution.iterations as u64;
+            if matches!(
+                sv.solution.status,
+                SolverStatus::Solved | SolverStatus::AlmostSolved
+            ) {
+                let x = &sv.solution.x;
+                let u = Input::new(ur.x + x[0], ur.y + x[1]);
+                if u.iter().all(|v| v.is_finite()) {
+                    if x[nu] > 1e-9 * self.r_max {
+                        self.slack_cycles += 1;
+                    }
+                    return u;
+                }
+            }
+        }
+        self.failures += 1;
+        u_smc
+    }
+}
+
+impl Controller for Lmpc {
+    fn step(&mut self, est: &Estimate, r: &RefPoint, dt: f64) -> Input {
+        let u = self.law(est, r);
+        self.fade.apply(u, dt)
+    }
+    fn init_bumpless(&mut self, _est: &Estimate, _r: &RefPoint, u_prev: Input) {
+        self.fade.arm(u_prev);
+    }
+    fn name(&self) -> &'static str {
+        "lmpc"
+    }
+}

@@ -1,0 +1,97 @@
+//! The per-cycle calls do not allocate (counted by a global allocator in
+//! this test binary). clarabel's solve is counted separately: it is reused
+//! with update_q/update_A/update_b, and this test records whether its
+//! interior-point iterations allocate.
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
+
+use slosh_control::flatref::LinearRestToRest;
+use slosh_control::sim::ClosedLoop;
+use slosh_control::{CbfFilter, CbfForm, Law};
+use slosh_model::{Params, Reference};
+use slosh_scenario::Scenario;
+
+struct Counting;
+
+thread_local! {
+    // Per thread: the test harness allocates on other threads meanwhile.
+    static ALLOCS: Cell<usize> = const { Cell::new(0) };
+}
+
+fn bump() {
+    let _ = ALLOCS.try_with(|c| c.set(c.get() + 1));
+}
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
+        bump();
+        unsafe { System.alloc(l) }
+    }
+    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
+        unsafe { System.dealloc(p, l) }
+    }
+    unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
+        bump();
+        unsafe { System.realloc(p, l, n) }
+    }
+}
+
+#[global_allocator]
+static A: Counting = Counting;
+
+fn count<R>(f: impl FnOnce() -> R) -> (R, usize) {
+    let before = ALLOCS.with(|c| c.get());
+    let r = f();
+    (r, ALLOCS.with(|c| c.get()) - before)
+}
+
+#[test]
+fn per_cycle_steps_do_not_allocate() {
+    let toml = "start = { x = 0.0, y = 0.0 }\ngoal = { x = 4.0, y = 1.0 }\n[limits]\neta_max = 0.004\n[disturbance]\nsigma = 0.05\nmismatch = true\n";
+    let s = Scenario::from_toml(toml, "alloc").unwrap();
+    let p = Params::from_config(&s.model).unwrap();
+    // Fast enough that the CBF acts (planned η̄ above 4 mm).
+    let r = LinearRestToRest::new(&p, (0.0, 0.0), (4.0, 1.0), 3.0);
+    let dt = 1e-3;
+    let mut lmpc_allocs = 0;
+    let mut qp_allocs = 0;
+    for law in Law::ALL {
+        let mut cl = ClosedLoop::new(&s, law, None, 1, r.duration()).unwrap();
+        let mk = |f| {
+            CbfFilter::new(f, &s.cbf, &s.limits, &p)
+                .unwrap()
+                .with_eso(true, &s.eso, dt)
+        };
+        let mut cf = mk(CbfForm::ClosedForm);
+        let mut qp = mk(CbfForm::Qp);
+        for k in 0..4000u64 {
+            let t = k as f64 * dt;
+            let q = cl.plant.measure();
+            let (est, n) = count(|| cl.eso.step(dt, q, cl.u_prev));
+            assert_eq!(n, 0, "eso allocated");
+            let rp = r.at(t);
+            let (u, n) = count(|| cl.controller.step(&est, &rp, dt));
+            if law == Law::Lmpc {
+                lmpc_allocs += n;
+            } else {
+                assert_eq!(n, 0, "{law} allocated");
+            }
+            let (o, n) = count(|| cf.filter(u, &est));
+            assert_eq!(n, 0, "closed-form filter allocated");
+            let (_, n) = count(|| qp.filter(u, &est));
+            qp_allocs += n;
+            let (_, n) = count(|| {
+                let d = cl.noise.sample(k);
+                cl.plant.step(o.u, d);
+            });
+            assert_eq!(n, 0, "plant/noise allocated");
+            cl.u_prev = o.u;
+        }
+        if law == Law::Tsmc {
+            assert!(qp.qp_stats().0 > 50, "QP never solved: {:?}", qp.qp_stats());
+        }
+    }
+    // Reported, not asserted: clarabel's own per-solve behaviour.
+    println!("clarabel allocations: LMPC {lmpc_allocs} over 4000 cycles, CBF-QP {qp_allocs} over 16000 cycles");
+}

@@ -1,0 +1,131 @@
+//! CLOCK_MONOTONIC time, absolute-deadline sleeps and CPU placement (Linux).
+
+/// CLOCK_MONOTONIC now, in ns. The same clock in every process of the
+/// machine, so stamps from different processes compare.
+#[inline]
+pub fn now_ns() -> u64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: ts is a valid, writable timespec; CLOCK_MONOTONIC always exists on Linux.
+    unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
+    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+}
+
+/// How the plant waits for its next period.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SleepMode {
+    /// clock_nanosleep(TIMER_ABSTIME) to the deadline.
+    Sleep,
+    /// Sleep to `spin_ns` before the deadline, then spin on the clock.
+    SleepSpin {
+        /// Length of the final spin (ns).
+        spin_ns: u64,
+    },
+}
+
+/// Result of a sleep: woken normally or interrupted by a signal.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Woke {
+    /// The deadline passed.
+    OnTime,
+    /// A signal interrupted the sleep (check for termination).
+    Interrupted,
+}
+
+/// Sleep until the absolute CLOCK_MONOTONIC instant `deadline_ns`.
+#[inline]
+pub fn sleep_until(deadline_ns: u64, mode: SleepMode) -> Woke {
+    let target = match mode {
+        SleepMode::Sleep => deadline_ns,
+        SleepMode::SleepSpin { spin_ns } => deadline_ns.saturating_sub(spin_ns),
+    };
+    let ts = libc::timespec {
+        tv_sec: (target / 1_000_000_000) as libc::time_t,
+        tv_nsec: (target % 1_000_000_000) as libc::c_long,
+    };
+    // SAFETY: ts is valid; a null remain pointer is allowed with TIMER_ABSTIME.
+    let rc = unsafe {
+        libc::clock_nanosleep(
+            libc::CLOCK_MONOTONIC,
+            libc::TIMER_ABSTIME,
+            &ts,
+            core::ptr::null_mut(),
+        )
+    };
+    if rc == libc::EINTR {
+        return Woke::Interrupted;
+    }
+    if let SleepMode::SleepSpin { .. } = mode {
+        while now_ns() < deadline_ns {
+            core::hint::spin_loop();
+        }
+    }
+    Woke::OnTime
+}
+
+/// Pin the thread or process `pid` (0 = calling thread) to one CPU.
+pub fn set_affinity(pid: i32, cpu: usize) -> Result<(), String> {
+    // SAFETY: cpu_set_t is plain data; CPU_SET writes inside it.
+    unsafe {
+        let mut set: libc::cpu_set_t = core::mem::zeroed();
+        libc::CPU_SET(cpu, &mut set);
+        if libc::sched_setaffinity(pid, core::mem::size_of::<libc::cpu_set_t>(), &set) != 0 {
+            return Err(format!(
+                "affinity to CPU {cpu}: {}",
+                std::io::Error::last_os_error()
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// Give the thread or process `pid` (0 = calling thread) SCHED_FIFO at
+/// `priority` (1..=99).
+pub fn set_fifo(pid: i32, priority: i32) -> Result<(), String> {
+    let p = libc::sched_param {
+        sched_priority: priority,
+    };
+    // SAFETY: p is a valid sched_param.
+    if unsafe { libc::sched_setscheduler(pid, libc::SCHED_FIFO, &p) } != 0 {
+        return Err(format!(
+            "SCHED_FIFO {priority}: {}",
+            std::io::Error::last_os_error()
+        ));
+    }
+    Ok(())
+}
+
+/// Number of CPUs online.
+pub fn cpus() -> usize {
+    std::thread::available_parallelism()
+        .map(|n| n.get())
+        .unwrap_or(1)
+}
+
+/// Lock current and future pages in RAM (no page faults on the hot path).
+/// Best effort: returns the error text if not permitted.
+pub fn lock_memory() -> Result<(), String> {
+    // SAFETY: plain syscall.
+    if unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) } != 0 {
+        return Err(format!("mlockall: {}", std::io::Error::last_os_error()));
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn monotonic_and_sleep_reaches_deadline() {
+        let a = now_ns();
+        let d = a + 2_000_000;
+        assert_eq!(sleep_until(d, SleepMode::Sleep), Woke::OnTime);
+        assert!(now_ns() >= d);
+        let d2 = now_ns() + 1_000_000;
+        sleep_until(d2, SleepMode::SleepSpin { spin_ns: 200_000 });
+        assert!(now_ns() >= d2);
+    }
+}

@@ -1,0 +1,173 @@
+//! What every slosh process does the same way: errors and exit codes,
+//! logging, waiting for the trajectory and for START, statistics files.
+
+use core::time::Duration;
+use std::path::{Path, PathBuf};
+
+use iceoryx2::prelude::*;
+use iceoryx2::sample::Sample;
+use iceoryx2::waitset::WaitSetRunResult;
+
+use crate::samples::*;
+use crate::services::{Member, Sub, WireError};
+
+/// A process failure: bad input or a refused connection (exit 2), or a
+/// failure while running (exit 1).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ProcError {
+    /// Bad arguments, scenario, or a stack that refuses us.
+    #[error("{0}")]
+    Input(String),
+    /// Failed while running.
+    #[error("{0}")]
+    Failed(String),
+    /// A signal or STOP arrived before the run started: leave quietly.
+    #[error("stopped")]
+    Stopped,
+}
+
+impl From<WireError> for ProcError {
+    fn from(e: WireError) -> Self {
+        ProcError::Input(e.to_string())
+    }
+}
+
+impl ProcError {
+    /// Exit code: 2 input/refused, 1 failed, 0 stopped.
+    pub fn exit_code(&self) -> i32 {
+        match self {
+            ProcError::Input(_) => 2,
+            ProcError::Failed(_) => 1,
+            ProcError::Stopped => 0,
+        }
+    }
+}
+
+/// Run a process' body: one line on stderr and the exit code on failure.
+pub fn main_with(program: &str, body: impl FnOnce() -> Result<(), ProcError>) -> ! {
+    // iceoryx2 logs its own failures; ours are one line each.
+    set_log_level_from_env_or(LogLevel::Fatal);
+    owner_only();
+    let code = match body() {
+        Ok(()) => 0,
+        Err(ProcError::Stopped) => 0,
+        Err(e) => {
+            eprintln!("{program}: {e}");
+            e.exit_code()
+        }
+    };
+    std::process::exit(code)
+}
+
+/// Make every file this process creates owner-only (umask 077). iceoryx2
+/// 0.10 already creates its shm segments 0600, service files 0400 and
+/// sockets 0600 whatever the umask (tests/faults.rs checks under umask 000);
+/// this also covers its directories and our statistics.
+pub fn owner_only() {
+    // SAFETY: umask only sets the process' file creation mask.
+    unsafe {
+        libc::umask(0o077);
+    }
+}
+
+/// Wait (startup, not the hot path) for the planner's trajectory; the
+/// sample stays in shared memory and is read in place for the whole run.
+pub fn wait_trajectory(
+    member: &Member,
+    sub: &Sub<TrajectorySample>,
+    timeout: Duration,
+) -> Result<Sample<ipc::Service, TrajectorySample, ()>, ProcError> {
+    let t0 = std::time::Instant::now();
+    loop {
+        if let Some(s) = sub.next_in_place() {
+            s.payload()
+                .trajectory
+                .validate()
+                .map_err(|e| ProcError::Failed(format!("trajectory from the planner: {e}")))?;
+            return Ok(s);
+        }
+        if let Some(c) = member.next_control() {
+            if c.kind == control_kind::STOP {
+                return Err(ProcError::Stopped);
+            }
+        }
+        if member
+            .stack()
+            .node()
+            .wait(Duration::from_millis(2))
+            .is_err()
+        {
+            return Err(ProcError::Stopped);
+        }
+        if t0.elapsed() > timeout {
+            return Err(ProcError::Failed(format!(
+                "no trajectory from the planner within {} s",
+                timeout.as_secs()
+            )));
+        }
+    }
+}
+
+/// Publish READY, then block (WaitSet on the Control listener) until START
+/// (returned) or STOP / a signal ([`ProcError::Stopped`]).
+pub fn wait_start(member: &Member) -> Result<Control, ProcError> {
+    member.status(status_state::READY, 0, 0);
+    let ws = WaitSetBuilder::new()
+        .create::<ipc::Service>()
+        .map_err(|e| ProcError::Failed(format!("waitset: {e}")))?;
+    let listener = member
+        .control()
+        .listener()
+        .ok_or_else(|| ProcError::Failed("control subscriber has no listener".into()))?;
+    let guard = ws
+        .attach_notification(listener)
+        .map_err(|e| ProcError::Failed(format!("waitset: {e}")))?;
+    let mut got = None;
+    loop {
+        let r = ws.wait_and_process_once_with_timeout(
+            |id| {
+                if id.has_event_from(&guard) {
+                    while let Some(c) = member.next_control() {
+                        if c.kind == control_kind::START || c.kind == control_kind::STOP {
+                            got = Some(c);
+                            return CallbackProgression::Stop;
+                        }
+                    }
+                }
+                CallbackProgression::Continue
+            },
+            Duration::from_millis(500),
+        );
+        match r {
+            Ok(WaitSetRunResult::Interrupt) | Ok(WaitSetRunResult::TerminationRequest) => {
+                return Err(ProcError::Stopped)
+            }
+            Err(e) => return Err(ProcError::Failed(format!("waitset: {e}"))),
+            _ => {}
+        }
+        match got {
+            Some(c) if c.kind == control_kind::START => return Ok(c),
+            Some(_) => return Err(ProcError::Stopped),
+            None => {}
+        }
+    }
+}
+
+/// Where a process writes its statistics: `--out`, else `runs/<run>`;
+/// created if missing.
+pub fn out_dir(out: &Option<PathBuf>, run: &str) -> Result<PathBuf, ProcError> {
+    let dir = out.clone().unwrap_or_else(|| Path::new("runs").join(run));
+    std::fs::create_dir_all(&dir)
+        .map_err(|e| ProcError::Input(format!("{}: {e}", dir.display())))?;
+    Ok(dir)
+}
+
+/// Write `value` as pretty JSON to `<dir>/<name>` (creating `dir`).
+pub fn write_json(dir: &Path, name: &str, value: &serde_json::Value) -> Result<(), ProcError> {
+    std::fs::create_dir_all(dir)
+        .map_err(|e| ProcError::Failed(format!("{}: {e}", dir.display())))?;
+    let p = dir.join(name);
+    let text = serde_json::to_string_pretty(value)
+        .map_err(|e| ProcError::Failed(format!("{}: {e}", p.display())))?;
+    std::fs::write(&p, text).map_err(|e| ProcError::Failed(format!("{}: {e}", p.display())))
+}

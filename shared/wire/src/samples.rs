@@ -1,0 +1,339 @@
+//! The samples of one cycle. All are `#[repr(C)]`, `Copy`, fixed-size and
+//! free of implicit padding (every field is 8 bytes, or 4-byte pairs), so the
+//! same bytes mean the same thing in every process built from these sources.
+//!
+//! Units: positions m, velocities m/s, accelerations m/s², time on the plan
+//! `t` in s, every `*_ns` stamp in CLOCK_MONOTONIC nanoseconds (the same clock
+//! in every process of the machine, so stamps from different processes can be
+//! subtracted).
+
+use iceoryx2::prelude::ZeroCopySend;
+
+/// Stamps of one cycle, filled stage by stage along the chain
+/// plant → eso → controller → safety → plant. Each sample carries the stamps
+/// of its predecessors, so the plant gets every hop of cycle k in
+/// Actuation{k}. 0 = not stamped.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("slosh::Chain")]
+pub struct Chain {
+    /// Plant published Measurement{k} (ns).
+    pub m_pub: u64,
+    /// ESO received Measurement{k} (ns).
+    pub e_recv: u64,
+    /// ESO published Estimate{k} (ns).
+    pub e_pub: u64,
+    /// Controller received Estimate{k} (ns).
+    pub c_recv: u64,
+    /// Controller published Command{k} (ns).
+    pub c_pub: u64,
+    /// Safety filter received Command{k} (ns).
+    pub a_recv: u64,
+    /// Safety filter published Actuation{k} (ns).
+    pub a_pub: u64,
+}
+
+/// Measurement{k}: what the plant/servo bridge sampled at the start of period k.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("slosh::Measurement")]
+pub struct Measurement {
+    /// Cycle index k (0 = first period).
+    pub seq: u64,
+    /// Time on the plan t_k = k / rate (s).
+    pub t: f64,
+    /// Measured q = [x1, y1, x0, y0] (m).
+    pub q: [f64; 4],
+    /// Input the plant applied over the previous period, u_{k−1} (m/s²).
+    pub u_applied: [f64; 2],
+    /// Scheduled start of period k (ns); 0 in lockstep.
+    pub deadline_ns: u64,
+    /// Stamps of this cycle (only `m_pub` set).
+    pub chain: Chain,
+}
+
+/// Estimate{k}: the ESO's state after processing Measurement{k}.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("slosh::Estimate")]
+pub struct Estimate {
+    /// Cycle index k.
+    pub seq: u64,
+    /// Time on the plan t_k (s).
+    pub t: f64,
+    /// Estimated q = [x1, y1, x0, y0] (m).
+    pub q1: [f64; 4],
+    /// Estimated q̇ (m/s).
+    pub q2: [f64; 4],
+    /// Estimated lumped disturbance (extended state, m/s²).
+    pub q3: [f64; 4],
+    /// Stamps up to `e_pub`.
+    pub chain: Chain,
+}
+
+/// Command{k}: a controller's nominal input for cycle k.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("slosh::Command")]
+pub struct Command {
+    /// Cycle index k (must equal the Estimate's).
+    pub seq: u64,
+    /// Time on the plan t_k (s).
+    pub t: f64,
+    /// Id of the controller that computed it (`--id`); the safety filter
+    /// applies only the active id, others run in shadow.
+    pub controller_id: u32,
+    /// Law of the controller ([`Law`] as u32).
+    pub law: u32,
+    /// Nominal input u = [ux, uy] (m/s²). A shadow (warming up for a swap)
+    /// sends u_{k−1}, the input the plant applies now, so the switch is
+    /// bumpless; it arms its own bumpless start when it sees it is active.
+    pub u: [f64; 2],
+    /// The law's own output for this cycle (= `u` once active, apart from
+    /// the fading bumpless offset): the safety filter validates a shadow on
+    /// it (finite, within the hard bound).
+    pub u_law: [f64; 2],
+    /// Stamps up to `c_pub`.
+    pub chain: Chain,
+}
+
+/// Controller law codes carried in [`Command::law`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u32)]
+pub enum Law {
+    /// Terminal sliding mode.
+    Tsmc = 1,
+    /// Sliding mode.
+    Smc = 2,
+    /// LQR.
+    Lqr = 3,
+    /// Lyapunov MPC.
+    Lmpc = 4,
+}
+
+impl Law {
+    /// From the wire code.
+    pub fn from_u32(v: u32) -> Option<Self> {
+        [Law::Tsmc, Law::Smc, Law::Lqr, Law::Lmpc]
+            .into_iter()
+            .find(|l| *l as u32 == v)
+    }
+    /// The name used on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Law::Tsmc => "tsmc",
+            Law::Smc => "smc",
+            Law::Lqr => "lqr",
+            Law::Lmpc => "lmpc",
+        }
+    }
+}
+
+/// Actuation{k}: the filtered input the plant applies over period k. Exactly
+/// one publisher (the safety filter).
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("slosh::Actuation")]
+pub struct Actuation {
+    /// Cycle index k.
+    pub seq: u64,
+    /// Time on the plan t_k (s).
+    pub t: f64,
+    /// Applied input u = [ux, uy] (m/s²).
+    pub u: [f64; 2],
+    /// The active controller's nominal input before filtering (m/s²).
+    pub u_nominal: [f64; 2],
+    /// CBF value h(x̂) at the estimate (m²; ≥ 0 is safe).
+    pub h: f64,
+    /// [`actuation_flags`] bits.
+    pub flags: u32,
+    /// Id of the controller whose command was used (0: fallback only).
+    pub active_controller: u32,
+    /// Stamps up to `a_pub`.
+    pub chain: Chain,
+}
+
+/// Bits of [`Actuation::flags`].
+pub mod actuation_flags {
+    /// The CBF changed the nominal input.
+    pub const MODIFIED: u32 = 1;
+    /// The active controller's command was not used: u comes from the
+    /// fallback law (the reason is one of the bits below).
+    pub const VETO: u32 = 2;
+    /// The command failed the checks (non-finite, beyond the actuator bound).
+    pub const REFUSED: u32 = 4;
+    /// No command from the active controller within its timeout.
+    pub const SILENT: u32 = 8;
+}
+
+/// Which process a [`Status`] or a [`Control`] target refers to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[repr(u32)]
+pub enum ProcessKind {
+    /// The plant / servo bridge.
+    Plant = 1,
+    /// The extended state observer.
+    Eso = 2,
+    /// A controller.
+    Controller = 3,
+    /// The safety filter.
+    Safety = 4,
+    /// The planner.
+    Planner = 5,
+    /// The launcher.
+    Launcher = 6,
+}
+
+impl ProcessKind {
+    /// All kinds in chain order.
+    pub const ALL: [ProcessKind; 6] = [
+        ProcessKind::Plant,
+        ProcessKind::Eso,
+        ProcessKind::Controller,
+        ProcessKind::Safety,
+        ProcessKind::Planner,
+        ProcessKind::Launcher,
+    ];
+    /// From the wire code.
+    pub fn from_u32(v: u32) -> Option<Self> {
+        Self::ALL.into_iter().find(|k| *k as u32 == v)
+    }
+    /// Short name, also the binary's suffix (`slosh-<name>`).
+    pub fn name(self) -> &'static str {
+        match self {
+            ProcessKind::Plant => "plant",
+            ProcessKind::Eso => "eso",
+            ProcessKind::Controller => "controller",
+            ProcessKind::Safety => "safety",
+            ProcessKind::Planner => "planner",
+            ProcessKind::Launcher => "launcher",
+        }
+    }
+}
+
+/// Life-cycle states carried in [`Status::state`].
+pub mod status_state {
+    /// Ports open, inputs present (trajectory received): ready for START.
+    pub const READY: u32 = 1;
+    /// Periodic heartbeat while running.
+    pub const RUNNING: u32 = 2;
+    /// The plant finished the requested cycles.
+    pub const DONE: u32 = 3;
+    /// Leaving after STOP or a signal; statistics written.
+    pub const EXITED: u32 = 4;
+    /// A fatal error; the process exits non-zero.
+    pub const FAILED: u32 = 5;
+    /// Safety filter: a swap took effect (`id` = new active controller,
+    /// `cycles` = the previous one in the low 32 bits and |Δu| at the switch
+    /// in µm/s² in the high 32, `last_seq` = the cycle of the switch).
+    pub const SWITCHED: u32 = 6;
+    /// Safety filter: a swap was refused (`id` = the refused controller,
+    /// `cycles` = the one that stays active, `last_seq` = the cycle).
+    pub const SWAP_REFUSED: u32 = 7;
+    /// Safety filter: the active controller is silent (`id` = its id,
+    /// `last_seq` = the cycle); the fallback law drives the plant.
+    pub const CONTROLLER_SILENT: u32 = 8;
+    /// Safety filter: the observer is silent (`last_seq` = the cycle).
+    pub const OBSERVER_SILENT: u32 = 9;
+    /// Plant: the bridge entered its own safe stop (`last_seq` = the cycle).
+    pub const SAFE_STOP: u32 = 10;
+    /// Launcher: answer to a swap request (`id` = the new controller id,
+    /// 0 if it could not be started; `cycles` = request seq).
+    pub const SWAP_STARTED: u32 = 11;
+    /// Safety filter: the active controller answers again (`id`, `last_seq`).
+    pub const CONTROLLER_RECOVERED: u32 = 12;
+}
+
+/// Status/heartbeat of a process, read by the launcher.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("slosh::Status")]
+pub struct Status {
+    /// Monotonic counter of this process' status samples.
+    pub seq: u64,
+    /// When it was published (ns).
+    pub stamp_ns: u64,
+    /// [`ProcessKind`] as u32.
+    pub process: u32,
+    /// OS process id.
+    pub pid: u32,
+    /// [`status_state`] value.
+    pub state: u32,
+    /// Controller id (controllers), else 0.
+    pub id: u32,
+    /// Cycles processed so far.
+    pub cycles: u64,
+    /// Last cycle index handled.
+    pub last_seq: u64,
+}
+
+/// Control codes carried in [`Control::kind`].
+pub mod control_kind {
+    /// Start cycling: `arg` = number of cycles (0 = until STOP), `stamp_ns`
+    /// = when the launcher sent it; the plant starts period 0 at `arg_ns`.
+    pub const START: u32 = 1;
+    /// Stop and write statistics (target 0 = everyone; target Controller
+    /// with `arg` = id: that controller only, `arg` = 0: every controller).
+    pub const STOP: u32 = 2;
+    /// To the safety filter: start a swap to controller `arg` (shadow
+    /// warm-up, then the switch at a cycle boundary). `arg` = 0 aborts the
+    /// swap under way (its shadow died).
+    pub const SWAP: u32 = 3;
+    /// Reserved: inject a fault (`arg` = fault code) into `target`.
+    pub const INJECT: u32 = 4;
+    /// To the launcher (from `slosh swap`): start a controller of law
+    /// `arg` ([`Law`](super::Law) code) in shadow and swap to it; `arg_f64`
+    /// unused. Gains file: none (the launcher's own `--swap` takes them).
+    pub const SWAP_REQUEST: u32 = 5;
+    /// To the plant: enter the bridge's own safe stop now (policy `stop`).
+    pub const SAFE_STOP: u32 = 6;
+}
+
+/// A command from the launcher/supervisor to the processes.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("slosh::Control")]
+pub struct Control {
+    /// Monotonic counter of control samples.
+    pub seq: u64,
+    /// When it was sent (ns).
+    pub stamp_ns: u64,
+    /// [`control_kind`] value.
+    pub kind: u32,
+    /// [`ProcessKind`] as u32 addressed, 0 = all.
+    pub target: u32,
+    /// Integer argument (cycles for START, controller id for SWAP).
+    pub arg: u64,
+    /// Time argument (ns): START's period-0 instant in realtime.
+    pub arg_ns: u64,
+    /// Real argument (spare).
+    pub arg_f64: f64,
+}
+
+/// The planned reference (slosh-plan's fixed-capacity POD), published
+/// once by the planner with history 1.
+pub use slosh_plan::Trajectory;
+
+/// Trajectory{}: the planner's plan, one fixed-size sample.
+#[derive(Debug, Clone, Copy)]
+#[repr(C)]
+pub struct TrajectorySample {
+    /// Counter of plans published (1 = first).
+    pub seq: u64,
+    /// When it was published (ns).
+    pub published_ns: u64,
+    /// The plan; evaluate with `slosh_model::Reference::at`.
+    pub trajectory: Trajectory,
+}
+
+// SAFETY: TrajectorySample is #[repr(C)], Copy, and contains only f64/u64
+// fields and fixed-size arrays of them (the Trajectory is a #[repr(C)] POD
+// without pointers, references or heap data), so its bytes are meaningful in
+// any process that maps them; the derive cannot be used because it cannot
+// see into the foreign Trajectory type. The layout tag includes its size and
+// alignment.
+unsafe impl ZeroCopySend for TrajectorySample {
+    unsafe fn type_name() -> &'static str {
+        "slosh::TrajectorySample"
+    }
+}

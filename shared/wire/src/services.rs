@@ -1,0 +1,854 @@
+//! Service names, settings and ports: the loop contract.
+//!
+//! Every topic is a publish-subscribe service plus an event service of the
+//! same name (iceoryx2 keys a service by name *and* messaging pattern): the
+//! publisher writes the sample into shared memory, then notifies; the
+//! subscriber's process sleeps on the event's listener (WaitSet) and wakes
+//! only when there is data.
+//!
+//! Names are `slosh/<run>/<topic>` and every process of a run uses an
+//! iceoryx2 [`Config`] whose file prefix is `slosh_<run>_`, so two stacks
+//! with different run names share nothing and a run's files in /dev/shm and
+//! /tmp/iceoryx2 are recognisable.
+//!
+//! Every process opens every service with `open_or_create` and the settings
+//! below, so whoever comes first creates it with the same settings and the
+//! tag; the settings are minimum requirements for openers. The Actuation
+//! service allows exactly one publisher: the safety filter takes that slot at
+//! its start, any other would-be publisher fails.
+
+use core::fmt::Debug;
+use core::time::Duration;
+
+use iceoryx2::config::Config;
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::port::update_connections::UpdateConnections;
+use iceoryx2::prelude::*;
+use iceoryx2::sample::Sample;
+use iceoryx2::service::attribute::{AttributeKey, AttributeValue};
+use iceoryx2::service::builder::event::{EventOpenError, EventOpenOrCreateError};
+use iceoryx2::service::builder::publish_subscribe::{
+    PublishSubscribeOpenError, PublishSubscribeOpenOrCreateError,
+};
+use iceoryx2::service::port_factory::{event as event_pf, publish_subscribe as pubsub_pf};
+
+use crate::samples::*;
+use crate::tag::{wire_tag, TAG_KEY};
+
+/// Longest run name accepted (the shm file names embed it).
+pub const MAX_RUN_NAME: usize = 48;
+
+/// Errors while setting up the wire. Each message is one line naming the
+/// service and the reason.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum WireError {
+    /// The run name cannot be used in service and file names.
+    #[error("run name '{name}': {reason}")]
+    RunName {
+        /// The name given.
+        name: String,
+        /// Why it was refused.
+        reason: String,
+    },
+    /// The service was created by a process with another layout tag.
+    #[error(
+        "service '{service}': wire layout tag mismatch: this process has {ours}, the running stack has {theirs}; \
+         the processes were built from different sources, rebuild and restart them together"
+    )]
+    TagMismatch {
+        /// Service name.
+        service: String,
+        /// This process' tag.
+        ours: String,
+        /// The tag stored in the service ("unknown" if unreadable).
+        theirs: String,
+    },
+    /// Any other failure to open a service or create a port.
+    #[error("service '{service}': {reason}")]
+    Service {
+        /// Service name.
+        service: String,
+        /// iceoryx2's error.
+        reason: String,
+    },
+    /// Node creation or another global iceoryx2 failure.
+    #[error("iceoryx2: {0}")]
+    Node(String),
+}
+
+/// A validated run name: 1..=48 characters of `[A-Za-z0-9_-]`.
+#[derive(Debug, Clone, PartialEq, Eq, Hash)]
+pub struct RunName(String);
+
+impl RunName {
+    /// Validate a run name.
+    pub fn new(name: &str) -> Result<Self, WireError> {
+        let bad = |reason: &str| WireError::RunName {
+            name: name.into(),
+            reason: reason.into(),
+        };
+        if name.is_empty() {
+            return Err(bad("must not be empty"));
+        }
+        if name.len() > MAX_RUN_NAME {
+            return Err(bad(&format!("longer than {MAX_RUN_NAME} characters")));
+        }
+        if !name
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-')
+        {
+            return Err(bad("only letters, digits, '_' and '-' are allowed"));
+        }
+        Ok(Self(name.into()))
+    }
+
+    /// Make a valid run name out of arbitrary text (scenario names): bad
+    /// characters become '-', the result is cut to fit `suffix`.
+    pub fn sanitize(text: &str, suffix: &str) -> Self {
+        let mut s: String = text
+            .chars()
+            .map(|c| {
+                if c.is_ascii_alphanumeric() || c == '_' || c == '-' {
+                    c
+                } else {
+                    '-'
+                }
+            })
+            .collect();
+        if s.is_empty() {
+            s.push_str("run");
+        }
+        s.truncate(MAX_RUN_NAME.saturating_sub(suffix.len() + 1).max(1));
+        if !suffix.is_empty() {
+            s.push('-');
+            s.push_str(suffix);
+        }
+        Self(s)
+    }
+
+    /// The name.
+    pub fn as_str(&self) -> &str {
+        &self.0
+    }
+
+    /// Service name of a topic in this run: `slosh/<run>/<topic>`.
+    pub fn service(&self, topic: Topic) -> String {
+        format!("slosh/{}/{}", self.0, topic.name())
+    }
+
+    /// File prefix of this run's iceoryx2 resources.
+    pub fn prefix(&self) -> String {
+        format!("slosh_{}_", self.0)
+    }
+
+    /// The iceoryx2 configuration every process of this run uses.
+    pub fn config(&self) -> Result<Config, WireError> {
+        let mut c = Config::default();
+        c.global.prefix = FileName::new(self.prefix().as_bytes())
+            .map_err(|e| WireError::Node(format!("file prefix: {e:?}")))?;
+        Ok(c)
+    }
+}
+
+impl core::fmt::Display for RunName {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+/// The topics of one stack.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Topic {
+    /// Plant → ESO.
+    Measurement,
+    /// ESO → controllers, safety filter.
+    Estimate,
+    /// Controllers → safety filter.
+    Command,
+    /// Safety filter → plant (exactly one publisher).
+    Actuation,
+    /// Planner → controllers, safety filter, plant, launcher (history 1).
+    Trajectory,
+    /// Every process → launcher.
+    Status,
+    /// Launcher → every process.
+    Control,
+}
+
+/// Quality-of-service settings of a topic.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct TopicSettings {
+    /// Maximum publishers.
+    pub max_publishers: usize,
+    /// Maximum subscribers.
+    pub max_subscribers: usize,
+    /// Samples kept for late subscribers.
+    pub history: usize,
+    /// Subscriber buffer (newest overwrites oldest when full).
+    pub buffer: usize,
+}
+
+impl Topic {
+    /// All topics.
+    pub const ALL: [Topic; 7] = [
+        Topic::Measurement,
+        Topic::Estimate,
+        Topic::Command,
+        Topic::Actuation,
+        Topic::Trajectory,
+        Topic::Status,
+        Topic::Control,
+    ];
+
+    /// Last element of the service name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Topic::Measurement => "measurement",
+            Topic::Estimate => "estimate",
+            Topic::Command => "command",
+            Topic::Actuation => "actuation",
+            Topic::Trajectory => "trajectory",
+            Topic::Status => "status",
+            Topic::Control => "control",
+        }
+    }
+
+    /// The settings. Cycle topics keep no history (a late sample is useless)
+    /// and a small overwriting buffer (a consumer that fell behind reads the
+    /// newest and skips the rest).
+    pub fn settings(self) -> TopicSettings {
+        let s = |max_publishers, max_subscribers, history, buffer| TopicSettings {
+            max_publishers,
+            max_subscribers,
+            history,
+            buffer,
+        };
+        match self {
+            Topic::Measurement => s(1, 4, 0, 4),
+            Topic::Estimate => s(1, 8, 0, 4),
+            // Active controller plus shadows during a swap.
+            Topic::Command => s(4, 4, 0, 8),
+            // The one publisher: the safety filter.
+            // Subscribers: plant, old and new controller (u_prev for the
+            // bumpless start), tools.
+            Topic::Actuation => s(1, 6, 0, 4),
+            // Published once; kept for late joiners (a swapped-in controller).
+            Topic::Trajectory => s(1, 8, 1, 1),
+            Topic::Status => s(16, 4, 0, 64),
+            // Launcher plus `slosh swap` tools.
+            Topic::Control => s(4, 16, 0, 8),
+        }
+    }
+}
+
+/// A sample type bound to its topic.
+pub trait Topical: Debug + Copy + ZeroCopySend + 'static {
+    /// Its topic.
+    const TOPIC: Topic;
+}
+
+impl Topical for Measurement {
+    const TOPIC: Topic = Topic::Measurement;
+}
+impl Topical for Estimate {
+    const TOPIC: Topic = Topic::Estimate;
+}
+impl Topical for Command {
+    const TOPIC: Topic = Topic::Command;
+}
+impl Topical for Actuation {
+    const TOPIC: Topic = Topic::Actuation;
+}
+impl Topical for TrajectorySample {
+    const TOPIC: Topic = Topic::Trajectory;
+}
+impl Topical for Status {
+    const TOPIC: Topic = Topic::Status;
+}
+impl Topical for Control {
+    const TOPIC: Topic = Topic::Control;
+}
+
+/// Maximum nodes per service: five processes, shadows, launcher, tools.
+const MAX_NODES: usize = 16;
+
+/// One process' membership in a stack: its iceoryx2 node and its tag.
+pub struct Stack {
+    node: Node<ipc::Service>,
+    run: RunName,
+    config: Config,
+    tag: String,
+}
+
+impl Stack {
+    /// Join the stack of `run` as `process` (node name) with this binary's
+    /// tag (or the hidden override). Cleans up nodes of crashed processes of
+    /// the same run first, so a SIGKILLed run never blocks a restart.
+    pub fn join(run: &RunName, process: &str) -> Result<Self, WireError> {
+        Self::join_with_tag(run, process, &wire_tag())
+    }
+
+    /// Join with an explicit tag (tests).
+    pub fn join_with_tag(run: &RunName, process: &str, tag: &str) -> Result<Self, WireError> {
+        let config = run.config()?;
+        let name = NodeName::new(process).map_err(|e| WireError::Node(format!("{e:?}")))?;
+        let node = NodeBuilder::new()
+            .name(&name)
+            .config(&config)
+            .create::<ipc::Service>()
+            .map_err(|e| WireError::Node(format!("cannot create node '{process}': {e}")))?;
+        let stack = Self {
+            node,
+            run: run.clone(),
+            config,
+            tag: tag.into(),
+        };
+        tighten_global_mgmt(run);
+        stack.remove_dead_nodes();
+        Ok(stack)
+    }
+
+    /// Remove the resources of dead nodes of this run (SIGKILLed processes).
+    /// Returns how many were removed.
+    pub fn remove_dead_nodes(&self) -> usize {
+        let mut dead = Vec::new();
+        let _ = Node::<ipc::Service>::list(&self.config, |state| {
+            if let NodeState::Dead(view) = state {
+                dead.push(view);
+            }
+            CallbackProgression::Continue
+        });
+        let mut n = 0;
+        for view in dead {
+            if view.try_remove_stale_resources().is_ok() {
+                n += 1;
+            }
+        }
+        n
+    }
+
+    /// The run.
+    pub fn run(&self) -> &RunName {
+        &self.run
+    }
+
+    /// The node (for WaitSets and signal checks).
+    pub fn node(&self) -> &Node<ipc::Service> {
+        &self.node
+    }
+
+    /// The tag this process presents.
+    pub fn tag(&self) -> &str {
+        &self.tag
+    }
+
+    fn verifier(&self, service: &str) -> Result<AttributeVerifier, WireError> {
+        let err = |reason: String| WireError::Service {
+            service: service.into(),
+            reason,
+        };
+        let key = AttributeKey::try_from(TAG_KEY).map_err(|e| err(format!("{e:?}")))?;
+        let value =
+            AttributeValue::try_from(self.tag.as_str()).map_err(|e| err(format!("tag: {e:?}")))?;
+        AttributeVerifier::new()
+            .require(&key, &value)
+            .map_err(|e| err(format!("{e:?}")))
+    }
+
+    fn mismatch(&self, service: &str, pattern: MessagingPattern) -> WireError {
+        let theirs = ServiceName::new(service)
+            .ok()
+            .and_then(|n| {
+                ipc::Service::details(&n, &self.config, pattern)
+                    .ok()
+                    .flatten()
+            })
+            .and_then(|d| {
+                let key = AttributeKey::try_from(TAG_KEY).ok()?;
+                d.static_details
+                    .attributes()
+                    .key_value(&key, 0)
+                    .map(|v| v.to_string())
+            })
+            .unwrap_or_else(|| "none".into());
+        WireError::TagMismatch {
+            service: service.into(),
+            ours: self.tag.clone(),
+            theirs,
+        }
+    }
+
+    fn open_pubsub<T: Topical>(
+        &self,
+    ) -> Result<(String, pubsub_pf::PortFactory<ipc::Service, T, ()>), WireError> {
+        let service = self.run.service(T::TOPIC);
+        let err = |reason: String| WireError::Service {
+            service: service.clone(),
+            reason,
+        };
+        let name = ServiceName::new(&service).map_err(|e| err(format!("{e:?}")))?;
+        let s = T::TOPIC.settings();
+        let verifier = self.verifier(&service)?;
+        let mut last = None;
+        // SystemInFlux: another process is creating/removing it right now.
+        for _ in 0..50 {
+            let r = self
+                .node
+                .service_builder(&name)
+                .publish_subscribe::<T>()
+                .enable_safe_overflow(true)
+                .max_publishers(s.max_publishers)
+                .max_subscribers(s.max_subscribers)
+                .history_size(s.history)
+                .subscriber_max_buffer_size(s.buffer)
+                .subscriber_max_borrowed_samples(2)
+                .max_nodes(MAX_NODES)
+                .open_or_create_with_attributes(&verifier);
+            match r {
+                Ok(f) => return Ok((service, f)),
+                Err(PublishSubscribeOpenOrCreateError::PublishSubscribeOpenError(
+                    PublishSubscribeOpenError::IncompatibleAttributes,
+                )) => return Err(self.mismatch(&service, MessagingPattern::PublishSubscribe)),
+                Err(PublishSubscribeOpenOrCreateError::PublishSubscribeOpenError(
+                    PublishSubscribeOpenError::IncompatibleTypes,
+                )) => {
+                    return Err(err(
+                        "sample type (name, size or alignment) differs from the running stack's: \
+                                    the processes were built from different sources"
+                            .into(),
+                    ))
+                }
+                Err(e) => {
+                    last = Some(e);
+                    std::thread::sleep(Duration::from_millis(10));
+                }
+            }
+        }
+        Err(err(format!("cannot open: {last:?}")))
+    }
+
+    fn open_event<T: Topical>(
+        &self,
+    ) -> Result<(String, event_pf::PortFactory<ipc::Service>), WireError> {
+        let service = self.run.service(T::TOPIC);
+        let err = |reason: String| WireError::Service {
+            service: service.clone(),
+            reason,
+        };
+        let name = ServiceName::new(&service).map_err(|e| err(format!("{e:?}")))?;
+        let s = T::TOPIC.settings();
+        let verifier = self.verifier(&service)?;
+        let mut last = None;
+        for _ in 0..50 {
+            let r = self
+                .node
+                .service_builder(&name)
+                .event()
+                .max_notifiers(s.max_publishers + 1)
+                .max_listeners(s.max_subscribers)
+                .max_nodes(MAX_NODES)
+                .open_or_create_with_attributes(&verifier);
+            match r {
+                Ok(f) => return Ok((service, f)),
+                Err(EventOpenOrCreateError::EventOpenError(
+                    EventOpenError::IncompatibleAttributes,
+                )) => return Err(self.mismatch(&service, MessagingPattern::Event)),
+                Err(e) => {
+                    last = Some(e);
+                    std::thread::sleep(Duration::from_millis(10));
+                }
+            }
+        }
+        Err(err(format!("cannot open event: {last:?}")))
+    }
+
+    /// Open the topic of `T` and create its publisher and notifier.
+    pub fn publisher<T: Topical>(&self) -> Result<Pub<T>, WireError> {
+        let (service, ps) = self.open_pubsub::<T>()?;
+        let (_, ev) = self.open_event::<T>()?;
+        let publisher = ps
+            .publisher_builder()
+            .create()
+            .map_err(|e| WireError::Service {
+                service: service.clone(),
+                reason: format!("cannot create publisher: {e}"),
+            })?;
+        let notifier = ev
+            .notifier_builder()
+            .create()
+            .map_err(|e| WireError::Service {
+                service: service.clone(),
+                reason: format!("cannot create notifier: {e}"),
+            })?;
+        Ok(Pub {
+            publisher,
+            notifier,
+            _ps: ps,
+            _ev: ev,
+        })
+    }
+
+    /// Open the topic of `T` and create its subscriber and listener.
+    pub fn subscriber<T: Topical>(&self) -> Result<Sub<T>, WireError> {
+        let (service, ps) = self.open_pubsub::<T>()?;
+        let (_, ev) = self.open_event::<T>()?;
+        let subscriber = ps
+            .subscriber_builder()
+            .create()
+            .map_err(|e| WireError::Service {
+                service: service.clone(),
+                reason: format!("cannot create subscriber: {e}"),
+            })?;
+        let listener = ev
+            .listener_builder()
+            .create()
+            .map_err(|e| WireError::Service {
+                service: service.clone(),
+                reason: format!("cannot create listener: {e}"),
+            })?;
+        Ok(Sub {
+            subscriber,
+            listener: Some(listener),
+            _ps: ps,
+            _ev: ev,
+        })
+    }
+
+    /// Open the topic of `T` and create only its subscriber: for inputs read
+    /// on another input's wake-up (the safety filter reads the newest
+    /// Estimate when Command{k} arrives), so nobody is woken for them.
+    pub fn subscriber_quiet<T: Topical>(&self) -> Result<Sub<T>, WireError> {
+        let (service, ps) = self.open_pubsub::<T>()?;
+        let (_, ev) = self.open_event::<T>()?;
+        let subscriber = ps
+            .subscriber_builder()
+            .create()
+            .map_err(|e| WireError::Service {
+                service: service.clone(),
+                reason: format!("cannot create subscriber: {e}"),
+            })?;
+        Ok(Sub {
+            subscriber,
+            listener: None,
+            _ps: ps,
+            _ev: ev,
+        })
+    }
+
+    /// Open every topic of the stack without creating ports (the launcher
+    /// keeps the services alive for the whole run with this).
+    pub fn open_all(&self) -> Result<Services, WireError> {
+        Ok(Services {
+            _m: (
+                self.open_pubsub::<Measurement>()?.1,
+                self.open_event::<Measurement>()?.1,
+            ),
+            _e: (
+                self.open_pubsub::<Estimate>()?.1,
+                self.open_event::<Estimate>()?.1,
+            ),
+            _c: (
+                self.open_pubsub::<Command>()?.1,
+                self.open_event::<Command>()?.1,
+            ),
+            _a: (
+                self.open_pubsub::<Actuation>()?.1,
+                self.open_event::<Actuation>()?.1,
+            ),
+            _t: (
+                self.open_pubsub::<TrajectorySample>()?.1,
+                self.open_event::<TrajectorySample>()?.1,
+            ),
+            _s: (
+                self.open_pubsub::<Status>()?.1,
+                self.open_event::<Status>()?.1,
+            ),
+            _k: (
+                self.open_pubsub::<Control>()?.1,
+                self.open_event::<Control>()?.1,
+            ),
+        })
+    }
+}
+
+type Pair<T> = (
+    pubsub_pf::PortFactory<ipc::Service, T, ()>,
+    event_pf::PortFactory<ipc::Service>,
+);
+
+/// Every service of a stack, held open.
+pub struct Services {
+    _m: Pair<Measurement>,
+    _e: Pair<Estimate>,
+    _c: Pair<Command>,
+    _a: Pair<Actuation>,
+    _t: Pair<TrajectorySample>,
+    _s: Pair<Status>,
+    _k: Pair<Control>,
+}
+
+/// Sending side of a topic: publisher plus notifier.
+pub struct Pub<T: Topical> {
+    publisher: Publisher<ipc::Service, T, ()>,
+    notifier: Notifier<ipc::Service>,
+    _ps: pubsub_pf::PortFactory<ipc::Service, T, ()>,
+    _ev: event_pf::PortFactory<ipc::Service>,
+}
+
+impl<T: Topical> Pub<T> {
+    /// Write `value` into a shared-memory chunk, deliver it, wake the
+    /// listeners. Allocation-free.
+    #[inline]
+    pub fn send(&self, value: T) -> Result<(), &'static str> {
+        let sample = self.publisher.loan_uninit().map_err(|_| "loan failed")?;
+        sample
+            .write_payload(value)
+            .send()
+            .map_err(|_| "send failed")?;
+        self.notifier.notify().map_err(|_| "notify failed")?;
+        Ok(())
+    }
+
+    /// Deliver the history to subscribers that appeared since the last send
+    /// (iceoryx2 connects new subscribers lazily, on the publisher's side).
+    pub fn update_connections(&self) {
+        let _ = self.publisher.update_connections();
+    }
+}
+
+/// Receiving side of a topic: subscriber plus listener.
+pub struct Sub<T: Topical> {
+    subscriber: Subscriber<ipc::Service, T, ()>,
+    listener: Option<Listener<ipc::Service>>,
+    _ps: pubsub_pf::PortFactory<ipc::Service, T, ()>,
+    _ev: event_pf::PortFactory<ipc::Service>,
+}
+
+impl<T: Topical> Sub<T> {
+    /// The listener to attach to a WaitSet (None for a quiet subscriber).
+    pub fn listener(&self) -> Option<&Listener<ipc::Service>> {
+        self.listener.as_ref()
+    }
+
+    /// Consume pending notifications (must be done on every wake-up, or the
+    /// WaitSet wakes again at once).
+    #[inline]
+    pub fn clear_events(&self) {
+        if let Some(l) = &self.listener {
+            let _ = l.try_wait(|_| {});
+        }
+    }
+
+    /// The next received sample, copied out of shared memory.
+    #[inline]
+    pub fn next(&self) -> Option<T> {
+        match self.subscriber.receive() {
+            Ok(Some(s)) => Some(*s.payload()),
+            _ => None,
+        }
+    }
+
+    /// The newest pending sample; older pending ones are dropped.
+    #[inline]
+    pub fn latest(&self) -> Option<T> {
+        let mut last = None;
+        while let Some(v) = self.next() {
+            last = Some(v);
+        }
+        last
+    }
+
+    /// The next sample, left in shared memory (zero-copy; for the large
+    /// trajectory, held for the whole run).
+    pub fn next_in_place(&self) -> Option<Sample<ipc::Service, T, ()>> {
+        self.subscriber.receive().ok().flatten()
+    }
+}
+
+impl Pub<TrajectorySample> {
+    /// Publish a trajectory written straight into the shared-memory chunk
+    /// (it is ~180 kB: no copy through the stack).
+    pub fn send_trajectory(&self, seq: u64, trajectory: &Trajectory) -> Result<(), &'static str> {
+        let mut sample = self.publisher.loan_uninit().map_err(|_| "loan failed")?;
+        let p = sample.payload_mut().as_mut_ptr();
+        // SAFETY: p points to a loaned, properly aligned chunk of
+        // size_of::<TrajectorySample>(); every field is written before
+        // assume_init, Trajectory is Copy POD.
+        let sample = unsafe {
+            core::ptr::addr_of_mut!((*p).seq).write(seq);
+            core::ptr::addr_of_mut!((*p).published_ns).write(crate::clock::now_ns());
+            core::ptr::addr_of_mut!((*p).trajectory).copy_from_nonoverlapping(trajectory, 1);
+            sample.assume_init()
+        };
+        sample.send().map_err(|_| "send failed")?;
+        self.notifier.notify().map_err(|_| "notify failed")?;
+        Ok(())
+    }
+}
+
+/// A process' membership in a running stack: its node, its Status publisher
+/// and its Control subscriber.
+pub struct Member {
+    stack: Stack,
+    status: Pub<Status>,
+    control: Sub<Control>,
+    kind: ProcessKind,
+    id: u32,
+    seq: core::cell::Cell<u64>,
+    pid: u32,
+}
+
+impl Member {
+    /// Join `run` as `kind` (controller `id`, else 0).
+    pub fn join(run: &RunName, kind: ProcessKind, id: u32) -> Result<Self, WireError> {
+        let node_name = if id == 0 {
+            kind.name().to_string()
+        } else {
+            format!("{}-{id}", kind.name())
+        };
+        let stack = Stack::join(run, &node_name)?;
+        let status = stack.publisher::<Status>()?;
+        let control = stack.subscriber::<Control>()?;
+        Ok(Self {
+            stack,
+            status,
+            control,
+            kind,
+            id,
+            seq: core::cell::Cell::new(0),
+            pid: std::process::id(),
+        })
+    }
+
+    /// The stack (to open the process' own topics).
+    pub fn stack(&self) -> &Stack {
+        &self.stack
+    }
+
+    /// This process' kind.
+    pub fn kind(&self) -> ProcessKind {
+        self.kind
+    }
+
+    /// The Control subscriber (attach its listener to the WaitSet).
+    pub fn control(&self) -> &Sub<Control> {
+        &self.control
+    }
+
+    /// Publish a status sample.
+    pub fn status(&self, state: u32, cycles: u64, last_seq: u64) {
+        self.seq.set(self.seq.get() + 1);
+        let _ = self.status.send(Status {
+            seq: self.seq.get(),
+            stamp_ns: crate::clock::now_ns(),
+            process: self.kind as u32,
+            pid: self.pid,
+            state,
+            id: self.id,
+            cycles,
+            last_seq,
+        });
+    }
+
+    /// Publish a status sample carrying another id (the safety filter
+    /// reports controller ids in swaps and alarms).
+    pub fn status_with(&self, state: u32, id: u32, cycles: u64, last_seq: u64) {
+        self.seq.set(self.seq.get() + 1);
+        let _ = self.status.send(Status {
+            seq: self.seq.get(),
+            stamp_ns: crate::clock::now_ns(),
+            process: self.kind as u32,
+            pid: self.pid,
+            state,
+            id,
+            cycles,
+            last_seq,
+        });
+    }
+
+    /// This process' controller id (0 for others).
+    pub fn id(&self) -> u32 {
+        self.id
+    }
+
+    /// Next pending Control sample addressed to this process (target 0 or
+    /// its kind); consumes the listener's notifications.
+    pub fn next_control(&self) -> Option<Control> {
+        self.control.clear_events();
+        while let Some(c) = self.control.next() {
+            // A STOP to one controller carries its id in `arg`.
+            let other_controller = c.kind == control_kind::STOP
+                && c.target == ProcessKind::Controller as u32
+                && c.arg != 0
+                && c.arg != self.id as u64;
+            if (c.target == 0 || c.target == self.kind as u32) && !other_controller {
+                return Some(c);
+            }
+        }
+        None
+    }
+}
+
+/// iceoryx2 0.10 creates the domain's node counter segment
+/// (`<prefix>…global_mgmt` in /dev/shm) with global access (0666) whatever
+/// the umask or Config (`GlobalManagementSegment::open_or_create` sets
+/// `enable_global_access(true)`); every other file of a run is owner-only.
+/// The node counter is only ever opened by processes of the owner, so the
+/// first joiner makes it 0600. Returns how many files were tightened.
+pub fn tighten_global_mgmt(run: &RunName) -> usize {
+    use std::os::unix::fs::PermissionsExt;
+    let prefix = run.prefix();
+    let mut n = 0;
+    if let Ok(rd) = std::fs::read_dir("/dev/shm") {
+        for e in rd.flatten() {
+            let name = e.file_name().to_string_lossy().into_owned();
+            if !(name.starts_with(&prefix) && name.ends_with(".global_mgmt")) {
+                continue;
+            }
+            let Ok(m) = e.metadata() else { continue };
+            if m.permissions().mode() & 0o077 != 0
+                && std::fs::set_permissions(e.path(), std::fs::Permissions::from_mode(0o600))
+                    .is_ok()
+            {
+                n += 1;
+            }
+        }
+    }
+    n
+}
+
+/// After the last process of a run has exited: remove its dead nodes and
+/// the run's global node counter (a 16-byte segment iceoryx2 keeps per
+/// file prefix by design; with one prefix per run it would pile up in
+/// /dev/shm). Does nothing while any node of the run is alive. Returns true
+/// if the run left nothing behind.
+pub fn release_run(run: &RunName) -> Result<bool, WireError> {
+    let config = run.config()?;
+    let mut alive = 0;
+    let mut dead = Vec::new();
+    Node::<ipc::Service>::list(&config, |state| {
+        match state {
+            NodeState::Alive(_) | NodeState::Inaccessible(_) | NodeState::Undefined(_) => {
+                alive += 1
+            }
+            NodeState::Dead(view) => dead.push(view),
+        }
+        CallbackProgression::Continue
+    })
+    .map_err(|e| WireError::Node(format!("listing nodes: {e:?}")))?;
+    for view in dead {
+        let _ = view.try_remove_stale_resources();
+    }
+    if alive > 0 {
+        return Ok(false);
+    }
+    // SAFETY: no node of this run's domain (prefix) is alive, so nobody
+    // uses its global management segment; a process joining later simply
+    // creates a fresh one.
+    unsafe { iceoryx2::testing::remove_global_mgmt_segment::<ipc::Service>(&config) }
+        .map_err(|e| WireError::Node(format!("removing the node counter: {e:?}")))?;
+    Ok(true)
+}

@@ -1,0 +1,196 @@
+//! The layout/version tag. It is a compile-time FNV-1a hash over this
+//! crate's version and, for every sample, its name, size, alignment and the
+//! name and offset of every field. The creator of a service stores it as the
+//! attribute [`TAG_KEY`]; every opener requires the same value, so a process
+//! built from other sources refuses to connect instead of reading garbage.
+//! (iceoryx2 already compares type name, size and alignment of the payload;
+//! the tag also catches a reordered field or a changed meaning that keeps the
+//! size.)
+
+use core::mem::{align_of, offset_of, size_of};
+
+use crate::samples::*;
+
+/// Attribute key under which every slosh service stores its tag.
+pub const TAG_KEY: &str = "slosh.wire.tag";
+
+/// Hidden test hook: a process started with this variable set uses its value
+/// as its tag (to test that a mismatched process is refused).
+#[doc(hidden)]
+pub const TAG_OVERRIDE_ENV: &str = "SLOSH_WIRE_TAG_OVERRIDE";
+
+const FNV_OFFSET: u64 = 0xcbf2_9ce4_8422_2325;
+const FNV_PRIME: u64 = 0x0000_0100_0000_01b3;
+
+const fn fnv_bytes(mut h: u64, b: &[u8]) -> u64 {
+    let mut i = 0;
+    while i < b.len() {
+        h ^= b[i] as u64;
+        h = h.wrapping_mul(FNV_PRIME);
+        i += 1;
+    }
+    // Separator so that ("ab","c") and ("a","bc") differ.
+    h ^= 0xff;
+    h.wrapping_mul(FNV_PRIME)
+}
+
+const fn fnv_u64(h: u64, v: u64) -> u64 {
+    fnv_bytes(h, &v.to_le_bytes())
+}
+
+macro_rules! layout {
+    ($h:expr, $t:ty { $($f:ident),* $(,)? }) => {{
+        let mut h = fnv_bytes($h, stringify!($t).as_bytes());
+        h = fnv_u64(h, size_of::<$t>() as u64);
+        h = fnv_u64(h, align_of::<$t>() as u64);
+        $(
+            h = fnv_bytes(h, stringify!($f).as_bytes());
+            h = fnv_u64(h, offset_of!($t, $f) as u64);
+        )*
+        h
+    }};
+}
+
+/// The tag of the samples compiled into this binary.
+pub const LAYOUT_TAG: u64 = {
+    let mut h = fnv_bytes(FNV_OFFSET, env!("CARGO_PKG_VERSION").as_bytes());
+    h = layout!(
+        h,
+        Chain {
+            m_pub,
+            e_recv,
+            e_pub,
+            c_recv,
+            c_pub,
+            a_recv,
+            a_pub
+        }
+    );
+    h = layout!(
+        h,
+        Measurement {
+            seq,
+            t,
+            q,
+            u_applied,
+            deadline_ns,
+            chain
+        }
+    );
+    h = layout!(
+        h,
+        Estimate {
+            seq,
+            t,
+            q1,
+            q2,
+            q3,
+            chain
+        }
+    );
+    h = layout!(
+        h,
+        Command {
+            seq,
+            t,
+            controller_id,
+            law,
+            u,
+            u_law,
+            chain
+        }
+    );
+    h = layout!(
+        h,
+        Actuation {
+            seq,
+            t,
+            u,
+            u_nominal,
+            h,
+            flags,
+            active_controller,
+            chain
+        }
+    );
+    h = layout!(
+        h,
+        Status {
+            seq,
+            stamp_ns,
+            process,
+            pid,
+            state,
+            id,
+            cycles,
+            last_seq
+        }
+    );
+    h = layout!(
+        h,
+        Control {
+            seq,
+            stamp_ns,
+            kind,
+            target,
+            arg,
+            arg_ns,
+            arg_f64
+        }
+    );
+    h = layout!(
+        h,
+        TrajectorySample {
+            seq,
+            published_ns,
+            trajectory
+        }
+    );
+    h = fnv_u64(h, size_of::<Trajectory>() as u64);
+    h = fnv_u64(h, align_of::<Trajectory>() as u64);
+    h
+};
+
+/// The tag this process presents: [`LAYOUT_TAG`] in hex, or the value of
+/// the hidden [`TAG_OVERRIDE_ENV`] test hook.
+pub fn wire_tag() -> String {
+    match std::env::var(TAG_OVERRIDE_ENV) {
+        Ok(v) if !v.is_empty() => v,
+        _ => format!("{LAYOUT_TAG:016x}"),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn hash_separates_fields_and_values() {
+        // The separator makes the split point matter.
+        assert_ne!(
+            fnv_bytes(fnv_bytes(FNV_OFFSET, b"ab"), b"c"),
+            fnv_bytes(fnv_bytes(FNV_OFFSET, b"a"), b"bc")
+        );
+        assert_ne!(fnv_u64(FNV_OFFSET, 8), fnv_u64(FNV_OFFSET, 16));
+    }
+
+    #[test]
+    fn samples_have_no_implicit_padding() {
+        // Sum of field sizes equals the struct size: no padding bytes whose
+        // content would be undefined on the wire.
+        assert_eq!(size_of::<Chain>(), 7 * 8);
+        assert_eq!(size_of::<Measurement>(), 8 + 8 + 32 + 16 + 8 + 56);
+        assert_eq!(size_of::<Estimate>(), 8 + 8 + 3 * 32 + 56);
+        assert_eq!(size_of::<Command>(), 8 + 8 + 4 + 4 + 16 + 16 + 56);
+        assert_eq!(size_of::<Actuation>(), 8 + 8 + 16 + 16 + 8 + 4 + 4 + 56);
+        assert_eq!(size_of::<Status>(), 8 + 8 + 4 * 4 + 8 + 8);
+        assert_eq!(size_of::<Control>(), 8 + 8 + 4 + 4 + 8 + 8 + 8);
+    }
+
+    #[test]
+    fn tag_is_16_hex_digits() {
+        let t = format!("{LAYOUT_TAG:016x}");
+        assert_eq!(t.len(), 16);
+        assert!(t.chars().all(|c| c.is_ascii_hexdigit()));
+    }
+}

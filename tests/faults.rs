@@ -1,0 +1,591 @@
+//! Live swap, veto, watchdogs and crash cleanliness with the real processes
+//! (`cargo build --workspace` first). No wall-clock assertions: deadline
+//! misses are reported, not asserted.
+
+use std::time::Duration;
+
+use serde_json::Value;
+use slosh_integration::*;
+
+fn sec43() -> String {
+    scenario("sec43").display().to_string()
+}
+
+fn f(v: &Value) -> f64 {
+    v.as_f64().unwrap_or_else(|| panic!("not a number: {v}"))
+}
+
+/// Bound on |Δu| at a switch (m/s²). During warm-up the shadow sends
+/// u = u_{k−1} (the newest Actuation it saw) and is validated on its law's
+/// own output; the gate applies the shadow's command at the switch, so
+/// |Δu| = |CBF(u_{k−1}) − u_{k−1}| = 0 while the CBF is inactive. If
+/// Actuation{k−1} reached the shadow late (realtime), it sent u_{k−2} and
+/// |Δu| ≤ |u_{k−1} − u_{k−2}|, one period's change of a smooth law
+/// (≲ 1e-2 m/s² here). After the switch the law's offset to u_{k−1} fades
+/// with τ = 50 ms (init_bumpless at activation), so u stays continuous.
+const DU_BOUND: f64 = 0.05;
+
+#[test]
+fn swap_tsmc_lmpc_or_lqr_smc_realtime_switches_bumplessly() {
+    let run = run_name("swap");
+    let out = scratch("swap");
+    let out_s = out.display().to_string();
+    // LMPC holds 1 kHz in the release build (compute p99 ~320 µs, measured)
+    // but not in the debug build (p99 6.7 ms): there LQR is the middle law.
+    let middle = if cfg!(debug_assertions) {
+        "lqr"
+    } else {
+        "lmpc"
+    };
+    let swap1 = format!("{middle}@3");
+    let r = slosh_run_json(
+        &[
+            &sec43(),
+            "--cbf",
+            "closed-form",
+            "--run",
+            &run,
+            "--out",
+            &out_s,
+            "--no-probe",
+            "--swap",
+            &swap1,
+            "--swap",
+            "smc@6",
+            "--json",
+        ],
+        Duration::from_secs(120),
+    );
+    let swaps = r["swaps"].as_array().expect("swaps");
+    eprintln!(
+        "swaps {swaps:?} deadline misses {} (stack {})",
+        r["deadline_misses"], r["misses_stack"]
+    );
+    let got: Vec<(&str, &str, &str)> = swaps
+        .iter()
+        .map(|s| {
+            (
+                s["from"].as_str().unwrap(),
+                s["to"].as_str().unwrap(),
+                s["outcome"].as_str().unwrap(),
+            )
+        })
+        .collect();
+    assert_eq!(
+        got,
+        vec![("tsmc", middle, "switched"), (middle, "smc", "switched")]
+    );
+    for s in swaps {
+        assert!(f(&s["du"]) < DU_BOUND, "|du| at the switch: {s}");
+        assert!(s["cycle"].as_u64().unwrap() >= 3000);
+    }
+    assert!(f(&r["max_eta"]) <= f(&r["eta_max"]));
+    assert!(f(&r["max_abs_u_applied"]) <= 2.0 + 1e-12);
+    assert!(r["shm_leftovers"].as_array().unwrap().is_empty());
+}
+
+#[test]
+fn a_refused_swap_leaves_the_old_controller_active_bit_for_bit() {
+    use slosh_control::{sim, CbfForm, Law};
+    let run = run_name("refuse");
+    let out = scratch("refuse");
+    let out_s = out.display().to_string();
+    // SMC with a switching gain of 1000: its law's output is far beyond the
+    // hard bound, so its warm-up fails at the first command.
+    let gains = out.join("hot.toml");
+    std::fs::write(&gains, "[smc]\nmu2 = [1000.0, 1000.0, 1000.0, 1000.0]\n").unwrap();
+    let g = gains.display().to_string();
+    let r = slosh_run_json(
+        &[
+            &sec43(),
+            "--mode",
+            "lockstep",
+            "--cbf",
+            "closed-form",
+            "--run",
+            &run,
+            "--out",
+            &out_s,
+            "--swap",
+            "smc@3",
+            "--gains",
+            &g,
+            "--json",
+        ],
+        Duration::from_secs(180),
+    );
+    let swaps = r["swaps"].as_array().unwrap();
+    assert_eq!(swaps.len(), 1, "{swaps:?}");
+    assert_eq!(swaps[0]["outcome"], "refused_invalid");
+    assert_eq!(
+        (swaps[0]["from"].as_str(), swaps[0]["to"].as_str()),
+        (Some("tsmc"), Some("smc"))
+    );
+    // The shadow's commands were never applied: the run equals the
+    // in-process TSMC loop.
+    let s = slosh_scenario::Scenario::load(scenario("sec43")).unwrap();
+    let plan = slosh_plan::plan_scenario(&s).unwrap();
+    let res = sim::run(
+        &s,
+        &*plan.trajectory,
+        Law::Tsmc,
+        Some(CbfForm::ClosedForm),
+        s.disturbance.seed,
+    )
+    .unwrap();
+    assert!((f(&r["max_eta"]) - res.indices.max_eta).abs() <= 1e-12);
+    assert!((f(&r["final_error"]) - res.indices.final_error).abs() <= 1e-12);
+    assert_eq!(r["fallback_cycles"].as_u64(), Some(0));
+}
+
+#[test]
+fn slosh_swap_talks_to_the_running_launcher() {
+    let run = run_name("cli");
+    let out = scratch("cli");
+    let out_s = out.display().to_string();
+    // Not running yet: a clear refusal.
+    let o = std::process::Command::new(bin("slosh"))
+        .args(["swap", "--run", &run, "--to", "lqr"])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("not running"));
+    let child = spawn_slosh_run(&[
+        &sec43(),
+        "--cbf",
+        "closed-form",
+        "--run",
+        &run,
+        "--out",
+        &out_s,
+        "--no-probe",
+        "--duration",
+        "8",
+        "--json",
+    ]);
+    let t0 = std::time::Instant::now();
+    while !children_of(child.id())
+        .iter()
+        .any(|p| exe_name(*p).as_deref() == Some("slosh-safety"))
+    {
+        assert!(t0.elapsed() < Duration::from_secs(60));
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    std::thread::sleep(Duration::from_secs(3));
+    let o = std::process::Command::new(bin("slosh"))
+        .args(["swap", "--run", &run, "--to", "lqr", "--json"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr).into_owned();
+    assert!(o.status.success(), "{err}");
+    let v: Value = serde_json::from_slice(&o.stdout).expect("json");
+    assert_eq!(v["outcome"], "switched", "{v}");
+    assert!(f(&v["du"]) < DU_BOUND, "{v}");
+    let o = wait_output(child, Duration::from_secs(120), "slosh run");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let r: Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(r["swaps"][0]["to"], "lqr");
+    assert_eq!(r["swaps"][0]["cycle"], v["cycle"]);
+}
+
+#[test]
+fn every_injection_is_vetoed_counted_and_never_reaches_the_plant() {
+    let run = run_name("inj");
+    let out = scratch("inj");
+    let out_s = out.display().to_string();
+    let r = slosh_run_json(
+        &[
+            &sec43(),
+            "--mode",
+            "lockstep",
+            "--cbf",
+            "closed-form",
+            "--run",
+            &run,
+            "--out",
+            &out_s,
+            "--inject",
+            "nan@2000+40",
+            "--inject",
+            "huge@3000+30",
+            "--inject",
+            "stale@4000+20",
+            "--json",
+        ],
+        Duration::from_secs(180),
+    );
+    let v = &r["vetoes_by_reason"];
+    eprintln!("vetoes {v}");
+    assert_eq!(v["non_finite"].as_u64(), Some(40));
+    assert_eq!(v["out_of_bounds"].as_u64(), Some(30));
+    assert_eq!(v["stale"].as_u64(), Some(20));
+    assert!(r["fallback_cycles"].as_u64().unwrap() >= 90);
+    assert_eq!(r["plant_non_finite_received"].as_u64(), Some(0));
+    assert_eq!(r["plant_beyond_bound_received"].as_u64(), Some(0));
+    let u_hard = 4.0 * 0.5;
+    assert!(f(&r["max_abs_u_applied"]) <= u_hard);
+    assert!(f(&r["max_eta"]) <= f(&r["eta_max"]));
+}
+
+#[test]
+fn silent_controller_falls_back_and_is_restarted() {
+    let run = run_name("sil");
+    let out = scratch("sil");
+    let out_s = out.display().to_string();
+    let r = slosh_run_json(
+        &[
+            &sec43(),
+            "--cbf",
+            "closed-form",
+            "--run",
+            &run,
+            "--out",
+            &out_s,
+            "--no-probe",
+            "--inject",
+            "silent@2500",
+            "--duration",
+            "8",
+            "--json",
+        ],
+        Duration::from_secs(120),
+    );
+    assert!(r["vetoes_by_reason"]["missing"].as_u64().unwrap() >= 5);
+    assert!(r["fallback_cycles"].as_u64().unwrap() >= 5);
+    let alarms = r["alarms"].as_array().unwrap();
+    assert!(
+        alarms
+            .iter()
+            .any(|a| a["text"].as_str().unwrap_or("").contains("silent")),
+        "{alarms:?}"
+    );
+    // Policy restart: a new TSMC took over.
+    let swaps = r["swaps"].as_array().unwrap();
+    assert!(
+        swaps
+            .iter()
+            .any(|s| s["outcome"] == "switched" && s["to"] == "tsmc"),
+        "{swaps:?}"
+    );
+    assert!(f(&r["max_eta"]) <= f(&r["eta_max"]));
+}
+
+fn kill_mid_run(process: &str, tag: &str) -> Value {
+    let run = run_name(tag);
+    let out = scratch(tag);
+    let out_s = out.display().to_string();
+    let child = spawn_slosh_run(&[
+        &sec43(),
+        "--cbf",
+        "closed-form",
+        "--run",
+        &run,
+        "--out",
+        &out_s,
+        "--no-probe",
+        "--duration",
+        "14",
+        "--json",
+    ]);
+    let launcher = child.id();
+    // Wait until the victim runs, then give the loop ~3 s.
+    let t0 = std::time::Instant::now();
+    let victim = loop {
+        let v = children_of(launcher)
+            .into_iter()
+            .find(|p| exe_name(*p).as_deref() == Some(&format!("slosh-{process}")));
+        if let Some(v) = v {
+            if std::path::Path::new(&out.join("planner.json")).exists()
+                || t0.elapsed() > Duration::from_secs(60)
+            {
+                break v;
+            }
+            if process != "planner" && t0.elapsed() > Duration::from_secs(2) {
+                break v;
+            }
+        }
+        assert!(
+            t0.elapsed() < Duration::from_secs(90),
+            "{process} never started"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    std::thread::sleep(Duration::from_secs(3));
+    // SAFETY: plain kill(2) of our own grandchild.
+    unsafe { libc::kill(victim as i32, libc::SIGKILL) };
+    let o = wait_output(child, Duration::from_secs(120), "slosh run");
+    let stderr = String::from_utf8_lossy(&o.stderr).into_owned();
+    assert!(!stderr.contains("panicked"), "no panic: {stderr}");
+    assert!(
+        o.status.success(),
+        "run survives the {process} kill: {stderr}"
+    );
+    let r: Value = serde_json::from_slice(&o.stdout).expect("json");
+    eprintln!(
+        "{process} killed: max_eta {} v_final {} safe_stop_from {} alarms {}",
+        r["max_eta"], r["v_final"], r["safe_stop_from"], r["alarms"]
+    );
+    assert!(
+        f(&r["max_eta"]) <= f(&r["eta_max"]),
+        "{process}: eta {}",
+        r["max_eta"]
+    );
+    // A clean restart afterwards with the same run name.
+    let r2 = slosh_run_json(
+        &[
+            &sec43(),
+            "--mode",
+            "lockstep",
+            "--cbf",
+            "closed-form",
+            "--run",
+            &run,
+            "--out",
+            &out_s,
+            "--duration",
+            "1",
+            "--json",
+        ],
+        Duration::from_secs(120),
+    );
+    assert_eq!(r2["cycles"].as_u64(), Some(1000));
+    assert!(shm_files(&run).is_empty(), "{:?}", shm_files(&run));
+    r
+}
+
+#[test]
+fn sigkill_of_each_process_ends_as_the_fault_model_says() {
+    let r = kill_mid_run("controller", "kc");
+    assert!(
+        r["swaps"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|s| s["outcome"] == "switched"),
+        "restarted: {}",
+        r["swaps"]
+    );
+    let r = kill_mid_run("eso", "ke");
+    assert!(r["alarms"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .any(|a| a["text"].as_str().unwrap_or("").contains("observer")));
+    let r = kill_mid_run("safety", "ks");
+    assert!(
+        r["safe_stop_from"].is_u64(),
+        "plant safe stop: {}",
+        r["safe_stop_from"]
+    );
+    let v = r["v_final"].as_array().unwrap();
+    assert!(
+        f(&v[0]).abs() < 0.02 && f(&v[1]).abs() < 0.02,
+        "container at rest: {v:?}"
+    );
+    kill_mid_run("planner", "kp");
+}
+
+#[test]
+fn a_second_launcher_on_the_same_run_is_refused() {
+    let run = run_name("dup");
+    let out = scratch("dup");
+    let out_s = out.display().to_string();
+    let first = spawn_slosh_run(&[
+        &sec43(),
+        "--run",
+        &run,
+        "--out",
+        &out_s,
+        "--no-probe",
+        "--duration",
+        "4",
+        "--json",
+    ]);
+    std::thread::sleep(Duration::from_millis(500));
+    let second = wait_output(
+        spawn_slosh_run(&[
+            &sec43(),
+            "--run",
+            &run,
+            "--out",
+            &out_s,
+            "--duration",
+            "1",
+            "--json",
+        ]),
+        Duration::from_secs(30),
+        "second launcher",
+    );
+    let err = String::from_utf8_lossy(&second.stderr);
+    assert_eq!(second.status.code(), Some(2), "{err}");
+    assert!(err.contains("already running"), "{err}");
+    let o = wait_output(first, Duration::from_secs(120), "first launcher");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}
+
+#[test]
+fn a_rogue_actuation_publisher_is_refused() {
+    use slosh_wire::{Actuation, RunName, Stack};
+    let run = run_name("rogue");
+    let out = scratch("rogue");
+    let out_s = out.display().to_string();
+    let child = spawn_slosh_run(&[
+        &sec43(),
+        "--run",
+        &run,
+        "--out",
+        &out_s,
+        "--no-probe",
+        "--duration",
+        "6",
+        "--json",
+    ]);
+    // Wait for the stack to run (the safety filter holds the slot).
+    let t0 = std::time::Instant::now();
+    while !children_of(child.id())
+        .iter()
+        .any(|p| exe_name(*p).as_deref() == Some("slosh-safety"))
+    {
+        assert!(t0.elapsed() < Duration::from_secs(60));
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    std::thread::sleep(Duration::from_secs(3));
+    let stack = Stack::join(&RunName::new(&run).unwrap(), "rogue").expect("join");
+    let e = stack
+        .publisher::<Actuation>()
+        .err()
+        .expect("a second Actuation publisher must be refused");
+    assert!(e.to_string().contains("publisher"), "{e}");
+    drop(stack);
+    let o = wait_output(child, Duration::from_secs(120), "slosh run");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}
+
+#[test]
+fn shared_memory_files_are_owner_only_even_under_umask_000() {
+    use std::os::unix::fs::PermissionsExt;
+    let run = run_name("mode");
+    let out = scratch("mode");
+    let cmd = format!(
+        "umask 000; exec {} run {} --run {run} --out {} --no-probe --duration 4 --json",
+        bin("slosh").display(),
+        sec43(),
+        out.display()
+    );
+    let child = std::process::Command::new("sh")
+        .args(["-c", &cmd])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("sh");
+    let t0 = std::time::Instant::now();
+    let mut seen = Vec::new();
+    while t0.elapsed() < Duration::from_secs(60) && seen.len() < 10 {
+        seen = shm_files(&run);
+        std::thread::sleep(Duration::from_millis(200));
+    }
+    std::thread::sleep(Duration::from_secs(2));
+    let files = shm_files(&run);
+    assert!(files.len() >= 10, "the run's files: {files:?}");
+    for f in &files {
+        if let Ok(m) = std::fs::metadata(f) {
+            let mode = m.permissions().mode() & 0o777;
+            assert_eq!(mode & 0o077, 0, "{f} has mode {mode:o}");
+        }
+    }
+    for d in [
+        "/tmp/iceoryx2",
+        "/tmp/iceoryx2/services",
+        "/tmp/iceoryx2/nodes",
+    ] {
+        if let Ok(m) = std::fs::metadata(d) {
+            let mode = m.permissions().mode() & 0o777;
+            assert_eq!(mode & 0o007, 0, "{d} is world-accessible: {mode:o}");
+        }
+    }
+    let o = wait_output(child, Duration::from_secs(120), "slosh run");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}
+
+/// sec43 with another `faults.on_controller_silent` policy.
+fn sec43_with_policy(tag: &str, policy: &str) -> String {
+    let text = std::fs::read_to_string(scenario("sec43")).unwrap();
+    let p = scratch(&format!("{tag}-scn")).join("sec43.toml");
+    std::fs::write(
+        &p,
+        format!("{text}\n[faults]\non_controller_silent = {policy}\n"),
+    )
+    .unwrap();
+    p.display().to_string()
+}
+
+#[test]
+fn policy_swap_to_and_stop_act_on_a_silent_controller() {
+    // swap-to: a TSMC takes over from the silent LQR. (The other way round
+    // LQR's own output after the fallback's braking is beyond the hard bound
+    // and the swap is refused: the gate judges a shadow on its law.)
+    let scn = sec43_with_policy("pswap", "{ swap-to = \"tsmc\" }");
+    let (run, out) = (run_name("pswap"), scratch("pswap"));
+    let r = slosh_run_json(
+        &[
+            &scn,
+            "--controller",
+            "lqr",
+            "--cbf",
+            "closed-form",
+            "--run",
+            &run,
+            "--out",
+            &out.display().to_string(),
+            "--no-probe",
+            "--inject",
+            "silent@2500",
+            "--duration",
+            "8",
+            "--json",
+        ],
+        Duration::from_secs(120),
+    );
+    let swaps = r["swaps"].as_array().unwrap();
+    assert!(
+        swaps
+            .iter()
+            .any(|s| s["from"] == "lqr" && s["to"] == "tsmc" && s["outcome"] == "switched"),
+        "{swaps:?}"
+    );
+    assert!(f(&r["max_eta"]) <= f(&r["eta_max"]));
+    // stop: the silent controller is stopped; the CBF-filtered fallback
+    // brakes the container to rest and keeps it there.
+    let scn = sec43_with_policy("pstop", "\"stop\"");
+    let (run, out) = (run_name("pstop"), scratch("pstop"));
+    let r = slosh_run_json(
+        &[
+            &scn,
+            "--cbf",
+            "closed-form",
+            "--run",
+            &run,
+            "--out",
+            &out.display().to_string(),
+            "--no-probe",
+            "--inject",
+            "silent@2500",
+            "--duration",
+            "9",
+            "--json",
+        ],
+        Duration::from_secs(120),
+    );
+    assert!(r["swaps"].as_array().unwrap().is_empty());
+    assert!(
+        r["fallback_cycles"].as_u64().unwrap() >= 5000,
+        "{}",
+        r["fallback_cycles"]
+    );
+    let v = r["v_final"].as_array().unwrap();
+    assert!(
+        f(&v[0]).abs() < 0.02 && f(&v[1]).abs() < 0.02,
+        "at rest: {v:?}"
+    );
+    assert!(f(&r["max_eta"]) <= f(&r["eta_max"]));
+}

@@ -1,0 +1,195 @@
+//! Helpers of the cross-process integration tests (see stack.rs): locate the
+//! real binaries, run them with a timeout, read /proc.
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+/// The repository root (this crate lives in tests/).
+pub fn repo_root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .expect("tests/ has a parent")
+        .to_path_buf()
+}
+
+/// A thesis scenario file of deploy/scenarios.
+pub fn scenario(name: &str) -> PathBuf {
+    repo_root()
+        .join("deploy/scenarios")
+        .join(format!("{name}.toml"))
+}
+
+/// target/<profile>/ of the running test executable (target/<profile>/deps/..),
+/// where `cargo build --workspace [--release]` put the process binaries.
+pub fn bin_dir() -> PathBuf {
+    let exe = std::env::current_exe().expect("current_exe");
+    let deps = exe.parent().expect("deps dir");
+    let dir = deps.parent().expect("profile dir").to_path_buf();
+    for b in [
+        "slosh",
+        "slosh-plant",
+        "slosh-eso",
+        "slosh-controller",
+        "slosh-safety",
+        "slosh-planner",
+    ] {
+        assert!(
+            dir.join(b).is_file(),
+            "{} is missing: run `cargo build --workspace` (with the same profile) before these tests",
+            dir.join(b).display()
+        );
+    }
+    dir
+}
+
+/// Path of one binary.
+pub fn bin(name: &str) -> PathBuf {
+    bin_dir().join(name)
+}
+
+/// A run name unique to this test process and tag.
+pub fn run_name(tag: &str) -> String {
+    format!("t{}-{tag}", std::process::id())
+}
+
+/// A fresh scratch directory.
+pub fn scratch(tag: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("slosh-it-{}-{tag}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).expect("scratch dir");
+    d
+}
+
+/// Wait for a child with a timeout; kills it (and fails) on timeout.
+pub fn wait_output(mut child: Child, timeout: Duration, what: &str) -> Output {
+    let t0 = Instant::now();
+    loop {
+        match child.try_wait().expect("try_wait") {
+            Some(_) => return child.wait_with_output().expect("output"),
+            None if t0.elapsed() > timeout => {
+                let _ = child.kill();
+                let o = child.wait_with_output().expect("output");
+                panic!(
+                    "{what} did not finish within {timeout:?}; stderr: {}",
+                    String::from_utf8_lossy(&o.stderr)
+                );
+            }
+            None => std::thread::sleep(Duration::from_millis(20)),
+        }
+    }
+}
+
+/// Start `slosh run` with arguments, stdout/stderr captured.
+pub fn spawn_slosh_run(args: &[&str]) -> Child {
+    Command::new(bin("slosh"))
+        .arg("run")
+        .args(args)
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawn slosh run")
+}
+
+/// Run `slosh run ... --json` to completion and parse its one JSON object.
+pub fn slosh_run_json(args: &[&str], timeout: Duration) -> serde_json::Value {
+    let o = wait_output(spawn_slosh_run(args), timeout, "slosh run");
+    assert!(
+        o.status.success(),
+        "slosh run {args:?} failed ({:?}): {}",
+        o.status.code(),
+        String::from_utf8_lossy(&o.stderr)
+    );
+    serde_json::from_slice(&o.stdout).unwrap_or_else(|e| {
+        panic!(
+            "slosh run printed no JSON ({e}): {}",
+            String::from_utf8_lossy(&o.stdout)
+        )
+    })
+}
+
+/// Files of a run's iceoryx2 domain still present.
+pub fn shm_files(run: &str) -> Vec<String> {
+    let prefix = format!("slosh_{run}_");
+    let mut v = Vec::new();
+    for dir in ["/dev/shm", "/tmp/iceoryx2/services", "/tmp/iceoryx2/nodes"] {
+        if let Ok(rd) = std::fs::read_dir(dir) {
+            for e in rd.flatten() {
+                let n = e.file_name().to_string_lossy().into_owned();
+                if n.starts_with(&prefix) {
+                    v.push(format!("{dir}/{n}"));
+                }
+            }
+        }
+    }
+    v
+}
+
+/// Pids of the direct children of `parent` (from /proc/*/stat).
+pub fn children_of(parent: u32) -> Vec<u32> {
+    let mut v = Vec::new();
+    if let Ok(rd) = std::fs::read_dir("/proc") {
+        for e in rd.flatten() {
+            let Ok(pid) = e.file_name().to_string_lossy().parse::<u32>() else {
+                continue;
+            };
+            let Ok(stat) = std::fs::read_to_string(format!("/proc/{pid}/stat")) else {
+                continue;
+            };
+            // Field 4 (after the parenthesised comm) is the ppid.
+            if let Some(rest) = stat.rsplit_once(')').map(|(_, r)| r) {
+                let f: Vec<&str> = rest.split_whitespace().collect();
+                if f.get(1).and_then(|p| p.parse::<u32>().ok()) == Some(parent) {
+                    v.push(pid);
+                }
+            }
+        }
+    }
+    v
+}
+
+/// The executable's file name of a process.
+pub fn exe_name(pid: u32) -> Option<String> {
+    std::fs::read_link(format!("/proc/{pid}/exe"))
+        .ok()
+        .and_then(|p| p.file_name().map(|f| f.to_string_lossy().into_owned()))
+}
+
+/// Socket inodes open in a process.
+pub fn socket_inodes(pid: u32) -> Vec<u64> {
+    let mut v = Vec::new();
+    if let Ok(rd) = std::fs::read_dir(format!("/proc/{pid}/fd")) {
+        for e in rd.flatten() {
+            if let Ok(t) = std::fs::read_link(e.path()) {
+                let t = t.to_string_lossy().into_owned();
+                if let Some(n) = t.strip_prefix("socket:[").and_then(|s| s.strip_suffix(']')) {
+                    if let Ok(i) = n.parse() {
+                        v.push(i);
+                    }
+                }
+            }
+        }
+    }
+    v
+}
+
+/// Inodes of every IP (TCP/UDP, v4/v6) socket on the machine.
+pub fn ip_socket_inodes() -> Vec<u64> {
+    let mut v = Vec::new();
+    for f in [
+        "/proc/net/tcp",
+        "/proc/net/tcp6",
+        "/proc/net/udp",
+        "/proc/net/udp6",
+    ] {
+        if let Ok(text) = std::fs::read_to_string(f) {
+            for line in text.lines().skip(1) {
+                if let Some(i) = line.split_whitespace().nth(9).and_then(|s| s.parse().ok()) {
+                    v.push(i);
+                }
+            }
+        }
+    }
+    v
+}

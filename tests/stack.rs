@@ -1,0 +1,400 @@
+//! The multi-process stack, end to end: these tests start the real binaries
+//! (target/<profile>/slosh and slosh-*; `cargo build --workspace` first) and
+//! check what they produce against the in-process simulator and /proc.
+
+use std::process::{Command, Stdio};
+use std::time::Duration;
+
+use serde_json::Value;
+use slosh_control::sim;
+use slosh_control::{CbfForm, Law};
+use slosh_integration::*;
+use slosh_scenario::Scenario;
+
+fn sec43() -> String {
+    scenario("sec43").display().to_string()
+}
+
+/// The in-process closed loop of `slosh sim` for the same settings.
+fn in_process(law: Law, cbf: Option<CbfForm>) -> sim::SimResult {
+    let s = Scenario::load(scenario("sec43")).expect("sec43 loads");
+    let plan = slosh_plan::plan_scenario(&s).expect("sec43 plans");
+    sim::run(&s, &*plan.trajectory, law, cbf, s.disturbance.seed).expect("sim runs")
+}
+
+fn f(v: &Value) -> f64 {
+    v.as_f64().unwrap_or_else(|| panic!("not a number: {v}"))
+}
+
+fn assert_indices_equal(run: &Value, res: &sim::SimResult, tol: f64) {
+    let i = &res.indices;
+    for (axis, a) in [("x1", i.x1), ("y1", i.y1), ("x0", i.x0), ("y0", i.y0)] {
+        for (k, v) in [
+            ("ise", a.ise),
+            ("itse", a.itse),
+            ("iae", a.iae),
+            ("itae", a.itae),
+        ] {
+            let got = f(&run["indices"][axis][k]);
+            assert!(
+                (got - v).abs() <= tol * v.abs().max(1e-300),
+                "{axis}.{k}: stack {got:e} vs in-process {v:e}"
+            );
+        }
+    }
+    assert!((f(&run["max_eta"]) - i.max_eta).abs() <= 1e-12);
+    assert!((f(&run["final_error"]) - i.final_error).abs() <= 1e-12);
+}
+
+#[test]
+fn lockstep_sec43_tsmc_cbf_equals_the_in_process_loop() {
+    let run = run_name("lock");
+    let out = scratch("lock");
+    let out_s = out.display().to_string();
+    let r = slosh_run_json(
+        &[
+            &sec43(),
+            "--mode",
+            "lockstep",
+            "--controller",
+            "tsmc",
+            "--cbf",
+            "closed-form",
+            "--run",
+            &run,
+            "--out",
+            &out_s,
+            "--record",
+            "--json",
+        ],
+        Duration::from_secs(120),
+    );
+    let res = in_process(Law::Tsmc, Some(CbfForm::ClosedForm));
+    assert_eq!(r["cycles"].as_u64(), Some(res.steps as u64));
+    assert_eq!(r["deadline_misses"].as_u64(), Some(0));
+    assert!(r["canary_us"].is_null(), "no canary in lockstep");
+
+    // Every cycle's state and input, process by process, equal the
+    // in-process loop to 1e-12.
+    let text = std::fs::read_to_string(out.join("plant_rows.json")).expect("plant_rows.json");
+    let rows: Vec<Value> = serde_json::from_str(&text).expect("rows parse");
+    assert_eq!(rows.len(), res.rows.len());
+    let mut worst = 0.0f64;
+    for (k, (a, b)) in rows.iter().zip(&res.rows).enumerate() {
+        assert!((f(&a["t"]) - b.t).abs() <= 1e-12, "t at cycle {k}");
+        for i in 0..8 {
+            let d = (f(&a["x"][i]) - b.x[i]).abs();
+            worst = worst.max(d);
+            assert!(
+                d <= 1e-12,
+                "x[{i}] at cycle {k}: {} vs {}",
+                a["x"][i],
+                b.x[i]
+            );
+        }
+        for i in 0..2 {
+            let d = (f(&a["u"][i]) - b.u[i]).abs();
+            assert!(
+                d <= 1e-12,
+                "u[{i}] at cycle {k}: {} vs {}",
+                a["u"][i],
+                b.u[i]
+            );
+        }
+    }
+    assert_indices_equal(&r, &res, 1e-12);
+    let plant: Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("plant.json")).unwrap()).unwrap();
+    for i in 0..8 {
+        assert!((f(&plant["x_final"][i]) - res.x_final[i]).abs() <= 1e-12);
+    }
+    assert_eq!(r["shm_leftovers"].as_array().map(Vec::len), Some(0));
+    assert!(shm_files(&run).is_empty(), "{:?}", shm_files(&run));
+    eprintln!("lockstep vs in-process: worst state difference {worst:e}");
+}
+
+#[test]
+fn realtime_run_completes_with_statistics() {
+    let run = run_name("rt");
+    let out = scratch("rt");
+    let out_s = out.display().to_string();
+    let r = slosh_run_json(
+        &[
+            &sec43(),
+            "--controller",
+            "tsmc",
+            "--cbf",
+            "closed-form",
+            "--duration",
+            "2",
+            "--run",
+            &run,
+            "--out",
+            &out_s,
+            "--json",
+        ],
+        Duration::from_secs(90),
+    );
+    assert_eq!(r["run"].as_str(), Some(run.as_str()));
+    assert_eq!(r["mode"].as_str(), Some("realtime"));
+    // 2 s at the scenario's 1 kHz.
+    assert_eq!(r["cycles"].as_u64(), Some(2000));
+    let procs = r["processes"].as_array().expect("processes");
+    let names: Vec<&str> = procs.iter().filter_map(|p| p["name"].as_str()).collect();
+    for n in ["planner", "plant", "eso", "controller", "safety"] {
+        assert!(names.contains(&n), "{n} missing from {names:?}");
+    }
+    // Misses split into the stack's and the machine's, and every cycle is
+    // either actuated in time (has an end-to-end sample) or a miss.
+    let misses = r["deadline_misses"].as_u64().unwrap();
+    assert_eq!(
+        r["misses_stack"].as_u64().unwrap() + r["misses_machine"].as_u64().unwrap(),
+        misses
+    );
+    assert_eq!(r["latency_us"]["count"].as_u64().unwrap() + misses, 2000);
+    for k in ["p50", "p99", "p999", "p9999", "max"] {
+        let v = f(&r["latency_us"][k]);
+        assert!(v > 0.0, "latency_us.{k} = {v}");
+        assert!(f(&r["canary_us"][k]) >= 0.0);
+    }
+    // Percentiles are ordered (no timing is asserted: that is bench/'s job).
+    assert!(f(&r["latency_us"]["p50"]) <= f(&r["latency_us"]["p99"]));
+    assert!(f(&r["latency_us"]["p99"]) <= f(&r["latency_us"]["max"]));
+    for hop in [
+        "plant_to_eso",
+        "eso_to_controller",
+        "controller_to_safety",
+        "safety_to_plant",
+    ] {
+        assert!(f(&r["hops_us"][hop]["p50"]) > 0.0, "hop {hop}");
+        assert!(
+            out.join(format!("hop_{hop}.hgrm")).is_file(),
+            "hop_{hop}.hgrm"
+        );
+    }
+    for file in [
+        "e2e.hgrm",
+        "canary.hgrm",
+        "plant.json",
+        "eso.json",
+        "safety.json",
+        "run.json",
+    ] {
+        assert!(out.join(file).is_file(), "{file} not written");
+    }
+    let hgrm = std::fs::read_to_string(out.join("e2e.hgrm")).unwrap();
+    assert!(hgrm.contains("Percentile") && hgrm.contains("Total count"));
+    assert!(r["vetoes"].as_u64().is_some());
+    assert!(f(&r["max_eta"]) >= 0.0 && f(&r["eta_max"]) > 0.0);
+    assert!(r["indices"]["x0"]["ise"].is_number());
+    assert!(shm_files(&run).is_empty(), "{:?}", shm_files(&run));
+}
+
+#[test]
+fn every_stage_is_its_own_process_talking_through_iceoryx2() {
+    let run = run_name("procs");
+    let out = scratch("procs");
+    let out_s = out.display().to_string();
+    let child = spawn_slosh_run(&[
+        &sec43(),
+        "--duration",
+        "6",
+        "--run",
+        &run,
+        "--out",
+        &out_s,
+        "--json",
+        "--no-probe",
+    ]);
+    let launcher = child.id();
+    let shm = format!("/dev/shm/slosh_{run}_");
+    // Wait until the five children run and have mapped the run's segments.
+    let want = [
+        "slosh-planner",
+        "slosh-plant",
+        "slosh-eso",
+        "slosh-controller",
+        "slosh-safety",
+    ];
+    let t0 = std::time::Instant::now();
+    let kids = loop {
+        let kids = children_of(launcher);
+        let mapped = kids.iter().all(|p| {
+            std::fs::read_to_string(format!("/proc/{p}/maps"))
+                .map(|m| m.contains(&shm))
+                .unwrap_or(false)
+        });
+        let named: Vec<String> = kids.iter().filter_map(|p| exe_name(*p)).collect();
+        if mapped && want.iter().all(|w| named.iter().any(|n| n == w)) {
+            break kids;
+        }
+        assert!(
+            t0.elapsed() < Duration::from_secs(30),
+            "children: {named:?}"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    let ip = ip_socket_inodes();
+    let mut seen = Vec::new();
+    for pid in &kids {
+        let name = exe_name(*pid).unwrap();
+        seen.push(name.clone());
+        // One OS process per stage, single-threaded: no threads standing in.
+        let status = std::fs::read_to_string(format!("/proc/{pid}/status")).unwrap();
+        assert!(
+            status
+                .lines()
+                .any(|l| l.split_whitespace().collect::<Vec<_>>() == ["Threads:", "1"]),
+            "{name} is not single-threaded"
+        );
+        // Its data goes through the run's shared memory...
+        let maps = std::fs::read_to_string(format!("/proc/{pid}/maps")).unwrap();
+        assert!(maps.contains(&shm), "{name} maps no segment of the run");
+        // ...and no IP socket is open (iceoryx2's events are unix sockets).
+        for s in socket_inodes(*pid) {
+            assert!(!ip.contains(&s), "{name} has an IP socket");
+        }
+    }
+    seen.sort();
+    seen.dedup();
+    assert_eq!(seen.len(), 5, "{seen:?}");
+    let o = wait_output(child, Duration::from_secs(60), "slosh run");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let r: Value = serde_json::from_slice(&o.stdout).unwrap();
+    // The pids the launcher reports are the ones /proc showed.
+    for p in r["processes"].as_array().unwrap() {
+        assert!(kids.contains(&(p["pid"].as_u64().unwrap() as u32)));
+    }
+    // Every cycle of the chain crossed all four processes: the hops count
+    // equals the actuated cycles.
+    let n = r["latency_us"]["count"].as_u64().unwrap();
+    assert!(n > 0);
+    for hop in [
+        "plant_to_eso",
+        "eso_to_controller",
+        "controller_to_safety",
+        "safety_to_plant",
+    ] {
+        assert_eq!(r["hops_us"][hop]["count"].as_u64(), Some(n), "{hop}");
+    }
+    assert!(shm_files(&run).is_empty(), "{:?}", shm_files(&run));
+}
+
+#[test]
+fn two_stacks_side_by_side_do_not_cross_talk() {
+    // Two stacks at once with different run names and different laws; each
+    // must reproduce its own in-process loop exactly.
+    let (ra, rb) = (run_name("sideA"), run_name("sideB"));
+    let (oa, ob) = (scratch("sideA"), scratch("sideB"));
+    let (oa_s, ob_s) = (oa.display().to_string(), ob.display().to_string());
+    let s = sec43();
+    let a = spawn_slosh_run(&[
+        &s,
+        "--mode",
+        "lockstep",
+        "--controller",
+        "tsmc",
+        "--cbf",
+        "closed-form",
+        "--run",
+        &ra,
+        "--out",
+        &oa_s,
+        "--json",
+    ]);
+    let b = spawn_slosh_run(&[
+        &s,
+        "--mode",
+        "lockstep",
+        "--controller",
+        "smc",
+        "--run",
+        &rb,
+        "--out",
+        &ob_s,
+        "--json",
+    ]);
+    let oa = wait_output(a, Duration::from_secs(120), "stack A");
+    let ob = wait_output(b, Duration::from_secs(120), "stack B");
+    assert!(
+        oa.status.success(),
+        "{}",
+        String::from_utf8_lossy(&oa.stderr)
+    );
+    assert!(
+        ob.status.success(),
+        "{}",
+        String::from_utf8_lossy(&ob.stderr)
+    );
+    let ja: Value = serde_json::from_slice(&oa.stdout).unwrap();
+    let jb: Value = serde_json::from_slice(&ob.stdout).unwrap();
+    assert_indices_equal(
+        &ja,
+        &in_process(Law::Tsmc, Some(CbfForm::ClosedForm)),
+        1e-12,
+    );
+    assert_indices_equal(&jb, &in_process(Law::Smc, None), 1e-12);
+    // And the two runs really differ (so equality above is not trivial).
+    assert_ne!(ja["indices"]["x0"]["ise"], jb["indices"]["x0"]["ise"]);
+    assert!(shm_files(&ra).is_empty() && shm_files(&rb).is_empty());
+}
+
+#[test]
+fn a_process_with_another_layout_tag_is_refused() {
+    let run = run_name("tag");
+    let out = scratch("tag");
+    let rn = slosh_wire::RunName::new(&run).unwrap();
+    {
+        // A stack built from these sources holds the services...
+        let stack = slosh_wire::Stack::join(&rn, "test").expect("join");
+        let _services = stack.open_all().expect("open");
+        // ...and an ESO built "from other sources" (hidden test hook) asks to join.
+        let o = Command::new(bin("slosh-eso"))
+            .args([
+                "--run",
+                &run,
+                "--scenario",
+                &sec43(),
+                "--out",
+                &out.display().to_string(),
+            ])
+            .env(slosh_wire::tag::TAG_OVERRIDE_ENV, "00000000deadbeef")
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("spawn slosh-eso");
+        let o = wait_output(o, Duration::from_secs(30), "slosh-eso");
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "stderr: {err}");
+        let ours = format!("{:016x}", slosh_wire::LAYOUT_TAG);
+        assert!(err.contains("wire layout tag mismatch"), "stderr: {err}");
+        assert!(
+            err.contains("00000000deadbeef") && err.contains(&ours),
+            "stderr: {err}"
+        );
+        assert_eq!(err.trim().lines().count(), 1, "one line: {err}");
+    }
+    assert!(slosh_wire::release_run(&rn).unwrap());
+    assert!(shm_files(&run).is_empty(), "{:?}", shm_files(&run));
+}
+
+#[test]
+fn bad_options_exit_2_with_one_line() {
+    for (args, needle) in [
+        (vec!["--affinity", "plant=99"], "--affinity"),
+        (vec!["--affinity", "pump=0"], "unknown process 'pump'"),
+        (vec!["--fifo", "120"], "--fifo"),
+        (vec!["--duration", "0"], "--duration"),
+        (vec!["--run", "bad/name"], "--run"),
+    ] {
+        let mut all = vec![sec43()];
+        all.extend(args.iter().map(|s| s.to_string()));
+        let refs: Vec<&str> = all.iter().map(String::as_str).collect();
+        let o = wait_output(spawn_slosh_run(&refs), Duration::from_secs(30), "slosh run");
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains(needle), "{args:?}: {err}");
+        assert_eq!(err.trim().lines().count(), 1, "{args:?}: {err}");
+    }
+}
