@@ -193,3 +193,11 @@ pub fn ip_socket_inodes() -> Vec<u64> {
     }
     v
 }
+
+/// Run one stack test at a time: every stack pins its chain to the same core
+/// with SCHED_FIFO, so two at once would starve each other on 2 cores. Hold
+/// the guard for the whole test.
+pub fn serial() -> std::sync::MutexGuard<'static, ()> {
+    static LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    LOCK.lock().unwrap_or_else(|e| e.into_inner())
+}

@@ -48,6 +48,7 @@ fn assert_indices_equal(run: &Value, res: &sim::SimResult, tol: f64) {
 
 #[test]
 fn lockstep_sec43_tsmc_cbf_equals_the_in_process_loop() {
+    let _serial = serial();
     let run = run_name("lock");
     let out = scratch("lock");
     let out_s = out.display().to_string();
@@ -115,6 +116,7 @@ fn lockstep_sec43_tsmc_cbf_equals_the_in_process_loop() {
 
 #[test]
 fn realtime_run_completes_with_statistics() {
+    let _serial = serial();
     let run = run_name("rt");
     let out = scratch("rt");
     let out_s = out.display().to_string();
@@ -192,6 +194,7 @@ fn realtime_run_completes_with_statistics() {
 
 #[test]
 fn every_stage_is_its_own_process_talking_through_iceoryx2() {
+    let _serial = serial();
     let run = run_name("procs");
     let out = scratch("procs");
     let out_s = out.display().to_string();
@@ -282,6 +285,7 @@ fn every_stage_is_its_own_process_talking_through_iceoryx2() {
 
 #[test]
 fn two_stacks_side_by_side_do_not_cross_talk() {
+    let _serial = serial();
     // Two stacks at once with different run names and different laws; each
     // must reproduce its own in-process loop exactly.
     let (ra, rb) = (run_name("sideA"), run_name("sideB"));
@@ -341,6 +345,7 @@ fn two_stacks_side_by_side_do_not_cross_talk() {
 
 #[test]
 fn a_process_with_another_layout_tag_is_refused() {
+    let _serial = serial();
     let run = run_name("tag");
     let out = scratch("tag");
     let rn = slosh_wire::RunName::new(&run).unwrap();
@@ -381,6 +386,7 @@ fn a_process_with_another_layout_tag_is_refused() {
 
 #[test]
 fn bad_options_exit_2_with_one_line() {
+    let _serial = serial();
     for (args, needle) in [
         (vec!["--affinity", "plant=99"], "--affinity"),
         (vec!["--affinity", "pump=0"], "unknown process 'pump'"),

@@ -128,6 +128,10 @@ fn law_code(l: Law) -> u32 {
     }) as u32
 }
 
+/// Estimates a swapped-in law runs on before it publishes (the gate's
+/// shadow grace is 4 warm-ups + 1000 cycles).
+const PRIME_CYCLES: u32 = 20;
+
 #[global_allocator]
 static ALLOC: slosh_wire::alloc::Counting = slosh_wire::alloc::Counting;
 
@@ -177,6 +181,7 @@ fn run(args: Args) -> Result<(), ProcError> {
     }
     let mut need_init = args.shadow;
     let mut last_act: Option<Actuation> = None;
+    let mut primed = 0u32;
     let heartbeat_every = (scenario.loop_.rate_hz / 10.0).round().max(1.0) as u64;
     let mut injected = 0u64;
     // The first commands (the bumpless start, reported in the JSON).
@@ -235,7 +240,10 @@ fn run(args: Args) -> Result<(), ProcError> {
                         }
                     }
                     let u_law = ctrl.step(&est, &r, dt);
-                    if need_init && u_send.is_none() {
+                    primed += 1;
+                    // A cold law's first outputs (filters starting from
+                    // zero) are not its verdict: prime before publishing.
+                    if need_init && (u_send.is_none() || primed <= PRIME_CYCLES) {
                         // No Actuation seen yet: nothing to be bumpless to.
                         return CallbackProgression::Continue;
                     }
