@@ -23,7 +23,6 @@ use std::time::Duration;
 
 use clap::Parser;
 use iceoryx2::prelude::*;
-use iceoryx2::waitset::WaitSetRunResult;
 use serde_json::json;
 use slosh_control::sim::ClosedLoop;
 use slosh_control::Law;
@@ -293,22 +292,12 @@ fn run(args: Args) -> Result<(), ProcError> {
                     compute.record_span(recv, chain.c_pub);
                 }
             }
-            if id.has_event_from(&g_ctl) {
-                while let Some(c) = member.next_control() {
-                    if c.kind == control_kind::STOP {
-                        stop = true;
-                    }
-                }
+            if id.has_event_from(&g_ctl) && member.stop_requested() {
+                stop = true;
             }
             CallbackProgression::Continue
         });
-        match r {
-            Ok(WaitSetRunResult::Interrupt) | Ok(WaitSetRunResult::TerminationRequest) => {
-                stop = true
-            }
-            Err(e) => return Err(ProcError::Failed(format!("waitset: {e}"))),
-            _ => {}
-        }
+        stop |= slosh_wire::process::wake_outcome(r)?;
         if let Some(f) = fail.take() {
             return Err(ProcError::Failed(f));
         }

@@ -11,7 +11,6 @@ use std::time::{Duration, Instant};
 
 use clap::Parser;
 use iceoryx2::prelude::*;
-use iceoryx2::waitset::WaitSetRunResult;
 use serde_json::json;
 use slosh_scenario::Scenario;
 use slosh_wire::process::{main_with, out_dir, write_json};
@@ -85,22 +84,12 @@ fn run(args: Args) -> Result<(), ProcError> {
                     member.status(status_state::RUNNING, ticks, 0);
                 }
             }
-            if id.has_event_from(&g_ctl) {
-                while let Some(c) = member.next_control() {
-                    if c.kind == control_kind::STOP {
-                        stop = true;
-                    }
-                }
+            if id.has_event_from(&g_ctl) && member.stop_requested() {
+                stop = true;
             }
             CallbackProgression::Continue
         });
-        match r {
-            Ok(WaitSetRunResult::Interrupt) | Ok(WaitSetRunResult::TerminationRequest) => {
-                stop = true
-            }
-            Err(e) => return Err(ProcError::Failed(format!("waitset: {e}"))),
-            _ => {}
-        }
+        stop |= slosh_wire::process::wake_outcome(r)?;
     }
     drop(g_tick);
     drop(g_ctl);

@@ -32,6 +32,18 @@ impl From<WireError> for ProcError {
     }
 }
 
+/// What a WaitSet run means for the loop: `Ok(true)` to stop (a signal),
+/// `Ok(false)` to go on, or the failure.
+pub fn wake_outcome<E: std::fmt::Display>(
+    r: Result<WaitSetRunResult, E>,
+) -> Result<bool, ProcError> {
+    match r {
+        Ok(WaitSetRunResult::Interrupt) | Ok(WaitSetRunResult::TerminationRequest) => Ok(true),
+        Err(e) => Err(ProcError::Failed(format!("waitset: {e}"))),
+        _ => Ok(false),
+    }
+}
+
 impl ProcError {
     /// Exit code: 2 input/refused, 1 failed, 0 stopped.
     pub fn exit_code(&self) -> i32 {

@@ -790,6 +790,16 @@ impl Member {
         }
         None
     }
+
+    /// Drain the pending Control samples addressed to this process; true if
+    /// one of them was STOP (for processes that act on nothing else).
+    pub fn stop_requested(&self) -> bool {
+        let mut stop = false;
+        while let Some(c) = self.next_control() {
+            stop |= c.kind == control_kind::STOP;
+        }
+        stop
+    }
 }
 
 /// iceoryx2 0.10 creates the domain's node counter segment
