@@ -16,8 +16,8 @@ fn f(v: &Value) -> f64 {
 }
 
 /// Bound on |Δu| at a switch (m/s²). During warm-up the shadow sends
-/// u = u_{k−1} (the newest Actuation it saw) and is validated on its law's
-/// own output; the gate applies the shadow's command at the switch, so
+/// u = u_{k−1} (the newest Actuation it saw) and is refused only if its
+/// law's own output is not finite; the gate applies the shadow's command at the switch, so
 /// |Δu| = |CBF(u_{k−1}) − u_{k−1}| = 0 while the CBF is inactive. If
 /// Actuation{k−1} reached the shadow late (realtime), it sent u_{k−2} and
 /// |Δu| ≤ |u_{k−1} − u_{k−2}|, one period's change of a smooth law
@@ -83,9 +83,93 @@ fn swap_tsmc_lmpc_or_lqr_smc_realtime_switches_bumplessly() {
         assert!(f(&s["du"]) < DU_BOUND, "|du| at the switch: {s}");
         assert!(s["cycle"].as_u64().unwrap() >= 3000);
     }
-    assert!(f(&r["max_eta"]) <= f(&r["eta_max"]));
+    assert_move_as_good_as_without_faults(&r);
     assert!(f(&r["max_abs_u_applied"]) <= 2.0 + 1e-12);
     assert!(r["shm_leftovers"].as_array().unwrap().is_empty());
+}
+
+/// What a swap or a restart must leave: the move completed on target
+/// (final error ≤ 20 mm), η̄ within its limit, no plant safe stop, no
+/// command that arrived too late.
+fn assert_move_as_good_as_without_faults(r: &Value) {
+    assert!(
+        f(&r["final_error"]) <= 0.02,
+        "final error {} m; swaps {} alarms {}",
+        r["final_error"],
+        r["swaps"],
+        r["alarms"]
+    );
+    assert!(f(&r["max_eta"]) <= f(&r["eta_max"]), "eta {}", r["max_eta"]);
+    assert!(
+        r["safe_stop_from"].is_null(),
+        "plant safe stop at {}",
+        r["safe_stop_from"]
+    );
+    assert_eq!(
+        r["vetoes_by_reason"]["stale"].as_u64(),
+        Some(0),
+        "{}",
+        r["vetoes_by_reason"]
+    );
+}
+
+#[test]
+fn two_slosh_swap_requests_mid_move_end_on_target() {
+    let _serial = serial();
+    let run = run_name("swap2");
+    let out = scratch("swap2");
+    let out_s = out.display().to_string();
+    let middle = if cfg!(debug_assertions) {
+        "lqr"
+    } else {
+        "lmpc"
+    };
+    let child = spawn_slosh_run(&[
+        &sec43(),
+        "--cbf",
+        "closed-form",
+        "--run",
+        &run,
+        "--out",
+        &out_s,
+        "--no-probe",
+        "--json",
+    ]);
+    let t0 = std::time::Instant::now();
+    while !children_of(child.id())
+        .iter()
+        .any(|p| exe_name(*p).as_deref() == Some("slosh-safety"))
+    {
+        assert!(t0.elapsed() < Duration::from_secs(60));
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let swap = |to: &str| {
+        let o = std::process::Command::new(bin("slosh"))
+            .args(["swap", "--run", &run, "--to", to, "--json"])
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&o.stderr).into_owned();
+        assert!(o.status.success(), "swap to {to}: {err}");
+        let v: Value = serde_json::from_slice(&o.stdout).expect("json");
+        assert_eq!(v["outcome"], "switched", "{v}");
+        v
+    };
+    std::thread::sleep(Duration::from_secs(3));
+    swap(middle);
+    std::thread::sleep(Duration::from_secs(2));
+    swap("smc");
+    let o = wait_output(child, Duration::from_secs(120), "slosh run");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let r: Value = serde_json::from_slice(&o.stdout).unwrap();
+    let to: Vec<&str> = r["swaps"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|s| s["outcome"] == "switched")
+        .map(|s| s["to"].as_str().unwrap())
+        .collect();
+    assert_eq!(to, [middle, "smc"], "{}", r["swaps"]);
+    assert_move_as_good_as_without_faults(&r);
 }
 
 #[test]
@@ -94,11 +178,8 @@ fn a_refused_swap_leaves_the_old_controller_active() {
     let run = run_name("refuse");
     let out = scratch("refuse");
     let out_s = out.display().to_string();
-    // SMC with a switching gain of 1000: its law's output is far beyond the
-    // hard bound, so its warm-up fails at the first command.
-    let gains = out.join("hot.toml");
-    std::fs::write(&gains, "[smc]\nmu2 = [1000.0, 1000.0, 1000.0, 1000.0]\n").unwrap();
-    let g = gains.display().to_string();
+    // The new SMC's law output is NaN from its first command (injected):
+    // its warm-up fails at once.
     let r = slosh_run_json(
         &[
             &sec43(),
@@ -111,8 +192,8 @@ fn a_refused_swap_leaves_the_old_controller_active() {
             &out_s,
             "--swap",
             "smc@3",
-            "--gains",
-            &g,
+            "--inject-swap",
+            "nan@0",
             "--json",
         ],
         Duration::from_secs(180),
@@ -372,6 +453,8 @@ fn sigkill_of_each_process_ends_as_the_fault_model_says() {
         "restarted: {}",
         r["swaps"]
     );
+    // The restart completes the move as if nothing happened.
+    assert_move_as_good_as_without_faults(&r);
     let r = kill_mid_run("eso", "ke");
     assert!(r["alarms"]
         .as_array()
@@ -532,9 +615,7 @@ fn sec43_with_policy(tag: &str, policy: &str) -> String {
 #[test]
 fn policy_swap_to_and_stop_act_on_a_silent_controller() {
     let _serial = serial();
-    // swap-to: a TSMC takes over from the silent LQR. (The other way round
-    // LQR's own output after the fallback's braking is beyond the hard bound
-    // and the swap is refused: the gate judges a shadow on its law.)
+    // swap-to: a TSMC takes over from the silent LQR.
     let scn = sec43_with_policy("pswap", "{ swap-to = \"tsmc\" }");
     let (run, out) = (run_name("pswap"), scratch("pswap"));
     let r = slosh_run_json(

@@ -114,6 +114,87 @@ fn lockstep_sec43_tsmc_cbf_equals_the_in_process_loop() {
     eprintln!("lockstep vs in-process: worst state difference {worst:e}");
 }
 
+/// Lockstep with scheduled swaps: each switch at exactly the cycle of its
+/// plan time, the same result twice, and equal to the in-process gated loop
+/// (`slosh sim --swap`) bit for bit.
+#[test]
+fn lockstep_swaps_are_deterministic_and_equal_the_in_process_loop() {
+    let _serial = serial();
+    let lockstep = |tag: &str| {
+        let run = run_name(tag);
+        let out = scratch(tag);
+        let r = slosh_run_json(
+            &[
+                &sec43(),
+                "--mode",
+                "lockstep",
+                "--cbf",
+                "closed-form",
+                "--swap",
+                "lqr@3",
+                "--swap",
+                "smc@6",
+                "--run",
+                &run,
+                "--out",
+                &out.display().to_string(),
+                "--json",
+            ],
+            Duration::from_secs(180),
+        );
+        let plant: Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("plant.json")).unwrap())
+                .unwrap();
+        (r, plant["x_final"].clone())
+    };
+    let (a, xa) = lockstep("lsw1");
+    let (b, xb) = lockstep("lsw2");
+    let cycles: Vec<(u64, &str, &str)> = a["swaps"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| {
+            (
+                s["cycle"].as_u64().unwrap(),
+                s["to"].as_str().unwrap(),
+                s["outcome"].as_str().unwrap(),
+            )
+        })
+        .collect();
+    assert_eq!(
+        cycles,
+        [(3000, "lqr", "switched"), (6000, "smc", "switched")]
+    );
+    assert_eq!(xa, xb, "two lockstep runs differ");
+    assert_eq!(a["indices"], b["indices"]);
+    assert_eq!(a["swaps"], b["swaps"]);
+    let s = Scenario::load(scenario("sec43")).unwrap();
+    let plan = slosh_plan::plan_scenario(&s).unwrap();
+    let g = slosh_control::gated::run(
+        &s,
+        &*plan.trajectory,
+        Law::Tsmc,
+        Some(CbfForm::ClosedForm),
+        s.disturbance.seed,
+        &[
+            slosh_control::gated::LoopEvent::Swap {
+                law: Law::Lqr,
+                at: 3.0,
+            },
+            slosh_control::gated::LoopEvent::Swap {
+                law: Law::Smc,
+                at: 6.0,
+            },
+        ],
+    )
+    .unwrap();
+    for i in 0..8 {
+        assert_eq!(f(&xa[i]), g.x_final[i], "x_final[{i}] stack vs in-process");
+    }
+    assert_eq!(f(&a["final_error"]), g.indices.final_error);
+    assert!(g.indices.final_error <= 0.02);
+}
+
 #[test]
 fn realtime_run_completes_with_statistics() {
     let _serial = serial();

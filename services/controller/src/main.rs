@@ -2,18 +2,21 @@
 //!
 //! Gets the planner's trajectory (history sample, read in place from shared
 //! memory), then sleeps on the Estimate listener; for Estimate{k} it
-//! evaluates the reference at t_k, runs the law and publishes Command{k}
-//! tagged with its `--id`. The safety filter applies only the active id; any
-//! other runs in shadow.
+//! evaluates the reference at t_k, steps its stage and publishes Command{k}
+//! tagged with its `--id`. The law runs inside
+//! `slosh_control::stage::ControllerStage`, exactly as the in-process loop
+//! runs it: active, or a shadow warming up for a live swap (it sends
+//! u_{k−1}, the newest Actuation, until the safety filter names it active,
+//! then starts bumplessly).
 //!
-//! `--shadow`: started during a run (live swap): no START to wait for. It
-//! runs its law on every estimate and publishes commands tagged with its id
-//! carrying u = u_{k−1} (the newest Actuation: what the plant applies) and
-//! u_law = its own output (validated by the safety filter during warm-up),
-//! so the command applied at the switch equals the previous input. When it
-//! sees the Actuation name it active it calls
-//! `Controller::init_bumpless(est, ref, u_prev)` and from then on sends its
-//! law's output, the offset to u_prev fading (τ = 50 ms).
+//! Start-up is prepared off the real-time path (the launcher spawns it at
+//! normal priority on the core that does not carry the chain): join, load
+//! the trajectory, build the law, dry-run a copy of it on the reference (its
+//! compute p99 for the launcher's CPU budget; it also touches the memory
+//! the law uses), lock and pre-fault memory, then READY. `--shadow`: started
+//! into a running stack (live swap, restart): no START to wait for.
+//! `--from-cycle K`: prepared before the run for a swap scheduled at a
+//! cycle; estimates before K are ignored (deterministic in lockstep).
 //! `--inject KIND@CYCLE[+N]` (repeatable; KIND nan, huge, stale, silent):
 //! from cycle CYCLE (for N cycles, default to the end) the command is NaN,
 //! 1e6 m/s², carries the previous cycle's seq, or is not sent at all.
@@ -24,12 +27,13 @@ use std::time::Duration;
 use clap::Parser;
 use iceoryx2::prelude::*;
 use serde_json::json;
-use slosh_control::sim::ClosedLoop;
+use slosh_control::gated::make_stage;
+use slosh_control::stage::{Applied, ControllerStage, Phase};
 use slosh_control::Law;
 use slosh_model::{Input, Reference, Q4};
-use slosh_scenario::Scenario;
-use slosh_wire::clock::now_ns;
-use slosh_wire::process::{main_with, out_dir, wait_start, wait_trajectory, write_json};
+use slosh_scenario::{Fault, Inject, Scenario};
+use slosh_wire::clock::{now_ns, prepare_realtime};
+use slosh_wire::process::{main_with, out_dir, wait_start, wait_trajectory, write_json, Heartbeat};
 use slosh_wire::stats::Latency;
 use slosh_wire::*;
 
@@ -52,9 +56,13 @@ struct Args {
     /// Directory for statistics (default runs/<run>).
     #[arg(long)]
     out: Option<PathBuf>,
-    /// Started into a running stack (live swap): no START, bumpless start.
+    /// Started into a running stack (live swap, restart): no START, shadow first.
     #[arg(long)]
     shadow: bool,
+    /// Prepared before the run for a scheduled swap: shadow from cycle K
+    /// (estimates before it are ignored).
+    #[arg(long)]
+    from_cycle: Option<u64>,
     /// Fault injection KIND@CYCLE[+N] (KIND: nan, huge, stale, silent); repeatable.
     #[arg(long = "inject", value_parser = clap::builder::ValueParser::new(parse_inject))]
     inject: Vec<Inject>,
@@ -64,72 +72,12 @@ struct Args {
     gains: Option<PathBuf>,
 }
 
-/// What an injected fault does to the command.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum Fault {
-    Nan,
-    Huge,
-    Stale,
-    Silent,
-}
-
-/// One injection: `fault` over cycles [from, from + len).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-struct Inject {
-    fault: Fault,
-    from: u64,
-    len: u64,
-}
-
 fn parse_inject(s: &str) -> Result<Inject, String> {
-    let (kind, at) = s
-        .split_once('@')
-        .ok_or_else(|| format!("'{s}' is not KIND@CYCLE[+N]"))?;
-    let fault = match kind {
-        "nan" => Fault::Nan,
-        "huge" => Fault::Huge,
-        "stale" => Fault::Stale,
-        "silent" => Fault::Silent,
-        k => {
-            return Err(format!(
-                "unknown fault '{k}', expected nan, huge, stale or silent"
-            ))
-        }
-    };
-    let (from, len) = match at.split_once('+') {
-        Some((a, b)) => (a, Some(b)),
-        None => (at, None),
-    };
-    let from: u64 = from
-        .parse()
-        .map_err(|_| format!("cycle '{from}' of '{s}' is not a number"))?;
-    let len = match len {
-        Some(b) => b
-            .parse()
-            .map_err(|_| format!("length '{b}' of '{s}' is not a number"))?,
-        None => u64::MAX,
-    };
-    Ok(Inject { fault, from, len })
+    Inject::parse(s)
 }
 
-fn fault_at(inj: &[Inject], k: u64) -> Option<Fault> {
-    inj.iter()
-        .find(|i| k >= i.from && k - i.from < i.len)
-        .map(|i| i.fault)
-}
-
-fn law_code(l: Law) -> u32 {
-    (match l {
-        Law::Tsmc => samples::Law::Tsmc,
-        Law::Smc => samples::Law::Smc,
-        Law::Lqr => samples::Law::Lqr,
-        Law::Lmpc => samples::Law::Lmpc,
-    }) as u32
-}
-
-/// Estimates a swapped-in law runs on before it publishes (the gate's
-/// shadow grace is 4 warm-ups + 1000 cycles).
-const PRIME_CYCLES: u32 = 20;
+/// Cycles of the dry run that measures the law and touches its memory.
+const DRY_RUN_CYCLES: usize = 200;
 
 #[global_allocator]
 static ALLOC: slosh_wire::alloc::Counting = slosh_wire::alloc::Counting;
@@ -147,41 +95,47 @@ fn run(args: Args) -> Result<(), ProcError> {
     let mut scenario =
         Scenario::load(&args.scenario).map_err(|e| ProcError::Input(e.to_string()))?;
     if let Some(g) = &args.gains {
-        let text = std::fs::read_to_string(g)
-            .map_err(|e| ProcError::Input(format!("--gains {}: {e}", g.display())))?;
-        scenario.controller = toml::from_str(&text)
-            .map_err(|e| ProcError::Input(format!("--gains {}: {e}", g.display())))?;
+        scenario.controller = slosh_scenario::Controllers::load(g)
+            .map_err(|e| ProcError::Input(format!("--gains: {e}")))?;
     }
     let dt = 1.0 / scenario.loop_.rate_hz;
     let run = RunName::new(&args.run)?;
     let out = out_dir(&args.out, run.as_str())?;
-    let law = law_code(args.law);
+    let law = args.law.code();
+    let shadow = args.shadow || args.from_cycle.is_some();
+    let from_cycle = args.from_cycle.unwrap_or(0);
 
     let member = Member::join(&run, ProcessKind::Controller, args.id)?;
     let est_sub = member.stack().subscriber::<Estimate>()?;
     let cmd_pub = member.stack().publisher::<Command>()?;
     let traj_sub = member.stack().subscriber_quiet::<TrajectorySample>()?;
-    // u_{k−1} for the bumpless start of a swapped-in controller.
-    let act_sub = if args.shadow {
-        Some(member.stack().subscriber_quiet::<Actuation>()?)
-    } else {
-        None
-    };
+    // u_{k−1} and who produced it: a shadow's command and its bumpless start.
+    let act_sub = member.stack().subscriber_quiet::<Actuation>()?;
     let traj = wait_trajectory(&member, &traj_sub, Duration::from_secs(300))?;
     let reference = &traj.payload().trajectory;
-    // The stage exactly as the in-process loop builds it.
-    let mut ctrl = ClosedLoop::new(&scenario, args.law, None, 0, reference.duration())
-        .map_err(|e| ProcError::Input(format!("controller {}: {e}", args.law)))?
-        .controller;
-    if args.shadow {
-        member.status(status_state::READY, 0, 0);
-    } else {
+    let build = |phase| {
+        make_stage(&scenario, args.law, args.id, phase)
+            .map_err(|e| ProcError::Input(format!("controller {}: {e}", args.law)))
+    };
+    let mut stage = build(if shadow { Phase::Shadow } else { Phase::Active })?;
+    let dry_p99 = dry_run(build(Phase::Active)?, reference, dt);
+    let locked = prepare_realtime();
+    if let Err(e) = &locked {
+        eprintln!("slosh-controller: {e} (memory not locked)");
+    }
+    let ready = Status {
+        state: status_state::READY,
+        id: args.id,
+        memory_locked: locked.is_ok() as u32,
+        compute_p99_ns: dry_p99,
+        ..Default::default()
+    };
+    member.report(ready);
+    if !args.shadow {
         wait_start(&member)?;
     }
-    let mut need_init = args.shadow;
-    let mut last_act: Option<Actuation> = None;
-    let mut primed = 0u32;
-    let heartbeat_every = (scenario.loop_.rate_hz / 10.0).round().max(1.0) as u64;
+    let mut last_act: Option<Applied> = None;
+    let mut heartbeat = Heartbeat::new(scenario.loop_.rate_hz, locked.is_ok());
     let mut injected = 0u64;
     // The first commands (the bumpless start, reported in the JSON).
     let mut first_u = [[f64::NAN; 2]; 4];
@@ -207,90 +161,71 @@ fn run(args: Args) -> Result<(), ProcError> {
                 est_sub.clear_events();
                 // A controller that fell behind computes for the newest
                 // estimate only.
-                if let Some(e) = est_sub.latest() {
-                    let recv = now_ns();
-                    if let Some(l) = last_seq {
-                        skipped += e.seq.saturating_sub(l + 1);
-                    }
-                    let est = slosh_control::Estimate {
-                        q1: Q4::from(e.q1),
-                        q2: Q4::from(e.q2),
-                        q3: Q4::from(e.q3),
-                    };
-                    let t = e.seq as f64 * dt;
-                    let r = reference.at(t);
-                    // A shadow runs its law (validated on u_law) but sends
-                    // the input the plant applies now, u_{k−1}; once the
-                    // safety filter made it active it arms the bumpless
-                    // start from the newest Actuation and fades from there.
-                    let mut u_send = None;
-                    if need_init {
-                        let latest = act_sub.as_ref().and_then(|a| a.latest());
-                        if let Some(a) = latest {
-                            last_act = Some(a);
-                        }
-                        match last_act {
-                            Some(a) if a.active_controller == args.id => {
-                                ctrl.init_bumpless(&est, &r, Input::new(a.u[0], a.u[1]));
-                                need_init = false;
-                            }
-                            Some(a) => u_send = Some(Input::new(a.u[0], a.u[1])),
-                            None => {}
-                        }
-                    }
-                    let u_law = ctrl.step(&est, &r, dt);
-                    primed += 1;
-                    // A cold law's first outputs (filters starting from
-                    // zero) are not its verdict: prime before publishing.
-                    if need_init && (u_send.is_none() || primed <= PRIME_CYCLES) {
-                        // No Actuation seen yet: nothing to be bumpless to.
-                        return CallbackProgression::Continue;
-                    }
-                    let mut u = u_send.unwrap_or(u_law);
-                    let mut u_law = u_law;
-                    let mut seq = e.seq;
-                    let fault = fault_at(&args.inject, e.seq);
-                    match fault {
-                        Some(Fault::Nan) => {
-                            u = Input::new(f64::NAN, f64::NAN);
-                            u_law = u;
-                        }
-                        Some(Fault::Huge) => {
-                            u = Input::new(1e6, -1e6);
-                            u_law = u;
-                        }
-                        Some(Fault::Stale) => seq = e.seq.saturating_sub(1),
-                        _ => {}
-                    }
-                    injected += fault.is_some() as u64;
-                    if (cycles as usize) < first_u.len() {
-                        first_u[cycles as usize] = [u.x, u.y];
-                    }
-                    cycles += 1;
-                    last_seq = Some(e.seq);
-                    if cycles.is_multiple_of(heartbeat_every) {
-                        member.status(status_state::RUNNING, cycles, e.seq);
-                    }
-                    if fault == Some(Fault::Silent) {
-                        return CallbackProgression::Continue;
-                    }
-                    let mut chain = e.chain;
-                    chain.c_recv = recv;
-                    chain.c_pub = now_ns();
-                    if let Err(err) = cmd_pub.send(Command {
-                        seq,
-                        t,
-                        controller_id: args.id,
-                        law,
-                        u: [u.x, u.y],
-                        u_law: [u_law.x, u_law.y],
-                        chain,
-                    }) {
-                        fail = Some(format!("command {}: {err}", e.seq));
-                        return CallbackProgression::Stop;
-                    }
-                    compute.record_span(recv, chain.c_pub);
+                let Some(e) = est_sub.latest().filter(|e| e.seq >= from_cycle) else {
+                    return CallbackProgression::Continue;
+                };
+                let recv = now_ns();
+                if let Some(l) = last_seq {
+                    skipped += e.seq.saturating_sub(l + 1);
                 }
+                if let Some(a) = act_sub.latest() {
+                    last_act = Some(Applied {
+                        u: Input::new(a.u[0], a.u[1]),
+                        active: a.active_controller,
+                    });
+                }
+                let est = slosh_control::Estimate {
+                    q1: Q4::from(e.q1),
+                    q2: Q4::from(e.q2),
+                    q3: Q4::from(e.q3),
+                };
+                let t = e.seq as f64 * dt;
+                let r = reference.at(t);
+                // A shadow with no Actuation seen yet has nothing to be
+                // bumpless to: it sends nothing.
+                let Some(o) = stage.step(&est, &r, dt, last_act) else {
+                    return CallbackProgression::Continue;
+                };
+                let (mut u, mut u_law, mut seq) = (o.u, o.u_law, e.seq);
+                let fault = Inject::at(&args.inject, e.seq);
+                match fault {
+                    Some(Fault::Nan) => {
+                        u = Input::new(f64::NAN, f64::NAN);
+                        u_law = u;
+                    }
+                    Some(Fault::Huge) => {
+                        u = Input::new(1e6, -1e6);
+                        u_law = u;
+                    }
+                    Some(Fault::Stale) => seq = e.seq.saturating_sub(1),
+                    _ => {}
+                }
+                injected += fault.is_some() as u64;
+                if (cycles as usize) < first_u.len() {
+                    first_u[cycles as usize] = [u.x, u.y];
+                }
+                cycles += 1;
+                last_seq = Some(e.seq);
+                heartbeat.beat(&member, cycles, e.seq, &compute);
+                if fault == Some(Fault::Silent) {
+                    return CallbackProgression::Continue;
+                }
+                let mut chain = e.chain;
+                chain.c_recv = recv;
+                chain.c_pub = now_ns();
+                if let Err(err) = cmd_pub.send(Command {
+                    seq,
+                    t,
+                    controller_id: args.id,
+                    law,
+                    u: [u.x, u.y],
+                    u_law: [u_law.x, u_law.y],
+                    chain,
+                }) {
+                    fail = Some(format!("command {}: {err}", e.seq));
+                    return CallbackProgression::Stop;
+                }
+                compute.record_span(recv, chain.c_pub);
             }
             if id.has_event_from(&g_ctl) && member.stop_requested() {
                 stop = true;
@@ -316,10 +251,14 @@ fn run(args: Args) -> Result<(), ProcError> {
             "cycles": cycles,
             "loop_allocations": loop_allocations,
             "skipped_estimates": skipped,
-            "shadow_start": args.shadow,
+            "shadow_start": shadow,
+            "from_cycle": args.from_cycle,
             "injected_cycles": injected,
             "first_u": first_u.iter().map(|u| json!(u)).collect::<Vec<_>>(),
             "compute_us": compute.summary(),
+            "dry_run_p99_us": dry_p99 as f64 * 1e-3,
+            "memory_locked": locked.is_ok(),
+            "memory_lock_error": locked.as_ref().err(),
         }),
     )?;
     compute
@@ -327,4 +266,27 @@ fn run(args: Args) -> Result<(), ProcError> {
         .ok();
     member.status(status_state::EXITED, cycles, last_seq.unwrap_or(0));
     Ok(())
+}
+
+/// Run a copy of the law on the reference itself (estimate = reference
+/// point) for [`DRY_RUN_CYCLES`] consecutive cycles from the middle of the
+/// move (where swaps happen, and consecutive like the loop's, so warm
+/// starts work as they will): its compute p99 (ns) for the launcher's CPU
+/// budget; the heap and stack it touches are mapped before the lock.
+fn dry_run(mut stage: ControllerStage, reference: &Trajectory, dt: f64) -> u64 {
+    let mut lat = Latency::new();
+    let t_mid = 0.5 * reference.duration();
+    for i in 0..DRY_RUN_CYCLES {
+        let t = t_mid + i as f64 * dt;
+        let r = reference.at(t);
+        let est = slosh_control::Estimate {
+            q1: r.q,
+            q2: r.dq,
+            q3: Q4::zeros(),
+        };
+        let t0 = now_ns();
+        let _ = core::hint::black_box(stage.step(&est, &r, dt, None));
+        lat.record_span(t0, now_ns());
+    }
+    lat.p99_ns()
 }

@@ -16,7 +16,7 @@ use slosh_control::Law;
 use slosh_model::{Input, Q4};
 use slosh_scenario::Scenario;
 use slosh_wire::clock::now_ns;
-use slosh_wire::process::{main_with, out_dir, wait_start, write_json};
+use slosh_wire::process::{main_with, out_dir, ready_realtime, wait_start, write_json, Heartbeat};
 use slosh_wire::stats::Latency;
 use slosh_wire::*;
 
@@ -55,6 +55,7 @@ fn run(args: Args) -> Result<(), ProcError> {
     let member = Member::join(&run, ProcessKind::Eso, 0)?;
     let meas = member.stack().subscriber::<Measurement>()?;
     let est_pub = member.stack().publisher::<Estimate>()?;
+    let locked = ready_realtime(&member);
     let _start = wait_start(&member)?;
 
     let ws = WaitSetBuilder::new()
@@ -71,7 +72,7 @@ fn run(args: Args) -> Result<(), ProcError> {
         .attach_notification(member.control().listener().expect("listener"))
         .map_err(|e| ProcError::Failed(format!("waitset: {e}")))?;
 
-    let heartbeat_every = (scenario.loop_.rate_hz / 10.0).round().max(1.0) as u64;
+    let mut heartbeat = Heartbeat::new(scenario.loop_.rate_hz, locked.is_ok());
     let mut compute = Latency::new();
     let (mut cycles, mut last_seq, mut silent, mut skipped) = (0u64, None::<u64>, 0u64, 0u64);
     let mut started = false;
@@ -106,9 +107,7 @@ fn run(args: Args) -> Result<(), ProcError> {
                     }
                     compute.record_span(recv, chain.e_pub);
                     cycles += 1;
-                    if cycles.is_multiple_of(heartbeat_every) {
-                        member.status(status_state::RUNNING, cycles, m.seq);
-                    }
+                    heartbeat.beat(&member, cycles, m.seq, &compute);
                     last_seq = Some(m.seq);
                 }
             } else if id.has_missed_deadline(&g_meas) && started {
@@ -134,6 +133,8 @@ fn run(args: Args) -> Result<(), ProcError> {
         &json!({
             "process": "eso",
             "pid": std::process::id(),
+            "memory_locked": locked.is_ok(),
+            "memory_lock_error": locked.as_ref().err(),
             "cycles": cycles,
             "loop_allocations": loop_allocations,
             "skipped_measurements": skipped,

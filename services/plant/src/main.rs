@@ -33,7 +33,9 @@ use slosh_control::Law;
 use slosh_model::{Input, Reference};
 use slosh_scenario::Scenario;
 use slosh_wire::clock::{now_ns, sleep_until, SleepMode, Woke};
-use slosh_wire::process::{main_with, out_dir, wait_start, wait_trajectory, write_json};
+use slosh_wire::process::{
+    main_with, out_dir, ready_realtime, wait_start, wait_trajectory, write_json, Heartbeat,
+};
 use slosh_wire::stats::Latency;
 use slosh_wire::*;
 
@@ -184,6 +186,7 @@ fn run(args: Args) -> Result<(), ProcError> {
         SleepMode::Sleep
     };
 
+    let locked = ready_realtime(&member);
     let start = wait_start(&member)?;
     let n = if start.arg == 0 { u64::MAX } else { start.arg };
     let cap = n.min(10_000_000) as usize;
@@ -217,7 +220,7 @@ fn run(args: Args) -> Result<(), ProcError> {
     let (mut consecutive, mut safe_stops) = (0u64, 0u64);
     let mut cycles = 0u64;
     let mut stopped = false;
-    let heartbeat_every = (rate / 10.0).round().max(1.0) as u64;
+    let mut heartbeat = Heartbeat::new(rate, locked.is_ok());
     // The safe stop, once entered: (first cycle, plan).
     let mut safe: Option<(u64, SafeStop)> = None;
     let mut safe_request = false;
@@ -402,9 +405,7 @@ fn run(args: Args) -> Result<(), ProcError> {
         }
         u_prev = u;
         cycles = k + 1;
-        if cycles.is_multiple_of(heartbeat_every) {
-            member.status(status_state::RUNNING, cycles, k);
-        }
+        heartbeat.beat(&member, cycles, k, &hops.plant);
     }
     let loop_allocations = slosh_wire::alloc::allocations() - alloc0;
     drop(g_act);
@@ -422,6 +423,8 @@ fn run(args: Args) -> Result<(), ProcError> {
     let result = json!({
         "process": "plant",
         "pid": std::process::id(),
+        "memory_locked": locked.is_ok(),
+        "memory_lock_error": locked.as_ref().err(),
         "mode": if realtime { "realtime" } else { "lockstep" },
         "cycles": cycles,
         "planned_cycles": start.arg,

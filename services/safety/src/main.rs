@@ -9,10 +9,17 @@
 //! This process only decides *when* cycle k is complete:
 //!
 //! * the active controller's Command{k} arrived and, during a swap, the
-//!   shadow's Command{k} too; or
+//!   shadow's Command{k} too (realtime: the shadow gets at most 20 % of a
+//!   period more than the active one; a later shadow command counts as
+//!   missing for its warm-up, the chain does not wait for it); or
 //! * give-up: realtime at 70 % of the period after the plant published
 //!   Measurement{k} (the plant needs Actuation{k} by the next period); in
-//!   lockstep 500 ms after the cycle was first seen (a dead controller).
+//!   lockstep 500 ms after the cycle was first seen (a dead controller),
+//!   for the shadow as for the active one (deterministic swaps).
+//!
+//! `--swap-at ID@CYCLE` schedules the warm-up of a controller prepared
+//! before the run (`slosh run --swap LAW@T`); Control SWAP starts one now
+//! (a live `slosh swap`), CANCEL_SWAP drops one whose process died.
 //!
 //! Cycle k is learnt from the commands, or from the Measurement (quiet
 //! subscriber) when no command comes (controller or observer dead). Swaps,
@@ -26,15 +33,14 @@ use clap::{Parser, ValueEnum};
 use iceoryx2::prelude::*;
 use iceoryx2::waitset::WaitSetRunResult;
 use serde_json::json;
-use slosh_control::cbf::CbfFilter;
-use slosh_control::gate::{AlarmKind, CommandIn, Gate, GateConfig, SwapOutcome, Veto};
-use slosh_control::sim::ClosedLoop;
-use slosh_control::{CbfForm, Law};
-use slosh_model::{Input, Params, Q4};
+use slosh_control::gate::{AlarmKind, CommandIn, Gate, SwapOutcome, Veto};
+use slosh_control::gated::make_gate;
+use slosh_control::CbfForm;
+use slosh_model::{Input, Q4};
 use slosh_scenario::Scenario;
 use slosh_wire::actuation_flags::{MODIFIED, REFUSED, SILENT, VETO};
 use slosh_wire::clock::now_ns;
-use slosh_wire::process::{main_with, out_dir, wait_start, write_json};
+use slosh_wire::process::{main_with, out_dir, ready_realtime, wait_start, write_json, Heartbeat};
 use slosh_wire::stats::Latency;
 use slosh_wire::*;
 
@@ -81,6 +87,25 @@ struct Args {
     /// Directory for statistics (default runs/<run>).
     #[arg(long)]
     out: Option<PathBuf>,
+    /// Scheduled warm-up of controller ID from cycle CYCLE (repeatable).
+    #[arg(long = "swap-at", value_parser = clap::builder::ValueParser::new(parse_swap_at))]
+    swap_at: Vec<(u32, u64)>,
+}
+
+fn parse_swap_at(s: &str) -> Result<(u32, u64), String> {
+    let (id, k) = s
+        .split_once('@')
+        .ok_or_else(|| format!("'{s}' is not ID@CYCLE"))?;
+    let id: u32 = id
+        .parse()
+        .map_err(|_| format!("id '{id}' is not a number"))?;
+    let k: u64 = k
+        .parse()
+        .map_err(|_| format!("cycle '{k}' is not a number"))?;
+    if id == 0 {
+        return Err("id 0 is the fallback".into());
+    }
+    Ok((id, k))
 }
 
 fn to_est(e: &Estimate) -> slosh_control::Estimate {
@@ -113,6 +138,7 @@ impl Pending {
             controller_id: 0,
             seq: 0,
             u: Input::zeros(),
+            u_law: Input::zeros(),
             published_ns: 0,
         };
         Self {
@@ -126,22 +152,13 @@ impl Pending {
         }
     }
 
-    fn push(&mut self, c: &Command, active: u32, u_hard: f64, now: u64) {
+    fn push(&mut self, c: &Command, active: u32, now: u64) {
         if self.n < SLOTS {
-            let u = Input::new(c.u[0], c.u[1]);
-            let law = Input::new(c.u_law[0], c.u_law[1]);
-            // A shadow sends u_{k−1} (bumpless) and is judged on its law's
-            // own output: an invalid law output is what the gate sees.
-            let invalid = |v: &Input| !v.iter().all(|x| x.is_finite()) || v.amax() > u_hard;
-            let u = if c.controller_id != active && invalid(&law) {
-                law
-            } else {
-                u
-            };
             self.cmds[self.n] = CommandIn {
                 controller_id: c.controller_id,
                 seq: c.seq,
-                u,
+                u: Input::new(c.u[0], c.u[1]),
+                u_law: Input::new(c.u_law[0], c.u_law[1]),
                 published_ns: c.chain.c_pub,
             };
             self.n += 1;
@@ -229,22 +246,18 @@ impl Fx<'_> {
         self.n.propagated += d.propagated as u64;
         // Report what the launcher acts on.
         if let Some(ev) = d.swap {
-            match ev.outcome {
-                // `cycles`: the previous id, and |Δu| in µm/s² above bit 32.
-                SwapOutcome::Switched => self.member.status_with(
-                    status_state::SWITCHED,
-                    ev.to,
-                    before as u64
-                        | (((ev.du * 1e6).round().clamp(0.0, u32::MAX as f64) as u64) << 32),
-                    ev.cycle,
-                ),
-                _ => self.member.status_with(
-                    status_state::SWAP_REFUSED,
-                    ev.to,
-                    ev.from as u64,
-                    ev.cycle,
-                ),
-            }
+            let state = match ev.outcome {
+                SwapOutcome::Switched => status_state::SWITCHED,
+                _ => status_state::SWAP_REFUSED,
+            };
+            self.member.report(Status {
+                state,
+                id: ev.to,
+                prev_id: before,
+                du: ev.du,
+                last_seq: ev.cycle,
+                ..Default::default()
+            });
         }
         let mut new_alarms = 0;
         for a in self.gate.alarms.iter().skip(self.alarms_seen) {
@@ -288,43 +301,21 @@ fn run(args: Args) -> Result<(), ProcError> {
         Form::Qp => Some(CbfForm::Qp),
         Form::None => None,
     };
-    let params =
-        Params::from_config(&scenario.model).map_err(|e| ProcError::Input(e.to_string()))?;
-    // The filter exactly as the in-process loop builds it; without a CBF
-    // the gate still needs one for the bounds and the fallback law.
-    let cbf = match ClosedLoop::new(&scenario, Law::Tsmc, form, 0, 0.0)
-        .map_err(|e| ProcError::Input(e.to_string()))?
-        .cbf
-    {
-        Some(f) => f,
-        None => CbfFilter::new(
-            CbfForm::ClosedForm,
-            &scenario.cbf,
-            &scenario.limits,
-            &params,
-        )
-        .map_err(|e| ProcError::Input(e.to_string()))?,
-    };
     let rate = scenario.loop_.rate_hz;
     let dt = 1.0 / rate;
     let period_ns = (1e9 / rate).round() as u64;
     let realtime = args.mode == Mode::Realtime;
-    let f = &scenario.faults;
-    let cfg = GateConfig {
-        dt,
-        controller_timeout: f.controller_timeout_cycles.max(1),
-        observer_timeout: f.observer_timeout_cycles.max(1),
-        warmup: f.swap_warmup_cycles.max(1),
-        // Lockstep has no wall clock to be late against.
-        max_age_ns: if realtime {
-            2 * period_ns
-        } else {
-            u64::MAX / 4
-        },
-    };
-    let u_hard = cbf.u_hard();
-    let mut gate = Gate::new(cfg, cbf, &params, args.active);
-    gate.set_filtering(form.is_some());
+    // The gate exactly as the in-process gated loop builds it.
+    let mut gate =
+        make_gate(&scenario, form, realtime).map_err(|e| ProcError::Input(e.to_string()))?;
+    for &(id, k) in &args.swap_at {
+        if !gate.schedule_swap(id, k) {
+            return Err(ProcError::Input(format!(
+                "--swap-at: at most {} scheduled swaps",
+                slosh_control::gate::SCHEDULE
+            )));
+        }
+    }
     let run = RunName::new(&args.run)?;
     let out = out_dir(&args.out, run.as_str())?;
 
@@ -336,6 +327,7 @@ fn run(args: Args) -> Result<(), ProcError> {
     // other would-be driver of the plant) fails here, and if one holds the
     // slot already, this filter refuses to start.
     let act_pub = member.stack().publisher::<Actuation>()?;
+    let locked = ready_realtime(&member);
     let _start = wait_start(&member)?;
 
     let ws = WaitSetBuilder::new()
@@ -349,9 +341,22 @@ fn run(args: Args) -> Result<(), ProcError> {
         .map_err(|e| ProcError::Failed(format!("waitset: {e}")))?;
 
     let give_up_rt = period_ns * 7 / 10;
+    let shadow_wait_rt = period_ns / 5;
     let give_up_lock: u64 = 500_000_000;
-    let shadow_wait_lock: u64 = 20_000_000;
-    let heartbeat_every = (rate / 10.0).round().max(1.0) as u64;
+    let mut heartbeat = Heartbeat::new(rate, locked.is_ok());
+    // When cycle p is complete or given up (realtime: the plant's deadline,
+    // the shadow at most shadow_wait_rt behind the active command).
+    let deadline = |p: &Pending| -> u64 {
+        if realtime {
+            let hard = p.m_pub + give_up_rt;
+            match p.active_at {
+                Some(t) => hard.min(t + shadow_wait_rt),
+                None => hard,
+            }
+        } else {
+            p.first_seen + give_up_lock
+        }
+    };
 
     let mut fx = Fx {
         gate,
@@ -376,11 +381,7 @@ fn run(args: Args) -> Result<(), ProcError> {
     while !stop {
         let now = now_ns();
         let wake_at = match &pending {
-            Some(p) if realtime => p.m_pub + give_up_rt,
-            Some(p) => match p.active_at {
-                Some(t) => t + shadow_wait_lock,
-                None => p.first_seen + give_up_lock,
-            },
+            Some(p) => deadline(p),
             None if realtime && silent_mode => last_m_pub + period_ns + give_up_rt,
             None => now + 2 * period_ns,
         };
@@ -403,17 +404,18 @@ fn run(args: Args) -> Result<(), ProcError> {
                             control_kind::STOP => stop = true,
                             control_kind::SWAP => {
                                 let k = last_decided.map_or(0, |l| l + 1);
-                                if c.arg == 0 {
-                                    if let Some(ev) = fx.gate.abort_swap(k) {
-                                        fx.member.status_with(
-                                            status_state::SWAP_REFUSED,
-                                            ev.to,
-                                            ev.from as u64,
-                                            k,
-                                        );
-                                    }
-                                } else {
-                                    fx.gate.request_swap(c.arg as u32, k);
+                                fx.gate.request_swap(c.arg as u32, k);
+                            }
+                            control_kind::CANCEL_SWAP => {
+                                let k = last_decided.map_or(0, |l| l + 1);
+                                if let Some(ev) = fx.gate.cancel_swap(c.arg as u32, k) {
+                                    fx.member.report(Status {
+                                        state: status_state::SWAP_REFUSED,
+                                        id: ev.to,
+                                        prev_id: ev.from,
+                                        last_seq: k,
+                                        ..Default::default()
+                                    });
                                 }
                             }
                             _ => {}
@@ -468,7 +470,7 @@ fn run(args: Args) -> Result<(), ProcError> {
                 if c.controller_id != fx.gate.active() {
                     fx.n.shadow += 1;
                 }
-                p.push(c, fx.gate.active(), u_hard, now);
+                p.push(c, fx.gate.active(), now);
             }
         }
         if pending.is_none() {
@@ -482,16 +484,8 @@ fn run(args: Args) -> Result<(), ProcError> {
         }
         let Some(p) = pending.as_ref() else { continue };
         let active = fx.gate.active();
-        let answered = p.has(active) && fx.gate.shadow().is_none_or(|s| p.has(s));
-        let give_up = if realtime {
-            now >= p.m_pub + give_up_rt
-        } else {
-            match p.active_at {
-                Some(t) => now >= t + shadow_wait_lock,
-                None => now >= p.first_seen + give_up_lock,
-            }
-        };
-        if !(answered || give_up) {
+        let answered = p.has(active) && fx.gate.shadow_at(p.k).is_none_or(|s| p.has(s));
+        if !(answered || now >= deadline(p)) {
             continue;
         }
         let p = pending.take().expect("pending");
@@ -499,9 +493,7 @@ fn run(args: Args) -> Result<(), ProcError> {
         last_decided = Some(p.k);
         last_m_pub = p.m_pub;
         silent_mode = veto == Some(Veto::Missing);
-        if fx.n.cycles.is_multiple_of(heartbeat_every) {
-            fx.member.status(status_state::RUNNING, fx.n.cycles, p.k);
-        }
+        heartbeat.beat(&member, fx.n.cycles, p.k, &fx.compute);
     }
     let Fx {
         gate, n, compute, ..
@@ -526,6 +518,8 @@ fn run(args: Args) -> Result<(), ProcError> {
         &json!({
             "process": "safety",
             "pid": std::process::id(),
+            "memory_locked": locked.is_ok(),
+            "memory_lock_error": locked.as_ref().err(),
             "cbf": match form { Some(f) => f.name(), None => "none" },
             "active_first": args.active,
             "active_last": gate.active(),

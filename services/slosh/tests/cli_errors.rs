@@ -86,12 +86,16 @@ fn bad_scenarios_give_one_line_file_field_reason() {
         // The line is `slosh: FILE: field: reason`.
         assert!(line.contains(&format!("{name}: {field}: ")), "{line}");
     }
-    // The example of the issue, verbatim.
-    let out = slosh(&["model", dir.path().join("sec43.toml").to_str().unwrap()]);
+    // The example of the issue, verbatim; the file named as given.
+    let given = dir.path().join("sec43.toml");
+    let out = slosh(&["model", given.to_str().unwrap()]);
     let line = one_line_error(&out, &[]);
     assert_eq!(
         line,
-        "slosh: sec43.toml: limits.eta_max: must be > 0, got -0.01"
+        format!(
+            "slosh: {}: limits.eta_max: must be > 0, got -0.01",
+            given.display()
+        )
     );
     // simulate-input validates the scenario the same way.
     let csv = dir.path().join("u.csv");

@@ -181,6 +181,13 @@ pub struct CbfFilter {
     robust: Option<Robust>,
     dt: f64,
     qp: Option<CbfQp>,
+    /// The closed form's fallback: when the actuator bound clips its
+    /// answer and the clipped command breaks the condition it was computed
+    /// for, the QP (3.67) with the box finds the best command inside it.
+    clip_qp: Option<CbfQp>,
+    /// Cycles the closed form was clipped into a violation and the QP
+    /// answered instead.
+    pub clipped_to_qp: u64,
 }
 
 /// The 2-variable QP, built once.
@@ -306,9 +313,9 @@ impl CbfFilter {
             limits.u_max[0].min(a_slosh).min(u_hard),
             limits.u_max[1].min(a_slosh).min(u_hard),
         ];
-        let qp = match form {
-            CbfForm::Qp => Some(CbfQp::new(u_hard)?),
-            CbfForm::ClosedForm => None,
+        let (qp, clip_qp) = match form {
+            CbfForm::Qp => (Some(CbfQp::new(u_hard)?), None),
+            CbfForm::ClosedForm => (None, Some(CbfQp::new(u_hard)?)),
         };
         Ok(Self {
             form,
@@ -321,6 +328,8 @@ impl CbfFilter {
             robust: None,
             dt: 0.0,
             qp,
+            clip_qp,
+            clipped_to_qp: 0,
         })
     }
 
@@ -445,6 +454,14 @@ impl CbfFilter {
         match self.qp.as_mut() {
             None => {
                 let u = self.clamp(cf);
+                if u != cf && t.condition(&u, self.alpha) < 0.0 {
+                    if let Some(qp) = self.clip_qp.as_mut() {
+                        self.clipped_to_qp += 1;
+                        if let Some(v) = qp.solve(u_nom, t, self.alpha) {
+                            return (self.clamp(v), true);
+                        }
+                    }
+                }
                 (u, active || u != cf)
             }
             Some(qp) => {

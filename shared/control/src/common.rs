@@ -16,36 +16,31 @@ pub fn switch(s: f64, phi: f64) -> f64 {
     }
 }
 
-/// Bumpless transfer by a fading offset: after a swap the law's first
-/// command u₀ differs from the applied u_prev by Δ; Δ is added and decays
+/// Bumpless transfer by a fading offset: after a swap the law's output
+/// differs from what was applied by Δ; Δ is added to its outputs and decays
 /// as exp(−t/τ), so the applied command is continuous and converges to the law.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct FadeOffset {
     offset: Input,
-    armed: Option<Input>,
 }
 
 /// Decay time of the offset (s).
 pub const FADE_TAU: f64 = 0.05;
 
 impl FadeOffset {
-    /// Ask for the next command to equal `u_prev`.
-    pub fn arm(&mut self, u_prev: Input) {
-        self.armed = Some(u_prev);
+    /// Start fading `offset` (added to the following commands, decaying
+    /// from the next one on); a non-finite offset is dropped.
+    pub fn start(&mut self, offset: Input) {
+        self.offset = if offset.iter().all(|v| v.is_finite()) {
+            offset
+        } else {
+            Input::zeros()
+        };
     }
 
     /// Apply to the law's raw command for this cycle.
     #[inline]
     pub fn apply(&mut self, u_law: Input, dt: f64) -> Input {
-        if let Some(u_prev) = self.armed.take() {
-            let d = u_prev - u_law;
-            self.offset = if d.iter().all(|v| v.is_finite()) {
-                d
-            } else {
-                Input::zeros()
-            };
-            return u_law + self.offset;
-        }
         if self.offset != Input::zeros() {
             self.offset *= (-dt / FADE_TAU).exp();
             if self.offset.amax() < 1e-12 {

@@ -8,10 +8,10 @@
 //! clock, no I/O and no allocation, so it is tested by stepping it.
 
 use serde::{Deserialize, Serialize};
-use slosh_model::{Input, Params, Plant, State};
+use slosh_model::{Input, Params, Plant, RefPoint, State};
 
 use crate::cbf::CbfFilter;
-use crate::Estimate;
+use crate::{Controller, Estimate};
 
 /// Why a command was not applied as sent (the keys of `vetoes_by_reason`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -29,6 +29,9 @@ pub enum Veto {
     CbfModified,
     /// The active controller sent nothing for this cycle.
     Missing,
+    /// The estimate of this cycle was not finite: the gate acted on its
+    /// own propagation of the last good one.
+    BadEstimate,
 }
 
 /// Count of vetoes per reason.
@@ -46,6 +49,9 @@ pub struct VetoCounts {
     pub cbf_modified: u64,
     /// Nothing from the active controller.
     pub missing: u64,
+    /// Non-finite estimates replaced by the gate's propagation.
+    #[serde(default)]
+    pub bad_estimate: u64,
 }
 
 impl VetoCounts {
@@ -57,6 +63,7 @@ impl VetoCounts {
             Veto::WrongController => self.wrong_controller += 1,
             Veto::CbfModified => self.cbf_modified += 1,
             Veto::Missing => self.missing += 1,
+            Veto::BadEstimate => self.bad_estimate += 1,
         }
     }
 
@@ -68,6 +75,7 @@ impl VetoCounts {
             + self.wrong_controller
             + self.cbf_modified
             + self.missing
+            + self.bad_estimate
     }
 }
 
@@ -80,6 +88,9 @@ pub struct CommandIn {
     pub seq: u64,
     /// Commanded container acceleration (m/s²).
     pub u: Input,
+    /// The law's own output (a shadow sends u = u_{k−1} and is judged on
+    /// this one being finite; for the active controller it equals `u`).
+    pub u_law: Input,
     /// When it was published (monotonic ns).
     pub published_ns: u64,
 }
@@ -196,6 +207,9 @@ struct Shadow {
 
 const LOG: usize = 64;
 
+/// Swaps the gate can hold scheduled at fixed cycles.
+pub const SCHEDULE: usize = 8;
+
 /// Fixed-capacity log (keeps the first `LOG` entries, counts the rest).
 #[derive(Debug, Clone, Copy)]
 pub struct Log<T: Copy> {
@@ -254,6 +268,25 @@ pub struct Gate {
     /// Pass valid commands through the CBF (false: `--cbf none`, only the
     /// checks, the fallback and the actuator clamp remain).
     filtering: bool,
+    /// Swaps asked for at fixed cycles: (controller id, cycle the warm-up
+    /// starts).
+    schedule: [Option<(u32, u64)>; SCHEDULE],
+    /// The estimate of the cycle being decided was refused (non-finite).
+    bad_estimate: bool,
+    /// The tracking fallback: a law that follows the reference while the
+    /// active controller's commands are refused (a restart is coming), on a
+    /// fresh estimate; None, or braking ordered, or a propagated estimate:
+    /// the braking law of the CBF filter.
+    tracker: Option<Box<dyn Controller + Send>>,
+    /// The reference point of the cycle being decided.
+    reference: Option<RefPoint>,
+    /// Brake instead of tracking (policy `stop`).
+    brake: bool,
+    /// The previous cycle was decided by the fallback.
+    was_fallback: bool,
+    /// Applied input averaged over the last cycles (τ = 10 ms): where the
+    /// tracking fallback starts from.
+    u_avg: Input,
     /// Vetoes per reason.
     pub vetoes: VetoCounts,
     /// Cycles in which the fallback law drove the plant.
@@ -283,6 +316,13 @@ impl Gate {
             controller_alarm: false,
             u_prev: Input::zeros(),
             filtering: true,
+            schedule: [None; SCHEDULE],
+            bad_estimate: false,
+            tracker: None,
+            reference: None,
+            brake: false,
+            was_fallback: false,
+            u_avg: Input::zeros(),
             vetoes: VetoCounts::default(),
             fallback_cycles: 0,
             max_abs_u: 0.0,
@@ -291,10 +331,83 @@ impl Gate {
         }
     }
 
+    /// Give the fallback a tracking law (built once: the per-cycle step
+    /// must not allocate). Without one the fallback always brakes.
+    pub fn set_tracker(&mut self, law: Box<dyn Controller + Send>) {
+        self.tracker = Some(law);
+    }
+
+    /// The reference point of the cycle about to be decided (for the
+    /// tracking fallback).
+    pub fn set_reference(&mut self, r: RefPoint) {
+        self.reference = Some(r);
+    }
+
+    /// From now on the fallback brakes the container to rest (policy
+    /// `stop`: no controller is coming back).
+    pub fn brake(&mut self) {
+        self.brake = true;
+    }
+
+    /// The fallback command: track the reference while a replacement is
+    /// expected and the estimate is the observer's; else brake. The tracker
+    /// starts bumplessly from u_{k−1} and is saturated at the bound.
+    fn fallback(&mut self, est: &Estimate, propagated: bool) -> Input {
+        let dt = self.cfg.dt;
+        let u_avg = self.u_avg;
+        let first = !self.was_fallback;
+        if let (Some(law), Some(r), false, false) = (
+            self.tracker.as_mut(),
+            self.reference,
+            self.brake,
+            propagated,
+        ) {
+            let mut u = law.step(est, &r, dt);
+            if first {
+                // From the averaged applied input, not the last sample (a
+                // chattering law's last sample is one extreme of its chatter).
+                law.init_bumpless(u_avg - u);
+                u = u_avg;
+            }
+            if u.iter().all(|v| v.is_finite()) {
+                let b = self.cbf.u_hard();
+                return u.map(|v| v.clamp(-b, b));
+            }
+        }
+        self.cbf.fallback(est)
+    }
+
     /// Switch the CBF off (valid commands pass unmodified; vetoed ones
     /// still get the unfiltered fallback law and the actuator clamp).
     pub fn set_filtering(&mut self, on: bool) {
         self.filtering = on;
+    }
+
+    /// Schedule the warm-up of controller `to` to start at cycle `at`
+    /// (deterministic swaps: the switch follows `warmup` cycles later if
+    /// every shadow command is good). False if the schedule is full.
+    pub fn schedule_swap(&mut self, to: u32, at: u64) -> bool {
+        match self.schedule.iter_mut().find(|s| s.is_none()) {
+            Some(slot) => {
+                *slot = Some((to, at));
+                true
+            }
+            None => false,
+        }
+    }
+
+    /// Cancel everything about controller `to` (its process died): its
+    /// scheduled warm-up, and the warm-up under way if it is its.
+    pub fn cancel_swap(&mut self, to: u32, cycle: u64) -> Option<SwapEvent> {
+        for s in self.schedule.iter_mut() {
+            if s.is_some_and(|(id, _)| id == to) {
+                *s = None;
+            }
+        }
+        if self.shadow.is_some_and(|s| s.id == to) {
+            return self.abort_swap(cycle);
+        }
+        None
     }
 
     /// Abort the swap under way (its shadow process died): logged as
@@ -331,6 +444,19 @@ impl Gate {
         self.shadow.map(|s| s.id)
     }
 
+    /// The shadow whose command cycle `k` will judge: the one under way,
+    /// or one scheduled to start by `k` (the safety filter waits for it).
+    pub fn shadow_at(&self, k: u64) -> Option<u32> {
+        self.shadow().or_else(|| {
+            self.schedule
+                .iter()
+                .flatten()
+                .filter(|(_, at)| *at <= k)
+                .map(|(id, _)| *id)
+                .next_back()
+        })
+    }
+
     /// The active controller is silent past the timeout (the supervisor
     /// should restart or replace it).
     pub fn controller_silent(&self) -> bool {
@@ -350,11 +476,32 @@ impl Gate {
         }
     }
 
-    /// The estimate for cycle `k` arrived.
+    /// The estimate for cycle `k` arrived. A non-finite one is refused
+    /// (counted as `bad_estimate` when cycle k is decided): the gate then
+    /// acts on its propagation of the last good estimate.
     pub fn on_estimate(&mut self, k: u64, est: Estimate) {
+        let finite = est
+            .q1
+            .iter()
+            .chain(est.q2.iter())
+            .chain(est.q3.iter())
+            .all(|v| v.is_finite());
+        if !finite {
+            self.bad_estimate = true;
+            return;
+        }
         self.est = Some(est);
         self.est_cycle = k;
         self.received_cycle = k;
+    }
+
+    /// A shadow's verdict: its law's own output must be finite, and the
+    /// command it sends (u_{k−1}) fresh and valid.
+    fn classify_shadow(&self, c: &CommandIn, k: u64, now_ns: u64) -> Option<Veto> {
+        if !c.u_law.iter().all(|v| v.is_finite()) {
+            return Some(Veto::NonFinite);
+        }
+        self.classify(c, k, now_ns)
     }
 
     fn classify(&self, c: &CommandIn, k: u64, now_ns: u64) -> Option<Veto> {
@@ -397,18 +544,40 @@ impl Gate {
             return (Some(est), true);
         }
         // Propagate one period: the stored estimate advances by one cycle.
+        // q̂3 = f_q(q̂) + d̂ (3.2): the model part is recomputed at the new
+        // state, the disturbance estimate d̂ = q̂3 − f_q is held, so the CBF
+        // keeps the spring and damping terms it reasons with.
         let mut x = State::zeros();
         x.fixed_rows_mut::<4>(0).copy_from(&est.q1);
         x.fixed_rows_mut::<4>(4).copy_from(&est.q2);
         let zero = slosh_model::Q4::zeros();
-        let u = self.u_prev;
+        let u0 = Input::zeros();
         let plant = self.plant;
-        let mut f = |t: f64, s: &State| plant.deriv(t, s, &u, &zero);
+        let f_q = |s: &State| -> slosh_model::Q4 {
+            plant
+                .deriv(0.0, s, &u0, &zero)
+                .fixed_rows::<4>(4)
+                .into_owned()
+        };
+        let d_hat = est.q3 - f_q(&x);
+        let d_hat = if d_hat.iter().all(|v| v.is_finite()) {
+            d_hat
+        } else {
+            zero
+        };
+        let u = self.u_prev;
+        let mut f = |t: f64, s: &State| {
+            let mut ds = plant.deriv(t, s, &u, &zero);
+            for i in 0..4 {
+                ds[4 + i] += d_hat[i];
+            }
+            ds
+        };
         let x1 = slosh_model::integrate::rk4_step(&mut f, 0.0, &x, self.cfg.dt);
         let next = Estimate {
             q1: x1.fixed_rows::<4>(0).into_owned(),
             q2: x1.fixed_rows::<4>(4).into_owned(),
-            q3: zero,
+            q3: f_q(&x1) + d_hat,
         };
         self.est = Some(next);
         self.est_cycle = k;
@@ -417,6 +586,17 @@ impl Gate {
 
     /// Decide the actuation of cycle `k` from the commands that arrived.
     pub fn decide(&mut self, k: u64, now_ns: u64, cmds: &[CommandIn]) -> Decision {
+        for i in 0..SCHEDULE {
+            if let Some((id, at)) = self.schedule[i] {
+                if at <= k {
+                    self.schedule[i] = None;
+                    self.request_swap(id, k);
+                }
+            }
+        }
+        if core::mem::take(&mut self.bad_estimate) {
+            self.vetoes.add(Veto::BadEstimate);
+        }
         let (est, propagated) = self.estimate(k);
         let Some(est) = est else {
             // No estimate has ever arrived: hold still.
@@ -463,7 +643,7 @@ impl Gate {
                 self.finish(k, c.u, h, None, false, swap, propagated)
             }
             (v, _) if !self.filtering => {
-                let fb = self.cbf.fallback(&est);
+                let fb = self.fallback(&est, propagated);
                 let h = self.cbf.h(&est);
                 self.finish(k, fb, h, v, true, swap, propagated)
             }
@@ -477,7 +657,7 @@ impl Gate {
                 self.finish(k, o.u, o.h, veto, false, swap, propagated)
             }
             (v, _) => {
-                let fb = self.cbf.fallback(&est);
+                let fb = self.fallback(&est, propagated);
                 let o = self.cbf.filter(fb, &est);
                 self.finish(k, o.u, o.h, v, true, swap, propagated)
             }
@@ -492,7 +672,7 @@ impl Gate {
         _est: &Estimate,
     ) -> Option<SwapEvent> {
         let mut sh = self.shadow?;
-        let verdict = cmd.map(|c| self.classify(&c, k, now_ns));
+        let verdict = cmd.map(|c| self.classify_shadow(&c, k, now_ns));
         let outcome = match verdict {
             Some(None) => {
                 sh.good += 1;
@@ -579,6 +759,9 @@ impl Gate {
         if fallback {
             self.fallback_cycles += 1;
         }
+        self.was_fallback = fallback;
+        let w = 1.0 - (-self.cfg.dt / crate::stage::OFFSET_TAU).exp();
+        self.u_avg += (u - self.u_avg) * w;
         if let Some(ev) = swap {
             self.swaps.push(ev);
         }

@@ -28,11 +28,17 @@
 //! counted in [`Lmpc::failures`].
 //!
 //! Per cycle only q (linear cost), one row of A and b change: the Hessian is
-//! constant, so the solver is built once and its data overwritten in place
-//! (`update_q`/`update_A`/`update_b`; presolve and zero-dropping disabled).
-//! clarabel 0.11 is an interior-point solver without warm starts, so "warm
-//! start" here is the reused solver and KKT structure; each solve still
-//! starts from clarabel's own initial point.
+//! constant. Two solvers, the same answer:
+//!
+//! * **fast** (default, [`crate::boxqp`]): the problem without its η̄ cones
+//!   (box + Lyapunov row) by a warm-started active-set method on the
+//!   constant Hessian; if its optimum satisfies every cone it is the optimum
+//!   of (3.29) itself (the cones only remove points, and σ = 0 is then
+//!   optimal) and is taken, a few µs per cycle;
+//! * **clarabel** (the reference, and the fallback whenever a cone would be
+//!   violated or the active set does not settle): built once, data
+//!   overwritten in place (`update_q`/`update_A`/`update_b`; presolve and
+//!   zero-dropping disabled). tests/lmpc_solvers.rs checks both agree.
 
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
@@ -42,6 +48,7 @@ use nalgebra::{SMatrix, Vector4};
 use slosh_model::linear::{a_linear, b_linear};
 use slosh_model::{Input, Params, RefPoint, State};
 
+use crate::boxqp::BoxRowQp;
 use crate::common::FadeOffset;
 use crate::mj::MjAt;
 use crate::smc::Smc;
@@ -62,7 +69,7 @@ pub struct Lmpc {
     /// Sloshing position prediction p_j = pe·e0 + pc·c + (Γ_p U), row-major 2N×8, 2N×4.
     pe: Vec<f64>,
     pc: Vec<f64>,
-    solver: DefaultSolver<f64>,
+    solver_ipm: DefaultSolver<f64>,
     q: Vec<f64>,
     a_nz: Vec<f64>,
     b: Vec<f64>,
@@ -73,6 +80,27 @@ pub struct Lmpc {
     solves: u64,
     slack_cycles: u64,
     iterations: u64,
+    /// The structured solver and its data (box bounds, Lyapunov row).
+    fast: BoxRowQp,
+    lo: Vec<f64>,
+    hi: Vec<f64>,
+    g: Vec<f64>,
+    /// Sloshing positions' input map p_j = b_p + Γ_p U, row-major 2N × 2N.
+    gp: Vec<f64>,
+    /// Which solver answers.
+    pub solver: LmpcSolver,
+    fast_solves: u64,
+    /// The last solution: ũ₀..ũ_{N−1}, σ, and the objective.
+    last: (Vec<f64>, f64, f64),
+}
+
+/// The solver of the LMPC's QP.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LmpcSolver {
+    /// Active set on the box + Lyapunov row, clarabel when a cone binds.
+    Fast,
+    /// clarabel for every solve (the reference).
+    Clarabel,
 }
 
 type M14 = SMatrix<f64, 14, 14>;
@@ -282,6 +310,12 @@ impl Lmpc {
             .map_err(|e| ControlError::Numerical(format!("LMPC settings: {e}")))?;
         let mut qv = vec![0.0; nu + 1];
         qv[nu] = SLACK_PENALTY;
+        let mut p_dense = vec![0.0; nu * nu];
+        for i in 0..nu {
+            for j in 0..nu {
+                p_dense[i * nu + j] = hess[(i, j)] + hess[(j, i)];
+            }
+        }
         let solver = DefaultSolver::new(&p, &qv, &amat, &bvec, &cones, settings)
             .map_err(|e| ControlError::Numerical(format!("LMPC setup: {e}")))?;
         Ok(Self {
@@ -296,7 +330,7 @@ impl Lmpc {
             fc: row_major(&fc_m),
             pe: row_major(&pe_m),
             pc: row_major(&pc_m),
-            solver,
+            solver_ipm: solver,
             q: qv,
             a_nz: aval,
             b: bvec,
@@ -306,7 +340,75 @@ impl Lmpc {
             solves: 0,
             slack_cycles: 0,
             iterations: 0,
+            fast: BoxRowQp::new(nu, &p_dense),
+            lo: vec![0.0; nu],
+            hi: vec![0.0; nu],
+            g: vec![0.0; nu],
+            gp: row_major(&gp),
+            solver: LmpcSolver::Fast,
+            fast_solves: 0,
+            last: (vec![0.0; nu + 1], 0.0, 0.0),
         })
+    }
+
+    /// The Lyapunov row of the last solve (g₀, g₁, d) and the fast path's
+    /// multiplier of it.
+    pub fn lyapunov_row(&self) -> ([f64; 3], f64) {
+        ([self.g[0], self.g[1], self.b[0]], self.fast.mu)
+    }
+
+    /// Solves answered by the structured solver (the rest by clarabel).
+    pub fn fast_solves(&self) -> u64 {
+        self.fast_solves
+    }
+
+    /// The last solve: (ũ₀..ũ_{N−1} then σ, objective ½zᵀPz + qᵀz, largest
+    /// constraint violation).
+    pub fn last_solution(&self) -> (&[f64], f64, f64) {
+        (&self.last.0, self.last.1, self.last.2)
+    }
+
+    /// The fast path: the optimum without the cones, if it meets them.
+    fn solve_fast(&mut self) -> bool {
+        let nu = 2 * self.n;
+        let ok = self.fast.solve(
+            &self.q[..nu],
+            &self.lo,
+            &self.hi,
+            &self.g,
+            self.b[0],
+            4 * nu as u32 + 8,
+        );
+        if !ok {
+            return false;
+        }
+        let x = &self.fast.x;
+        let soc0 = 2 + 4 * self.n;
+        let mut worst = 0.0f64;
+        if self.eta_constraint {
+            for j in 0..self.n {
+                let mut p = [0.0; 2];
+                for (k, pk) in p.iter_mut().enumerate() {
+                    let row = 2 * j + k;
+                    let mut acc = self.b[soc0 + 3 * j + 1 + k];
+                    for (c, xc) in x.iter().enumerate() {
+                        acc += self.gp[row * nu + c] * xc;
+                    }
+                    *pk = acc;
+                }
+                let excess = p[0].hypot(p[1]) - self.r_max;
+                if excess > 0.0 {
+                    return false;
+                }
+                worst = worst.max(excess);
+            }
+        }
+        let obj = self.fast.objective(&self.q[..nu]);
+        self.last.0[..nu].copy_from_slice(x);
+        self.last.0[nu] = 0.0;
+        self.last.1 = obj;
+        self.last.2 = worst.max(0.0);
+        true
     }
 
     /// Solves that failed (the saturated SMC law was applied instead).
@@ -381,8 +483,17 @@ impl Lmpc {
             }
             self.q[i] = acc;
         }
-        // Lyapunov row: sᵀM_J ũ₀ ≤ sᵀM_J (u_smc − u_r).
+        // Lyapunov row: sᵀM_J ũ₀ ≤ sᵀM_J (u_smc − u_r), normalised by
+        // ‖M_Jᵀs‖ (the same constraint; near the sliding surface its raw
+        // coefficients are ~1e-5 and the row's multiplier ~1e3, which costs
+        // clarabel 1e-4 of accuracy).
         let smj = mj.matrix().transpose() * s;
+        let norm = smj.norm();
+        let smj = if norm > 0.0 && norm.is_finite() {
+            smj / norm
+        } else {
+            smj
+        };
         self.a_nz[self.lyap_idx[0]] = smj.x;
         self.a_nz[self.lyap_idx[1]] = smj.y;
         self.b[0] = smj.dot(&(u_smc - ur));
@@ -407,8 +518,21 @@ impl Lmpc {
             }
             self.b[2 + 4 * n + 3 * j] = if self.eta_constraint { self.r_max } else { 1e9 };
         }
+        for j in 0..n {
+            for k in 0..2 {
+                self.hi[2 * j + k] = self.u_max[k] - ur[k];
+                self.lo[2 * j + k] = -(self.u_max[k] + ur[k]);
+            }
+        }
+        self.g[0] = smj.x;
+        self.g[1] = smj.y;
         self.solves += 1;
-        let sv = &mut self.solver;
+        if self.solver == LmpcSolver::Fast && self.solve_fast() {
+            self.fast_solves += 1;
+            self.iterations += self.fast.iterations as u64;
+            return Input::new(ur.x + self.fast.x[0], ur.y + self.fast.x[1]);
+        }
+        let sv = &mut self.solver_ipm;
         let ok = sv.update_q(&self.q).is_ok()
             && sv.update_A(&self.a_nz).is_ok()
             && sv.update_b(&self.b).is_ok();
@@ -421,6 +545,12 @@ impl Lmpc {
             ) {
                 let x = &sv.solution.x;
                 let u = Input::new(ur.x + x[0], ur.y + x[1]);
+                self.last.0.copy_from_slice(x);
+                // The same objective as the fast path's, on this x (σ within
+                // clarabel's tolerance of 0 can be −1e-12: times the 1e7
+                // penalty that would be a spurious −1e-5).
+                self.last.1 =
+                    self.fast.objective_at(&self.q[..nu], &x[..nu]) + self.q[nu] * x[nu].max(0.0);
                 if u.iter().all(|v| v.is_finite()) {
                     if x[nu] > 1e-9 * self.r_max {
                         self.slack_cycles += 1;
@@ -439,8 +569,8 @@ impl Controller for Lmpc {
         let u = self.law(est, r);
         self.fade.apply(u, dt)
     }
-    fn init_bumpless(&mut self, _est: &Estimate, _r: &RefPoint, u_prev: Input) {
-        self.fade.arm(u_prev);
+    fn init_bumpless(&mut self, offset: Input) {
+        self.fade.start(offset);
     }
     fn name(&self) -> &'static str {
         "lmpc"

@@ -209,8 +209,8 @@ impl Controller for Lqr {
         let u = self.law(est, r);
         self.fade.apply(u, dt)
     }
-    fn init_bumpless(&mut self, _est: &Estimate, _r: &RefPoint, u_prev: Input) {
-        self.fade.arm(u_prev);
+    fn init_bumpless(&mut self, offset: Input) {
+        self.fade.start(offset);
     }
     fn name(&self) -> &'static str {
         "lqr"

@@ -330,7 +330,8 @@ impl ClosedLoop {
         let d = self.noise.sample(k);
         self.plant.step(u, d);
         self.indices.push(t, &x, &r);
-        self.u_prev = u;
+        // The observer sees what the plant applied (as the stack's does).
+        self.u_prev = actuator(u, self.plant.u_bound);
         SimRow {
             t,
             x,

@@ -98,61 +98,16 @@ impl Controller for Tsmc {
         self.fade.apply(u, dt)
     }
 
-    /// Choose the integral so that the law itself gives ≈ u_prev (the
-    /// minimum-norm s with M_J⁺ ρ(s) matching), and fade what is left.
-    fn init_bumpless(&mut self, est: &Estimate, r: &RefPoint, u_prev: Input) {
-        let mj = MjAt::at(&self.params, &est.q1);
-        let e = est.q1 - r.q;
-        let ed = est.q2 - r.dq;
-        let w = est.q3 + self.k_s.component_mul(&ed) + self.k_p.component_mul(&e) - r.ddq;
-        // Want −M_J⁺(w + ρ(s)) = u_prev; ρ(s) = M_J b with b = −u_prev − M_J⁺ w.
-        let b = -u_prev - mj.pinv(&w);
-        let target = mj.apply(&b);
-        let mut s = Q4::zeros();
-        for i in 0..4 {
-            s[i] = invert_reach(|x| self.reach(i, x), target[i]);
-        }
-        let s0 = ed + self.k_s.component_mul(&e);
-        let integral = (s - s0).component_div(&self.k_p);
-        if integral.iter().all(|v| v.is_finite()) {
-            self.integral = integral;
-        }
-        self.s = s;
-        self.fade.arm(u_prev);
+    /// Bumpless by the fading offset alone. The integral keeps what the
+    /// law accumulated while it shadowed (the tracking error it saw): fitting
+    /// it so that the law itself returns u_prev would store the whole
+    /// mismatch between the laws in ∫ê, which then unwinds as a long
+    /// tracking error (0.49 m left at the goal after a late SMC → TSMC swap).
+    fn init_bumpless(&mut self, offset: Input) {
+        self.fade.start(offset);
     }
 
     fn name(&self) -> &'static str {
         "tsmc"
     }
-}
-
-/// Solve ρ(s) = y for the monotone ρ (jump of ±μ₂ at 0) by bisection;
-/// |y| inside the jump gives s = 0.
-fn invert_reach(rho: impl Fn(f64) -> f64, y: f64) -> f64 {
-    if !y.is_finite() {
-        return 0.0;
-    }
-    let (up, dn) = (rho(1e-300), rho(-1e-300));
-    if y <= up && y >= dn {
-        return 0.0;
-    }
-    let (mut lo, mut hi) = if y > 0.0 { (0.0, 1.0) } else { (-1.0, 0.0) };
-    let mut n = 0;
-    while (rho(hi) < y || rho(lo) > y) && n < 200 {
-        if y > 0.0 {
-            hi *= 2.0;
-        } else {
-            lo *= 2.0;
-        }
-        n += 1;
-    }
-    for _ in 0..200 {
-        let mid = 0.5 * (lo + hi);
-        if rho(mid) < y {
-            lo = mid;
-        } else {
-            hi = mid;
-        }
-    }
-    0.5 * (lo + hi)
 }

@@ -77,8 +77,16 @@ fn per_cycle_steps_do_not_allocate() {
             } else {
                 assert_eq!(n, 0, "{law} allocated");
             }
+            // The closed form itself never allocates; a cycle where its
+            // clipped answer broke the barrier condition solves the QP
+            // (clarabel's allocations, reported below).
+            let clipped = cf.clipped_to_qp;
             let (o, n) = count(|| cf.filter(u, &est));
-            assert_eq!(n, 0, "closed-form filter allocated");
+            if cf.clipped_to_qp == clipped {
+                assert_eq!(n, 0, "closed-form filter allocated");
+            } else {
+                qp_allocs += n;
+            }
             let (_, n) = count(|| qp.filter(u, &est));
             qp_allocs += n;
             let (_, n) = count(|| {

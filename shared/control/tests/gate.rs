@@ -46,6 +46,7 @@ fn cmd(id: u32, k: u64, u: Input) -> CommandIn {
         controller_id: id,
         seq: k,
         u,
+        u_law: u,
         published_ns: k * MS,
     }
 }

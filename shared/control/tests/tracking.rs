@@ -154,11 +154,14 @@ fn bumpless_init_gives_the_applied_command() {
     for law in Law::ALL {
         let mut c = make_controller(law, s, &p).unwrap();
         let mut e = est;
-        c.init_bumpless(&e, &r.at(t), u_prev);
+        let raw = c.step(&e, &r.at(t), 1e-3);
+        c.init_bumpless(u_prev - raw);
+        // The offset decays from the next command on: that command is the
+        // applied one up to one period's fade (2 %) and the law's own motion.
         let u0 = c.step(&e, &r.at(t), 1e-3);
         assert!(
-            (u0 - u_prev).amax() < 1e-9,
-            "{law}: first command {u0} vs applied {u_prev}"
+            (u0 - u_prev).amax() < 0.03 * (u_prev - raw).amax() + 1e-3,
+            "{law}: first command {u0} vs applied {u_prev} (law alone {raw})"
         );
         // Then it converges to its own law without jumps larger than the law's own motion.
         let mut last = u0;

@@ -3,8 +3,12 @@
 //! and reports the first bad one as `file: field: reason`.
 #![warn(missing_docs)]
 
+mod inject;
+mod law;
 mod types;
 mod validate;
 
+pub use inject::{Fault, Inject};
+pub use law::Law;
 pub use types::*;
-pub use validate::{ScenarioError, CONTROLLER_LAWS};
+pub use validate::ScenarioError;

@@ -21,10 +21,7 @@ impl Scenario {
     /// Read, parse and validate a scenario file.
     pub fn load(path: impl AsRef<Path>) -> Result<Self, ScenarioError> {
         let path = path.as_ref();
-        let file = path
-            .file_name()
-            .map(|f| f.to_string_lossy().into_owned())
-            .unwrap_or_else(|| path.display().to_string());
+        let file = path.display().to_string();
         let text = std::fs::read_to_string(path).map_err(|e| ScenarioError {
             file: file.clone(),
             field: "(file)".into(),
@@ -200,9 +197,6 @@ fn count_at_least(field: &str, v: u32, min: u32) -> Result<(), Bad> {
         Err(bad(field, format!("must be >= {min}, got {v}")))
     }
 }
-
-/// Controller laws that have gains in `[controller]` (targets of a swap).
-pub const CONTROLLER_LAWS: [&str; 4] = ["tsmc", "smc", "lqr", "lmpc"];
 
 /// Everything after the model and η̄ max: limits, task, planner, control, loop.
 pub(crate) fn validate_rest(s: &Scenario, _p: &slosh_model::Params) -> Result<(), Bad> {
@@ -429,15 +423,35 @@ pub(crate) fn validate_rest(s: &Scenario, _p: &slosh_model::Params) -> Result<()
     count_at_least("faults.safety_timeout_cycles", f.safety_timeout_cycles, 1)?;
     count_at_least("faults.swap_warmup_cycles", f.swap_warmup_cycles, 1)?;
     if let SilencePolicy::SwapTo(law) = &f.on_controller_silent {
-        if !CONTROLLER_LAWS.contains(&law.as_str()) {
+        if law.parse::<crate::Law>().is_err() {
             return Err(bad(
                 "faults.on_controller_silent",
-                format!(
-                    "swap-to must name one of {}, got {law:?}",
-                    CONTROLLER_LAWS.join(", ")
-                ),
+                format!("swap-to must name one of tsmc, smc, lqr, lmpc, got {law:?}"),
             ));
         }
     }
     Ok(())
+}
+
+impl crate::Controllers {
+    /// Read a gains file (the `[controller]` table of a scenario: `[tsmc]`,
+    /// `[smc]`, ... tables); errors as `path: controller.field: reason`.
+    /// The values are checked where the laws are built (slosh-control).
+    pub fn load(path: impl AsRef<Path>) -> Result<Self, ScenarioError> {
+        let path = path.as_ref();
+        let file = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|e| ScenarioError {
+            file: file.clone(),
+            field: "(file)".into(),
+            reason: e.to_string(),
+        })?;
+        let de = toml::Deserializer::parse(&text).map_err(|e| syntax_error(&file, &text, &e))?;
+        serde_path_to_error::deserialize(de).map_err(|e| {
+            let mut err = field_error(&file, &text, e);
+            if !err.field.starts_with("line ") && !err.field.starts_with('(') {
+                err.field = format!("controller.{}", err.field);
+            }
+            err
+        })
+    }
 }

@@ -97,6 +97,17 @@ pub fn set_fifo(pid: i32, priority: i32) -> Result<(), String> {
     Ok(())
 }
 
+/// Give the thread or process `pid` (0 = calling thread) the normal
+/// scheduling policy (SCHED_OTHER): below every real-time thread.
+pub fn set_normal(pid: i32) -> Result<(), String> {
+    let p = libc::sched_param { sched_priority: 0 };
+    // SAFETY: p is a valid sched_param.
+    if unsafe { libc::sched_setscheduler(pid, libc::SCHED_OTHER, &p) } != 0 {
+        return Err(format!("SCHED_OTHER: {}", std::io::Error::last_os_error()));
+    }
+    Ok(())
+}
+
 /// Number of CPUs online.
 pub fn cpus() -> usize {
     std::thread::available_parallelism()
@@ -112,6 +123,39 @@ pub fn lock_memory() -> Result<(), String> {
         return Err(format!("mlockall: {}", std::io::Error::last_os_error()));
     }
     Ok(())
+}
+
+/// Bytes of stack a real-time process touches before its loop.
+pub const PREFAULT_STACK: usize = 256 * 1024;
+
+/// Touch `PREFAULT_STACK` bytes of the stack so its pages are mapped (and,
+/// after [`lock_memory`], locked) before the first cycle.
+#[inline(never)]
+pub fn prefault_stack() {
+    let mut buf = [0u8; PREFAULT_STACK];
+    for i in (0..PREFAULT_STACK).step_by(4096) {
+        // SAFETY: in bounds; volatile so the writes are not optimised away.
+        unsafe { core::ptr::write_volatile(buf.as_mut_ptr().add(i), 1) };
+    }
+    core::hint::black_box(&buf);
+}
+
+/// What every real-time process does before it reports READY: lock its
+/// pages (current and future) and pre-fault its stack. Ok, or why the lock
+/// was not taken (the run goes on and reports it).
+pub fn prepare_realtime() -> Result<(), String> {
+    // With MCL_FUTURE every new mapping is faulted in and locked at once:
+    // keep malloc on its heap (no mmap per large block, no trimming) so a
+    // free/malloc pair in the loop reuses memory instead of mapping anew.
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    // SAFETY: mallopt only changes malloc's tuning parameters.
+    unsafe {
+        libc::mallopt(libc::M_MMAP_MAX, 0);
+        libc::mallopt(libc::M_TRIM_THRESHOLD, -1);
+    }
+    let locked = lock_memory();
+    prefault_stack();
+    locked
 }
 
 #[cfg(test)]

@@ -10,6 +10,7 @@ use iceoryx2::waitset::WaitSetRunResult;
 
 use crate::samples::*;
 use crate::services::{Member, Sub, WireError};
+use crate::stats::Latency;
 
 /// A process failure: bad input or a refused connection (exit 2), or a
 /// failure while running (exit 1).
@@ -120,10 +121,24 @@ pub fn wait_trajectory(
     }
 }
 
-/// Publish READY, then block (WaitSet on the Control listener) until START
-/// (returned) or STOP / a signal ([`ProcError::Stopped`]).
+/// What a real-time process does when it is prepared: lock and pre-fault
+/// its memory ([`crate::clock::prepare_realtime`]), then report READY with
+/// the outcome. Returns the outcome (Err: why the memory is not locked; the
+/// run goes on and the reason is reported).
+pub fn ready_realtime(member: &Member) -> Result<(), String> {
+    let locked = crate::clock::prepare_realtime();
+    member.report(Status {
+        state: status_state::READY,
+        id: member.id(),
+        memory_locked: locked.is_ok() as u32,
+        ..Default::default()
+    });
+    locked
+}
+
+/// Block (WaitSet on the Control listener) until START (returned) or STOP /
+/// a signal ([`ProcError::Stopped`]). READY must have been reported.
 pub fn wait_start(member: &Member) -> Result<Control, ProcError> {
-    member.status(status_state::READY, 0, 0);
     let ws = WaitSetBuilder::new()
         .create::<ipc::Service>()
         .map_err(|e| ProcError::Failed(format!("waitset: {e}")))?;
@@ -182,4 +197,47 @@ pub fn write_json(dir: &Path, name: &str, value: &serde_json::Value) -> Result<(
     let text = serde_json::to_string_pretty(value)
         .map_err(|e| ProcError::Failed(format!("{}: {e}", p.display())))?;
     std::fs::write(&p, text).map_err(|e| ProcError::Failed(format!("{}: {e}", p.display())))
+}
+
+/// A stage's RUNNING heartbeat: a status every tenth of a second of cycles
+/// carrying its compute p99 (recomputed once a second: the histogram walk
+/// costs some µs) and whether its memory is locked.
+pub struct Heartbeat {
+    every: u64,
+    p99_every: u64,
+    p99_ns: u64,
+    locked: bool,
+}
+
+impl Heartbeat {
+    /// For a loop at `rate_hz`; `locked`: the outcome of [`ready_realtime`].
+    pub fn new(rate_hz: f64, locked: bool) -> Self {
+        let every = (rate_hz / 10.0).round().max(1.0) as u64;
+        Self {
+            every,
+            p99_every: every * 10,
+            p99_ns: 0,
+            locked,
+        }
+    }
+
+    /// Call once per cycle after `cycles` cycles; publishes when due.
+    #[inline]
+    pub fn beat(&mut self, member: &Member, cycles: u64, last_seq: u64, compute: &Latency) {
+        if cycles == 0 || !cycles.is_multiple_of(self.every) {
+            return;
+        }
+        if cycles == self.every || cycles.is_multiple_of(self.p99_every) {
+            self.p99_ns = compute.p99_ns();
+        }
+        member.report(Status {
+            state: status_state::RUNNING,
+            id: member.id(),
+            cycles,
+            last_seq,
+            memory_locked: self.locked as u32,
+            compute_p99_ns: self.p99_ns,
+            ..Default::default()
+        });
+    }
 }

@@ -89,45 +89,16 @@ pub struct Command {
     /// sends u_{k−1}, the input the plant applies now, so the switch is
     /// bumpless; it arms its own bumpless start when it sees it is active.
     pub u: [f64; 2],
-    /// The law's own output for this cycle (= `u` once active, apart from
-    /// the fading bumpless offset): the safety filter validates a shadow on
-    /// it (finite, within the hard bound).
+    /// The law's own output for this cycle, saturated at the actuator
+    /// bound (= `u` once active, apart from the fading bumpless offset): the
+    /// safety filter refuses a shadow whose law output is not finite.
     pub u_law: [f64; 2],
     /// Stamps up to `c_pub`.
     pub chain: Chain,
 }
 
-/// Controller law codes carried in [`Command::law`].
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-#[repr(u32)]
-pub enum Law {
-    /// Terminal sliding mode.
-    Tsmc = 1,
-    /// Sliding mode.
-    Smc = 2,
-    /// LQR.
-    Lqr = 3,
-    /// Lyapunov MPC.
-    Lmpc = 4,
-}
-
-impl Law {
-    /// From the wire code.
-    pub fn from_u32(v: u32) -> Option<Self> {
-        [Law::Tsmc, Law::Smc, Law::Lqr, Law::Lmpc]
-            .into_iter()
-            .find(|l| *l as u32 == v)
-    }
-    /// The name used on the command line.
-    pub fn name(self) -> &'static str {
-        match self {
-            Law::Tsmc => "tsmc",
-            Law::Smc => "smc",
-            Law::Lqr => "lqr",
-            Law::Lmpc => "lmpc",
-        }
-    }
-}
+/// Controller law codes carried in [`Command::law`]: [`Law::code`].
+pub use slosh_scenario::Law;
 
 /// Actuation{k}: the filtered input the plant applies over period k. Exactly
 /// one publisher (the safety filter).
@@ -245,7 +216,7 @@ pub mod status_state {
 }
 
 /// Status/heartbeat of a process, read by the launcher.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[repr(C)]
 #[type_name("slosh::Status")]
 pub struct Status {
@@ -265,6 +236,16 @@ pub struct Status {
     pub cycles: u64,
     /// Last cycle index handled.
     pub last_seq: u64,
+    /// SWITCHED / SWAP_REFUSED: the controller id active before; else 0.
+    pub prev_id: u32,
+    /// 1 if the process locked its memory (mlockall) and pre-faulted its
+    /// stack, 0 if not (or not a real-time process).
+    pub memory_locked: u32,
+    /// SWITCHED: |u_new − u_old| at the switch (m/s²); else 0.
+    pub du: f64,
+    /// p99 of this stage's per-cycle compute time so far (ns); in READY of
+    /// a controller, of its dry run. 0 = not known.
+    pub compute_p99_ns: u64,
 }
 
 /// Control codes carried in [`Control::kind`].
@@ -287,6 +268,9 @@ pub mod control_kind {
     pub const SWAP_REQUEST: u32 = 5;
     /// To the plant: enter the bridge's own safe stop now (policy `stop`).
     pub const SAFE_STOP: u32 = 6;
+    /// To the safety filter: controller `arg` is gone (its process died):
+    /// drop its scheduled warm-up and abort the one under way if it is its.
+    pub const CANCEL_SWAP: u32 = 7;
 }
 
 /// A command from the launcher/supervisor to the processes.

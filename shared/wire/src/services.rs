@@ -740,32 +740,30 @@ impl Member {
 
     /// Publish a status sample.
     pub fn status(&self, state: u32, cycles: u64, last_seq: u64) {
-        self.seq.set(self.seq.get() + 1);
-        let _ = self.status.send(Status {
-            seq: self.seq.get(),
-            stamp_ns: crate::clock::now_ns(),
-            process: self.kind as u32,
-            pid: self.pid,
-            state,
-            id: self.id,
-            cycles,
-            last_seq,
-        });
+        self.status_with(state, self.id, cycles, last_seq);
     }
 
     /// Publish a status sample carrying another id (the safety filter
     /// reports controller ids in swaps and alarms).
     pub fn status_with(&self, state: u32, id: u32, cycles: u64, last_seq: u64) {
+        self.report(Status {
+            state,
+            id,
+            cycles,
+            last_seq,
+            ..Default::default()
+        });
+    }
+
+    /// Publish `s` with this process' seq, stamp, kind and pid filled in.
+    pub fn report(&self, s: Status) {
         self.seq.set(self.seq.get() + 1);
         let _ = self.status.send(Status {
             seq: self.seq.get(),
             stamp_ns: crate::clock::now_ns(),
             process: self.kind as u32,
             pid: self.pid,
-            state,
-            id,
-            cycles,
-            last_seq,
+            ..s
         });
     }
 

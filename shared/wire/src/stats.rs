@@ -45,6 +45,15 @@ impl Latency {
         }
     }
 
+    /// The 99th percentile (ns; 0 if empty).
+    pub fn p99_ns(&self) -> u64 {
+        if self.h.is_empty() {
+            0
+        } else {
+            self.h.value_at_quantile(0.99)
+        }
+    }
+
     /// Number of values.
     pub fn len(&self) -> u64 {
         self.h.len()

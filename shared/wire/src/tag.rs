@@ -123,7 +123,11 @@ pub const LAYOUT_TAG: u64 = {
             state,
             id,
             cycles,
-            last_seq
+            last_seq,
+            prev_id,
+            memory_locked,
+            du,
+            compute_p99_ns
         }
     );
     h = layout!(
@@ -148,6 +152,32 @@ pub const LAYOUT_TAG: u64 = {
     );
     h = fnv_u64(h, size_of::<Trajectory>() as u64);
     h = fnv_u64(h, align_of::<Trajectory>() as u64);
+    // The codes carried in the samples: two builds that disagree on one
+    // must not connect.
+    let codes = [
+        control_kind::START,
+        control_kind::STOP,
+        control_kind::SWAP,
+        control_kind::INJECT,
+        control_kind::SWAP_REQUEST,
+        control_kind::SAFE_STOP,
+        control_kind::CANCEL_SWAP,
+        Law::Tsmc as u32,
+        Law::Smc as u32,
+        Law::Lqr as u32,
+        Law::Lmpc as u32,
+        status_state::READY,
+        status_state::SWITCHED,
+        status_state::SWAP_REFUSED,
+        status_state::CONTROLLER_SILENT,
+        status_state::SAFE_STOP,
+        status_state::SWAP_STARTED,
+    ];
+    let mut i = 0;
+    while i < codes.len() {
+        h = fnv_u64(h, codes[i] as u64);
+        i += 1;
+    }
     h
 };
 
@@ -183,7 +213,7 @@ mod tests {
         assert_eq!(size_of::<Estimate>(), 8 + 8 + 3 * 32 + 56);
         assert_eq!(size_of::<Command>(), 8 + 8 + 4 + 4 + 16 + 16 + 56);
         assert_eq!(size_of::<Actuation>(), 8 + 8 + 16 + 16 + 8 + 4 + 4 + 56);
-        assert_eq!(size_of::<Status>(), 8 + 8 + 4 * 4 + 8 + 8);
+        assert_eq!(size_of::<Status>(), 8 + 8 + 4 * 4 + 8 + 8 + 4 + 4 + 8 + 8);
         assert_eq!(size_of::<Control>(), 8 + 8 + 4 + 4 + 8 + 8 + 8);
     }
 

@@ -7,6 +7,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use serde::Serialize;
+use slosh_control::gated::{self, LoopEvent};
 use slosh_control::sim::{self, SimResult};
 use slosh_control::{AxisIndices, CbfForm, Law};
 use slosh_plan::plan_scenario;
@@ -35,6 +36,15 @@ pub struct Args {
     /// Write every cycle as CSV (SI units).
     #[arg(long, value_name = "RUN.csv")]
     pub out: Option<PathBuf>,
+    /// Live swap so that LAW is active from plan time SECONDS (repeatable):
+    /// the loop then runs through the safety gate exactly as
+    /// `slosh run --mode lockstep --swap` does.
+    #[arg(long = "swap", value_parser = clap::builder::ValueParser::new(crate::cmd::run::parse_swap))]
+    pub swap: Vec<(Law, f64)>,
+    /// Kill the active controller at plan time SECONDS (repeatable): the
+    /// fallback drives, a restart of the same law takes over.
+    #[arg(long = "kill")]
+    pub kill: Vec<f64>,
 }
 
 fn parse_law(s: &str) -> Result<Law, String> {
@@ -109,11 +119,89 @@ fn write_csv(path: &Path, res: &SimResult) -> Result<(), CliError> {
     })
 }
 
+/// `slosh sim` with swaps or kills: the gated loop.
+fn run_gated(a: &Args, s: &Scenario, plan: &slosh_plan::Plan, seed: u64) -> Result<(), CliError> {
+    crate::cmd::run::supervise::schedule(&a.swap, s)?;
+    let mut events: Vec<LoopEvent> = a
+        .swap
+        .iter()
+        .map(|&(law, at)| LoopEvent::Swap { law, at })
+        .collect();
+    for &at in &a.kill {
+        if !(at.is_finite() && at >= 0.0) {
+            return Err(CliError::Input(format!(
+                "--kill: must be a plan time >= 0 s, got {at}"
+            )));
+        }
+        events.push(LoopEvent::Kill { at });
+    }
+    let t0 = Instant::now();
+    let res = gated::run(s, &*plan.trajectory, a.controller, a.cbf, seed, &events)
+        .map_err(|e| CliError::Input(format!("{}: {e}", a.scenario.display())))?;
+    let wall_ms = t0.elapsed().as_secs_f64() * 1e3;
+    let i = res.indices;
+    let swaps: Vec<serde_json::Value> = res
+        .swaps
+        .iter()
+        .map(|w| serde_json::json!({"cycle": w.cycle, "from_id": w.from, "to_id": w.to, "du": w.du, "outcome": w.outcome}))
+        .collect();
+    let v = serde_json::json!({
+        "scenario": s.name,
+        "controller": a.controller.name(),
+        "cbf": a.cbf.map(|c| c.name()),
+        "seed": seed,
+        "t_f": plan.t_f,
+        "indices": {"x1": i.x1, "y1": i.y1, "x0": i.x0, "y0": i.y0},
+        "max_eta": i.max_eta,
+        "eta_max": i.eta_max,
+        "violation_s": i.violation_s,
+        "final_error": i.final_error,
+        "residual_eta": i.residual_eta,
+        "swaps": swaps,
+        "vetoes_by_reason": res.vetoes,
+        "fallback_cycles": res.fallback_cycles,
+        "max_du_at_switch": res.max_du_at_switch,
+        "steps": res.u.len(),
+        "plan_ms": plan.solve_ms,
+        "wall_ms": wall_ms,
+    });
+    if a.json {
+        println!("{v}");
+        return Ok(());
+    }
+    println!(
+        "scenario {} ({}), controller {} with {} event(s), cbf {}, seed {}",
+        s.name,
+        a.scenario.display(),
+        a.controller,
+        events.len(),
+        a.cbf.map_or("none", |c| c.name()),
+        seed
+    );
+    for w in &res.swaps {
+        println!(
+            "  swap at cycle {:>6}: controller {} -> {} {:?}, |du| {:.2e} m/s^2",
+            w.cycle, w.from, w.to, w.outcome, w.du
+        );
+    }
+    println!(
+        "  max eta {:.4} mm (limit {:.4} mm)  final error {:.4} mm  fallback cycles {}",
+        i.max_eta * 1e3,
+        i.eta_max * 1e3,
+        i.final_error * 1e3,
+        res.fallback_cycles
+    );
+    Ok(())
+}
+
 /// Run `slosh sim`.
 pub fn run(a: Args) -> Result<(), CliError> {
     let s = Scenario::load(&a.scenario).map_err(|e| CliError::Input(e.to_string()))?;
     let plan = plan_scenario(&s).map_err(|e| plan_error(&a.scenario, e))?;
     let seed = a.seed.unwrap_or(s.disturbance.seed);
+    if !a.swap.is_empty() || !a.kill.is_empty() {
+        return run_gated(&a, &s, &plan, seed);
+    }
     let t0 = Instant::now();
     let res = sim::run(&s, &*plan.trajectory, a.controller, a.cbf, seed)
         .map_err(|e| CliError::Input(format!("{}: {e}", a.scenario.display())))?;

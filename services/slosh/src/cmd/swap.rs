@@ -39,15 +39,6 @@ pub struct Args {
     pub json: bool,
 }
 
-fn law_code(l: Law) -> u32 {
-    (match l {
-        Law::Tsmc => slosh_wire::Law::Tsmc,
-        Law::Smc => slosh_wire::Law::Smc,
-        Law::Lqr => slosh_wire::Law::Lqr,
-        Law::Lmpc => slosh_wire::Law::Lmpc,
-    }) as u32
-}
-
 /// Run `slosh swap`.
 pub fn run(a: Args) -> Result<(), CliError> {
     let run = RunName::new(&a.run).map_err(|e| CliError::Input(format!("--run: {e}")))?;
@@ -88,7 +79,7 @@ pub fn run(a: Args) -> Result<(), CliError> {
             stamp_ns: now_ns(),
             kind: control_kind::SWAP_REQUEST,
             target: ProcessKind::Launcher as u32,
-            arg: law_code(a.to) as u64,
+            arg: a.to.code() as u64,
             arg_ns: 0,
             arg_f64: 0.0,
         })
@@ -103,25 +94,23 @@ pub fn run(a: Args) -> Result<(), CliError> {
                 (None, status_state::SWAP_STARTED) if s.cycles == seq => {
                     if s.id == 0 {
                         done = Some(Err(CliError::Failed(
-                            "the launcher could not start the controller (a swap is under way?)"
-                                .into(),
+                            "the launcher could not start the controller".into(),
                         )));
                         break;
                     }
                     id = Some(s.id);
                 }
                 (Some(i), status_state::SWITCHED) if s.id == i => {
-                    let du = (s.cycles >> 32) as f64 * 1e-6;
                     done = Some(Ok(json!({
                         "run": run.as_str(), "to": a.to.name(), "id": i, "outcome": "switched",
-                        "cycle": s.last_seq, "from_id": s.cycles & 0xffff_ffff, "du": du,
+                        "cycle": s.last_seq, "from_id": s.prev_id, "du": s.du,
                     })));
                     break;
                 }
                 (Some(i), status_state::SWAP_REFUSED) if s.id == i => {
                     done = Some(Ok(json!({
                         "run": run.as_str(), "to": a.to.name(), "id": i, "outcome": "refused",
-                        "cycle": s.last_seq, "active_id": s.cycles,
+                        "cycle": s.last_seq, "active_id": s.prev_id,
                     })));
                     break;
                 }
@@ -130,6 +119,16 @@ pub fn run(a: Args) -> Result<(), CliError> {
         }
         if let Some(d) = done {
             break d;
+        }
+        // The run ended (its launcher released the lock) while we waited.
+        if t0.elapsed().as_millis() % 100 < 10 {
+            if let Ok(lock) = RunLock::take(&run) {
+                drop(lock);
+                break Err(CliError::Failed(format!(
+                    "run '{}' ended before the swap finished",
+                    run.as_str()
+                )));
+            }
         }
         if t0.elapsed() > limit {
             break Err(CliError::Failed(format!(

@@ -1,0 +1,203 @@
+//! `slosh run`'s arguments and where each process is placed.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use slosh_control::{CbfForm, Law};
+use slosh_wire::clock::cpus;
+
+use crate::CliError;
+
+/// The placement measured best on the 2-core machine (README, "Latency"):
+/// the whole chain and the canary on CPU 1 (a wake-up on the same core
+/// costs a few µs, across cores tens), planner and launcher on CPU 0.
+pub const DEFAULT_AFFINITY: &str =
+    "plant=1,eso=1,controller=1,safety=1,canary=1,planner=0,launcher=0";
+/// Default SCHED_FIFO priority of the chain and the canary (0 = off): it
+/// removed every stack-attributed miss in the measurements; where it is not
+/// permitted the run goes on and says so.
+pub const DEFAULT_FIFO: i32 = 50;
+
+/// Loop mode.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Mode {
+    /// The plant paces the loop with absolute-deadline sleeps.
+    Realtime,
+    /// The plant advances when Actuation{k} arrived (deterministic).
+    Lockstep,
+}
+
+impl Mode {
+    pub fn name(self) -> &'static str {
+        match self {
+            Mode::Realtime => "realtime",
+            Mode::Lockstep => "lockstep",
+        }
+    }
+}
+
+/// Arguments of `slosh run`.
+#[derive(clap::Args)]
+pub struct Args {
+    /// Scenario file (TOML).
+    pub scenario: PathBuf,
+    /// realtime (paced by the plant's clock) or lockstep (as fast as possible).
+    #[arg(long, value_enum, default_value_t = Mode::Realtime)]
+    pub mode: Mode,
+    /// Tracking law: tsmc, smc, lqr or lmpc.
+    #[arg(long, default_value = "tsmc", value_parser = clap::builder::ValueParser::new(parse_law))]
+    pub controller: Law,
+    /// CBF safety filter: closed-form (3.68)-(3.70) or qp (3.67); none if absent.
+    #[arg(long, value_parser = clap::builder::ValueParser::new(parse_cbf))]
+    pub cbf: Option<CbfForm>,
+    /// Run for this many seconds of plan time instead of the move plus loop.settle_s.
+    #[arg(long)]
+    pub duration: Option<f64>,
+    /// Print exactly one JSON object instead of the summary and tables.
+    #[arg(long)]
+    pub json: bool,
+    /// Run name: services slosh/<run>/..., files runs/<run>/ (default: scenario name and pid).
+    #[arg(long)]
+    pub run: Option<String>,
+    /// Disturbance seed (default: the scenario's disturbance.seed).
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Directory for the statistics (default runs/<run>).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// CPU per process, e.g. "plant=1,eso=1,controller=1,safety=1,canary=1,planner=0,launcher=0";
+    /// "none" leaves placement to the kernel.
+    #[arg(long, default_value = DEFAULT_AFFINITY)]
+    pub affinity: String,
+    /// SCHED_FIFO priority (1-99) for plant, eso, controller, safety and the canary; 0 = off.
+    #[arg(long, default_value_t = DEFAULT_FIFO)]
+    pub fifo: i32,
+    /// Plant: sleep to this many µs before each deadline, then spin (0 = sleep only).
+    #[arg(long, default_value_t = 0)]
+    pub spin_us: u64,
+    /// Write every cycle of the plant to <out>/plant_rows.json.
+    #[arg(long)]
+    pub record: bool,
+    /// Skip the wake-up probe (the floor is then not reported).
+    #[arg(long)]
+    pub no_probe: bool,
+    /// Directory holding the slosh-* process binaries (default: next to slosh).
+    #[arg(long)]
+    pub bin_dir: Option<PathBuf>,
+    /// Live swap at a plan time: LAW@SECONDS (repeatable, in order), e.g.
+    /// `--swap lmpc@3 --swap smc@6`; the same as `slosh swap` from outside.
+    #[arg(long = "swap", value_parser = clap::builder::ValueParser::new(parse_swap))]
+    pub swap: Vec<(Law, f64)>,
+    /// Gains TOML for the controllers started by swaps ([tsmc], [smc], ... tables).
+    #[arg(long)]
+    pub gains: Option<PathBuf>,
+    /// Fault injection into the first controller: KIND@CYCLE[+N] (KIND: nan,
+    /// huge, stale, silent); repeatable.
+    #[arg(long = "inject")]
+    pub inject: Vec<String>,
+    /// Fault injection into every controller started by a swap or a
+    /// restart (same syntax; cycles are the loop's).
+    #[arg(long = "inject-swap")]
+    pub inject_swap: Vec<String>,
+}
+
+pub fn parse_swap(s: &str) -> Result<(Law, f64), String> {
+    let (law, at) = s
+        .split_once('@')
+        .ok_or_else(|| format!("'{s}' is not LAW@SECONDS"))?;
+    let law: Law = law.parse()?;
+    let t: f64 = at
+        .parse()
+        .map_err(|_| format!("time '{at}' of '{s}' is not a number"))?;
+    if !(t.is_finite() && t >= 0.0) {
+        return Err(format!("time '{at}' of '{s}' must be >= 0"));
+    }
+    Ok((law, t))
+}
+
+fn parse_law(s: &str) -> Result<Law, String> {
+    s.parse()
+}
+
+fn parse_cbf(s: &str) -> Result<CbfForm, String> {
+    s.parse()
+}
+
+/// Where each process goes.
+#[derive(Debug, Clone, Default)]
+pub struct Placement {
+    /// CPU per process name.
+    pub cpu: BTreeMap<String, usize>,
+}
+
+const PLACEABLE: [&str; 7] = [
+    "plant",
+    "eso",
+    "controller",
+    "safety",
+    "planner",
+    "canary",
+    "launcher",
+];
+
+pub fn parse_affinity(s: &str) -> Result<Placement, CliError> {
+    let mut p = Placement::default();
+    let n = cpus();
+    // The default needs two CPUs; on one, leave placement to the kernel.
+    if s.trim().is_empty() || s == "none" || (s == DEFAULT_AFFINITY && n < 2) {
+        return Ok(p);
+    }
+    for item in s.split(',') {
+        let (k, v) = item
+            .split_once('=')
+            .ok_or_else(|| CliError::Input(format!("--affinity: '{item}' is not NAME=CPU")))?;
+        let k = k.trim();
+        if !PLACEABLE.contains(&k) {
+            return Err(CliError::Input(format!(
+                "--affinity: unknown process '{k}', expected one of {}",
+                PLACEABLE.join(", ")
+            )));
+        }
+        let cpu: usize = v.trim().parse().map_err(|_| {
+            CliError::Input(format!("--affinity: CPU '{v}' of {k} is not a number"))
+        })?;
+        if cpu >= n {
+            return Err(CliError::Input(format!(
+                "--affinity: CPU {cpu} of {k} does not exist (this machine has {n})"
+            )));
+        }
+        p.cpu.insert(k.to_string(), cpu);
+    }
+    Ok(p)
+}
+
+pub fn bin_dir(a: &Args) -> Result<PathBuf, CliError> {
+    if let Some(d) = &a.bin_dir {
+        return Ok(d.clone());
+    }
+    let exe = std::env::current_exe()
+        .map_err(|e| CliError::Failed(format!("cannot locate the slosh executable: {e}")))?;
+    Ok(exe
+        .parent()
+        .map(Path::to_path_buf)
+        .unwrap_or_else(|| PathBuf::from(".")))
+}
+
+impl Placement {
+    /// The CPU that carries the chain (the plant's), if placed.
+    pub fn chain_cpu(&self) -> Option<usize> {
+        self.cpu.get("plant").copied()
+    }
+
+    /// The CPU that does not carry the chain: where processes are prepared
+    /// (the launcher's, else the planner's, else any other than the chain's).
+    pub fn off_chain_cpu(&self) -> Option<usize> {
+        let chain = self.chain_cpu()?;
+        self.cpu
+            .get("launcher")
+            .or_else(|| self.cpu.get("planner"))
+            .copied()
+            .filter(|c| *c != chain)
+            .or_else(|| (0..cpus()).find(|c| *c != chain))
+    }
+}

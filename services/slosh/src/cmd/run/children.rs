@@ -1,0 +1,196 @@
+//! The child processes of a run: started off the real-time path, placed
+//! when prepared, moved off the chain before they are stopped, reaped.
+//!
+//! Every child starts at normal priority on the core that does not carry
+//! the chain (exec, linking, joining the stack, building its stage and
+//! locking its memory never compete with the running chain); only once it
+//! reported READY does it get the placement its role asks for.
+
+use std::path::Path;
+use std::process::{Child, Command as Proc, Stdio};
+use std::time::{Duration, Instant};
+
+use serde::Serialize;
+use slosh_wire::clock::{now_ns, set_affinity, set_fifo, set_normal};
+use slosh_wire::{control_kind, Control, Pub};
+
+use super::args::Placement;
+use crate::CliError;
+
+/// One placement decision, kept for the report ("where each process ran
+/// and why").
+#[derive(Debug, Clone, Serialize)]
+pub struct Placed {
+    /// What happened: spawn, ready, shadow, promote, retire.
+    pub at: &'static str,
+    /// CPU pinned to (None: left to the kernel).
+    pub cpu: Option<usize>,
+    /// SCHED_FIFO priority (None: normal).
+    pub fifo: Option<i32>,
+    /// Why there.
+    pub why: String,
+    /// What the kernel refused, if anything.
+    pub errors: Vec<String>,
+}
+
+/// A started child.
+pub struct Spawned {
+    /// Role: plant, eso, controller, safety, planner.
+    pub name: &'static str,
+    /// The process.
+    pub child: Child,
+    /// Controller id (controllers), else 0.
+    pub id: u32,
+    /// Exited during the run (a fault): excluded from the final exit check.
+    pub faulted: bool,
+    /// Exit code once reaped mid-run.
+    pub exited: Option<Option<i32>>,
+    /// Placement history.
+    pub placed: Vec<Placed>,
+}
+
+impl Spawned {
+    /// OS pid.
+    pub fn pid(&self) -> u32 {
+        self.child.id()
+    }
+
+    /// Pin to `cpu` with SCHED_FIFO `fifo` (None: normal priority).
+    pub fn place(&mut self, at: &'static str, cpu: Option<usize>, fifo: Option<i32>, why: String) {
+        let pid = self.pid() as i32;
+        let mut errors = Vec::new();
+        if let Some(c) = cpu {
+            if let Err(e) = set_affinity(pid, c) {
+                errors.push(e);
+            }
+        }
+        let r = match fifo {
+            Some(p) => set_fifo(pid, p),
+            None => set_normal(pid),
+        };
+        if let Err(e) = r {
+            errors.push(e);
+        }
+        for e in &errors {
+            eprintln!(
+                "slosh run: placement of {} ({at}) not applied: {e}",
+                self.name
+            );
+        }
+        self.placed.push(Placed {
+            at,
+            cpu,
+            fifo,
+            why,
+            errors,
+        });
+    }
+}
+
+/// Start `bins/slosh-<name>` with `args`, off the chain at normal priority.
+pub fn spawn(
+    bins: &Path,
+    name: &'static str,
+    id: u32,
+    args: &[String],
+    placement: &Placement,
+) -> Result<Spawned, CliError> {
+    use std::os::unix::process::CommandExt;
+    let exe = bins.join(format!("slosh-{name}"));
+    let mut cmd = Proc::new(&exe);
+    // SAFETY: prctl is async-signal-safe; it only sets a flag of the child.
+    // The child gets SIGTERM (a clean stop) if the launcher dies, even by
+    // SIGKILL, so no orphan keeps the run's services (or the one Actuation
+    // publisher slot) busy.
+    unsafe {
+        cmd.pre_exec(|| {
+            libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM);
+            Ok(())
+        });
+    }
+    let child = cmd
+        .args(args)
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::inherit())
+        .spawn()
+        .map_err(|e| CliError::Failed(format!("cannot start {}: {e}", exe.display())))?;
+    let mut s = Spawned {
+        name,
+        child,
+        id,
+        faulted: false,
+        exited: None,
+        placed: Vec::new(),
+    };
+    let cpu = if name == "planner" {
+        placement.cpu.get("planner").copied()
+    } else {
+        placement.off_chain_cpu()
+    };
+    s.place(
+        "spawn",
+        cpu,
+        None,
+        "prepared off the chain's core at normal priority".into(),
+    );
+    Ok(s)
+}
+
+/// Send STOP to everyone.
+pub fn stop_all(control: &Pub<Control>, seq: &mut u64) {
+    *seq += 1;
+    let _ = control.send(Control {
+        seq: *seq,
+        stamp_ns: now_ns(),
+        kind: control_kind::STOP,
+        ..Default::default()
+    });
+}
+
+/// Wait for every child (SIGTERM at half the timeout, SIGKILL at the end);
+/// (name, pid, exit code).
+pub fn reap(children: &mut [Spawned], timeout: Duration) -> Vec<(String, u32, Option<i32>)> {
+    let t0 = Instant::now();
+    let mut codes: Vec<Option<Option<i32>>> = vec![None; children.len()];
+    let mut termed = false;
+    loop {
+        for (i, c) in children.iter_mut().enumerate() {
+            if codes[i].is_none() {
+                if let Some(code) = c.exited {
+                    codes[i] = Some(code);
+                } else if let Ok(Some(st)) = c.child.try_wait() {
+                    codes[i] = Some(st.code());
+                }
+            }
+        }
+        if codes.iter().all(Option::is_some) || t0.elapsed() > timeout {
+            break;
+        }
+        // A process started just before STOP (a late swap) may have missed
+        // it: SIGTERM is a termination request iceoryx2 turns into a clean
+        // stop.
+        if !termed && t0.elapsed() > timeout / 2 {
+            termed = true;
+            for (i, c) in children.iter().enumerate() {
+                if codes[i].is_none() {
+                    // SAFETY: kill(2) of our own child.
+                    unsafe { libc::kill(c.child.id() as i32, libc::SIGTERM) };
+                }
+            }
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    for (i, c) in children.iter_mut().enumerate() {
+        if codes[i].is_none() {
+            eprintln!("slosh run: {} did not stop, killing it", c.name);
+            let _ = c.child.kill();
+            codes[i] = Some(c.child.wait().ok().and_then(|s| s.code()));
+        }
+    }
+    children
+        .iter()
+        .zip(codes)
+        .map(|(c, code)| (c.name.to_string(), c.child.id(), code.flatten()))
+        .collect()
+}

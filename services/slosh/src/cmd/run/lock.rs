@@ -1,0 +1,57 @@
+//! The launcher's lock on a run name.
+
+use std::path::PathBuf;
+
+use slosh_wire::RunName;
+
+use crate::CliError;
+
+/// refused. flock(2) is released by the kernel when the holder dies, even
+/// by SIGKILL, so a crash never blocks the next run. The holder removes the
+/// file when it is done; a taker checks that the file it locked is still the
+/// one at the path (else a finishing holder unlinked it, and it retries).
+pub struct RunLock {
+    file: std::fs::File,
+    path: PathBuf,
+}
+
+impl RunLock {
+    /// Take the lock of `run` or fail with a one-line reason.
+    pub fn take(run: &RunName) -> Result<Self, CliError> {
+        use std::os::unix::fs::{MetadataExt, OpenOptionsExt};
+        use std::os::unix::io::AsRawFd;
+        let path = std::env::temp_dir().join(format!("slosh-run-{}.lock", run.as_str()));
+        loop {
+            let file = std::fs::OpenOptions::new()
+                .create(true)
+                .truncate(false)
+                .write(true)
+                .mode(0o600)
+                .open(&path)
+                .map_err(|e| CliError::Failed(format!("{}: {e}", path.display())))?;
+            // SAFETY: plain syscall on an fd we own.
+            if unsafe { libc::flock(file.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) } != 0 {
+                return Err(CliError::Input(format!(
+                    "run '{}' is already running (another launcher holds {}); pick another --run name",
+                    run.as_str(),
+                    path.display()
+                )));
+            }
+            let same = match (file.metadata(), std::fs::metadata(&path)) {
+                (Ok(a), Ok(b)) => a.ino() == b.ino() && a.dev() == b.dev(),
+                _ => false,
+            };
+            if same {
+                return Ok(Self { file, path });
+            }
+        }
+    }
+}
+
+impl Drop for RunLock {
+    fn drop(&mut self) {
+        // Unlink while still holding the lock, then the fd closes and unlocks.
+        let _ = std::fs::remove_file(&self.path);
+        let _ = &self.file;
+    }
+}

@@ -1,0 +1,896 @@
+//! Start-up and supervision of a run: spawn every process off the chain,
+//! wait until each is prepared (READY), place it, START, then turn status
+//! samples, child exits and `slosh swap` requests into events for the
+//! [`Supervisor`] and execute the actions it returns, with the CPU budget
+//! deciding where a controller runs.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use iceoryx2::prelude::*;
+use iceoryx2::waitset::WaitSetRunResult;
+use serde_json::{json, Value};
+use slosh_control::gated::{cycle_of, warmup_start};
+use slosh_control::sim::run_steps;
+use slosh_control::Law;
+use slosh_model::Reference;
+use slosh_scenario::Scenario;
+use slosh_wire::clock::now_ns;
+use slosh_wire::{
+    control_kind, status_state, Control, Member, ProcessKind, Pub, RunName, Status, Sub,
+    TrajectorySample,
+};
+
+use super::args::{Args, Mode, Placement};
+use super::children::{reap, spawn, stop_all, Spawned};
+use super::supervisor::{Action, Event, Origin, Policy, Supervisor};
+use super::{canary, probe, swap_gains_path, Outcome};
+use crate::CliError;
+
+/// Share of the period the chain's core may spend computing (sum of the
+/// stages' compute p99): a controller whose p99 would push the chain past
+/// it stays on the other core (cross-core hops instead of a late chain).
+pub const CHAIN_BUDGET: f64 = 0.5;
+
+/// Share of the period a controller's own compute p99 may take at all: a
+/// law slower than this fits on no core and its swap is refused.
+pub const LAW_BUDGET: f64 = 0.9;
+
+/// How long the active controller may stay silent (the fallback law
+/// drives meanwhile) before the scenario's policy acts.
+const SILENCE_GRACE_NS: u64 = 200_000_000;
+
+/// A swap prepared before the run: its law, the switch cycle and the
+/// first cycle of its warm-up.
+#[derive(Debug, Clone, Copy)]
+pub struct Scheduled {
+    law: Law,
+    switch_at: u64,
+    from: u64,
+}
+
+/// Check `--swap LAW@T` against the scenario: the warm-up of each must fit
+/// after the start and after the previous switch.
+pub fn schedule(swaps: &[(Law, f64)], scenario: &Scenario) -> Result<Vec<Scheduled>, CliError> {
+    let rate = scenario.loop_.rate_hz;
+    let warmup = scenario.faults.swap_warmup_cycles.max(1);
+    let mut v: Vec<(Law, f64)> = swaps.to_vec();
+    v.sort_by(|a, b| a.1.total_cmp(&b.1));
+    let mut out: Vec<Scheduled> = Vec::new();
+    for (law, t) in v {
+        let switch_at = cycle_of(t, rate);
+        let from = warmup_start(switch_at, warmup);
+        let earliest = out.last().map_or(1, |p| p.switch_at + 1);
+        if from < earliest {
+            return Err(CliError::Input(format!(
+                "--swap {law}@{t}: its {warmup}-cycle warm-up (faults.swap_warmup_cycles) must start after {}",
+                if out.is_empty() { "cycle 0".to_string() } else { format!("the previous switch (cycle {})", earliest - 1) }
+            )));
+        }
+        out.push(Scheduled {
+            law,
+            switch_at,
+            from,
+        });
+    }
+    Ok(out)
+}
+
+/// Everything a run is launched with.
+pub struct Launch<'a> {
+    pub a: &'a Args,
+    pub scenario: &'a Scenario,
+    pub run: &'a RunName,
+    pub out: &'a Path,
+    pub bins: &'a Path,
+    pub placement: &'a Placement,
+    pub fifo: Option<i32>,
+    pub scheduled: Vec<Scheduled>,
+}
+
+impl Launch<'_> {
+    fn common(&self) -> Vec<String> {
+        vec![
+            "--run".into(),
+            self.run.as_str().into(),
+            "--scenario".into(),
+            self.a.scenario.display().to_string(),
+            "--out".into(),
+            self.out.display().to_string(),
+        ]
+    }
+
+    fn controller_args(&self, law: Law, id: u32, extra: &[String]) -> Vec<String> {
+        let mut v = self.common();
+        v.extend([
+            "--law".into(),
+            law.name().into(),
+            "--id".into(),
+            id.to_string(),
+        ]);
+        v.extend(extra.iter().cloned());
+        v
+    }
+}
+
+/// The executor: the children and the launcher's ports.
+struct Exec<'a> {
+    l: &'a Launch<'a>,
+    children: Vec<Spawned>,
+    control: &'a Pub<Control>,
+    status_pub: Option<Pub<Status>>,
+    control_seq: u64,
+    sup: Supervisor,
+    /// Compute p99 (ns) per pid: heartbeats, or a controller's dry run.
+    p99: BTreeMap<u32, u64>,
+    /// pid → (status samples, last state, last stamp ns).
+    health: BTreeMap<u32, (u64, u32, u64)>,
+    /// Memory locked, per pid (from READY).
+    locked: BTreeMap<u32, bool>,
+    alarms: Vec<Value>,
+    replies: u64,
+    last_cycle: u64,
+    period_ns: u64,
+}
+
+impl Exec<'_> {
+    fn send(&mut self, kind: u32, target: ProcessKind, arg: u64) {
+        self.control_seq += 1;
+        let _ = self.control.send(Control {
+            seq: self.control_seq,
+            stamp_ns: now_ns(),
+            kind,
+            target: target as u32,
+            arg,
+            ..Default::default()
+        });
+    }
+
+    fn alarm(&mut self, cycle: u64, source: &str, text: String) {
+        eprintln!("slosh run: alarm at cycle {cycle} ({source}): {text}");
+        self.alarms
+            .push(json!({"cycle": cycle, "source": source, "text": text}));
+    }
+
+    fn controller(&mut self, id: u32) -> Option<&mut Spawned> {
+        self.children
+            .iter_mut()
+            .find(|c| c.name == "controller" && c.id == id && c.exited.is_none())
+    }
+
+    fn pid_of(&self, name: &str, id: u32) -> Option<u32> {
+        self.children
+            .iter()
+            .find(|c| c.name == name && c.id == id && c.exited.is_none())
+            .map(|c| c.pid())
+    }
+
+    /// Σ compute p99 of plant, observer and safety filter (ns).
+    fn chain_p99_without_controller(&self) -> u64 {
+        ["plant", "eso", "safety"]
+            .iter()
+            .filter_map(|n| self.pid_of(n, 0))
+            .map(|pid| self.p99.get(&pid).copied().unwrap_or(0))
+            .sum()
+    }
+
+    fn budget_ns(&self) -> u64 {
+        (CHAIN_BUDGET * self.period_ns as f64) as u64
+    }
+
+    /// Publish a status sample of the launcher (answers to `slosh swap`).
+    fn publish(&mut self, s: Status) {
+        self.replies += 1;
+        if let Some(p) = &self.status_pub {
+            let _ = p.send(Status {
+                seq: self.replies,
+                stamp_ns: now_ns(),
+                process: ProcessKind::Launcher as u32,
+                pid: std::process::id(),
+                ..s
+            });
+        }
+    }
+
+    /// Step the machine and execute what it returns.
+    fn step(&mut self, ev: Event) {
+        let actions = self.sup.step(now_ns(), ev);
+        self.execute(actions);
+    }
+
+    fn execute(&mut self, actions: Vec<Action>) {
+        let mut queue: std::collections::VecDeque<Action> = actions.into();
+        while let Some(a) = queue.pop_front() {
+            let more = self.execute_one(a);
+            queue.extend(more);
+        }
+    }
+
+    fn execute_one(&mut self, a: Action) -> Vec<Action> {
+        let cycle = self.last_cycle;
+        match a {
+            Action::Spawn { id, law, gains } => {
+                let mut extra = vec!["--shadow".to_string()];
+                if let Some(g) = gains.or_else(|| self.l.a.gains.clone()) {
+                    extra.extend(["--gains".into(), g.display().to_string()]);
+                }
+                for i in &self.l.a.inject_swap {
+                    extra.extend(["--inject".into(), i.clone()]);
+                }
+                let args = self.l.controller_args(law, id, &extra);
+                match spawn(self.l.bins, "controller", id, &args, self.l.placement) {
+                    Ok(s) => {
+                        self.children.push(s);
+                        Vec::new()
+                    }
+                    Err(e) => self.sup.spawn_failed(id, cycle, &e.to_string()),
+                }
+            }
+            Action::Shadow { id } => {
+                let dry = self
+                    .pid_of("controller", id)
+                    .and_then(|p| self.p99.get(&p).copied())
+                    .unwrap_or(0);
+                let limit = (LAW_BUDGET * self.period_ns as f64) as u64;
+                if dry > limit {
+                    self.alarm(
+                        cycle,
+                        "launcher",
+                        format!(
+                            "controller {id}: dry-run compute p99 {:.0} µs exceeds {:.0} µs of the {:.0} µs period: swap refused",
+                            dry as f64 * 1e-3,
+                            limit as f64 * 1e-3,
+                            self.period_ns as f64 * 1e-3
+                        ),
+                    );
+                    // Answered as the safety filter answers a refusal.
+                    self.publish(Status {
+                        state: status_state::SWAP_REFUSED,
+                        id,
+                        prev_id: self.sup.active(),
+                        last_seq: cycle,
+                        ..Default::default()
+                    });
+                    return self.sup.step(now_ns(), Event::Refused { to: id, cycle });
+                }
+                let (cpu, fifo) = (self.l.placement.off_chain_cpu(), self.l.fifo);
+                if let Some(c) = self.controller(id) {
+                    c.place(
+                        "shadow",
+                        cpu,
+                        fifo,
+                        "shadow: beside the chain on the other core, at the chain's priority (never delays the active stages)".into(),
+                    );
+                }
+                self.send(control_kind::SWAP, ProcessKind::Safety, id as u64);
+                Vec::new()
+            }
+            Action::AbortSwap { id } => {
+                self.send(control_kind::CANCEL_SWAP, ProcessKind::Safety, id as u64);
+                Vec::new()
+            }
+            Action::Promote { id } => {
+                self.promote(id);
+                Vec::new()
+            }
+            Action::Retire { id } => {
+                let cpu = self.l.placement.off_chain_cpu();
+                if let Some(c) = self.controller(id) {
+                    c.place(
+                        "retire",
+                        cpu,
+                        None,
+                        "retired: stopped off the chain's core at normal priority".into(),
+                    );
+                }
+                self.send(control_kind::STOP, ProcessKind::Controller, id as u64);
+                Vec::new()
+            }
+            Action::Alarm { cycle, text } => {
+                self.alarm(cycle, "launcher", text);
+                Vec::new()
+            }
+            Action::Reply { seq, id } => {
+                self.publish(Status {
+                    state: status_state::SWAP_STARTED,
+                    id,
+                    cycles: seq,
+                    ..Default::default()
+                });
+                Vec::new()
+            }
+        }
+    }
+
+    /// Give the active controller the chain's placement if its compute fits
+    /// the budget beside the other stages; else it stays on the other core.
+    fn promote(&mut self, id: u32) {
+        let Some(pid) = self.pid_of("controller", id) else {
+            return;
+        };
+        let own = self.p99.get(&pid).copied().unwrap_or(0);
+        let others = self.chain_p99_without_controller();
+        let budget = self.budget_ns();
+        let us = |ns: u64| ns as f64 * 1e-3;
+        let (cpu, why) = if others + own <= budget {
+            (
+                self.l.placement.cpu.get("controller").copied(),
+                format!(
+                    "active: on the chain's core (chain compute p99 {:.0} + {:.0} µs within the budget {:.0} µs)",
+                    us(others),
+                    us(own),
+                    us(budget)
+                ),
+            )
+        } else {
+            (
+                self.l.placement.off_chain_cpu(),
+                format!(
+                    "active: stays on the other core (chain compute p99 {:.0} + {:.0} µs > budget {:.0} µs)",
+                    us(others),
+                    us(own),
+                    us(budget)
+                ),
+            )
+        };
+        let fifo = self.l.fifo;
+        if let Some(c) = self.controller(id) {
+            c.place("promote", cpu, fifo, why);
+        }
+    }
+
+    fn on_status(&mut self, s: &Status) {
+        let h = self.health.entry(s.pid).or_insert((0, 0, 0));
+        h.0 += 1;
+        h.1 = s.state;
+        h.2 = s.stamp_ns;
+        if s.compute_p99_ns > 0 {
+            self.p99.insert(s.pid, s.compute_p99_ns);
+        }
+        self.last_cycle = self.last_cycle.max(s.last_seq);
+        let from_safety = s.process == ProcessKind::Safety as u32;
+        let ev = match s.state {
+            status_state::READY if s.process == ProcessKind::Controller as u32 => {
+                self.locked.insert(s.pid, s.memory_locked != 0);
+                Some(Event::Ready {
+                    id: s.id,
+                    compute_p99_ns: s.compute_p99_ns,
+                })
+            }
+            status_state::READY => {
+                self.locked.insert(s.pid, s.memory_locked != 0);
+                None
+            }
+            status_state::SWITCHED if from_safety => Some(Event::Switched {
+                from: s.prev_id,
+                to: s.id,
+                cycle: s.last_seq,
+            }),
+            status_state::SWAP_REFUSED if from_safety => Some(Event::Refused {
+                to: s.id,
+                cycle: s.last_seq,
+            }),
+            status_state::CONTROLLER_SILENT if from_safety => Some(Event::Silent {
+                id: s.id,
+                cycle: s.last_seq,
+            }),
+            status_state::CONTROLLER_RECOVERED if from_safety => {
+                Some(Event::Recovered { id: s.id })
+            }
+            status_state::SAFE_STOP if s.process == ProcessKind::Plant as u32 => {
+                self.alarm(
+                    s.last_seq,
+                    "plant",
+                    "safety filter silent: plant safe stop".into(),
+                );
+                None
+            }
+            _ => None,
+        };
+        if let Some(ev) = ev {
+            self.step(ev);
+        }
+    }
+
+    /// Children that exited during the run. Ok(true): the plant finished.
+    fn check_children(&mut self) -> Result<bool, String> {
+        let cycle = self.last_cycle;
+        let mut lost: Vec<(usize, Option<i32>)> = Vec::new();
+        for (i, c) in self.children.iter_mut().enumerate() {
+            if c.exited.is_some() {
+                continue;
+            }
+            if let Ok(Some(st)) = c.child.try_wait() {
+                c.exited = Some(st.code());
+                if c.name == "plant" {
+                    if st.success() {
+                        return Ok(true);
+                    }
+                    return Err(format!(
+                        "plant stopped during the run ({}); see its message above",
+                        st.code()
+                            .map(|c| format!("exit code {c}"))
+                            .unwrap_or_else(|| "killed".into())
+                    ));
+                }
+                lost.push((i, st.code()));
+            }
+        }
+        for (i, code) in lost {
+            let (name, id) = (self.children[i].name, self.children[i].id);
+            let how = code
+                .map(|c| format!("exit code {c}"))
+                .unwrap_or_else(|| "killed".into());
+            match name {
+                "controller" => {
+                    if self.sup.was_retired(id) && code == Some(0) {
+                        continue;
+                    }
+                    self.children[i].faulted = true;
+                    self.step(Event::Exited { id, code, cycle });
+                }
+                "eso" => {
+                    self.children[i].faulted = true;
+                    self.alarm(
+                        cycle,
+                        "launcher",
+                        format!(
+                            "observer exited ({how}): the safety filter propagates its estimate"
+                        ),
+                    );
+                }
+                "safety" => {
+                    self.children[i].faulted = true;
+                    self.alarm(
+                        cycle,
+                        "launcher",
+                        format!("safety filter exited ({how}): the plant runs its safe stop"),
+                    );
+                }
+                "planner" => {
+                    self.children[i].faulted = true;
+                    self.alarm(
+                        cycle,
+                        "launcher",
+                        format!(
+                            "planner exited ({how}) after publishing: restarted for late joiners"
+                        ),
+                    );
+                    let args = self.l.common();
+                    match spawn(self.l.bins, "planner", 0, &args, self.l.placement) {
+                        Ok(s) => self.children.push(s),
+                        Err(e) => self.alarm(cycle, "launcher", format!("planner restart: {e}")),
+                    }
+                }
+                _ => {}
+            }
+        }
+        Ok(false)
+    }
+}
+
+fn listener<T: slosh_wire::services::Topical>(
+    s: &Sub<T>,
+) -> Result<&iceoryx2::port::listener::Listener<ipc::Service>, CliError> {
+    s.listener()
+        .ok_or_else(|| CliError::Failed("subscriber without a listener".into()))
+}
+
+fn wire(e: slosh_wire::WireError) -> CliError {
+    CliError::Failed(e.to_string())
+}
+
+/// Start, supervise and stop one run.
+pub fn supervise(l: &Launch) -> Result<Outcome, CliError> {
+    let a = l.a;
+    let scenario = l.scenario;
+    // The launcher holds every service for the whole run, so the processes
+    // can come and go (a swap) without the services disappearing.
+    let member = Member::join(l.run, ProcessKind::Launcher, 0).map_err(wire)?;
+    let _services = member.stack().open_all().map_err(wire)?;
+    let status: Sub<Status> = member.stack().subscriber::<Status>().map_err(wire)?;
+    let control = member.stack().publisher::<Control>().map_err(wire)?;
+    let traj_sub = member
+        .stack()
+        .subscriber_quiet::<TrajectorySample>()
+        .map_err(wire)?;
+    let requests: Sub<Control> = member.stack().subscriber::<Control>().map_err(wire)?;
+
+    let realtime = a.mode == Mode::Realtime;
+    let mode = a.mode.name().to_string();
+    let seed = a.seed.unwrap_or(scenario.disturbance.seed).to_string();
+    let cbf = a.cbf.map(|c| c.name()).unwrap_or("none").to_string();
+    let mut plant_args = l.common();
+    plant_args.extend([
+        "--mode".into(),
+        mode.clone(),
+        "--seed".into(),
+        seed,
+        "--spin-us".into(),
+        a.spin_us.to_string(),
+    ]);
+    if a.record {
+        plant_args.push("--record".into());
+    }
+    let mut sup = Supervisor::new(
+        a.controller,
+        Policy {
+            on_silent: scenario.faults.on_controller_silent.clone(),
+            grace_ns: SILENCE_GRACE_NS,
+            gains: a.gains.clone(),
+            max_attempts: 3,
+        },
+    );
+    let mut first_extra: Vec<String> = Vec::new();
+    for i in &a.inject {
+        first_extra.extend(["--inject".into(), i.clone()]);
+    }
+    let mut safety_args = l.common();
+    safety_args.extend([
+        "--cbf".into(),
+        cbf,
+        "--active".into(),
+        "1".into(),
+        "--mode".into(),
+        mode,
+    ]);
+    // Scheduled swaps: their controllers are prepared with the others.
+    let mut prepared: Vec<(u32, Scheduled)> = Vec::new();
+    for s in &l.scheduled {
+        let id = sup.reserve(s.law);
+        safety_args.extend(["--swap-at".into(), format!("{id}@{}", s.from)]);
+        prepared.push((id, *s));
+    }
+    let mut plan: Vec<(&'static str, u32, Vec<String>)> = vec![
+        ("planner", 0, l.common()),
+        ("plant", 0, plant_args),
+        ("eso", 0, l.common()),
+        (
+            "controller",
+            1,
+            l.controller_args(a.controller, 1, &first_extra),
+        ),
+        ("safety", 0, safety_args),
+    ];
+    for (id, s) in &prepared {
+        let mut extra = vec!["--from-cycle".to_string(), s.from.to_string()];
+        if let Some(g) = &a.gains {
+            extra.extend(["--gains".into(), g.display().to_string()]);
+        }
+        for i in &a.inject_swap {
+            extra.extend(["--inject".into(), i.clone()]);
+        }
+        plan.push(("controller", *id, l.controller_args(s.law, *id, &extra)));
+    }
+    let rate = scenario.loop_.rate_hz;
+    let period_ns = (1e9 / rate).round() as u64;
+    let mut x = Exec {
+        l,
+        children: Vec::new(),
+        control: &control,
+        status_pub: member.stack().publisher::<Status>().ok(),
+        control_seq: 0,
+        sup,
+        p99: BTreeMap::new(),
+        health: BTreeMap::new(),
+        locked: BTreeMap::new(),
+        alarms: Vec::new(),
+        replies: 0,
+        last_cycle: 0,
+        period_ns,
+    };
+    let fail_early = |x: &mut Exec, msg: String| -> Result<Outcome, CliError> {
+        stop_all(x.control, &mut x.control_seq);
+        reap(&mut x.children, Duration::from_secs(3));
+        if msg.contains("(exit code 2)") {
+            Err(CliError::Input(msg))
+        } else {
+            Err(CliError::Failed(msg))
+        }
+    };
+    for (name, id, args) in &plan {
+        match spawn(l.bins, name, *id, args, l.placement) {
+            Ok(s) => x.children.push(s),
+            Err(e) => {
+                stop_all(x.control, &mut x.control_seq);
+                reap(&mut x.children, Duration::from_secs(3));
+                return Err(e);
+            }
+        }
+    }
+
+    // Wait until every process reported READY (prepared: the planner after
+    // planning, the others after joining, building and locking memory);
+    // only then does each get its real-time placement.
+    let mut ready: Vec<bool> = vec![false; x.children.len()];
+    let t_ready = Instant::now();
+    while !ready.iter().all(|r| *r) {
+        while let Some(s) = status.next() {
+            if s.state == status_state::READY {
+                if let Some(i) = x.children.iter().position(|c| c.pid() == s.pid) {
+                    ready[i] = true;
+                    x.locked.insert(s.pid, s.memory_locked != 0);
+                    if s.compute_p99_ns > 0 {
+                        x.p99.insert(s.pid, s.compute_p99_ns);
+                    }
+                }
+            }
+        }
+        let exited = x.children.iter_mut().find_map(|c| {
+            c.child
+                .try_wait()
+                .ok()
+                .flatten()
+                .map(|st| (c.name, st.code()))
+        });
+        if let Some((name, code)) = exited {
+            let msg = format!(
+                "{name} exited during startup ({}); see its message above",
+                code.map(|c| format!("exit code {c}"))
+                    .unwrap_or_else(|| "killed".into())
+            );
+            return fail_early(&mut x, msg);
+        }
+        if member
+            .stack()
+            .node()
+            .wait(Duration::from_millis(5))
+            .is_err()
+        {
+            return fail_early(&mut x, "interrupted during startup".into());
+        }
+        if t_ready.elapsed() > Duration::from_secs(300) {
+            let missing: Vec<_> = x
+                .children
+                .iter()
+                .zip(&ready)
+                .filter(|(_, r)| !**r)
+                .map(|(c, _)| c.name)
+                .collect();
+            return fail_early(
+                &mut x,
+                format!("not ready after 300 s: {}", missing.join(", ")),
+            );
+        }
+    }
+    status.clear_events();
+    for c in x.children.iter_mut() {
+        match (c.name, c.id) {
+            ("planner", _) => {}
+            ("controller", id) if id != 1 => c.place(
+                "ready",
+                l.placement.off_chain_cpu(),
+                l.fifo,
+                "prepared for a scheduled swap: shadows on the other core at the chain's priority"
+                    .into(),
+            ),
+            (name, _) => c.place(
+                "ready",
+                l.placement.cpu.get(name).copied(),
+                l.fifo,
+                "chain stage".into(),
+            ),
+        }
+    }
+    let traj = loop {
+        if let Some(t) = traj_sub.next_in_place() {
+            break t;
+        }
+        if t_ready.elapsed() > Duration::from_secs(310) {
+            return fail_early(&mut x, "no trajectory".into());
+        }
+        std::thread::sleep(Duration::from_millis(2));
+    };
+    let t_f = traj.payload().trajectory.duration();
+    drop(traj);
+    let cycles = match a.duration {
+        Some(d) => (d * rate).ceil().max(1.0) as u64,
+        None => run_steps(scenario, t_f) as u64,
+    };
+    let chain_cpu = l.placement.chain_cpu();
+    let (probe, probe_error) = if realtime && !a.no_probe {
+        match probe::wake_probe(l.run, chain_cpu, l.fifo, 1000, Duration::from_micros(500)) {
+            Ok(p) => (Some(p.summary()), None),
+            Err(e) => (None, Some(e)),
+        }
+    } else {
+        (None, None)
+    };
+
+    // START: period 0 begins 20 ms from now (every process is idle by then).
+    let t0 = now_ns() + 20_000_000;
+    let canary = realtime.then(|| {
+        canary::Canary::start(
+            t0,
+            period_ns,
+            l.placement.cpu.get("canary").copied().or(chain_cpu),
+            l.fifo,
+            period_ns / 4,
+            (cycles as usize).min(10_000_000) + 1000,
+        )
+    });
+    x.control_seq += 1;
+    control
+        .send(Control {
+            seq: x.control_seq,
+            stamp_ns: now_ns(),
+            kind: control_kind::START,
+            target: 0,
+            arg: cycles,
+            arg_ns: t0,
+            arg_f64: 0.0,
+        })
+        .map_err(|e| CliError::Failed(format!("START: {e}")))?;
+
+    // Supervise: sleep on the Status and request listeners until the plant
+    // is done, Ctrl-C, a failure or the wall-clock limit.
+    let limit = if realtime {
+        Duration::from_secs_f64(cycles as f64 / rate + 30.0)
+    } else {
+        Duration::from_secs(1800)
+    };
+    let t_run = Instant::now();
+    let ws = WaitSetBuilder::new()
+        .create::<ipc::Service>()
+        .map_err(|e| CliError::Failed(format!("waitset: {e}")))?;
+    let g = ws
+        .attach_notification(listener(&status)?)
+        .map_err(|e| CliError::Failed(format!("waitset: {e}")))?;
+    let g_req = ws
+        .attach_notification(listener(&requests)?)
+        .map_err(|e| CliError::Failed(format!("waitset: {e}")))?;
+    let plant_pid = x.pid_of("plant", 0).unwrap_or(0);
+    let mut interrupted = false;
+    let mut failure: Option<String> = None;
+    loop {
+        let mut got: Vec<Status> = Vec::new();
+        let mut reqs: Vec<Control> = Vec::new();
+        let r = ws.wait_and_process_once_with_timeout(
+            |id| {
+                if id.has_event_from(&g) {
+                    status.clear_events();
+                    while let Some(s) = status.next() {
+                        got.push(s);
+                    }
+                }
+                if id.has_event_from(&g_req) {
+                    requests.clear_events();
+                    while let Some(c) = requests.next() {
+                        if c.kind == control_kind::SWAP_REQUEST
+                            && c.target == ProcessKind::Launcher as u32
+                        {
+                            reqs.push(c);
+                        }
+                    }
+                }
+                CallbackProgression::Continue
+            },
+            Duration::from_millis(20),
+        );
+        match r {
+            Ok(WaitSetRunResult::Interrupt) | Ok(WaitSetRunResult::TerminationRequest) => {
+                interrupted = true;
+                break;
+            }
+            Err(e) => {
+                failure = Some(format!("waitset: {e}"));
+                break;
+            }
+            _ => {}
+        }
+        let mut plant_done = false;
+        for s in &got {
+            if s.pid == plant_pid
+                && (s.state == status_state::EXITED || s.state == status_state::DONE)
+            {
+                plant_done = true;
+            }
+            x.on_status(s);
+        }
+        for c in &reqs {
+            match Law::from_code(c.arg as u32) {
+                Some(law) => {
+                    // `slosh swap --gains` leaves its file under this name.
+                    let gp = swap_gains_path(l.run, c.seq);
+                    let gains: Option<PathBuf> = gp.is_file().then_some(gp);
+                    x.step(Event::Request {
+                        law,
+                        gains,
+                        origin: Origin::Cli(c.seq),
+                    });
+                }
+                None => x.execute(vec![Action::Reply { seq: c.seq, id: 0 }]),
+            }
+        }
+        x.step(Event::Tick);
+        if plant_done {
+            break;
+        }
+        match x.check_children() {
+            Ok(true) => break,
+            Ok(false) => {}
+            Err(f) => {
+                failure = Some(f);
+                break;
+            }
+        }
+        if t_run.elapsed() > limit {
+            failure = Some(format!(
+                "the run did not finish within {} s",
+                limit.as_secs()
+            ));
+            break;
+        }
+    }
+    drop(g);
+    drop(g_req);
+    stop_all(x.control, &mut x.control_seq);
+    let processes = reap(&mut x.children, Duration::from_secs(5));
+    let canary = canary.map(|c| c.finish());
+    if let Some(f) = failure {
+        return Err(CliError::Failed(f));
+    }
+    for (c, (name, _, code)) in x.children.iter().zip(&processes) {
+        if *code != Some(0) && !interrupted && !c.faulted {
+            return Err(CliError::Failed(format!(
+                "{name} exited with {}; see its message above",
+                code.map(|c| c.to_string())
+                    .unwrap_or_else(|| "a signal".into())
+            )));
+        }
+    }
+    let now = now_ns();
+    let health: Value = x
+        .children
+        .iter()
+        .zip(&processes)
+        .map(|(c, (name, pid, code))| {
+            let h = x.health.get(pid);
+            json!({
+                "name": name, "pid": pid, "id": c.id, "exit_code": code, "faulted": c.faulted,
+                "heartbeats": h.map_or(0, |h| h.0), "last_state": h.map(|h| h.1),
+                "last_heartbeat_age_ms": h.map(|h| (now.saturating_sub(h.2)) as f64 * 1e-6),
+                "memory_locked": x.locked.get(pid),
+            })
+        })
+        .collect::<Vec<_>>()
+        .into();
+    let placement: Value = x
+        .children
+        .iter()
+        .map(|c| {
+            let key = if c.name == "controller" {
+                format!("controller-{}", c.id)
+            } else {
+                c.name.to_string()
+            };
+            let last = c.placed.last();
+            (
+                key,
+                json!({
+                    "pid": c.pid(),
+                    "cpu": last.and_then(|p| p.cpu),
+                    "fifo": last.and_then(|p| p.fifo),
+                    "why": last.map(|p| p.why.clone()),
+                    "errors": c.placed.iter().flat_map(|p| p.errors.clone()).collect::<Vec<_>>(),
+                    "memory_locked": x.locked.get(&c.pid()),
+                    "history": c.placed,
+                }),
+            )
+        })
+        .collect::<serde_json::Map<_, _>>()
+        .into();
+    Ok(Outcome {
+        processes,
+        laws: x.sup.laws().clone(),
+        alarms: x.alarms,
+        health,
+        placement,
+        canary,
+        probe,
+        probe_error,
+        period_ns,
+        interrupted,
+    })
+}

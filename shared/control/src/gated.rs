@@ -1,0 +1,275 @@
+//! The in-process loop through the safety gate: scheduled live swaps and
+//! controller kills, deterministic, in exactly the order of the stack's
+//! processes, so `slosh run --mode lockstep --swap LAW@T` equals
+//! `slosh sim --swap LAW@T` bit for bit.
+//!
+//! One cycle k, as the processes do it (see [`crate::sim`] for the stages):
+//! the plant measures q_k; the observer steps with the input the plant
+//! applied, u_{k−1}; every live controller stage steps on the estimate with
+//! the newest actuation (u_{k−1} and the id it came from); the gate decides
+//! Actuation{k} from their commands; the plant applies it.
+//!
+//! While the active controller is lost the gate's fallback follows the
+//! reference with LQR (on the observer's estimate; it brakes on a
+//! propagated one).
+//!
+//! A swap to `law` at plan time T switches at cycle k_T = round(T·rate): the
+//! new stage starts as a shadow at k_T − warmup + 1 and the gate's warm-up
+//! is scheduled there. A kill of the active controller at K silences it from
+//! cycle K on; the gate's fallback drives until the replacement (the same
+//! law, started `restart_delay` cycles later, as the launcher's restart
+//! policy does) has warmed up and taken over.
+
+use slosh_model::{Input, Params, Reference};
+use slosh_scenario::Scenario;
+
+use crate::cbf::{CbfFilter, CbfForm};
+use crate::gate::{CommandIn, Gate, GateConfig, SwapEvent, VetoCounts};
+use crate::indices::{Indices, IndicesSummary};
+use crate::sim::{run_steps, PlantSim, WhiteNoise};
+use crate::stage::{Applied, ControllerStage, Phase};
+use crate::{make_controller, ControlError, Eso, Law};
+
+/// Something that happens to the controllers during a run.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum LoopEvent {
+    /// Swap to `law` so that it is active from plan time `at` (s).
+    Swap {
+        /// The new law.
+        law: Law,
+        /// Plan time of the switch (s).
+        at: f64,
+    },
+    /// The active controller dies at plan time `at` (s) and is restarted.
+    Kill {
+        /// Plan time of the kill (s).
+        at: f64,
+    },
+}
+
+/// Cycles between a kill and the start of the replacement's warm-up (the
+/// launcher's reaction plus a process start, as measured in the stack).
+pub const RESTART_DELAY_CYCLES: u64 = 150;
+
+/// Result of a gated run.
+#[derive(Debug, Clone)]
+pub struct GatedResult {
+    /// Indices (final error, η̄ max, ISE...).
+    pub indices: IndicesSummary,
+    /// Every swap that ended.
+    pub swaps: Vec<SwapEvent>,
+    /// Vetoes per reason.
+    pub vetoes: VetoCounts,
+    /// Cycles the fallback drove.
+    pub fallback_cycles: u64,
+    /// Applied u of every cycle (the bit-for-bit record).
+    pub u: Vec<Input>,
+    /// Final plant state.
+    pub x_final: slosh_model::State,
+    /// Largest |Δu| between consecutive cycles at a switch cycle.
+    pub max_du_at_switch: f64,
+}
+
+/// A stage that starts at a cycle (and may die at one).
+struct Slot {
+    stage: ControllerStage,
+    from: u64,
+    until: u64,
+}
+
+/// The cycle at which a plan time falls.
+pub fn cycle_of(t: f64, rate_hz: f64) -> u64 {
+    (t * rate_hz).round().max(0.0) as u64
+}
+
+/// First cycle of the shadow warm-up for a switch at cycle `k_switch`
+/// (the gate switches on the `warmup`-th good command).
+pub fn warmup_start(k_switch: u64, warmup: u32) -> u64 {
+    (k_switch + 1).saturating_sub(warmup.max(1) as u64)
+}
+
+/// The gate settings the safety-filter process uses (lockstep has no wall
+/// clock to be late against).
+pub fn gate_config(scenario: &Scenario, realtime: bool) -> GateConfig {
+    let f = &scenario.faults;
+    let rate = scenario.loop_.rate_hz;
+    let period_ns = (1e9 / rate).round() as u64;
+    GateConfig {
+        dt: 1.0 / rate,
+        controller_timeout: f.controller_timeout_cycles.max(1),
+        observer_timeout: f.observer_timeout_cycles.max(1),
+        warmup: f.swap_warmup_cycles.max(1),
+        max_age_ns: if realtime {
+            2 * period_ns
+        } else {
+            u64::MAX / 4
+        },
+    }
+}
+
+/// The gate as the safety-filter process builds it: the CBF of `form`, or
+/// without one (`None`) a closed-form filter kept for the bounds and the
+/// fallback law with filtering off.
+pub fn make_gate(
+    scenario: &Scenario,
+    form: Option<CbfForm>,
+    realtime: bool,
+) -> Result<Gate, ControlError> {
+    let params = Params::from_config(&scenario.model)
+        .map_err(|e| ControlError::config("model", e.to_string()))?;
+    let dt = 1.0 / scenario.loop_.rate_hz;
+    let cbf = CbfFilter::new(
+        form.unwrap_or(CbfForm::ClosedForm),
+        &scenario.cbf,
+        &scenario.limits,
+        &params,
+    )?;
+    let cbf = match form {
+        Some(_) => cbf.with_eso(scenario.cbf.robust, &scenario.eso, dt),
+        None => cbf,
+    };
+    let mut gate = Gate::new(gate_config(scenario, realtime), cbf, &params, 1);
+    gate.set_filtering(form.is_some());
+    // LQR follows the reference while a controller is replaced: it is
+    // stateless (a fresh start costs nothing) and recovers from the largest
+    // errors of the four laws (tests/gated.rs).
+    gate.set_tracker(make_controller(Law::Lqr, scenario, &params)?);
+    Ok(gate)
+}
+
+/// A controller stage of `law` with id `id` as the controller process
+/// builds it.
+pub fn make_stage(
+    scenario: &Scenario,
+    law: Law,
+    id: u32,
+    phase: Phase,
+) -> Result<ControllerStage, ControlError> {
+    let params = Params::from_config(&scenario.model)
+        .map_err(|e| ControlError::config("model", e.to_string()))?;
+    Ok(ControllerStage::new(
+        make_controller(law, scenario, &params)?,
+        id,
+        phase,
+        scenario.limits.u_hard(),
+    ))
+}
+
+/// Run the gated loop over the reference plus `loop.settle_s` with
+/// controller 1 = `law` and the events in time order.
+pub fn run(
+    scenario: &Scenario,
+    reference: &dyn Reference,
+    law: Law,
+    cbf: Option<CbfForm>,
+    seed: u64,
+    events: &[LoopEvent],
+) -> Result<GatedResult, ControlError> {
+    let params = Params::from_config(&scenario.model)
+        .map_err(|e| ControlError::config("model", e.to_string()))?;
+    let rate = scenario.loop_.rate_hz;
+    let dt = 1.0 / rate;
+    let t_f = reference.duration();
+    let n = run_steps(scenario, t_f) as u64;
+    let warmup = scenario.faults.swap_warmup_cycles.max(1);
+    let mut plant = PlantSim::new(scenario, &params);
+    let mut eso = Eso::new(&scenario.eso, &params)?;
+    eso.reset(plant.measure());
+    let mut noise = WhiteNoise::new(&scenario.disturbance, rate, seed)?;
+    let mut gate = make_gate(scenario, cbf, false)?;
+    let mut indices = Indices::new(
+        &params,
+        scenario.limits.eta_max,
+        t_f,
+        (scenario.goal.x, scenario.goal.y),
+        dt,
+    );
+    // Plan the stages: who runs from which cycle to which.
+    let mut slots = vec![Slot {
+        stage: make_stage(scenario, law, 1, Phase::Active)?,
+        from: 0,
+        until: u64::MAX,
+    }];
+    let mut current = (1u32, law);
+    let mut sorted: Vec<LoopEvent> = events.to_vec();
+    sorted.sort_by(|a, b| at(a).total_cmp(&at(b)));
+    for (id, ev) in (2u32..).zip(sorted.iter()) {
+        let (new_law, k_switch, kill_at) = match *ev {
+            LoopEvent::Swap { law, at } => (law, cycle_of(at, rate), None),
+            LoopEvent::Kill { at } => {
+                let k = cycle_of(at, rate);
+                (
+                    current.1,
+                    k + RESTART_DELAY_CYCLES + warmup as u64 - 1,
+                    Some(k),
+                )
+            }
+        };
+        let from = warmup_start(k_switch, warmup);
+        if let Some(s) = slots.iter_mut().find(|s| s.stage.id() == current.0) {
+            // The old one runs until the switch (or dies at the kill).
+            s.until = kill_at.unwrap_or(k_switch + 1);
+        }
+        slots.push(Slot {
+            stage: make_stage(scenario, new_law, id, Phase::Shadow)?,
+            from,
+            until: u64::MAX,
+        });
+        gate.schedule_swap(id, from);
+        current = (id, new_law);
+    }
+    let mut cmds: Vec<CommandIn> = Vec::with_capacity(slots.len());
+    let mut u_prev = Input::zeros();
+    let mut applied: Option<Applied> = None;
+    let mut us = Vec::with_capacity(n as usize);
+    let mut max_du_at_switch: f64 = 0.0;
+    for k in 0..n {
+        let t = k as f64 * dt;
+        let x = plant.state();
+        let est = eso.step(dt, plant.measure(), u_prev);
+        let r = reference.at(t);
+        cmds.clear();
+        for s in slots.iter_mut().filter(|s| s.from <= k && k < s.until) {
+            if let Some(o) = s.stage.step(&est, &r, dt, applied) {
+                cmds.push(CommandIn {
+                    controller_id: s.stage.id(),
+                    seq: k,
+                    u: o.u,
+                    u_law: o.u_law,
+                    published_ns: 0,
+                });
+            }
+        }
+        gate.on_estimate(k, est);
+        gate.set_reference(r);
+        let d = gate.decide(k, 0, &cmds);
+        if d.swap.is_some() {
+            max_du_at_switch = max_du_at_switch.max((d.u - u_prev).norm());
+        }
+        plant.step(d.u, noise.sample(k));
+        indices.push(t, &x, &r);
+        u_prev = d.u;
+        applied = Some(Applied {
+            u: d.u,
+            active: if d.fallback { 0 } else { d.active },
+        });
+        us.push(d.u);
+    }
+    let x_final = plant.state();
+    indices.set_final(&x_final);
+    Ok(GatedResult {
+        indices: indices.summary(),
+        swaps: gate.swaps.iter().copied().collect(),
+        vetoes: gate.vetoes,
+        fallback_cycles: gate.fallback_cycles,
+        u: us,
+        x_final,
+        max_du_at_switch,
+    })
+}
+
+fn at(e: &LoopEvent) -> f64 {
+    match e {
+        LoopEvent::Swap { at, .. } | LoopEvent::Kill { at } => *at,
+    }
+}
