@@ -68,7 +68,8 @@ def one(case, hog, i):
                     print(f"swap to {to}: {o.stderr.strip()}", file=sys.stderr)
                 time.sleep(2.0)
         else:
-            victim = [c for c, n in children(p.pid) if n.strip() == "slosh-controller"][0]
+            # ps truncates command names to 15 characters.
+            victim = [c for c, n in children(p.pid) if n.strip().startswith("slosh-controll")][0]
             os.kill(victim, signal.SIGKILL)
         out, err = p.communicate(timeout=180)
     finally:
@@ -98,6 +99,7 @@ def main():
             for hog in [False, True]:
                 key = f"{case}/{'hog' if hog else 'idle'}"
                 res.setdefault(key, []).append(one(case, hog, i))
+                print(key, res[key][-1], file=sys.stderr, flush=True)
     if "--json" in sys.argv:
         print(json.dumps(res))
         return

@@ -13,7 +13,8 @@
 //!   period more than the active one; a later shadow command counts as
 //!   missing for its warm-up, the chain does not wait for it); or
 //! * give-up: realtime at 70 % of the period after the plant published
-//!   Measurement{k} (the plant needs Actuation{k} by the next period); in
+//!   Measurement{k} (the plant needs Actuation{k} by the next period), at
+//!   20 % once the active controller missed the previous cycle; in
 //!   lockstep 500 ms after the cycle was first seen (a dead controller),
 //!   for the shadow as for the active one (deterministic swaps).
 //!
@@ -346,9 +347,13 @@ fn run(args: Args) -> Result<(), ProcError> {
     let mut heartbeat = Heartbeat::new(rate, locked.is_ok());
     // When cycle p is complete or given up (realtime: the plant's deadline,
     // the shadow at most shadow_wait_rt behind the active command).
-    let deadline = |p: &Pending| -> u64 {
+    // Once the active controller has missed a cycle, it is not waited for
+    // beyond 20 % of the period: the fallback is published early enough
+    // that this VM's wake-up tail never makes the plant miss it.
+    let give_up_silent = period_ns / 5;
+    let deadline = |p: &Pending, silent: bool| -> u64 {
         if realtime {
-            let hard = p.m_pub + give_up_rt;
+            let hard = p.m_pub + if silent { give_up_silent } else { give_up_rt };
             match p.active_at {
                 Some(t) => hard.min(t + shadow_wait_rt),
                 None => hard,
@@ -381,8 +386,8 @@ fn run(args: Args) -> Result<(), ProcError> {
     while !stop {
         let now = now_ns();
         let wake_at = match &pending {
-            Some(p) => deadline(p),
-            None if realtime && silent_mode => last_m_pub + period_ns + give_up_rt,
+            Some(p) => deadline(p, silent_mode),
+            None if realtime && silent_mode => last_m_pub + period_ns + give_up_silent,
             None => now + 2 * period_ns,
         };
         let timeout = Duration::from_nanos(wake_at.saturating_sub(now).max(20_000));
@@ -406,6 +411,7 @@ fn run(args: Args) -> Result<(), ProcError> {
                                 let k = last_decided.map_or(0, |l| l + 1);
                                 fx.gate.request_swap(c.arg as u32, k);
                             }
+                            control_kind::BRAKE => fx.gate.brake(),
                             control_kind::CANCEL_SWAP => {
                                 let k = last_decided.map_or(0, |l| l + 1);
                                 if let Some(ev) = fx.gate.cancel_swap(c.arg as u32, k) {
@@ -485,7 +491,7 @@ fn run(args: Args) -> Result<(), ProcError> {
         let Some(p) = pending.as_ref() else { continue };
         let active = fx.gate.active();
         let answered = p.has(active) && fx.gate.shadow_at(p.k).is_none_or(|s| p.has(s));
-        if !(answered || now >= deadline(p)) {
+        if !(answered || now >= deadline(p, silent_mode)) {
             continue;
         }
         let p = pending.take().expect("pending");

@@ -125,6 +125,10 @@ pub fn lock_memory() -> Result<(), String> {
     Ok(())
 }
 
+/// Set (to anything) to skip the memory lock (to compare, or where
+/// mlockall is not wanted); the processes report it as not locked.
+pub const NO_LOCK_ENV: &str = "SLOSH_NO_MLOCK";
+
 /// Bytes of stack a real-time process touches before its loop.
 pub const PREFAULT_STACK: usize = 256 * 1024;
 
@@ -144,6 +148,10 @@ pub fn prefault_stack() {
 /// pages (current and future) and pre-fault its stack. Ok, or why the lock
 /// was not taken (the run goes on and reports it).
 pub fn prepare_realtime() -> Result<(), String> {
+    if std::env::var_os(NO_LOCK_ENV).is_some() {
+        prefault_stack();
+        return Err(format!("{NO_LOCK_ENV} is set"));
+    }
     // With MCL_FUTURE every new mapping is faulted in and locked at once:
     // keep malloc on its heap (no mmap per large block, no trimming) so a
     // free/malloc pair in the loop reuses memory instead of mapping anew.

@@ -271,6 +271,9 @@ pub mod control_kind {
     /// To the safety filter: controller `arg` is gone (its process died):
     /// drop its scheduled warm-up and abort the one under way if it is its.
     pub const CANCEL_SWAP: u32 = 7;
+    /// To the safety filter: from now on the fallback brakes the container
+    /// to rest instead of following the reference (policy `stop`).
+    pub const BRAKE: u32 = 8;
 }
 
 /// A command from the launcher/supervisor to the processes.

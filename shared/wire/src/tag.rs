@@ -162,6 +162,7 @@ pub const LAYOUT_TAG: u64 = {
         control_kind::SWAP_REQUEST,
         control_kind::SAFE_STOP,
         control_kind::CANCEL_SWAP,
+        control_kind::BRAKE,
         Law::Tsmc as u32,
         Law::Smc as u32,
         Law::Lqr as u32,

@@ -15,6 +15,7 @@
 mod args;
 mod canary;
 mod children;
+mod exec;
 mod lock;
 mod probe;
 mod report;

@@ -77,6 +77,9 @@ pub enum Action {
     Promote { id: u32 },
     /// Move `id` off the chain and below the chain's priority, then stop it.
     Retire { id: u32 },
+    /// Tell the safety filter's fallback to brake to rest (no controller
+    /// is coming back).
+    Brake,
     /// Report.
     Alarm { cycle: u64, text: String },
     /// Answer `slosh swap` request `seq` with the id started (0: refused).
@@ -316,6 +319,7 @@ impl Supervisor {
         });
         if self.policy.on_silent == SilencePolicy::Stop {
             self.retired.push(id);
+            out.push(Action::Brake);
             out.push(Action::Retire { id });
             return;
         }
@@ -691,8 +695,7 @@ mod tests {
                 cycle: 5,
             },
         );
-        assert_eq!(a[1], Action::Retire { id: 1 });
-        assert_eq!(a.len(), 2);
+        assert_eq!(a[1..], [Action::Brake, Action::Retire { id: 1 }]);
         let mut s = sup(SilencePolicy::SwapTo("lqr".into()));
         s.step(0, Event::Silent { id: 1, cycle: 5 });
         let a = s.step(300 * MS, Event::Tick);
