@@ -278,8 +278,16 @@ fn slosh_swap_talks_to_the_running_launcher() {
     let o = wait_output(child, Duration::from_secs(120), "slosh run");
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let r: Value = serde_json::from_slice(&o.stdout).unwrap();
-    assert_eq!(r["swaps"][0]["to"], "lqr");
-    assert_eq!(r["swaps"][0]["cycle"], v["cycle"]);
+    // The swap the launcher reported to `slosh swap` is the one in the run's
+    // record (a policy restart after a hiccup of the VM may come before it).
+    let ours = r["swaps"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|s| s["to_id"] == v["id"])
+        .unwrap_or_else(|| panic!("swap {} not in {}", v["id"], r["swaps"]));
+    assert_eq!(ours["to"], "lqr");
+    assert_eq!(ours["cycle"], v["cycle"]);
 }
 
 #[test]

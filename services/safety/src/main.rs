@@ -13,8 +13,7 @@
 //!   period more than the active one; a later shadow command counts as
 //!   missing for its warm-up, the chain does not wait for it); or
 //! * give-up: realtime at 70 % of the period after the plant published
-//!   Measurement{k} (the plant needs Actuation{k} by the next period), at
-//!   20 % once the active controller missed the previous cycle; in
+//!   Measurement{k} (the plant needs Actuation{k} by the next period); in
 //!   lockstep 500 ms after the cycle was first seen (a dead controller),
 //!   for the shadow as for the active one (deterministic swaps).
 //!
@@ -347,13 +346,9 @@ fn run(args: Args) -> Result<(), ProcError> {
     let mut heartbeat = Heartbeat::new(rate, locked.is_ok());
     // When cycle p is complete or given up (realtime: the plant's deadline,
     // the shadow at most shadow_wait_rt behind the active command).
-    // Once the active controller has missed a cycle, it is not waited for
-    // beyond 20 % of the period: the fallback is published early enough
-    // that this VM's wake-up tail never makes the plant miss it.
-    let give_up_silent = period_ns / 5;
-    let deadline = |p: &Pending, silent: bool| -> u64 {
+    let deadline = |p: &Pending| -> u64 {
         if realtime {
-            let hard = p.m_pub + if silent { give_up_silent } else { give_up_rt };
+            let hard = p.m_pub + give_up_rt;
             match p.active_at {
                 Some(t) => hard.min(t + shadow_wait_rt),
                 None => hard,
@@ -386,8 +381,8 @@ fn run(args: Args) -> Result<(), ProcError> {
     while !stop {
         let now = now_ns();
         let wake_at = match &pending {
-            Some(p) => deadline(p, silent_mode),
-            None if realtime && silent_mode => last_m_pub + period_ns + give_up_silent,
+            Some(p) => deadline(p),
+            None if realtime && silent_mode => last_m_pub + period_ns + give_up_rt,
             None => now + 2 * period_ns,
         };
         let timeout = Duration::from_nanos(wake_at.saturating_sub(now).max(20_000));
@@ -447,9 +442,14 @@ fn run(args: Args) -> Result<(), ProcError> {
             let active = fx.gate.active();
             let done = last_decided.is_some_and(|l| c.seq <= l);
             // The cycle this command answers: its seq, or for a command
-            // with an old seq (stale) the first cycle not yet decided.
+            // that answers a newer measurement but carries an old seq (a
+            // stale command) the first cycle not yet decided. A command
+            // that simply came after its own cycle was decided is late and
+            // dropped: letting it answer the next cycle would make that
+            // cycle decide early, the next command late, and so on (bursts
+            // of hundreds of stale vetoes after one hiccup).
             let k = if done {
-                if c.controller_id != active {
+                if c.controller_id != active || c.chain.m_pub <= last_m_pub {
                     fx.n.late += 1;
                     continue;
                 }
@@ -491,7 +491,7 @@ fn run(args: Args) -> Result<(), ProcError> {
         let Some(p) = pending.as_ref() else { continue };
         let active = fx.gate.active();
         let answered = p.has(active) && fx.gate.shadow_at(p.k).is_none_or(|s| p.has(s));
-        if !(answered || now >= deadline(p, silent_mode)) {
+        if !(answered || now >= deadline(p)) {
             continue;
         }
         let p = pending.take().expect("pending");
