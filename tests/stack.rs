@@ -350,16 +350,24 @@ fn every_stage_is_its_own_process_talking_through_iceoryx2() {
         assert!(kids.contains(&(p["pid"].as_u64().unwrap() as u32)));
     }
     // Every cycle of the chain crossed all four processes: the hops count
-    // equals the actuated cycles.
+    // equals the actuated cycles, but for the cycles the safety filter
+    // decided without the controller's command (one that came too late on
+    // a hiccup of the VM: the fallback's actuation carries no hop stamps).
     let n = r["latency_us"]["count"].as_u64().unwrap();
+    let fallback = r["fallback_cycles"].as_u64().unwrap();
     assert!(n > 0);
+    assert!(fallback * 100 <= n, "fallback in {fallback} of {n} cycles");
     for hop in [
         "plant_to_eso",
         "eso_to_controller",
         "controller_to_safety",
         "safety_to_plant",
     ] {
-        assert_eq!(r["hops_us"][hop]["count"].as_u64(), Some(n), "{hop}");
+        let c = r["hops_us"][hop]["count"].as_u64().unwrap();
+        assert!(
+            c <= n && c + fallback >= n,
+            "{hop}: {c} of {n} (fallback {fallback})"
+        );
     }
     assert!(shm_files(&run).is_empty(), "{:?}", shm_files(&run));
 }
