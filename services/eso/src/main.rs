@@ -3,7 +3,8 @@
 //! Sleeps on the Measurement listener (WaitSet deadline = the plant's
 //! silence watchdog); for every Measurement{k} it runs
 //! `est_k = eso.step(dt, q_k, u_{k−1})` with the observer built (and reset
-//! to q_0) by `sim::ClosedLoop`, and publishes Estimate{k}.
+//! to q_0) by `gated::make_eso`, as the in-process loops build it, and
+//! publishes Estimate{k}.
 
 use std::path::PathBuf;
 use std::time::Duration;
@@ -11,8 +12,7 @@ use std::time::Duration;
 use clap::Parser;
 use iceoryx2::prelude::*;
 use serde_json::json;
-use slosh_control::sim::ClosedLoop;
-use slosh_control::Law;
+use slosh_control::gated::make_eso;
 use slosh_model::{Input, Q4};
 use slosh_scenario::Scenario;
 use slosh_wire::clock::now_ns;
@@ -45,9 +45,7 @@ fn main() {
 fn run(args: Args) -> Result<(), ProcError> {
     let scenario = Scenario::load(&args.scenario).map_err(|e| ProcError::Input(e.to_string()))?;
     // The stage exactly as the in-process loop builds it (reset to q_0).
-    let mut eso = ClosedLoop::new(&scenario, Law::Tsmc, None, 0, 0.0)
-        .map_err(|e| ProcError::Input(e.to_string()))?
-        .eso;
+    let mut eso = make_eso(&scenario).map_err(|e| ProcError::Input(e.to_string()))?;
     let dt = 1.0 / scenario.loop_.rate_hz;
     let run = RunName::new(&args.run)?;
     let out = out_dir(&args.out, run.as_str())?;

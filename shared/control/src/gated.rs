@@ -137,6 +137,16 @@ pub fn make_gate(
     Ok(gate)
 }
 
+/// The observer as the observer process builds it: reset to the measured
+/// start (the container at rest at `start`).
+pub fn make_eso(scenario: &Scenario) -> Result<Eso, ControlError> {
+    let params = Params::from_config(&scenario.model)
+        .map_err(|e| ControlError::config("model", e.to_string()))?;
+    let mut eso = Eso::new(&scenario.eso, &params)?;
+    eso.reset(PlantSim::new(scenario, &params).measure());
+    Ok(eso)
+}
+
 /// A controller stage of `law` with id `id` as the controller process
 /// builds it.
 pub fn make_stage(
@@ -173,8 +183,7 @@ pub fn run(
     let n = run_steps(scenario, t_f) as u64;
     let warmup = scenario.faults.swap_warmup_cycles.max(1);
     let mut plant = PlantSim::new(scenario, &params);
-    let mut eso = Eso::new(&scenario.eso, &params)?;
-    eso.reset(plant.measure());
+    let mut eso = make_eso(scenario)?;
     let mut noise = WhiteNoise::new(&scenario.disturbance, rate, seed)?;
     let mut gate = make_gate(scenario, cbf, false)?;
     let mut indices = Indices::new(
