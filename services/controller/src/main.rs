@@ -168,7 +168,12 @@ fn run(args: Args) -> Result<(), ProcError> {
                 if let Some(l) = last_seq {
                     skipped += e.seq.saturating_sub(l + 1);
                 }
-                if let Some(a) = act_sub.latest() {
+                // Only a shadow uses u_{k−1} (the active stage ignores it).
+                let newest = match stage.phase() {
+                    Phase::Shadow => act_sub.latest(),
+                    Phase::Active => None,
+                };
+                if let Some(a) = newest {
                     last_act = Some(Applied {
                         u: Input::new(a.u[0], a.u[1]),
                         active: a.active_controller,

@@ -20,13 +20,7 @@ pub struct ScenarioError {
 impl Scenario {
     /// Read, parse and validate a scenario file.
     pub fn load(path: impl AsRef<Path>) -> Result<Self, ScenarioError> {
-        let path = path.as_ref();
-        let file = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|e| ScenarioError {
-            file: file.clone(),
-            field: "(file)".into(),
-            reason: e.to_string(),
-        })?;
+        let (file, text) = read(path.as_ref())?;
         Self::from_toml(&text, &file)
     }
 
@@ -58,6 +52,17 @@ impl Scenario {
     pub fn obstacle_inflation(&self) -> f64 {
         self.model.radius + self.planner.margin
     }
+}
+
+/// The file's name as given and its text, or the one-line error.
+fn read(path: &Path) -> Result<(String, String), ScenarioError> {
+    let file = path.display().to_string();
+    let text = std::fs::read_to_string(path).map_err(|e| ScenarioError {
+        file: file.clone(),
+        field: "(file)".into(),
+        reason: e.to_string(),
+    })?;
+    Ok((file, text))
 }
 
 /// 1-based line and column of a byte offset.
@@ -438,13 +443,7 @@ impl crate::Controllers {
     /// `[smc]`, ... tables); errors as `path: controller.field: reason`.
     /// The values are checked where the laws are built (slosh-control).
     pub fn load(path: impl AsRef<Path>) -> Result<Self, ScenarioError> {
-        let path = path.as_ref();
-        let file = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|e| ScenarioError {
-            file: file.clone(),
-            field: "(file)".into(),
-            reason: e.to_string(),
-        })?;
+        let (file, text) = read(path.as_ref())?;
         let de = toml::Deserializer::parse(&text).map_err(|e| syntax_error(&file, &text, &e))?;
         serde_path_to_error::deserialize(de).map_err(|e| {
             let mut err = field_error(&file, &text, e);
