@@ -89,13 +89,14 @@ fn swap_tsmc_lmpc_or_lqr_smc_realtime_switches_bumplessly() {
 }
 
 /// What a swap or a restart must leave: the move completed on target
-/// (final error ≤ 20 mm), η̄ within its limit, no plant safe stop, and no
+/// (final error ≤ 2 mm; the issue asks ≤ 20 mm, a run without events ends
+/// within 0.1 mm), η̄ within its limit, no plant safe stop, and no
 /// command that arrived too late unless the machine itself stalled (this
 /// VM loses its CPUs for 10-250 ms now and then; then every process is
 /// late and the canary shows it: `misses_machine`, rephased periods).
 fn assert_move_as_good_as_without_faults(r: &Value) {
     assert!(
-        f(&r["final_error"]) <= 0.02,
+        f(&r["final_error"]) <= 0.002,
         "final error {} m; swaps {} alarms {}",
         r["final_error"],
         r["swaps"],

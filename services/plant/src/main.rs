@@ -37,6 +37,7 @@ use slosh_wire::process::{
     main_with, out_dir, ready_realtime, wait_start, wait_trajectory, write_json, Heartbeat,
 };
 use slosh_wire::stats::Latency;
+use slosh_wire::wake::WakeAt;
 use slosh_wire::*;
 
 /// Loop mode.
@@ -207,6 +208,11 @@ fn run(args: Args) -> Result<(), ProcError> {
     let g_ctl = ws
         .attach_notification(member.control().listener().expect("listener"))
         .map_err(wsf)?;
+    // The realtime wait ends on this timer: a WaitSet timeout is whole
+    // milliseconds, so waiting for `need_by` with one started the next
+    // period up to 1 ms late (and the periods after it, until re-phased).
+    let timer = WakeAt::new().map_err(ProcError::Failed)?;
+    let g_wake = ws.attach_notification(&timer).map_err(wsf)?;
 
     let mut t0 = if realtime {
         start.arg_ns.max(now_ns())
@@ -284,18 +290,30 @@ fn run(args: Args) -> Result<(), ProcError> {
         let need_by = deadline + period_ns;
         let give_up = m_pub + watchdog_ns;
         let mut got: Option<(Actuation, u64)> = None;
+        if realtime {
+            timer.arm_at(need_by);
+        }
         loop {
             let now = now_ns();
-            let timeout = if realtime {
+            let remaining = if realtime {
                 need_by.saturating_sub(now)
             } else {
                 give_up.saturating_sub(now)
             };
-            if timeout == 0 {
+            if remaining == 0 {
                 break;
             }
+            // Realtime: the timer ends the wait on time, this is a backstop.
+            let timeout = if realtime {
+                remaining + period_ns
+            } else {
+                remaining
+            };
             let r = ws.wait_and_process_once_with_timeout(
                 |id| {
+                    if id.has_event_from(&g_wake) {
+                        timer.clear();
+                    }
                     if id.has_event_from(&g_act) {
                         act.clear_events();
                         while let Some(a) = act.next() {
@@ -410,6 +428,7 @@ fn run(args: Args) -> Result<(), ProcError> {
     let loop_allocations = slosh_wire::alloc::allocations() - alloc0;
     drop(g_act);
     drop(g_ctl);
+    drop(g_wake);
 
     let x_final = bridge.state();
     indices.set_final(&x_final);

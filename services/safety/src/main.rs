@@ -36,12 +36,15 @@ use serde_json::json;
 use slosh_control::gate::{AlarmKind, CommandIn, Gate, SwapOutcome, Veto};
 use slosh_control::gated::make_gate;
 use slosh_control::CbfForm;
-use slosh_model::{Input, Q4};
+use slosh_model::{Input, Reference, Q4};
 use slosh_scenario::Scenario;
 use slosh_wire::actuation_flags::{MODIFIED, REFUSED, SILENT, VETO};
 use slosh_wire::clock::now_ns;
-use slosh_wire::process::{main_with, out_dir, ready_realtime, wait_start, write_json, Heartbeat};
+use slosh_wire::process::{
+    main_with, out_dir, ready_realtime, wait_start, wait_trajectory, write_json, Heartbeat,
+};
 use slosh_wire::stats::Latency;
+use slosh_wire::wake::WakeAt;
 use slosh_wire::*;
 
 /// Filter form.
@@ -188,6 +191,7 @@ struct Fx<'a> {
     member: &'a Member,
     est_sub: &'a Sub<Estimate>,
     act_pub: &'a Pub<Actuation>,
+    reference: &'a Trajectory,
     held_est: Option<Estimate>,
     fed_seq: Option<u64>,
     alarms_seen: usize,
@@ -210,6 +214,8 @@ impl Fx<'_> {
                 self.fed_seq = Some(e.seq);
             }
         }
+        self.gate
+            .set_reference(self.reference.at(p.k as f64 * self.dt));
         let before = self.gate.active();
         let d = self.gate.decide(p.k, now, &p.cmds[..p.n]);
         let mut flags = 0;
@@ -327,6 +333,9 @@ fn run(args: Args) -> Result<(), ProcError> {
     // other would-be driver of the plant) fails here, and if one holds the
     // slot already, this filter refuses to start.
     let act_pub = member.stack().publisher::<Actuation>()?;
+    // The fallback tracks the plan while a replacement controller comes.
+    let traj_sub = member.stack().subscriber_quiet::<TrajectorySample>()?;
+    let traj = wait_trajectory(&member, &traj_sub, Duration::from_secs(300))?;
     let locked = ready_realtime(&member);
     let _start = wait_start(&member)?;
 
@@ -338,6 +347,11 @@ fn run(args: Args) -> Result<(), ProcError> {
         .map_err(|e| ProcError::Failed(format!("waitset: {e}")))?;
     let g_ctl = ws
         .attach_notification(member.control().listener().expect("listener"))
+        .map_err(|e| ProcError::Failed(format!("waitset: {e}")))?;
+    // Give-ups wake on this timer: a WaitSet timeout is whole milliseconds.
+    let wake = WakeAt::new().map_err(ProcError::Failed)?;
+    let g_wake = ws
+        .attach_notification(&wake)
         .map_err(|e| ProcError::Failed(format!("waitset: {e}")))?;
 
     let give_up_rt = period_ns * 7 / 10;
@@ -363,6 +377,7 @@ fn run(args: Args) -> Result<(), ProcError> {
         member: &member,
         est_sub: &est_sub,
         act_pub: &act_pub,
+        reference: &traj.payload().trajectory,
         held_est: None,
         fed_seq: None,
         alarms_seen: 0,
@@ -382,13 +397,26 @@ fn run(args: Args) -> Result<(), ProcError> {
         let now = now_ns();
         let wake_at = match &pending {
             Some(p) => deadline(p),
-            None if realtime && silent_mode => last_m_pub + period_ns + give_up_rt,
+            // The next measurement's give-up; while that measurement is
+            // overdue (the plant is late) look again every tenth of a period.
+            None if realtime && silent_mode => {
+                (last_m_pub + period_ns + give_up_rt).max(now + period_ns / 10)
+            }
             None => now + 2 * period_ns,
         };
-        let timeout = Duration::from_nanos(wake_at.saturating_sub(now).max(20_000));
+        // Always sleep a little: at the chain's FIFO priority a wake-up in
+        // the past with nothing to decide would spin and starve the plant
+        // (on the same core) of the CPU it needs to send the measurement.
+        let wake_at = wake_at.max(now + 20_000);
+        wake.arm_at(wake_at);
+        // Backstop only; the timer wakes on the instant.
+        let timeout = Duration::from_nanos(wake_at.saturating_sub(now) + 2 * period_ns);
         let mut got = 0usize;
         let r = ws.wait_and_process_once_with_timeout(
             |id| {
+                if id.has_event_from(&g_wake) {
+                    wake.clear();
+                }
                 if id.has_event_from(&g_cmd) {
                     cmd_sub.clear_events();
                     while let Some(c) = cmd_sub.next() {
@@ -506,6 +534,7 @@ fn run(args: Args) -> Result<(), ProcError> {
     } = fx;
     drop(g_cmd);
     drop(g_ctl);
+    drop(g_wake);
     let loop_allocations = slosh_wire::alloc::allocations() - alloc0;
     let alarms: Vec<_> = gate
         .alarms

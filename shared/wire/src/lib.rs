@@ -7,6 +7,7 @@
 //! * [`services`]: service names derived from a run name, the services'
 //!   settings, and opening them with the tag check (the loop contract).
 //! * [`clock`]: monotonic nanoseconds, absolute-deadline sleeps, placement.
+//! * [`wake`]: absolute-instant wake-ups for WaitSets (sub-millisecond).
 //! * [`stats`]: hdrhistogram summaries and `.hgrm` percentile files.
 //!
 //! The hot-path types are plain data; everything that allocates (opening
@@ -21,6 +22,7 @@ pub mod samples;
 pub mod services;
 pub mod stats;
 pub mod tag;
+pub mod wake;
 
 pub use process::ProcError;
 pub use samples::*;

@@ -61,6 +61,10 @@ pub fn main_with(program: &str, body: impl FnOnce() -> Result<(), ProcError>) ->
     // iceoryx2 logs its own failures; ours are one line each.
     set_log_level_from_env_or(LogLevel::Fatal);
     owner_only();
+    if let Err(e) = die_with_launcher() {
+        eprintln!("{program}: {e}");
+        std::process::exit(1);
+    }
     let code = match body() {
         Ok(()) => 0,
         Err(ProcError::Stopped) => 0,
@@ -70,6 +74,32 @@ pub fn main_with(program: &str, body: impl FnOnce() -> Result<(), ProcError>) ->
         }
     };
     std::process::exit(code)
+}
+
+/// Environment variable through which the launcher gives its pid to the
+/// processes it starts.
+pub const LAUNCHER_PID_ENV: &str = "SLOSH_LAUNCHER_PID";
+
+/// Started by a launcher (`SLOSH_LAUNCHER_PID` set): get SIGTERM (a clean
+/// stop) when it dies, even by SIGKILL, so no orphan keeps the run's services
+/// or the one Actuation publisher slot busy. Set here rather than between
+/// fork and exec: a `pre_exec` hook makes the launcher fork (copying its
+/// page tables while its canary thread waits on the chain's core) instead of
+/// posix_spawn (vfork).
+fn die_with_launcher() -> Result<(), String> {
+    let Ok(v) = std::env::var(LAUNCHER_PID_ENV) else {
+        return Ok(());
+    };
+    let launcher: i32 = v
+        .parse()
+        .map_err(|_| format!("{LAUNCHER_PID_ENV}: not a pid: '{v}'"))?;
+    // SAFETY: prctl only sets this process' parent-death signal.
+    unsafe { libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM) };
+    // The launcher may have died before the prctl: then nobody reaps us.
+    if std::os::unix::process::parent_id() as i32 != launcher {
+        return Err("the launcher exited before this process started".into());
+    }
+    Ok(())
 }
 
 /// Make every file this process creates owner-only (umask 077). iceoryx2

@@ -12,6 +12,7 @@ use std::time::{Duration, Instant};
 
 use serde::Serialize;
 use slosh_wire::clock::{now_ns, set_affinity, set_fifo, set_normal};
+use slosh_wire::process::LAUNCHER_PID_ENV;
 use slosh_wire::{control_kind, Control, Pub};
 
 use super::args::Placement;
@@ -95,19 +96,12 @@ pub fn spawn(
     args: &[String],
     placement: &Placement,
 ) -> Result<Spawned, CliError> {
-    use std::os::unix::process::CommandExt;
     let exe = bins.join(format!("slosh-{name}"));
     let mut cmd = Proc::new(&exe);
-    // SAFETY: prctl is async-signal-safe; it only sets a flag of the child.
-    // The child gets SIGTERM (a clean stop) if the launcher dies, even by
-    // SIGKILL, so no orphan keeps the run's services (or the one Actuation
-    // publisher slot) busy.
-    unsafe {
-        cmd.pre_exec(|| {
-            libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM);
-            Ok(())
-        });
-    }
+    // No pre_exec hook: std then starts the child with posix_spawn (vfork),
+    // which does not copy the launcher's page tables; the child sets its own
+    // parent-death signal (slosh_wire::process).
+    cmd.env(LAUNCHER_PID_ENV, std::process::id().to_string());
     let child = cmd
         .args(args)
         .stdin(Stdio::null())
