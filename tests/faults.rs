@@ -470,12 +470,24 @@ fn sigkill_of_each_process_ends_as_the_fault_model_says() {
     );
     // The restart completes the move as if nothing happened.
     assert_move_as_good_as_without_faults(&r);
+    // The observer is restarted (warmed up off the chain, then placed on
+    // it) while the fallback tracks the plan; the move completes.
     let r = kill_mid_run("eso", "ke");
-    assert!(r["alarms"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .any(|a| a["text"].as_str().unwrap_or("").contains("observer")));
+    let alarm = |what: &str| {
+        r["alarms"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|a| a["text"].as_str().unwrap_or("").contains(what))
+    };
+    assert!(alarm("observer exited"), "alarms {}", r["alarms"]);
+    assert!(alarm("estimates flow again"), "alarms {}", r["alarms"]);
+    assert_eq!(
+        r["placement"]["eso"]["why"], "restarted observer, warmed up: chain stage",
+        "{}",
+        r["placement"]["eso"]
+    );
+    assert_move_as_good_as_without_faults(&r);
     let r = kill_mid_run("safety", "ks");
     assert!(
         r["safe_stop_from"].is_u64(),

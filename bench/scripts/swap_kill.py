@@ -9,7 +9,8 @@ Usage (after `cargo build --workspace --release`):
 Per run of sec43 (realtime, CBF closed form, default placement):
   swap: `slosh swap --to lmpc` 3 s after the loop started, `--to smc` 2 s
         later, both from outside while the container moves;
-  kill: SIGKILL of the active controller 3 s in (policy restart).
+  kill: SIGKILL of the active controller 3 s in (policy restart);
+  kill-eso: SIGKILL of the observer 3 s in (restarted by the launcher).
 Reports, per case and load: stack-attributed deadline misses, final error,
 max |du| at a switch, time from request (or kill) to switch, stale vetoes,
 plant safe stops; the runs of a case alternate idle/hog so both see the same
@@ -69,7 +70,8 @@ def one(case, hog, i):
                 time.sleep(2.0)
         else:
             # ps truncates command names to 15 characters.
-            victim = [c for c, n in children(p.pid) if n.strip().startswith("slosh-controll")][0]
+            name = "slosh-controll" if case == "kill" else "slosh-eso"
+            victim = [c for c, n in children(p.pid) if n.strip().startswith(name)][0]
             os.kill(victim, signal.SIGKILL)
         out, err = p.communicate(timeout=180)
     finally:
@@ -78,9 +80,12 @@ def one(case, hog, i):
             h.wait()
     r = json.loads(out)
     switched = [s for s in r["swaps"] if s["outcome"] == "switched"]
+    killed = [a["cycle"] for a in r["alarms"] if "exited" in a.get("text", "")]
     if case == "kill":
-        killed = [a["cycle"] for a in r["alarms"] if "exited" in a.get("text", "")]
         req_ms = [s["cycle"] - killed[0] for s in switched[:1]] if killed else []
+    elif case == "kill-eso":
+        back = [a["cycle"] for a in r["alarms"] if "estimates flow again" in a.get("text", "")]
+        req_ms = [back[0] - killed[0]] if killed and back else []
     return {
         "misses_stack": r["misses_stack"], "misses_machine": r["misses_machine"],
         "final_error_mm": r["final_error"] * 1e3, "max_eta_mm": r["max_eta"] * 1e3,
@@ -94,7 +99,10 @@ def one(case, hog, i):
 def main():
     runs = int(sys.argv[sys.argv.index("--runs") + 1]) if "--runs" in sys.argv else 5
     res = {}
-    for case in ["swap", "kill"]:
+    cases = ["swap", "kill", "kill-eso"]
+    if "--cases" in sys.argv:
+        cases = sys.argv[sys.argv.index("--cases") + 1].split(",")
+    for case in cases:
         for i in range(runs):
             for hog in [False, True]:
                 key = f"{case}/{'hog' if hog else 'idle'}"
@@ -103,12 +111,13 @@ def main():
     if "--json" in sys.argv:
         print(json.dumps(res))
         return
-    print("| case | load | runs | stack misses (each) | final error mm (max) | max abs(du) m/s² | request→switch ms | stale | safe stops | e2e p99 µs (median) |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
+    print("| case | load | runs | stack misses (each) | machine misses (each) | final error mm (max) | max abs(du) m/s² | request→switch ms | stale | safe stops | e2e p99 µs (median) |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     for key, rows in res.items():
         case, load = key.split("/")
         rts = [x for r in rows for x in r["request_to_switch_ms"]]
         print(f"| {case} | {load} | {len(rows)} | {' '.join(str(r['misses_stack']) for r in rows)} "
+              f"| {' '.join(str(r['misses_machine']) for r in rows)} "
               f"| {max(r['final_error_mm'] for r in rows):.2f} "
               f"| {max(r['max_du'] for r in rows):.4f} "
               f"| {min(rts, default=0):.0f}-{max(rts, default=0):.0f} "

@@ -5,6 +5,13 @@
 //! `est_k = eso.step(dt, q_k, u_{k−1})` with the observer built (and reset
 //! to q_0) by `gated::make_eso`, as the in-process loops build it, and
 //! publishes Estimate{k}.
+//!
+//! `--restart` (a lost observer replaced mid-run, prepared off the chain):
+//! it takes the dead one's Estimate slot, locks its memory, starts from the
+//! first live measurement moving with the plan's velocity and runs on
+//! `faults.swap_warmup_cycles` consecutive measurements without publishing;
+//! then READY (the launcher gives it the chain's placement) and it
+//! publishes from the next one.
 
 use std::path::PathBuf;
 use std::time::Duration;
@@ -13,10 +20,13 @@ use clap::Parser;
 use iceoryx2::prelude::*;
 use serde_json::json;
 use slosh_control::gated::make_eso;
-use slosh_model::{Input, Q4};
+use slosh_model::{Input, Reference, Q4};
 use slosh_scenario::Scenario;
 use slosh_wire::clock::now_ns;
-use slosh_wire::process::{main_with, out_dir, ready_realtime, wait_start, write_json, Heartbeat};
+use slosh_wire::clock::prepare_realtime;
+use slosh_wire::process::{
+    main_with, out_dir, ready_realtime, wait_start, wait_trajectory, write_json, Heartbeat,
+};
 use slosh_wire::stats::Latency;
 use slosh_wire::*;
 
@@ -33,6 +43,9 @@ struct Args {
     /// Directory for statistics (default runs/<run>).
     #[arg(long)]
     out: Option<PathBuf>,
+    /// Replace a lost observer during the run (warm up, then publish).
+    #[arg(long)]
+    restart: bool,
 }
 
 #[global_allocator]
@@ -40,6 +53,26 @@ static ALLOC: slosh_wire::alloc::Counting = slosh_wire::alloc::Counting;
 
 fn main() {
     main_with("slosh-eso", || run(Args::parse()))
+}
+
+/// The Estimate service allows one publisher: a restart waits until the
+/// dead observer's port has been removed (dead-node cleanup), at most 2 s.
+fn take_estimate_slot(member: &Member) -> Result<Pub<Estimate>, ProcError> {
+    let t0 = std::time::Instant::now();
+    loop {
+        match member.stack().publisher::<Estimate>() {
+            Ok(p) => return Ok(p),
+            Err(e) if t0.elapsed() > Duration::from_secs(2) => {
+                return Err(ProcError::Failed(format!(
+                    "the lost observer's Estimate slot is still taken: {e}"
+                )))
+            }
+            Err(_) => {
+                member.stack().remove_dead_nodes();
+                std::thread::sleep(Duration::from_millis(10));
+            }
+        }
+    }
 }
 
 fn run(args: Args) -> Result<(), ProcError> {
@@ -52,9 +85,24 @@ fn run(args: Args) -> Result<(), ProcError> {
 
     let member = Member::join(&run, ProcessKind::Eso, 0)?;
     let meas = member.stack().subscriber::<Measurement>()?;
-    let est_pub = member.stack().publisher::<Estimate>()?;
-    let locked = ready_realtime(&member);
-    let _start = wait_start(&member)?;
+    let est_pub = if args.restart {
+        take_estimate_slot(&member)?
+    } else {
+        member.stack().publisher::<Estimate>()?
+    };
+    // Restart: the plan's velocity at the first measurement, and the
+    // cycles still to warm up before the first estimate is published.
+    let (locked, mut plan, mut warm) = if args.restart {
+        let traj_sub = member.stack().subscriber_quiet::<TrajectorySample>()?;
+        let traj = wait_trajectory(&member, &traj_sub, Duration::from_secs(60))?;
+        let locked = prepare_realtime();
+        let warm = scenario.faults.swap_warmup_cycles.max(1);
+        (locked, Some(traj), warm)
+    } else {
+        let locked = ready_realtime(&member);
+        wait_start(&member)?;
+        (locked, None, 0)
+    };
 
     let ws = WaitSetBuilder::new()
         .create::<ipc::Service>()
@@ -85,6 +133,27 @@ fn run(args: Args) -> Result<(), ProcError> {
                     let recv = now_ns();
                     let q = Q4::new(m.q[0], m.q[1], m.q[2], m.q[3]);
                     started = true;
+                    if let Some(traj) = &plan {
+                        // Warming up: (re)start on any gap, publish nothing.
+                        if last_seq.is_none_or(|l| m.seq != l + 1) {
+                            let dq = traj.payload().trajectory.at(m.t).dq;
+                            eso.reset_moving(q, dq);
+                            warm = scenario.faults.swap_warmup_cycles.max(1);
+                        } else {
+                            eso.step(dt, q, Input::new(m.u_applied[0], m.u_applied[1]));
+                            warm -= 1;
+                        }
+                        last_seq = Some(m.seq);
+                        if warm == 0 {
+                            plan = None;
+                            member.report(Status {
+                                state: status_state::READY,
+                                memory_locked: locked.is_ok() as u32,
+                                ..Default::default()
+                            });
+                        }
+                        continue;
+                    }
                     if let Some(l) = last_seq {
                         skipped += m.seq.saturating_sub(l + 1);
                     }

@@ -285,6 +285,10 @@ impl Fx<'_> {
                     self.member
                         .status_with(status_state::OBSERVER_SILENT, 0, 0, a.cycle)
                 }
+                AlarmKind::ObserverRecovered => {
+                    self.member
+                        .status_with(status_state::OBSERVER_RECOVERED, 0, 0, a.cycle)
+                }
                 _ => {}
             }
         }

@@ -165,6 +165,13 @@ impl Eso {
         self.q_prev = q;
     }
 
+    /// Start at measured q moving with q̇ = `dq` (an observer restarted
+    /// mid-move, from the plan's velocity); q̂₃ = 0.
+    pub fn reset_moving(&mut self, q: Q4, dq: Q4) {
+        self.reset(q);
+        self.est.q2 = dq;
+    }
+
     /// The current estimate.
     pub fn estimate(&self) -> Estimate {
         self.est

@@ -99,6 +99,7 @@ pub fn gate_config(scenario: &Scenario, realtime: bool) -> GateConfig {
         controller_timeout: f.controller_timeout_cycles.max(1),
         observer_timeout: f.observer_timeout_cycles.max(1),
         warmup: f.swap_warmup_cycles.max(1),
+        track_propagated: f.track_propagated_cycles,
         max_age_ns: if realtime {
             2 * period_ns
         } else {

@@ -4,7 +4,7 @@
 use slosh_control::cbf::{CbfFilter, CbfForm};
 use slosh_control::gate::{AlarmKind, CommandIn, Gate, GateConfig, SwapOutcome, Veto};
 use slosh_control::Estimate;
-use slosh_model::{Input, Params, Q4};
+use slosh_model::{Input, Params, RefPoint, Q4};
 use slosh_scenario::Scenario;
 
 const DT: f64 = 1e-3;
@@ -28,6 +28,7 @@ fn gate(warmup: u32) -> (Gate, f64) {
         controller_timeout: 5,
         observer_timeout: 5,
         warmup,
+        track_propagated: 1000,
         max_age_ns: 2 * MS,
     };
     (Gate::new(cfg, cbf, &p, 1), u_hard)
@@ -275,4 +276,48 @@ fn without_filtering_valid_commands_pass_and_bad_ones_still_vetoed() {
     let d = g.decide(1, MS, &[cmd(1, 1, Input::new(f64::NAN, 0.0))]);
     assert_eq!(d.veto, Some(Veto::NonFinite));
     assert!(d.fallback && d.u.iter().all(|v| v.is_finite()) && d.u.amax() <= u_hard);
+}
+
+#[test]
+fn with_the_observer_silent_the_fallback_tracks_the_plan_then_brakes() {
+    let mut s = scenario();
+    s.faults.track_propagated_cycles = 100;
+    let mut g = slosh_control::gated::make_gate(&s, Some(CbfForm::ClosedForm), false).unwrap();
+    // Moving at 0.2 m/s in x on a plan that keeps going at 0.2 m/s; from
+    // cycle 1 on neither the observer nor the controller says anything.
+    let v = 0.2;
+    let plan = |k: u64| RefPoint {
+        t: k as f64 * DT,
+        q: Q4::new(0.0, 0.0, 1.0 + v * k as f64 * DT, 3.0),
+        dq: Q4::new(0.0, 0.0, v, 0.0),
+        ..Default::default()
+    };
+    g.on_estimate(
+        0,
+        Estimate {
+            q1: plan(0).q,
+            q2: plan(0).dq,
+            q3: Q4::zeros(),
+        },
+    );
+    let mut ux = Vec::new();
+    for k in 0..400 {
+        g.set_reference(plan(k));
+        let d = g.decide(k, k * MS, &[]);
+        assert!(d.fallback);
+        ux.push(d.u.x);
+    }
+    // On the plan the tracker needs (almost) no input: the propagated
+    // estimate keeps the container moving with it.
+    let track = ux[1..100].iter().fold(0.0f64, |m, u| m.max(u.abs()));
+    assert!(
+        track < 0.02,
+        "tracking on the propagation: max |u_x| {track}"
+    );
+    // Past the window the fallback brakes: it decelerates against +x.
+    assert!(
+        ux[150..400].iter().all(|&u| u < -1e-3),
+        "braking: u_x {:?}",
+        &ux[150..160]
+    );
 }

@@ -522,6 +522,10 @@ pub struct Faults {
     pub safety_timeout_cycles: u32,
     /// Cycles of fresh valid shadow commands before a swap takes effect.
     pub swap_warmup_cycles: u32,
+    /// Cycles the fallback keeps tracking the plan on the safety filter's
+    /// own propagated estimate (the observer is silent: a restarted one is
+    /// coming); after them it brakes to rest.
+    pub track_propagated_cycles: u32,
     /// What to do when the controller is silent.
     pub on_controller_silent: SilencePolicy,
 }
@@ -533,6 +537,7 @@ impl Default for Faults {
             observer_timeout_cycles: 5,
             safety_timeout_cycles: 20,
             swap_warmup_cycles: 50,
+            track_propagated_cycles: 1000,
             on_controller_silent: SilencePolicy::Restart,
         }
     }

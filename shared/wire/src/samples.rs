@@ -195,11 +195,11 @@ pub mod status_state {
     /// A fatal error; the process exits non-zero.
     pub const FAILED: u32 = 5;
     /// Safety filter: a swap took effect (`id` = new active controller,
-    /// `cycles` = the previous one in the low 32 bits and |Δu| at the switch
-    /// in µm/s² in the high 32, `last_seq` = the cycle of the switch).
+    /// `prev_id` = the previous one, `du` = |Δu| at the switch,
+    /// `last_seq` = the cycle of the switch).
     pub const SWITCHED: u32 = 6;
     /// Safety filter: a swap was refused (`id` = the refused controller,
-    /// `cycles` = the one that stays active, `last_seq` = the cycle).
+    /// `prev_id` = the one that stays active, `last_seq` = the cycle).
     pub const SWAP_REFUSED: u32 = 7;
     /// Safety filter: the active controller is silent (`id` = its id,
     /// `last_seq` = the cycle); the fallback law drives the plant.
@@ -213,6 +213,8 @@ pub mod status_state {
     pub const SWAP_STARTED: u32 = 11;
     /// Safety filter: the active controller answers again (`id`, `last_seq`).
     pub const CONTROLLER_RECOVERED: u32 = 12;
+    /// Safety filter: estimates arrive again (`last_seq` = the cycle).
+    pub const OBSERVER_RECOVERED: u32 = 13;
 }
 
 /// Status/heartbeat of a process, read by the launcher.

@@ -14,6 +14,7 @@ mod types;
 pub use types::*;
 
 use crate::cbf::CbfFilter;
+use crate::common::FadeOffset;
 use crate::{Controller, Estimate};
 
 #[derive(Debug, Clone, Copy)]
@@ -65,6 +66,9 @@ pub struct Gate {
     /// Applied input averaged over the last cycles (τ = 10 ms): where the
     /// tracking fallback starts from.
     u_avg: Input,
+    /// A controller answering again after the fallback drove is blended in
+    /// from the averaged applied input, the offset fading like a swap's.
+    resume: FadeOffset,
     /// Vetoes per reason.
     pub vetoes: VetoCounts,
     /// Cycles in which the fallback law drove the plant.
@@ -101,6 +105,7 @@ impl Gate {
             brake: false,
             was_fallback: false,
             u_avg: Input::zeros(),
+            resume: FadeOffset::default(),
             vetoes: VetoCounts::default(),
             fallback_cycles: 0,
             max_abs_u: 0.0,
@@ -128,18 +133,19 @@ impl Gate {
     }
 
     /// The fallback command: track the reference while a replacement is
-    /// expected and the estimate is the observer's; else brake. The tracker
-    /// starts bumplessly from u_{k−1} and is saturated at the bound.
-    fn fallback(&mut self, est: &Estimate, propagated: bool) -> Input {
+    /// expected and the estimate is the observer's or was propagated for at
+    /// most `track_propagated` cycles (the container's kinematics are exact
+    /// in the model; a restarted observer is coming); else brake. The
+    /// tracker starts bumplessly from u_{k−1} and is saturated at the bound.
+    fn fallback(&mut self, k: u64, est: &Estimate, propagated: bool) -> Input {
         let dt = self.cfg.dt;
         let u_avg = self.u_avg;
         let first = !self.was_fallback;
-        if let (Some(law), Some(r), false, false) = (
-            self.tracker.as_mut(),
-            self.reference,
-            self.brake,
-            propagated,
-        ) {
+        let trusted = !propagated
+            || k.saturating_sub(self.received_cycle) <= self.cfg.track_propagated as u64;
+        if let (Some(law), Some(r), false, true) =
+            (self.tracker.as_mut(), self.reference, self.brake, trusted)
+        {
             let mut u = law.step(est, &r, dt);
             if first {
                 // From the averaged applied input, not the last sample (a
@@ -413,6 +419,7 @@ impl Gate {
         self.watch_controller(k, veto);
         match (veto, active_cmd) {
             (None, Some(c)) if !self.filtering => {
+                let c = self.resumed(c);
                 let h = self.cbf.h(&est);
                 let mut swap = swap;
                 if let Some(ev) = swap.as_mut().filter(|e| e.outcome == SwapOutcome::Switched) {
@@ -421,11 +428,12 @@ impl Gate {
                 self.finish(k, c.u, h, None, false, swap, propagated)
             }
             (v, _) if !self.filtering => {
-                let fb = self.fallback(&est, propagated);
+                let fb = self.fallback(k, &est, propagated);
                 let h = self.cbf.h(&est);
                 self.finish(k, fb, h, v, true, swap, propagated)
             }
             (None, Some(c)) => {
+                let c = self.resumed(c);
                 let o = self.cbf.filter(c.u, &est);
                 let veto = o.modified.then_some(Veto::CbfModified);
                 let mut swap = swap;
@@ -435,7 +443,7 @@ impl Gate {
                 self.finish(k, o.u, o.h, veto, false, swap, propagated)
             }
             (v, _) => {
-                let fb = self.fallback(&est, propagated);
+                let fb = self.fallback(k, &est, propagated);
                 let o = self.cbf.filter(fb, &est);
                 self.finish(k, o.u, o.h, v, true, swap, propagated)
             }
@@ -493,6 +501,16 @@ impl Gate {
             });
         }
         Some(ev)
+    }
+
+    /// The active command as applied: right after the fallback drove, it
+    /// starts from the averaged applied input (no step back to the law).
+    fn resumed(&mut self, mut c: CommandIn) -> CommandIn {
+        if self.was_fallback {
+            self.resume.start(self.u_avg - c.u);
+        }
+        c.u = self.resume.apply(c.u, self.cfg.dt);
+        c
     }
 
     fn watch_controller(&mut self, k: u64, veto: Option<Veto>) {

@@ -168,6 +168,9 @@ pub struct GateConfig {
     pub observer_timeout: u32,
     /// Consecutive fresh valid shadow commands before a swap takes effect.
     pub warmup: u32,
+    /// Cycles the fallback tracks the plan on a propagated estimate before
+    /// it brakes (the observer is being restarted meanwhile).
+    pub track_propagated: u32,
     /// Oldest a command may be when the gate decides (ns).
     pub max_age_ns: u64,
 }

@@ -190,6 +190,31 @@ impl Exec<'_> {
                 self.send(control_kind::STOP, ProcessKind::Controller, id as u64);
                 Vec::new()
             }
+            Action::SpawnObserver => {
+                let mut args = self.l.common();
+                args.push("--restart".into());
+                match spawn(self.l.bins, "eso", 0, &args, self.l.placement) {
+                    Ok(s) => self.children.push(s),
+                    Err(e) => self.alarm(cycle, "launcher", format!("observer restart: {e}")),
+                }
+                Vec::new()
+            }
+            Action::PlaceObserver => {
+                let (cpu, fifo) = (self.l.placement.cpu.get("eso").copied(), self.l.fifo);
+                if let Some(c) = self
+                    .children
+                    .iter_mut()
+                    .find(|c| c.name == "eso" && c.exited.is_none())
+                {
+                    c.place(
+                        "ready",
+                        cpu,
+                        fifo,
+                        "restarted observer, warmed up: chain stage".into(),
+                    );
+                }
+                Vec::new()
+            }
             Action::Alarm { cycle, text } => {
                 self.alarm(cycle, "launcher", text);
                 Vec::new()
@@ -263,7 +288,8 @@ impl Exec<'_> {
             }
             status_state::READY => {
                 self.locked.insert(s.pid, s.memory_locked != 0);
-                None
+                // Only a restarted observer reports READY during the run.
+                (s.process == ProcessKind::Eso as u32).then_some(Event::ObserverReady)
             }
             status_state::SWITCHED if from_safety => Some(Event::Switched {
                 from: s.prev_id,
@@ -280,6 +306,9 @@ impl Exec<'_> {
             }),
             status_state::CONTROLLER_RECOVERED if from_safety => {
                 Some(Event::Recovered { id: s.id })
+            }
+            status_state::OBSERVER_RECOVERED if from_safety => {
+                Some(Event::ObserverRecovered { cycle: s.last_seq })
             }
             status_state::SAFE_STOP if s.process == ProcessKind::Plant as u32 => {
                 self.alarm(
@@ -335,13 +364,7 @@ impl Exec<'_> {
                 }
                 "eso" => {
                     self.children[i].faulted = true;
-                    self.alarm(
-                        cycle,
-                        "launcher",
-                        format!(
-                            "observer exited ({how}): the safety filter propagates its estimate"
-                        ),
-                    );
+                    self.step(Event::ObserverExited { code, cycle });
                 }
                 "safety" => {
                     self.children[i].faulted = true;

@@ -15,6 +15,13 @@
 //! the warm-up) → the filter's SWITCHED → `Promote` the new id and `Retire`
 //! the old one (moved off the chain, then stopped). One swap runs at a time;
 //! further requests wait in a queue, in order.
+//!
+//! A lost observer (its process exited) is restarted the same way: spawned
+//! off the chain, it warms up on the live measurements and reports READY,
+//! then it gets the chain's placement. While it is down the controllers
+//! starve (no estimates): their silence is not theirs, so it starts no
+//! grace; the fallback tracks the plan on the safety filter's propagated
+//! estimate meanwhile.
 
 use std::collections::{BTreeMap, VecDeque};
 use std::path::PathBuf;
@@ -56,6 +63,12 @@ pub enum Event {
         gains: Option<PathBuf>,
         origin: Origin,
     },
+    /// The observer process exited (`code` None: killed by a signal).
+    ObserverExited { code: Option<i32>, cycle: u64 },
+    /// A restarted observer is warmed up (READY).
+    ObserverReady,
+    /// The safety filter receives estimates again.
+    ObserverRecovered { cycle: u64 },
     /// Time passed (nothing else happened).
     Tick,
 }
@@ -80,6 +93,10 @@ pub enum Action {
     /// Tell the safety filter's fallback to brake to rest (no controller
     /// is coming back).
     Brake,
+    /// Start a replacement observer off the chain, at normal priority.
+    SpawnObserver,
+    /// Give the restarted observer the chain's placement.
+    PlaceObserver,
     /// Report.
     Alarm { cycle: u64, text: String },
     /// Answer `slosh swap` request `seq` with the id started (0: refused).
@@ -134,6 +151,11 @@ pub struct Supervisor {
     /// Ids we retired (their exit is expected).
     retired: Vec<u32>,
     last_cycle: u64,
+    /// The observer is lost and being replaced: restarts started.
+    observer_lost: Option<u32>,
+    /// A controller silence reported while the observer was lost (held
+    /// back: its grace starts when the observer is back).
+    starved: Option<(u32, u64)>,
 }
 
 impl Supervisor {
@@ -151,6 +173,8 @@ impl Supervisor {
             lost: None,
             retired: Vec::new(),
             last_cycle: 0,
+            observer_lost: None,
+            starved: None,
         }
     }
 
@@ -232,13 +256,41 @@ impl Supervisor {
             }
             Event::Silent { id, cycle } => {
                 self.last_cycle = cycle;
-                if id == self.active && self.silent.is_none() {
+                if self.observer_lost.is_some() {
+                    self.starved = Some((id, cycle));
+                } else if id == self.active && self.silent.is_none() {
                     self.silent = Some((id, cycle, now_ns));
                 }
             }
             Event::Recovered { id } => {
                 if self.silent.is_some_and(|s| s.0 == id) {
                     self.silent = None;
+                }
+                if self.starved.is_some_and(|s| s.0 == id) {
+                    self.starved = None;
+                }
+            }
+            Event::ObserverExited { code, cycle } => {
+                self.last_cycle = self.last_cycle.max(cycle);
+                self.observer_exited(code, cycle, &mut out);
+            }
+            Event::ObserverReady => {
+                if self.observer_lost.is_some() {
+                    out.push(Action::PlaceObserver);
+                }
+            }
+            Event::ObserverRecovered { cycle } => {
+                if self.observer_lost.take().is_some() {
+                    out.push(Action::Alarm {
+                        cycle,
+                        text: "restarted observer publishes: estimates flow again".into(),
+                    });
+                }
+                // A controller still silent now is silent on its own.
+                if let Some((id, c)) = self.starved.take() {
+                    if id == self.active && self.silent.is_none() {
+                        self.silent = Some((id, c, now_ns));
+                    }
                 }
             }
             Event::Exited { id, code, cycle } => {
@@ -263,6 +315,32 @@ impl Supervisor {
             }
         }
         out
+    }
+
+    fn observer_exited(&mut self, code: Option<i32>, cycle: u64, out: &mut Vec<Action>) {
+        let how = code.map_or_else(|| "killed".to_string(), |c| format!("exit code {c}"));
+        let attempts = self.observer_lost.unwrap_or(0);
+        if attempts >= self.policy.max_attempts {
+            out.push(Action::Alarm {
+                cycle,
+                text: format!(
+                    "observer exited ({how}): not restarted after {attempts} attempts, the fallback brakes"
+                ),
+            });
+            return;
+        }
+        self.observer_lost = Some(attempts + 1);
+        // The controller went silent because its estimates stopped.
+        if let Some((id, c, _)) = self.silent.take() {
+            self.starved = Some((id, c));
+        }
+        out.push(Action::Alarm {
+            cycle,
+            text: format!(
+                "observer exited ({how}): restarting it; the fallback tracks the plan on the safety filter's propagated estimate"
+            ),
+        });
+        out.push(Action::SpawnObserver);
     }
 
     fn law_name(&self, id: u32) -> &'static str {
@@ -731,6 +809,71 @@ mod tests {
             );
             let spawned = a.iter().any(|x| matches!(x, Action::Spawn { .. }));
             assert_eq!(spawned, id < 4, "{id}: {a:?}");
+        }
+    }
+
+    #[test]
+    fn a_lost_observer_is_restarted_and_the_starved_controller_is_not() {
+        let mut s = sup(SilencePolicy::Restart);
+        // The filter reports the controller silent before the launcher sees
+        // the observer's exit: the silence becomes starvation.
+        s.step(0, Event::Silent { id: 1, cycle: 2005 });
+        let a = s.step(
+            10 * MS,
+            Event::ObserverExited {
+                code: None,
+                cycle: 2000,
+            },
+        );
+        assert!(matches!(&a[0], Action::Alarm { text, .. } if text.contains("restarting")));
+        assert_eq!(a[1], Action::SpawnObserver);
+        // Far past the grace: still no controller restart.
+        assert!(s.step(500 * MS, Event::Tick).is_empty());
+        assert_eq!(
+            s.step(510 * MS, Event::ObserverReady),
+            [Action::PlaceObserver]
+        );
+        // Estimates flow again; the controller answers again too.
+        let a = s.step(520 * MS, Event::ObserverRecovered { cycle: 2500 });
+        assert!(matches!(&a[..], [Action::Alarm { .. }]), "{a:?}");
+        assert!(s.step(521 * MS, Event::Recovered { id: 1 }).is_empty());
+        assert!(s.step(900 * MS, Event::Tick).is_empty());
+        assert_eq!(s.active(), 1);
+    }
+
+    #[test]
+    fn a_controller_still_silent_once_the_observer_is_back_is_restarted() {
+        let mut s = sup(SilencePolicy::Restart);
+        s.step(
+            0,
+            Event::ObserverExited {
+                code: None,
+                cycle: 1,
+            },
+        );
+        s.step(MS, Event::Silent { id: 1, cycle: 6 });
+        s.step(300 * MS, Event::ObserverRecovered { cycle: 300 });
+        // Its grace starts now, not at the silence report.
+        assert!(s.step(400 * MS, Event::Tick).is_empty());
+        let a = s.step(501 * MS, Event::Tick);
+        assert!(
+            a.iter().any(|x| matches!(x, Action::Spawn { id: 2, .. })),
+            "{a:?}"
+        );
+    }
+
+    #[test]
+    fn observer_restarts_are_bounded() {
+        let mut s = sup(SilencePolicy::Restart);
+        for i in 0..4u64 {
+            let a = s.step(
+                i * MS,
+                Event::ObserverExited {
+                    code: None,
+                    cycle: i,
+                },
+            );
+            assert_eq!(a.contains(&Action::SpawnObserver), i < 3, "{i}: {a:?}");
         }
     }
 }
