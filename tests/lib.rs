@@ -92,18 +92,65 @@ pub fn spawn_slosh_run(args: &[&str]) -> Child {
         .expect("spawn slosh run")
 }
 
-/// Run `slosh run ... --json` to completion and parse its one JSON object.
+/// Violations a test run may end with besides those it expects:
+/// stack-attributed deadline misses. This VM loses its CPUs for 10-250 ms
+/// now and then; misses are measured in bench/ (`bench/scripts/
+/// swap_kill.py`, `stack_latency`), not asserted by tests.
+pub const NOISE: &str = "deadline_misses";
+
+/// A finished `slosh run`/`slosh sim`: exit 0 with no violations, or exit
+/// 3 whose violations are all of the kinds `allowed` (or [`NOISE`]); any
+/// other exit fails. Returns the JSON if the command printed it.
+pub fn finished(o: &Output, allowed: &[&str]) -> Option<serde_json::Value> {
+    let err = String::from_utf8_lossy(&o.stderr);
+    let json: Option<serde_json::Value> = serde_json::from_slice(&o.stdout).ok();
+    let kinds: Vec<String> = match &json {
+        Some(v) => v["violations"]
+            .as_array()
+            .map(|a| {
+                a.iter()
+                    .map(|x| x["kind"].as_str().unwrap_or("?").to_string())
+                    .collect()
+            })
+            .unwrap_or_default(),
+        // Without --json: the one stderr line, reason by reason.
+        None => err
+            .lines()
+            .find_map(|l| l.strip_prefix("slosh: limits broken: "))
+            .map(|l| {
+                l.split("; ")
+                    .map(|r| {
+                        if r.contains("stack-attributed deadline misses") {
+                            NOISE.to_string()
+                        } else {
+                            r.to_string()
+                        }
+                    })
+                    .collect()
+            })
+            .unwrap_or_default(),
+    };
+    match o.status.code() {
+        Some(0) => assert!(kinds.is_empty(), "exit 0 with violations {kinds:?}"),
+        Some(3) => assert!(
+            !kinds.is_empty()
+                && kinds
+                    .iter()
+                    .all(|k| k == NOISE || allowed.contains(&k.as_str())),
+            "exit 3 with violations {kinds:?} (allowed {allowed:?}): {err}"
+        ),
+        c => panic!("exit {c:?}: {err}"),
+    }
+    json
+}
+
+/// Run `slosh run ... --json` to completion and parse its one JSON object
+/// (exit 0, or 3 for deadline misses only: [`finished`]).
 pub fn slosh_run_json(args: &[&str], timeout: Duration) -> serde_json::Value {
     let o = wait_output(spawn_slosh_run(args), timeout, "slosh run");
-    assert!(
-        o.status.success(),
-        "slosh run {args:?} failed ({:?}): {}",
-        o.status.code(),
-        String::from_utf8_lossy(&o.stderr)
-    );
-    serde_json::from_slice(&o.stdout).unwrap_or_else(|e| {
+    finished(&o, &[]).unwrap_or_else(|| {
         panic!(
-            "slosh run printed no JSON ({e}): {}",
+            "slosh run {args:?} printed no JSON: {}",
             String::from_utf8_lossy(&o.stdout)
         )
     })

@@ -343,8 +343,7 @@ fn every_stage_is_its_own_process_talking_through_iceoryx2() {
     seen.dedup();
     assert_eq!(seen.len(), 5, "{seen:?}");
     let o = wait_output(child, Duration::from_secs(60), "slosh run");
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let r: Value = serde_json::from_slice(&o.stdout).unwrap();
+    let r = finished(&o, &[]).expect("json");
     // The pids the launcher reports are the ones /proc showed.
     for p in r["processes"].as_array().unwrap() {
         assert!(kids.contains(&(p["pid"].as_u64().unwrap() as u32)));
@@ -401,6 +400,8 @@ fn two_stacks_side_by_side_do_not_cross_talk() {
         "lockstep",
         "--controller",
         "smc",
+        "--cbf",
+        "none",
         "--run",
         &rb,
         "--out",
@@ -409,18 +410,8 @@ fn two_stacks_side_by_side_do_not_cross_talk() {
     ]);
     let oa = wait_output(a, Duration::from_secs(120), "stack A");
     let ob = wait_output(b, Duration::from_secs(120), "stack B");
-    assert!(
-        oa.status.success(),
-        "{}",
-        String::from_utf8_lossy(&oa.stderr)
-    );
-    assert!(
-        ob.status.success(),
-        "{}",
-        String::from_utf8_lossy(&ob.stderr)
-    );
-    let ja: Value = serde_json::from_slice(&oa.stdout).unwrap();
-    let jb: Value = serde_json::from_slice(&ob.stdout).unwrap();
+    let ja = finished(&oa, &[]).expect("json");
+    let jb = finished(&ob, &[]).expect("json");
     assert_indices_equal(
         &ja,
         &in_process(Law::Tsmc, Some(CbfForm::ClosedForm)),

@@ -78,6 +78,10 @@ def one(case, hog, i):
         if h:
             h.kill()
             h.wait()
+    if not out.strip():
+        # A run that ended without its JSON is a result too: show why.
+        print(f"{case} {run}: no result (exit {p.returncode}): {err.strip()[-400:]}", file=sys.stderr)
+        return None
     r = json.loads(out)
     switched = [s for s in r["swaps"] if s["outcome"] == "switched"]
     killed = [a["cycle"] for a in r["alarms"] if "exited" in a.get("text", "")]
@@ -113,8 +117,13 @@ def main():
         return
     print("| case | load | runs | stack misses (each) | machine misses (each) | final error mm (max) | max abs(du) m/s² | request→switch ms | stale | safe stops | e2e p99 µs (median) |")
     print("|---|---|---|---|---|---|---|---|---|---|---|")
-    for key, rows in res.items():
+    for key, all_rows in res.items():
         case, load = key.split("/")
+        rows = [r for r in all_rows if r is not None]
+        if len(rows) < len(all_rows):
+            print(f"| {case} | {load} | {len(all_rows)} | {len(all_rows) - len(rows)} run(s) ended without a result | | | | | | | |")
+        if not rows:
+            continue
         rts = [x for r in rows for x in r["request_to_switch_ms"]]
         print(f"| {case} | {load} | {len(rows)} | {' '.join(str(r['misses_stack']) for r in rows)} "
               f"| {' '.join(str(r['misses_machine']) for r in rows)} "

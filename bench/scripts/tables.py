@@ -11,12 +11,14 @@ import subprocess
 import sys
 
 RUNS = {
-    "sec43": [("TSMC", ["--controller", "tsmc"]), ("LMPC", ["--controller", "lmpc"]),
-              ("SMC", ["--controller", "smc"]), ("LQR", ["--controller", "lqr"])],
-    "sec44": [("TSMC (no CBF)", ["--controller", "tsmc"]),
+    "sec43": [("TSMC", ["--controller", "tsmc", "--cbf", "none"]),
+              ("LMPC", ["--controller", "lmpc", "--cbf", "none"]),
+              ("SMC", ["--controller", "smc", "--cbf", "none"]),
+              ("LQR", ["--controller", "lqr", "--cbf", "none"])],
+    "sec44": [("TSMC (no CBF)", ["--controller", "tsmc", "--cbf", "none"]),
               ("TSMC-CBF closed form", ["--controller", "tsmc", "--cbf", "closed-form"]),
               ("TSMC-CBF QP", ["--controller", "tsmc", "--cbf", "qp"]),
-              ("LMPC (hard η̄)", ["--controller", "lmpc"]),
+              ("LMPC (hard η̄)", ["--controller", "lmpc", "--cbf", "none"]),
               ("LMPC + CBF QP", ["--controller", "lmpc", "--cbf", "qp"])],
 }
 NAMES = [("x1", "x_n (x1)"), ("y1", "y_n (y1)"), ("x0", "x_0"), ("y0", "y_0")]
@@ -31,8 +33,13 @@ def main():
     scen = sys.argv[1] if len(sys.argv) > 1 else "sec43"
     results = []
     for label, args in RUNS[scen]:
-        out = subprocess.run(["target/release/slosh", "sim", f"deploy/scenarios/{scen}.toml", *args,
-                              "--json"], check=True, capture_output=True, text=True).stdout
+        # Exit 3 (a limit broken, e.g. TSMC without the CBF on sec44) is a
+        # result for the table; anything else is a failure.
+        p = subprocess.run(["target/release/slosh", "sim", f"deploy/scenarios/{scen}.toml", *args,
+                            "--json"], capture_output=True, text=True)
+        if p.returncode not in (0, 3):
+            sys.exit(f"{label}: exit {p.returncode}: {p.stderr.strip()}")
+        out = p.stdout
         results.append((label, json.loads(out)))
     print("| Output | Strategy | ISE | ITSE | IAE | ITAE |")
     print("|---|---|---|---|---|---|")

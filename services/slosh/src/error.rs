@@ -2,13 +2,17 @@
 
 use std::fmt;
 
-/// A failed command: bad input (exit 2) or a failure while running (exit 1).
+/// A failed command: bad input (exit 2), a failure while running (exit 1),
+/// or done but a limit was broken (exit 3).
 #[derive(Debug)]
 pub enum CliError {
     /// The user's input is wrong: file, field and reason in one line.
     Input(String),
     /// The command ran and failed (I/O, infeasible problem, solver failure).
     Failed(String),
+    /// The command finished and printed its result, but the result broke a
+    /// limit: the reasons, one line.
+    Violated(String),
 }
 
 impl CliError {
@@ -17,6 +21,7 @@ impl CliError {
         match self {
             CliError::Input(_) => 2,
             CliError::Failed(_) => 1,
+            CliError::Violated(_) => 3,
         }
     }
 }
@@ -25,6 +30,7 @@ impl fmt::Display for CliError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
             CliError::Input(m) | CliError::Failed(m) => f.write_str(m),
+            CliError::Violated(m) => write!(f, "limits broken: {m}"),
         }
     }
 }

@@ -13,7 +13,17 @@ pub use error::CliError;
 
 /// Move open liquid containers fast without spilling.
 #[derive(Parser)]
-#[command(name = "slosh", version, about)]
+#[command(
+    name = "slosh",
+    version,
+    about,
+    after_help = "Exit codes: 0 done and within every limit; 1 the program failed; \
+2 bad input (one line: file, field, reason); 3 (run, sim) done but a limit was \
+broken: peak sloshing above limits.eta_max, final error above \
+loop.goal_tolerance_m, the plant's safe stop, or (realtime) more \
+stack-attributed deadline misses than loop.max_stack_misses; the reasons are \
+on one stderr line and in the JSON's \"violations\"."
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,

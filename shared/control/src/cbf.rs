@@ -86,6 +86,18 @@ impl FromStr for CbfForm {
     }
 }
 
+/// The safety filter a command line asks for: `closed-form`, `qp` or
+/// `none` (no filter: valid commands pass unmodified).
+pub fn parse_filter(s: &str) -> Result<Option<CbfForm>, String> {
+    if s.eq_ignore_ascii_case("none") {
+        Ok(None)
+    } else {
+        s.parse::<CbfForm>()
+            .map(Some)
+            .map_err(|e| format!("{e} (or none)"))
+    }
+}
+
 /// Why a nominal command was refused.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub enum Refusal {

@@ -486,6 +486,12 @@ pub struct Loop {
     pub plant_substeps: usize,
     /// Time simulated after the planned arrival (s), to see residual sloshing.
     pub settle_s: f64,
+    /// Final container position error a run may end with (m); beyond it
+    /// `slosh run` and `slosh sim` exit 3.
+    pub goal_tolerance_m: f64,
+    /// Stack-attributed deadline misses a realtime run may have; beyond it
+    /// `slosh run` exits 3.
+    pub max_stack_misses: u64,
 }
 
 impl Default for Loop {
@@ -494,6 +500,8 @@ impl Default for Loop {
             rate_hz: 1000.0,
             plant_substeps: 4,
             settle_s: 2.0,
+            goal_tolerance_m: 0.02,
+            max_stack_misses: 0,
         }
     }
 }

@@ -412,6 +412,7 @@ pub(crate) fn validate_rest(s: &Scenario, _p: &slosh_model::Params) -> Result<()
         ));
     }
     non_negative("loop.settle_s", lp.settle_s)?;
+    positive("loop.goal_tolerance_m", lp.goal_tolerance_m)?;
 
     // Faults.
     let f = &s.faults;

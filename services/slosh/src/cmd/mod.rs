@@ -8,3 +8,4 @@ pub mod run;
 pub mod sim;
 pub mod simulate_input;
 pub mod swap;
+pub mod verdict;

@@ -32,7 +32,7 @@ use slosh_wire::clock::set_affinity;
 use slosh_wire::RunName;
 
 use args::{bin_dir, parse_affinity};
-pub use args::{parse_swap, Args};
+pub use args::{parse_swap, Args, Mode};
 pub use lock::RunLock;
 use report::{report, shm_leftovers};
 
@@ -142,7 +142,7 @@ pub fn run(a: Args) -> Result<(), CliError> {
         let _ = slosh_wire::release_run(&run);
         leftovers = shm_leftovers(&run);
     }
-    report(&a, &run, &out, outcome, leftovers, wall_s)
+    report(&a, &scenario, &run, &out, outcome, leftovers, wall_s)
 }
 
 /// What the supervised run produced, before reading the files.

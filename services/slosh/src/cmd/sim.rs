@@ -6,7 +6,9 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
+use crate::cmd::verdict::{verdict, violations, RunEnd, Violation};
 use serde::Serialize;
+use slosh_control::cbf::parse_filter;
 use slosh_control::gated::{self, LoopEvent};
 use slosh_control::sim::{self, SimResult};
 use slosh_control::{AxisIndices, CbfForm, Law};
@@ -24,9 +26,10 @@ pub struct Args {
     /// Tracking law: tsmc, smc, lqr or lmpc.
     #[arg(long, value_parser = clap::builder::ValueParser::new(parse_law))]
     pub controller: Law,
-    /// CBF safety filter: closed-form (3.68)-(3.70) or qp (3.67).
-    #[arg(long, value_parser = clap::builder::ValueParser::new(parse_cbf))]
-    pub cbf: Option<CbfForm>,
+    /// CBF safety filter: closed-form (3.68)-(3.70), qp (3.67) or none.
+    // `std::option::Option`: clap's value is the Option (none = no filter).
+    #[arg(long, default_value = "closed-form", value_parser = clap::builder::ValueParser::new(parse_filter))]
+    pub cbf: std::option::Option<CbfForm>,
     /// Disturbance seed (default: the scenario's disturbance.seed).
     #[arg(long)]
     pub seed: Option<u64>,
@@ -51,10 +54,6 @@ fn parse_law(s: &str) -> Result<Law, String> {
     s.parse()
 }
 
-fn parse_cbf(s: &str) -> Result<CbfForm, String> {
-    s.parse()
-}
-
 #[derive(Serialize)]
 struct Indices4 {
     x1: AxisIndices,
@@ -65,6 +64,8 @@ struct Indices4 {
 
 #[derive(Serialize)]
 struct Report<'a> {
+    schema: u32,
+    violations: Vec<Violation>,
     scenario: &'a str,
     controller: &'a str,
     cbf: Option<&'a str>,
@@ -145,7 +146,10 @@ fn run_gated(a: &Args, s: &Scenario, plan: &slosh_plan::Plan, seed: u64) -> Resu
         .iter()
         .map(|w| serde_json::json!({"cycle": w.cycle, "from_id": w.from, "to_id": w.to, "du": w.du, "outcome": w.outcome}))
         .collect();
+    let broken = violations(s, &end_of(&i));
     let v = serde_json::json!({
+        "schema": 1,
+        "violations": broken,
         "scenario": s.name,
         "controller": a.controller.name(),
         "cbf": a.cbf.map(|c| c.name()),
@@ -167,7 +171,7 @@ fn run_gated(a: &Args, s: &Scenario, plan: &slosh_plan::Plan, seed: u64) -> Resu
     });
     if a.json {
         println!("{v}");
-        return Ok(());
+        return verdict(&broken);
     }
     println!(
         "scenario {} ({}), controller {} with {} event(s), cbf {}, seed {}",
@@ -191,7 +195,17 @@ fn run_gated(a: &Args, s: &Scenario, plan: &slosh_plan::Plan, seed: u64) -> Resu
         i.final_error * 1e3,
         res.fallback_cycles
     );
-    Ok(())
+    verdict(&broken)
+}
+
+/// The limits a simulation is judged by (no safe stop, no deadlines).
+fn end_of(i: &slosh_control::IndicesSummary) -> RunEnd {
+    RunEnd {
+        max_eta: i.max_eta,
+        final_error: Some(i.final_error),
+        safe_stop_from: None,
+        misses_stack: None,
+    }
 }
 
 /// Run `slosh sim`.
@@ -213,7 +227,10 @@ pub fn run(a: Args) -> Result<(), CliError> {
     let min_h = a
         .cbf
         .map(|_| res.rows.iter().map(|r| r.h).fold(f64::INFINITY, f64::min));
+    let broken = violations(&s, &end_of(&i));
     let r = Report {
+        schema: 1,
+        violations: broken.clone(),
         scenario: &s.name,
         controller: res.controller,
         cbf: a.cbf.map(|c| c.name()),
@@ -241,7 +258,7 @@ pub fn run(a: Args) -> Result<(), CliError> {
     if a.json {
         let text = serde_json::to_string(&r).map_err(|e| CliError::Failed(e.to_string()))?;
         let _ = writeln!(std::io::stdout().lock(), "{text}");
-        return Ok(());
+        return verdict(&broken);
     }
     let mut o = std::io::stdout().lock();
     let _ = writeln!(
@@ -294,5 +311,5 @@ pub fn run(a: Args) -> Result<(), CliError> {
     if let Some(out) = &a.out {
         let _ = writeln!(o, "  wrote            {}", out.display());
     }
-    Ok(())
+    verdict(&broken)
 }

@@ -3,6 +3,7 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
+use slosh_control::cbf::parse_filter;
 use slosh_control::{CbfForm, Law};
 use slosh_wire::clock::cpus;
 
@@ -47,9 +48,10 @@ pub struct Args {
     /// Tracking law: tsmc, smc, lqr or lmpc.
     #[arg(long, default_value = "tsmc", value_parser = clap::builder::ValueParser::new(parse_law))]
     pub controller: Law,
-    /// CBF safety filter: closed-form (3.68)-(3.70) or qp (3.67); none if absent.
-    #[arg(long, value_parser = clap::builder::ValueParser::new(parse_cbf))]
-    pub cbf: Option<CbfForm>,
+    /// CBF safety filter: closed-form (3.68)-(3.70), qp (3.67) or none.
+    // `std::option::Option`: clap's value is the Option (none = no filter).
+    #[arg(long, default_value = "closed-form", value_parser = clap::builder::ValueParser::new(parse_filter))]
+    pub cbf: std::option::Option<CbfForm>,
     /// Run for this many seconds of plan time instead of the move plus loop.settle_s.
     #[arg(long)]
     pub duration: Option<f64>,
@@ -116,10 +118,6 @@ pub fn parse_swap(s: &str) -> Result<(Law, f64), String> {
 }
 
 fn parse_law(s: &str) -> Result<Law, String> {
-    s.parse()
-}
-
-fn parse_cbf(s: &str) -> Result<CbfForm, String> {
     s.parse()
 }
 

@@ -8,8 +8,10 @@ use slosh_wire::stats::{table_header, table_row, Latency, Summary};
 use slosh_wire::RunName;
 
 use super::canary;
-use super::{Args, Outcome};
+use super::{Args, Mode, Outcome};
+use crate::cmd::verdict::{verdict, violations, RunEnd};
 use crate::CliError;
+use slosh_scenario::Scenario;
 
 /// iceoryx2 files of this run still present (the test of a clean stop).
 pub fn shm_leftovers(run: &RunName) -> Vec<String> {
@@ -53,6 +55,7 @@ fn keys(s: &Value) -> Value {
 
 pub fn report(
     a: &Args,
+    scenario: &Scenario,
     run: &RunName,
     out: &Path,
     o: Outcome,
@@ -135,7 +138,19 @@ pub fn report(
     alarms.sort_by_key(|a| a["cycle"].as_u64().unwrap_or(0));
     let zero_vetoes = json!({"non_finite": 0, "out_of_bounds": 0, "stale": 0,
         "wrong_controller": 0, "cbf_modified": 0, "missing": 0});
+    // The goal is judged only if the run lasted the whole move.
+    let ran_s = plant["cycles"].as_f64().unwrap_or(0.0) * o.period_ns as f64 * 1e-9;
+    let whole_move = ran_s + 1e-9 >= plant["t_f"].as_f64().unwrap_or(f64::INFINITY);
+    let verdict_on = RunEnd {
+        max_eta: ind["max_eta"].as_f64().unwrap_or(f64::NAN),
+        final_error: whole_move.then(|| ind["final_error"].as_f64().unwrap_or(f64::NAN)),
+        safe_stop_from: plant["safe_stop_from"].as_u64(),
+        misses_stack: (a.mode == Mode::Realtime).then_some(stack),
+    };
+    let broken = violations(scenario, &verdict_on);
     let result = json!({
+        "schema": 1,
+        "violations": broken,
         "run": run.as_str(),
         "mode": a.mode.name(),
         "scenario": a.scenario.display().to_string(),
@@ -208,7 +223,7 @@ pub fn report(
             leftovers.join(" ")
         )));
     }
-    Ok(())
+    verdict(&broken)
 }
 
 fn summary_of(v: &Value) -> Summary {

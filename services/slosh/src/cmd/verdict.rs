@@ -1,0 +1,129 @@
+//! What a finished `slosh run` or `slosh sim` broke: the limits a result is
+//! judged by (exit code 3 and `"violations"` in the JSON), defined once.
+
+use serde::Serialize;
+use slosh_scenario::Scenario;
+
+use crate::CliError;
+
+/// One broken limit.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Violation {
+    /// `eta`, `final_error`, `safe_stop` or `deadline_misses`.
+    pub kind: &'static str,
+    /// One line for people.
+    pub text: String,
+}
+
+/// What the limits are checked on.
+#[derive(Debug, Clone, Copy)]
+pub struct RunEnd {
+    /// Peak sloshing height (m).
+    pub max_eta: f64,
+    /// Final container position error (m); None when the run stopped
+    /// before the end of the move (`--duration`, Ctrl-C).
+    pub final_error: Option<f64>,
+    /// Cycle at which the plant latched its safe stop.
+    pub safe_stop_from: Option<u64>,
+    /// Stack-attributed deadline misses (realtime runs only).
+    pub misses_stack: Option<u64>,
+}
+
+/// The limits of `s` that `o` broke, in a fixed order.
+pub fn violations(s: &Scenario, o: &RunEnd) -> Vec<Violation> {
+    let mut v = Vec::new();
+    // NaN (a diverged run) breaks every limit it is compared with.
+    if o.max_eta.is_nan() || o.max_eta > s.limits.eta_max {
+        v.push(Violation {
+            kind: "eta",
+            text: format!(
+                "peak sloshing {:.2} mm > limits.eta_max {:.2} mm",
+                o.max_eta * 1e3,
+                s.limits.eta_max * 1e3
+            ),
+        });
+    }
+    if let Some(e) = o
+        .final_error
+        .filter(|e| e.is_nan() || *e > s.loop_.goal_tolerance_m)
+    {
+        v.push(Violation {
+            kind: "final_error",
+            text: format!(
+                "final error {:.1} mm > loop.goal_tolerance_m {:.1} mm",
+                e * 1e3,
+                s.loop_.goal_tolerance_m * 1e3
+            ),
+        });
+    }
+    if let Some(k) = o.safe_stop_from {
+        v.push(Violation {
+            kind: "safe_stop",
+            text: format!("the plant latched its safe stop at cycle {k}"),
+        });
+    }
+    if let Some(n) = o.misses_stack.filter(|&n| n > s.loop_.max_stack_misses) {
+        v.push(Violation {
+            kind: "deadline_misses",
+            text: format!(
+                "{n} stack-attributed deadline misses > loop.max_stack_misses {}",
+                s.loop_.max_stack_misses
+            ),
+        });
+    }
+    v
+}
+
+/// Exit 3 with the reasons on one line if any limit was broken.
+pub fn verdict(v: &[Violation]) -> Result<(), CliError> {
+    if v.is_empty() {
+        return Ok(());
+    }
+    let texts: Vec<&str> = v.iter().map(|x| x.text.as_str()).collect();
+    Err(CliError::Violated(texts.join("; ")))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn scenario() -> Scenario {
+        Scenario::load(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../../deploy/scenarios/sec43.toml"
+        ))
+        .unwrap()
+    }
+
+    #[test]
+    fn each_limit_is_named_and_a_clean_result_passes() {
+        let s = scenario();
+        let ok = RunEnd {
+            max_eta: 0.5 * s.limits.eta_max,
+            final_error: Some(1e-5),
+            safe_stop_from: None,
+            misses_stack: Some(0),
+        };
+        assert!(violations(&s, &ok).is_empty());
+        assert!(verdict(&[]).is_ok());
+        let bad = RunEnd {
+            max_eta: 2.0 * s.limits.eta_max,
+            final_error: Some(f64::NAN),
+            safe_stop_from: Some(1234),
+            misses_stack: Some(s.loop_.max_stack_misses + 1),
+        };
+        let v = violations(&s, &bad);
+        let kinds: Vec<_> = v.iter().map(|x| x.kind).collect();
+        assert_eq!(
+            kinds,
+            ["eta", "final_error", "safe_stop", "deadline_misses"]
+        );
+        let e = verdict(&v).unwrap_err();
+        assert_eq!(e.exit_code(), 3);
+        let line = e.to_string();
+        assert!(
+            !line.contains('\n') && line.contains("cycle 1234"),
+            "{line}"
+        );
+    }
+}

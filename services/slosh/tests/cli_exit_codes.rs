@@ -1,0 +1,104 @@
+//! Exit codes that mean something: 0 done and within every limit, 2 bad
+//! input (one line), 3 done but a limit broken (the reasons in the JSON's
+//! `violations` and on one stderr line).
+
+use std::path::PathBuf;
+use std::process::{Command, Output};
+
+use serde_json::Value;
+
+fn slosh(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_slosh"))
+        .args(args)
+        .output()
+        .expect("run slosh")
+}
+
+fn scenario(name: &str) -> String {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join(format!("../../deploy/scenarios/{name}.toml"))
+        .display()
+        .to_string()
+}
+
+#[test]
+fn sec44_without_the_cbf_breaks_eta_max_and_exits_3() {
+    let o = slosh(&[
+        "sim",
+        &scenario("sec44"),
+        "--controller",
+        "tsmc",
+        "--cbf",
+        "none",
+        "--json",
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(3), "{err}");
+    assert_eq!(err.lines().count(), 1, "{err:?}");
+    assert!(
+        err.contains("limits broken") && err.contains("eta_max"),
+        "{err}"
+    );
+    let v: Value = serde_json::from_slice(&o.stdout).expect("the result is printed too");
+    assert_eq!(v["schema"], 1);
+    let kinds: Vec<&str> = v["violations"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x["kind"].as_str().unwrap())
+        .collect();
+    assert_eq!(kinds, ["eta"], "{}", v["violations"]);
+    assert!(v["max_eta"].as_f64().unwrap() > v["eta_max"].as_f64().unwrap());
+}
+
+#[test]
+fn the_default_cbf_keeps_sec44_within_its_limits_and_exits_0() {
+    let o = slosh(&["sim", &scenario("sec44"), "--controller", "tsmc", "--json"]);
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let v: Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["cbf"], "closed-form");
+    assert_eq!(v["violations"], serde_json::json!([]));
+    assert!(v["max_eta"].as_f64().unwrap() <= v["eta_max"].as_f64().unwrap());
+}
+
+#[test]
+fn a_final_error_beyond_the_tolerance_exits_3() {
+    // The same sec43 move with a goal tolerance no controller meets.
+    let dir = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string(scenario("sec43")).unwrap();
+    let tight = if text.contains("[loop]") {
+        text.replace("[loop]", "[loop]\ngoal_tolerance_m = 1e-12")
+    } else {
+        format!("{text}\n[loop]\ngoal_tolerance_m = 1e-12\n")
+    };
+    let p = dir.path().join("tight.toml");
+    std::fs::write(&p, tight).unwrap();
+    let o = slosh(&["sim", p.to_str().unwrap(), "--controller", "tsmc", "--json"]);
+    assert_eq!(o.status.code(), Some(3));
+    let v: Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(
+        v["violations"][0]["kind"], "final_error",
+        "{}",
+        v["violations"]
+    );
+}
+
+#[test]
+fn a_bad_cbf_form_is_bad_input() {
+    let o = slosh(&[
+        "sim",
+        &scenario("sec43"),
+        "--controller",
+        "tsmc",
+        "--cbf",
+        "maybe",
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("--cbf") && err.contains("none"), "{err}");
+}
