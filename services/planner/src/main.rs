@@ -29,14 +29,19 @@ struct Args {
     /// Directory for statistics (default runs/<run>).
     #[arg(long)]
     out: Option<PathBuf>,
+    /// Publish a plan that breaks a limit (default: refuse it, exit 3).
+    #[arg(long)]
+    allow_infeasible: bool,
 }
 
 fn main() {
     main_with("slosh-planner", || run(Args::parse()))
 }
 
-/// Plan the scenario: the boxed trajectory and a JSON description.
-fn plan(s: &Scenario) -> Result<(Box<Trajectory>, serde_json::Value), ProcError> {
+/// Plan the scenario: the boxed trajectory, a JSON description and the
+/// limits it breaks.
+#[allow(clippy::type_complexity)]
+fn plan(s: &Scenario) -> Result<(Box<Trajectory>, serde_json::Value, Vec<String>), ProcError> {
     let t0 = Instant::now();
     let p = slosh_plan::plan_scenario(s).map_err(|e| ProcError::Input(format!("plan: {e}")))?;
     let info = json!({
@@ -46,8 +51,9 @@ fn plan(s: &Scenario) -> Result<(Box<Trajectory>, serde_json::Value), ProcError>
         "solve_ms": t0.elapsed().as_secs_f64() * 1e3,
         "max_eta_planned": p.max_eta_planned,
         "feasible": p.feasible,
+        "infeasible_because": p.infeasible_because,
     });
-    Ok((p.trajectory, info))
+    Ok((p.trajectory, info, p.infeasible_because))
 }
 
 fn run(args: Args) -> Result<(), ProcError> {
@@ -57,7 +63,14 @@ fn run(args: Args) -> Result<(), ProcError> {
     let member = Member::join(&run, ProcessKind::Planner, 0)?;
     let traj_pub = member.stack().publisher::<TrajectorySample>()?;
 
-    let (trajectory, info) = plan(&scenario)?;
+    let (trajectory, info, broken) = plan(&scenario)?;
+    let allowed = args.allow_infeasible || scenario.planner.allow_infeasible;
+    if !broken.is_empty() && !allowed {
+        return Err(ProcError::Violated(format!(
+            "plan infeasible: {}",
+            broken.join("; ")
+        )));
+    }
     traj_pub
         .send_trajectory(1, &trajectory)
         .map_err(|e| ProcError::Failed(format!("trajectory: {e}")))?;

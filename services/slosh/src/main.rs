@@ -18,8 +18,9 @@ pub use error::CliError;
     version,
     about,
     after_help = "Exit codes: 0 done and within every limit; 1 the program failed; \
-2 bad input (one line: file, field, reason); 3 (run, sim) done but a limit was \
-broken: peak sloshing above limits.eta_max, final error above \
+2 bad input (one line: file, field, reason); 3 (plan, sim, run) done but a \
+limit was broken: an infeasible plan (run refuses it unless \
+--allow-infeasible), peak sloshing above limits.eta_max, final error above \
 loop.goal_tolerance_m, the plant's safe stop, or (realtime) more \
 stack-attributed deadline misses than loop.max_stack_misses; the reasons are \
 on one stderr line and in the JSON's \"violations\"."

@@ -102,3 +102,59 @@ fn a_bad_cbf_form_is_bad_input() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(err.contains("--cbf") && err.contains("none"), "{err}");
 }
+
+/// sec44 squeezed into 3 s: the rest-to-rest plan breaks η̄ max and u max.
+fn infeasible(dir: &std::path::Path) -> String {
+    let text = std::fs::read_to_string(scenario("sec44")).unwrap();
+    let squeezed = text
+        .replace("t_f = 9.0", "t_f = 3.0")
+        .replace("allow_infeasible = true", "allow_infeasible = false");
+    assert_ne!(text, squeezed, "sec44 no longer sets t_f = 9.0");
+    let p = dir.join("squeezed.toml");
+    std::fs::write(&p, squeezed).unwrap();
+    p.display().to_string()
+}
+
+#[test]
+fn an_infeasible_plan_exits_3_naming_the_limits() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = infeasible(dir.path());
+    let o = slosh(&["plan", &p, "--json"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(3), "{err}");
+    assert!(
+        err.contains("plan infeasible") && err.contains("limits."),
+        "{err}"
+    );
+    let v: Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["feasible"], false);
+    assert_eq!(v["violations"][0]["kind"], "plan");
+}
+
+#[test]
+fn slosh_run_refuses_an_infeasible_plan_before_the_loop_starts() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = infeasible(dir.path());
+    let out = dir.path().join("out");
+    let run = format!("infeasible-{}", std::process::id());
+    let o = slosh(&[
+        "run",
+        &p,
+        "--mode",
+        "lockstep",
+        "--run",
+        &run,
+        "--out",
+        out.to_str().unwrap(),
+        "--json",
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(3), "{err}");
+    assert!(
+        err.contains("plan infeasible"),
+        "the planner's reasons: {err}"
+    );
+    assert!(err.contains("--allow-infeasible"), "{err}");
+    // No cycle ran: the plant wrote no statistics.
+    assert!(!out.join("plant.json").exists());
+}

@@ -87,6 +87,8 @@ pub struct Plan {
     pub min_clearance: Option<f64>,
     /// Every limit holds (η̄, u, velocity, obstacles), dense check at 1 ms.
     pub feasible: bool,
+    /// The limits the plan breaks, one line each (empty when feasible).
+    pub infeasible_because: Vec<String>,
     /// Peaks of the dense check.
     pub peaks: check::Peaks,
     /// SOCPs solved (0 for r2r).
@@ -100,6 +102,40 @@ pub struct Plan {
     /// Peak true η̄ with u_r applied open loop to the nonlinear plant (2.19)
     /// from rest, over [0, t_f + 2 s] (m).
     pub max_eta_true: f64,
+}
+
+/// The limits of `s` the dense-check peaks break, one line each.
+fn broken_limits(pk: &check::Peaks, s: &Scenario) -> Vec<String> {
+    let tol = 1e-9;
+    let mut v = Vec::new();
+    if pk.eta > s.limits.eta_max * (1.0 + tol) {
+        v.push(format!(
+            "planned peak sloshing {:.3} mm > limits.eta_max {:.3} mm",
+            pk.eta * 1e3,
+            s.limits.eta_max * 1e3
+        ));
+    }
+    for (a, axis) in ["x", "y"].iter().enumerate() {
+        if pk.u[a] > s.limits.u_max[a] * (1.0 + tol) {
+            v.push(format!(
+                "planned |u_{axis}| {:.3} m/s² > limits.u_max {:.3}",
+                pk.u[a], s.limits.u_max[a]
+            ));
+        }
+        if pk.v[a] > s.limits.v_max[a] * (1.0 + tol) {
+            v.push(format!(
+                "planned |v_{axis}| {:.3} m/s > limits.v_max {:.3}",
+                pk.v[a], s.limits.v_max[a]
+            ));
+        }
+    }
+    if pk.clearance < -tol {
+        v.push(format!(
+            "the plan enters an inflated obstacle by {:.1} mm",
+            -pk.clearance * 1e3
+        ));
+    }
+    v
 }
 
 /// Relative margin the true-η̄ guard keeps below η̄max.
@@ -204,12 +240,8 @@ pub fn plan_scenario_with(s: &Scenario, opts: &timeopt::ToOptions) -> Result<Pla
     let run = sim::simulate_trajectory(&params, &traj, 2.0, 1e-4)?;
     let max_eta_true = run.iter().map(|r| r.eta).fold(0.0, f64::max);
     let pk = check::peaks(&*traj, 1e-3, &s.obstacles, inflate);
-    let tol = 1e-9;
-    let feasible = pk.eta <= s.limits.eta_max * (1.0 + tol)
-        && (0..2).all(|a| {
-            pk.u[a] <= s.limits.u_max[a] * (1.0 + tol) && pk.v[a] <= s.limits.v_max[a] * (1.0 + tol)
-        })
-        && pk.clearance >= -tol;
+    let broken = broken_limits(&pk, s);
+    let feasible = broken.is_empty();
     Ok(Plan {
         t_f: traj.t_f,
         trajectory: traj,
@@ -219,6 +251,7 @@ pub fn plan_scenario_with(s: &Scenario, opts: &timeopt::ToOptions) -> Result<Pla
         max_eta_planned: pk.eta,
         min_clearance: (!s.obstacles.is_empty()).then_some(pk.clearance),
         feasible,
+        infeasible_because: broken,
         peaks: pk,
         socp_solves: solves,
         t_f_nominal,

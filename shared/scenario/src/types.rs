@@ -251,6 +251,10 @@ pub struct Planner {
     pub r: usize,
     /// Safety margin added to the container radius when inflating obstacles (m).
     pub margin: f64,
+    /// Accept a plan that breaks a limit (an experiment that relies on the
+    /// closed loop, e.g. the CBF, to keep it): no exit 3 for the plan, and
+    /// `slosh run` runs it.
+    pub allow_infeasible: bool,
 }
 
 impl Default for Planner {
@@ -261,6 +265,7 @@ impl Default for Planner {
             t_f: None,
             r: 3,
             margin: 0.05,
+            allow_infeasible: false,
         }
     }
 }

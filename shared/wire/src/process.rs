@@ -25,6 +25,9 @@ pub enum ProcError {
     /// A signal or STOP arrived before the run started: leave quietly.
     #[error("stopped")]
     Stopped,
+    /// Done, but the result breaks a limit (the planner's infeasible plan).
+    #[error("{0}")]
+    Violated(String),
 }
 
 impl From<WireError> for ProcError {
@@ -52,6 +55,7 @@ impl ProcError {
             ProcError::Input(_) => 2,
             ProcError::Failed(_) => 1,
             ProcError::Stopped => 0,
+            ProcError::Violated(_) => 3,
         }
     }
 }

@@ -8,6 +8,7 @@ use slosh_model::Reference;
 use slosh_plan::{plan_scenario, Plan, PlanError};
 use slosh_scenario::Scenario;
 
+use crate::cmd::verdict::{plan_violation, verdict, Violation};
 use crate::CliError;
 
 /// Arguments of `slosh plan`.
@@ -25,6 +26,8 @@ pub struct Args {
 
 #[derive(Serialize)]
 struct Report<'a> {
+    schema: u32,
+    violations: Vec<Violation>,
     scenario: &'a str,
     method: &'a str,
     t_f: f64,
@@ -81,7 +84,10 @@ pub fn run(a: Args) -> Result<(), CliError> {
     if let Some(out) = &a.out {
         write_csv(out, &plan)?;
     }
+    let broken: Vec<Violation> = plan_violation(&s, &plan).into_iter().collect();
     let r = Report {
+        schema: 1,
+        violations: broken.clone(),
         scenario: &s.name,
         method: plan.method,
         t_f: plan.t_f,
@@ -102,7 +108,7 @@ pub fn run(a: Args) -> Result<(), CliError> {
     if a.json {
         let text = serde_json::to_string(&r).map_err(|e| CliError::Failed(e.to_string()))?;
         println!("{text}");
-        return Ok(());
+        return verdict(&broken);
     }
     let mut o = std::io::stdout().lock();
     let _ = writeln!(o, "scenario {} ({})", r.scenario, a.scenario.display());
@@ -155,5 +161,5 @@ pub fn run(a: Args) -> Result<(), CliError> {
     if let Some(out) = &a.out {
         let _ = writeln!(o, "  wrote            {}", out.display());
     }
-    Ok(())
+    verdict(&broken)
 }

@@ -6,7 +6,7 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use crate::cmd::verdict::{verdict, violations, RunEnd, Violation};
+use crate::cmd::verdict::{plan_violation, verdict, violations, RunEnd, Violation};
 use serde::Serialize;
 use slosh_control::cbf::parse_filter;
 use slosh_control::gated::{self, LoopEvent};
@@ -146,7 +146,8 @@ fn run_gated(a: &Args, s: &Scenario, plan: &slosh_plan::Plan, seed: u64) -> Resu
         .iter()
         .map(|w| serde_json::json!({"cycle": w.cycle, "from_id": w.from, "to_id": w.to, "du": w.du, "outcome": w.outcome}))
         .collect();
-    let broken = violations(s, &end_of(&i));
+    let mut broken = violations(s, &end_of(&i));
+    broken.extend(plan_violation(s, plan));
     let v = serde_json::json!({
         "schema": 1,
         "violations": broken,
@@ -227,7 +228,8 @@ pub fn run(a: Args) -> Result<(), CliError> {
     let min_h = a
         .cbf
         .map(|_| res.rows.iter().map(|r| r.h).fold(f64::INFINITY, f64::min));
-    let broken = violations(&s, &end_of(&i));
+    let mut broken = violations(&s, &end_of(&i));
+    broken.extend(plan_violation(&s, &plan));
     let r = Report {
         schema: 1,
         violations: broken.clone(),

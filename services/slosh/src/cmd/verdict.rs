@@ -74,6 +74,15 @@ pub fn violations(s: &Scenario, o: &RunEnd) -> Vec<Violation> {
     v
 }
 
+/// The plan broke a limit and the scenario does not accept that
+/// (`planner.allow_infeasible`); `slosh sim` and `slosh plan` go on and say so.
+pub fn plan_violation(s: &Scenario, p: &slosh_plan::Plan) -> Option<Violation> {
+    (!p.feasible && !s.planner.allow_infeasible).then(|| Violation {
+        kind: "plan",
+        text: format!("plan infeasible: {}", p.infeasible_because.join("; ")),
+    })
+}
+
 /// Exit 3 with the reasons on one line if any limit was broken.
 pub fn verdict(v: &[Violation]) -> Result<(), CliError> {
     if v.is_empty() {

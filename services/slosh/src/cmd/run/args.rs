@@ -52,6 +52,10 @@ pub struct Args {
     // `std::option::Option`: clap's value is the Option (none = no filter).
     #[arg(long, default_value = "closed-form", value_parser = clap::builder::ValueParser::new(parse_filter))]
     pub cbf: std::option::Option<CbfForm>,
+    /// Run a plan that breaks a limit (default: the planner refuses it and
+    /// the run exits 3 before the loop starts).
+    #[arg(long)]
+    pub allow_infeasible: bool,
     /// Run for this many seconds of plan time instead of the move plus loop.settle_s.
     #[arg(long)]
     pub duration: Option<f64>,

@@ -188,7 +188,13 @@ pub fn supervise(l: &Launch) -> Result<Outcome, CliError> {
         prepared.push((id, *s));
     }
     let mut plan: Vec<(&'static str, u32, Vec<String>)> = vec![
-        ("planner", 0, l.common()),
+        ("planner", 0, {
+            let mut v = l.common();
+            if l.a.allow_infeasible {
+                v.push("--allow-infeasible".into());
+            }
+            v
+        }),
         ("plant", 0, plant_args),
         ("eso", 0, l.common()),
         (
@@ -230,6 +236,10 @@ pub fn supervise(l: &Launch) -> Result<Outcome, CliError> {
         reap(&mut x.children, Duration::from_secs(3));
         if msg.contains("(exit code 2)") {
             Err(CliError::Input(msg))
+        } else if msg.starts_with("planner") && msg.contains("(exit code 3)") {
+            Err(CliError::Violated(
+                "the planner refused an infeasible plan (its reasons are above; --allow-infeasible runs it anyway)".into(),
+            ))
         } else {
             Err(CliError::Failed(msg))
         }
