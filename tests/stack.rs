@@ -467,14 +467,34 @@ fn a_process_with_another_layout_tag_is_refused() {
 #[test]
 fn bad_options_exit_2_with_one_line() {
     let _serial = serial();
-    for (args, needle) in [
+    let dir = scratch("badopts");
+    let gains = dir.join("gains.toml");
+    std::fs::write(&gains, "[tsmc]\nk1 = -1.0\n").unwrap();
+    let gains_s = gains.display().to_string();
+    let empty_bins = dir.join("no-binaries");
+    std::fs::create_dir_all(&empty_bins).unwrap();
+    let empty_s = empty_bins.display().to_string();
+    for (i, (args, needle)) in [
         (vec!["--affinity", "plant=99"], "--affinity"),
         (vec!["--affinity", "pump=0"], "unknown process 'pump'"),
         (vec!["--fifo", "120"], "--fifo"),
         (vec!["--duration", "0"], "--duration"),
         (vec!["--run", "bad/name"], "--run"),
-    ] {
-        let mut all = vec![sec43()];
+        (vec!["--inject", "boom@10"], "--inject"),
+        (vec!["--inject-swap", "nan@"], "--inject"),
+        (vec!["--gains", &gains_s], "gains.toml"),
+        (vec!["--bin-dir", &empty_s], "slosh-plant"),
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        let run = run_name(&format!("bad{i}"));
+        let out = dir.join(format!("out{i}"));
+        let out_s = out.display().to_string();
+        let mut all = vec![sec43(), "--out".into(), out_s];
+        if !args.contains(&"--run") {
+            all.extend(["--run".into(), run.clone()]);
+        }
         all.extend(args.iter().map(|s| s.to_string()));
         let refs: Vec<&str> = all.iter().map(String::as_str).collect();
         let o = wait_output(spawn_slosh_run(&refs), Duration::from_secs(30), "slosh run");
@@ -482,5 +502,16 @@ fn bad_options_exit_2_with_one_line() {
         assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
         assert!(err.contains(needle), "{args:?}: {err}");
         assert_eq!(err.trim().lines().count(), 1, "{args:?}: {err}");
+        // Refused before any process of the run started: none wrote its
+        // statistics and the run has no iceoryx2 files.
+        assert!(
+            !out.join("planner.json").exists(),
+            "{args:?}: a process ran"
+        );
+        assert!(
+            shm_files(&run).is_empty(),
+            "{args:?}: {:?}",
+            shm_files(&run)
+        );
     }
 }

@@ -66,14 +66,6 @@ pub fn run(a: Args) -> Result<(), CliError> {
         Some(r) => RunName::new(r).map_err(|e| CliError::Input(format!("--run: {e}")))?,
         None => RunName::sanitize(&scenario.name, &std::process::id().to_string()),
     };
-    let out = a
-        .out
-        .clone()
-        .unwrap_or_else(|| Path::new("runs").join(run.as_str()));
-    std::fs::create_dir_all(&out)
-        .map_err(|e| CliError::Input(format!("{}: {e}", out.display())))?;
-    let _lock = RunLock::take(&run)?;
-    slosh_wire::process::owner_only();
     let bins = bin_dir(&a)?;
     for name in [
         "slosh-plant",
@@ -82,13 +74,23 @@ pub fn run(a: Args) -> Result<(), CliError> {
         "slosh-safety",
         "slosh-planner",
     ] {
+        // Checked before anything starts; a wrong --bin-dir or an unbuilt
+        // workspace is the caller's input (exit 2).
         if !bins.join(name).is_file() {
-            return Err(CliError::Failed(format!(
+            return Err(CliError::Input(format!(
                 "{}: missing; build the workspace first (cargo build --workspace --release)",
                 bins.join(name).display()
             )));
         }
     }
+    let out = a
+        .out
+        .clone()
+        .unwrap_or_else(|| Path::new("runs").join(run.as_str()));
+    std::fs::create_dir_all(&out)
+        .map_err(|e| CliError::Input(format!("{}: {e}", out.display())))?;
+    let _lock = RunLock::take(&run)?;
+    slosh_wire::process::owner_only();
     // Files of an earlier run with this name (a crash) would be stale.
     for f in [
         "plant.json",
