@@ -24,7 +24,7 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 use bridge::{SafeStop, ServoBridge, SimBridge};
-use clap::{Parser, ValueEnum};
+use clap::Parser;
 use iceoryx2::prelude::*;
 use iceoryx2::waitset::{WaitSetAttachmentError, WaitSetRunResult};
 use serde_json::json;
@@ -40,15 +40,6 @@ use slosh_wire::stats::Latency;
 use slosh_wire::wake::WakeAt;
 use slosh_wire::*;
 
-/// Loop mode.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-enum Mode {
-    /// Paced by absolute-deadline sleeps at loop.rate_hz.
-    Realtime,
-    /// Advance when Actuation{k} arrived.
-    Lockstep,
-}
-
 /// The plant / servo bridge process of the slosh stack.
 #[derive(Parser)]
 #[command(name = "slosh-plant", version, about)]
@@ -60,7 +51,8 @@ struct Args {
     #[arg(long)]
     scenario: PathBuf,
     /// realtime or lockstep.
-    #[arg(long, value_enum, default_value_t = Mode::Realtime)]
+    /// realtime or lockstep.
+    #[arg(long, default_value = "realtime", value_parser = clap::builder::ValueParser::new(str::parse::<Mode>))]
     mode: Mode,
     /// Directory for statistics (default runs/<run>).
     #[arg(long)]
@@ -444,7 +436,7 @@ fn run(args: Args) -> Result<(), ProcError> {
         "pid": std::process::id(),
         "memory_locked": locked.is_ok(),
         "memory_lock_error": locked.as_ref().err(),
-        "mode": if realtime { "realtime" } else { "lockstep" },
+        "mode": args.mode.name(),
         "cycles": cycles,
         "planned_cycles": start.arg,
         "stopped_early": stopped,

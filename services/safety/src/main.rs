@@ -29,10 +29,11 @@
 use std::path::PathBuf;
 use std::time::Duration;
 
-use clap::{Parser, ValueEnum};
+use clap::Parser;
 use iceoryx2::prelude::*;
 use iceoryx2::waitset::WaitSetRunResult;
 use serde_json::json;
+use slosh_control::cbf::parse_filter;
 use slosh_control::gate::{AlarmKind, CommandIn, Gate, SwapOutcome, Veto};
 use slosh_control::gated::make_gate;
 use slosh_control::CbfForm;
@@ -47,27 +48,6 @@ use slosh_wire::stats::Latency;
 use slosh_wire::wake::WakeAt;
 use slosh_wire::*;
 
-/// Filter form.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-#[allow(clippy::enum_variant_names)] // the CLI names are the thesis' forms
-enum Form {
-    /// Explicit solution (3.68)-(3.70).
-    ClosedForm,
-    /// QP (3.67) with clarabel.
-    Qp,
-    /// No CBF: valid commands pass; the checks and the fallback remain.
-    None,
-}
-
-/// Loop mode (decides the give-up rule).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-enum Mode {
-    /// Give up on a command at 70 % of the period.
-    Realtime,
-    /// Wait for commands (500 ms give-up for a dead controller).
-    Lockstep,
-}
-
 /// The safety filter process of the slosh stack.
 #[derive(Parser)]
 #[command(name = "slosh-safety", version, about)]
@@ -79,13 +59,15 @@ struct Args {
     #[arg(long)]
     scenario: PathBuf,
     /// CBF form: closed-form, qp or none.
-    #[arg(long, value_enum, default_value_t = Form::ClosedForm)]
-    cbf: Form,
+    #[arg(long, default_value = "closed-form", value_parser = clap::builder::ValueParser::new(parse_filter))]
+    cbf: std::option::Option<CbfForm>,
     /// Id of the controller whose commands are applied first.
     #[arg(long, default_value_t = 1)]
     active: u32,
     /// realtime or lockstep.
-    #[arg(long, value_enum, default_value_t = Mode::Realtime)]
+    /// realtime (give up on a command at 70 % of the period) or lockstep
+    /// (wait for commands; 500 ms give-up for a dead controller).
+    #[arg(long, default_value = "realtime", value_parser = clap::builder::ValueParser::new(str::parse::<Mode>))]
     mode: Mode,
     /// Directory for statistics (default runs/<run>).
     #[arg(long)]
@@ -306,11 +288,7 @@ fn main() {
 
 fn run(args: Args) -> Result<(), ProcError> {
     let scenario = Scenario::load(&args.scenario).map_err(|e| ProcError::Input(e.to_string()))?;
-    let form = match args.cbf {
-        Form::ClosedForm => Some(CbfForm::ClosedForm),
-        Form::Qp => Some(CbfForm::Qp),
-        Form::None => None,
-    };
+    let form = args.cbf;
     let rate = scenario.loop_.rate_hz;
     let dt = 1.0 / rate;
     let period_ns = (1e9 / rate).round() as u64;

@@ -17,6 +17,7 @@
 
 pub mod alloc;
 pub mod clock;
+pub mod mode;
 pub mod process;
 pub mod samples;
 pub mod services;
@@ -24,6 +25,7 @@ pub mod stats;
 pub mod tag;
 pub mod wake;
 
+pub use mode::Mode;
 pub use process::ProcError;
 pub use samples::*;
 pub use services::{release_run, Member, Pub, RunName, Stack, Sub, Topic, WireError};

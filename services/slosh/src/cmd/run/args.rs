@@ -19,23 +19,7 @@ pub const DEFAULT_AFFINITY: &str =
 /// permitted the run goes on and says so.
 pub const DEFAULT_FIFO: i32 = 50;
 
-/// Loop mode.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum Mode {
-    /// The plant paces the loop with absolute-deadline sleeps.
-    Realtime,
-    /// The plant advances when Actuation{k} arrived (deterministic).
-    Lockstep,
-}
-
-impl Mode {
-    pub fn name(self) -> &'static str {
-        match self {
-            Mode::Realtime => "realtime",
-            Mode::Lockstep => "lockstep",
-        }
-    }
-}
+pub use slosh_wire::Mode;
 
 /// Arguments of `slosh run`.
 #[derive(clap::Args)]
@@ -43,7 +27,7 @@ pub struct Args {
     /// Scenario file (TOML).
     pub scenario: PathBuf,
     /// realtime (paced by the plant's clock) or lockstep (as fast as possible).
-    #[arg(long, value_enum, default_value_t = Mode::Realtime)]
+    #[arg(long, default_value = "realtime", value_parser = clap::builder::ValueParser::new(str::parse::<Mode>))]
     pub mode: Mode,
     /// Tracking law: tsmc, smc, lqr or lmpc.
     #[arg(long, default_value = "tsmc", value_parser = clap::builder::ValueParser::new(parse_law))]
