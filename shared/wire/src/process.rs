@@ -230,7 +230,14 @@ pub fn write_json(dir: &Path, name: &str, value: &serde_json::Value) -> Result<(
     let p = dir.join(name);
     let text = serde_json::to_string_pretty(value)
         .map_err(|e| ProcError::Failed(format!("{}: {e}", p.display())))?;
-    std::fs::write(&p, text).map_err(|e| ProcError::Failed(format!("{}: {e}", p.display())))
+    // Written whole or not at all: the launcher never reads half a file.
+    let tmp = dir.join(format!(".{name}.tmp"));
+    let fail = |e: std::io::Error| ProcError::Failed(format!("{}: {e}", p.display()));
+    std::fs::write(&tmp, text).map_err(fail)?;
+    std::fs::rename(&tmp, &p).map_err(|e| {
+        let _ = std::fs::remove_file(&tmp);
+        fail(e)
+    })
 }
 
 /// A stage's RUNNING heartbeat: a status every tenth of a second of cycles

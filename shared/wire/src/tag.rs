@@ -168,11 +168,18 @@ pub const LAYOUT_TAG: u64 = {
         Law::Lqr as u32,
         Law::Lmpc as u32,
         status_state::READY,
+        status_state::RUNNING,
+        status_state::DONE,
+        status_state::EXITED,
+        status_state::FAILED,
         status_state::SWITCHED,
         status_state::SWAP_REFUSED,
         status_state::CONTROLLER_SILENT,
+        status_state::OBSERVER_SILENT,
         status_state::SAFE_STOP,
         status_state::SWAP_STARTED,
+        status_state::CONTROLLER_RECOVERED,
+        status_state::OBSERVER_RECOVERED,
     ];
     let mut i = 0;
     while i < codes.len() {

@@ -205,11 +205,8 @@ pub fn report(
             r.insert(k.clone(), v.clone());
         }
     }
-    std::fs::write(
-        out.join("run.json"),
-        serde_json::to_string_pretty(&result).unwrap_or_default(),
-    )
-    .map_err(|e| CliError::Failed(format!("{}: {e}", out.display())))?;
+    slosh_wire::process::write_json(out, "run.json", &result)
+        .map_err(|e| CliError::Failed(e.to_string()))?;
     if a.json {
         println!("{result}");
     } else {
