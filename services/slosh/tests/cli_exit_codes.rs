@@ -158,3 +158,34 @@ fn slosh_run_refuses_an_infeasible_plan_before_the_loop_starts() {
     // No cycle ran: the plant wrote no statistics.
     assert!(!out.join("plant.json").exists());
 }
+
+#[test]
+fn sim_reports_the_final_state_that_its_final_error_is_measured_on() {
+    let scn = scenario("sec43");
+    for extra in [&[][..], &["--kill", "3"][..]] {
+        let mut args = vec!["sim", scn.as_str(), "--controller", "tsmc", "--json"];
+        args.extend_from_slice(extra);
+        let o = slosh(&args);
+        assert_eq!(
+            o.status.code(),
+            Some(0),
+            "{}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        let v: Value = serde_json::from_slice(&o.stdout).unwrap();
+        let x: Vec<f64> = v["x_final"]
+            .as_array()
+            .expect("x_final")
+            .iter()
+            .map(|x| x.as_f64().unwrap())
+            .collect();
+        assert_eq!(x.len(), 8);
+        // sec43's goal is (10, 2); the state order is [x1 y1 x0 y0 ...].
+        let e = ((x[2] - 10.0).powi(2) + (x[3] - 2.0).powi(2)).sqrt();
+        let fe = v["final_error"].as_f64().unwrap();
+        assert!(
+            (e - fe).abs() < 1e-12,
+            "{extra:?}: |x0 - goal| {e} vs final_error {fe}"
+        );
+    }
+}

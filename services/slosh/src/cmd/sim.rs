@@ -77,6 +77,8 @@ struct Report<'a> {
     violation_s: f64,
     final_error: f64,
     residual_eta: f64,
+    /// The 8 states at the end, as `slosh run --json` reports them.
+    x_final: [f64; 8],
     min_h: Option<f64>,
     modified_cycles: usize,
     refused_cycles: usize,
@@ -162,6 +164,7 @@ fn run_gated(a: &Args, s: &Scenario, plan: &slosh_plan::Plan, seed: u64) -> Resu
         "violation_s": i.violation_s,
         "final_error": i.final_error,
         "residual_eta": i.residual_eta,
+        "x_final": state_array(&res.x_final),
         "swaps": swaps,
         "vetoes_by_reason": res.vetoes,
         "fallback_cycles": res.fallback_cycles,
@@ -197,6 +200,12 @@ fn run_gated(a: &Args, s: &Scenario, plan: &slosh_plan::Plan, seed: u64) -> Resu
         res.fallback_cycles
     );
     verdict(&broken)
+}
+
+fn state_array(x: &slosh_model::State) -> [f64; 8] {
+    let mut a = [0.0; 8];
+    a.copy_from_slice(x.as_slice());
+    a
 }
 
 /// The limits a simulation is judged by (no safe stop, no deadlines).
@@ -249,6 +258,7 @@ pub fn run(a: Args) -> Result<(), CliError> {
         violation_s: i.violation_s,
         final_error: i.final_error,
         residual_eta: i.residual_eta,
+        x_final: state_array(&res.x_final),
         min_h,
         modified_cycles: res.modified_cycles,
         refused_cycles: res.refused_cycles,
