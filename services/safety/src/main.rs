@@ -337,14 +337,19 @@ fn run(args: Args) -> Result<(), ProcError> {
         .map_err(|e| ProcError::Failed(format!("waitset: {e}")))?;
 
     let give_up_rt = period_ns * 7 / 10;
+    // While the active controller is known silent (dead, starved) waiting
+    // 70 % of the period for it only eats the plant's margin: a VM hiccup of
+    // 0.2 ms then made the fallback's actuation late. A controller or shadow
+    // that answers does so within ~0.1 ms of the estimate.
+    let give_up_silent = period_ns * 2 / 5;
     let shadow_wait_rt = period_ns / 5;
     let give_up_lock: u64 = 500_000_000;
     let mut heartbeat = Heartbeat::new(rate, locked.is_ok());
     // When cycle p is complete or given up (realtime: the plant's deadline,
     // the shadow at most shadow_wait_rt behind the active command).
-    let deadline = |p: &Pending| -> u64 {
+    let deadline = |p: &Pending, silent: bool| -> u64 {
         if realtime {
-            let hard = p.m_pub + give_up_rt;
+            let hard = p.m_pub + if silent { give_up_silent } else { give_up_rt };
             match p.active_at {
                 Some(t) => hard.min(t + shadow_wait_rt),
                 None => hard,
@@ -378,11 +383,11 @@ fn run(args: Args) -> Result<(), ProcError> {
     while !stop {
         let now = now_ns();
         let wake_at = match &pending {
-            Some(p) => deadline(p),
+            Some(p) => deadline(p, silent_mode),
             // The next measurement's give-up; while that measurement is
             // overdue (the plant is late) look again every tenth of a period.
             None if realtime && silent_mode => {
-                (last_m_pub + period_ns + give_up_rt).max(now + period_ns / 10)
+                (last_m_pub + period_ns + give_up_silent).max(now + period_ns / 10)
             }
             None => now + 2 * period_ns,
         };
@@ -501,7 +506,7 @@ fn run(args: Args) -> Result<(), ProcError> {
         let Some(p) = pending.as_ref() else { continue };
         let active = fx.gate.active();
         let answered = p.has(active) && fx.gate.shadow_at(p.k).is_none_or(|s| p.has(s));
-        if !(answered || now >= deadline(p)) {
+        if !(answered || now >= deadline(p, silent_mode)) {
             continue;
         }
         let p = pending.take().expect("pending");
