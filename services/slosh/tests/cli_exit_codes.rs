@@ -21,6 +21,17 @@ fn scenario(name: &str) -> String {
         .to_string()
 }
 
+/// The JSON printed by a command that exited with `code`.
+fn json_exiting(o: &Output, code: i32) -> Value {
+    assert_eq!(
+        o.status.code(),
+        Some(code),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    serde_json::from_slice(&o.stdout).expect("one JSON object")
+}
+
 #[test]
 fn sec44_without_the_cbf_breaks_eta_max_and_exits_3() {
     let o = slosh(&[
@@ -54,13 +65,7 @@ fn sec44_without_the_cbf_breaks_eta_max_and_exits_3() {
 #[test]
 fn the_default_cbf_keeps_sec44_within_its_limits_and_exits_0() {
     let o = slosh(&["sim", &scenario("sec44"), "--controller", "tsmc", "--json"]);
-    assert_eq!(
-        o.status.code(),
-        Some(0),
-        "{}",
-        String::from_utf8_lossy(&o.stderr)
-    );
-    let v: Value = serde_json::from_slice(&o.stdout).unwrap();
+    let v = json_exiting(&o, 0);
     assert_eq!(v["cbf"], "closed-form");
     assert_eq!(v["violations"], serde_json::json!([]));
     assert!(v["max_eta"].as_f64().unwrap() <= v["eta_max"].as_f64().unwrap());
@@ -166,13 +171,7 @@ fn sim_reports_the_final_state_that_its_final_error_is_measured_on() {
         let mut args = vec!["sim", scn.as_str(), "--controller", "tsmc", "--json"];
         args.extend_from_slice(extra);
         let o = slosh(&args);
-        assert_eq!(
-            o.status.code(),
-            Some(0),
-            "{}",
-            String::from_utf8_lossy(&o.stderr)
-        );
-        let v: Value = serde_json::from_slice(&o.stdout).unwrap();
+        let v = json_exiting(&o, 0);
         let x: Vec<f64> = v["x_final"]
             .as_array()
             .expect("x_final")

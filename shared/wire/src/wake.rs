@@ -132,25 +132,23 @@ mod tests {
         std::thread::sleep(Duration::from_millis(2));
         // Re-armed far in the future: the expired one must not wake us.
         timer.arm_at(now_ns() + 10_000_000_000);
-        let mut fired = false;
-        ws.wait_and_process_once_with_timeout(
-            |id| {
-                fired |= id.has_event_from(&g);
-                CallbackProgression::Continue
-            },
-            Duration::from_millis(5),
-        )
-        .unwrap();
-        assert!(!fired, "an expiry from before the re-arm woke the WaitSet");
+        let fired_within = |ms: u64| {
+            let mut fired = false;
+            ws.wait_and_process_once_with_timeout(
+                |id| {
+                    fired |= id.has_event_from(&g);
+                    CallbackProgression::Continue
+                },
+                Duration::from_millis(ms),
+            )
+            .unwrap();
+            fired
+        };
+        assert!(
+            !fired_within(5),
+            "an expiry from before the re-arm woke the WaitSet"
+        );
         timer.arm_at(1);
-        ws.wait_and_process_once_with_timeout(
-            |id| {
-                fired |= id.has_event_from(&g);
-                CallbackProgression::Continue
-            },
-            Duration::from_millis(500),
-        )
-        .unwrap();
-        assert!(fired, "a past instant did not fire");
+        assert!(fired_within(500), "a past instant did not fire");
     }
 }
