@@ -1,6 +1,10 @@
 //! Live swap, veto, watchdogs and crash cleanliness with the real processes
 //! (`cargo build --workspace` first). No wall-clock assertions: deadline
 //! misses are reported, not asserted.
+//!
+//! Long (~700 lines) because each fault of DESIGN.md's model is one test
+//! with its own run and its own outcome assertions; the shared set-up lives
+//! in tests/lib.rs.
 
 use std::time::Duration;
 

@@ -270,6 +270,49 @@ fn realtime_run_completes_with_statistics() {
     assert!(r["vetoes"].as_u64().is_some());
     assert!(f(&r["max_eta"]) >= 0.0 && f(&r["eta_max"]) > 0.0);
     assert!(r["indices"]["x0"]["ise"].is_number());
+    assert_memory_reported(&r, None);
+    assert!(shm_files(&run).is_empty(), "{:?}", shm_files(&run));
+}
+
+/// Every real-time process says whether it locked its memory, and why not
+/// when it did not (`why`: the reason every one of them must give).
+fn assert_memory_reported(r: &Value, why: Option<&str>) {
+    for p in ["plant", "eso", "controller-1", "safety"] {
+        let m = &r["memory"][p];
+        let locked = m["memory_locked"].as_bool();
+        assert!(locked.is_some(), "memory.{p}: {m}");
+        match why {
+            Some(w) => {
+                assert_eq!(locked, Some(false), "memory.{p}: {m}");
+                let e = m["memory_lock_error"].as_str().unwrap_or("");
+                assert!(e.contains(w), "memory.{p}: {m}");
+            }
+            None if locked == Some(false) => {
+                assert!(m["memory_lock_error"].is_string(), "memory.{p}: {m}")
+            }
+            None => assert!(m["memory_lock_error"].is_null(), "memory.{p}: {m}"),
+        }
+    }
+}
+
+#[test]
+fn a_process_that_does_not_lock_its_memory_says_why() {
+    let _serial = serial();
+    let run = run_name("nolock");
+    let out = scratch("nolock");
+    let out_s = out.display().to_string();
+    let child = Command::new(bin("slosh"))
+        .args(["run", &sec43(), "--mode", "lockstep", "--duration", "0.5"])
+        .args(["--run", &run, "--out", &out_s, "--json"])
+        .env(slosh_node::clock::NO_LOCK_ENV, "1")
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawn slosh run");
+    let o = wait_output(child, Duration::from_secs(90), "slosh run");
+    let r = finished(&o, &[]).expect("run JSON");
+    assert_memory_reported(&r, Some(slosh_node::clock::NO_LOCK_ENV));
     assert!(shm_files(&run).is_empty(), "{:?}", shm_files(&run));
 }
 

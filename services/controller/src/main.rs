@@ -26,36 +26,31 @@ use std::time::Duration;
 
 use clap::Parser;
 use iceoryx2::prelude::*;
-use serde_json::json;
-use slosh_control::gated::make_stage;
 use slosh_control::stage::{Applied, ControllerStage, Phase};
+use slosh_control::stages::make_stage;
 use slosh_control::Law;
 use slosh_model::{Input, Reference, Q4};
-use slosh_scenario::{Fault, Inject, Scenario};
-use slosh_wire::clock::{now_ns, prepare_realtime};
-use slosh_wire::process::{main_with, out_dir, wait_start, wait_trajectory, write_json, Heartbeat};
-use slosh_wire::stats::Latency;
+use slosh_node::args::{Common, Start};
+use slosh_node::clock::{now_ns, prepare_realtime};
+use slosh_node::process::{main_with, wait_start, wait_trajectory, Heartbeat};
+use slosh_node::stats::Latency;
+use slosh_node::waitset;
+use slosh_node::{report, ProcError};
+use slosh_scenario::{Fault, Inject};
 use slosh_wire::*;
 
 /// A controller process of the slosh stack.
 #[derive(Parser)]
 #[command(name = "slosh-controller", version, about)]
 struct Args {
-    /// Run name (services slosh/<run>/...).
-    #[arg(long)]
-    run: String,
-    /// Scenario TOML.
-    #[arg(long)]
-    scenario: PathBuf,
+    #[command(flatten)]
+    common: Common,
     /// Tracking law: tsmc, smc, lqr or lmpc.
     #[arg(long, default_value = "tsmc")]
     law: Law,
     /// Controller id carried in its commands (1..).
     #[arg(long, default_value_t = 1)]
     id: u32,
-    /// Directory for statistics (default runs/<run>).
-    #[arg(long)]
-    out: Option<PathBuf>,
     /// Started into a running stack (live swap, restart): no START, shadow first.
     #[arg(long)]
     shadow: bool,
@@ -80,7 +75,7 @@ fn parse_inject(s: &str) -> Result<Inject, String> {
 const DRY_RUN_CYCLES: usize = 200;
 
 #[global_allocator]
-static ALLOC: slosh_wire::alloc::Counting = slosh_wire::alloc::Counting;
+static ALLOC: slosh_node::alloc::Counting = slosh_node::alloc::Counting;
 
 fn main() {
     main_with("slosh-controller", || run(Args::parse()))
@@ -92,15 +87,16 @@ fn run(args: Args) -> Result<(), ProcError> {
             "--id: must be >= 1 (0 means the fallback)".into(),
         ));
     }
-    let mut scenario =
-        Scenario::load(&args.scenario).map_err(|e| ProcError::Input(e.to_string()))?;
+    let Start {
+        mut scenario,
+        run,
+        out,
+    } = args.common.start()?;
     if let Some(g) = &args.gains {
         scenario.controller = slosh_scenario::Controllers::load(g)
             .map_err(|e| ProcError::Input(format!("--gains: {e}")))?;
     }
     let dt = 1.0 / scenario.loop_.rate_hz;
-    let run = RunName::new(&args.run)?;
-    let out = out_dir(&args.out, run.as_str())?;
     let law = args.law.code();
     let shadow = args.shadow || args.from_cycle.is_some();
     let from_cycle = args.from_cycle.unwrap_or(0);
@@ -140,21 +136,15 @@ fn run(args: Args) -> Result<(), ProcError> {
     // The first commands (the bumpless start, reported in the JSON).
     let mut first_u = [[f64::NAN; 2]; 4];
 
-    let ws = WaitSetBuilder::new()
-        .create::<ipc::Service>()
-        .map_err(|e| ProcError::Failed(format!("waitset: {e}")))?;
-    let g_est = ws
-        .attach_notification(est_sub.listener().expect("listener"))
-        .map_err(|e| ProcError::Failed(format!("waitset: {e}")))?;
-    let g_ctl = ws
-        .attach_notification(member.control().listener().expect("listener"))
-        .map_err(|e| ProcError::Failed(format!("waitset: {e}")))?;
+    let ws = waitset::new()?;
+    let g_est = waitset::on(&ws, waitset::listener(&est_sub)?)?;
+    let g_ctl = waitset::on(&ws, waitset::listener(member.control())?)?;
 
     let mut compute = Latency::new();
     let (mut cycles, mut last_seq, mut skipped) = (0u64, None::<u64>, 0u64);
     let mut stop = false;
     let mut fail: Option<String> = None;
-    let alloc0 = slosh_wire::alloc::allocations();
+    let alloc0 = slosh_node::alloc::allocations();
     while !stop {
         let r = ws.wait_and_process_once(|id| {
             if id.has_event_from(&g_est) {
@@ -237,34 +227,32 @@ fn run(args: Args) -> Result<(), ProcError> {
             }
             CallbackProgression::Continue
         });
-        stop |= slosh_wire::process::wake_outcome(r)?;
+        stop |= slosh_node::process::wake_outcome(r)?;
         if let Some(f) = fail.take() {
             return Err(ProcError::Failed(f));
         }
     }
     drop(g_est);
     drop(g_ctl);
-    let loop_allocations = slosh_wire::alloc::allocations() - alloc0;
-    write_json(
+    let loop_allocations = slosh_node::alloc::allocations() - alloc0;
+    report::write(
         &out,
-        &format!("controller-{}.json", args.id),
-        &json!({
-            "process": "controller",
-            "pid": std::process::id(),
-            "law": args.law.name(),
-            "id": args.id,
-            "cycles": cycles,
-            "loop_allocations": loop_allocations,
-            "skipped_estimates": skipped,
-            "shadow_start": shadow,
-            "from_cycle": args.from_cycle,
-            "injected_cycles": injected,
-            "first_u": first_u.iter().map(|u| json!(u)).collect::<Vec<_>>(),
-            "compute_us": compute.summary(),
-            "dry_run_p99_us": dry_p99 as f64 * 1e-3,
-            "memory_locked": locked.is_ok(),
-            "memory_lock_error": locked.as_ref().err(),
-        }),
+        &report::file::controller(args.id),
+        &report::ControllerReport {
+            header: report::Header::this("controller"),
+            memory: report::MemoryLock::from_outcome(&locked),
+            law: args.law.name().into(),
+            id: args.id,
+            cycles,
+            loop_allocations,
+            skipped_estimates: skipped,
+            shadow_start: shadow,
+            from_cycle: args.from_cycle,
+            injected_cycles: injected,
+            first_u: first_u.to_vec(),
+            compute_us: compute.summary(),
+            dry_run_p99_us: dry_p99 as f64 * 1e-3,
+        },
     )?;
     compute
         .write_hgrm(&out.join(format!("controller-{}_compute.hgrm", args.id)))

@@ -3,7 +3,7 @@
 //! Sleeps on the Measurement listener (WaitSet deadline = the plant's
 //! silence watchdog); for every Measurement{k} it runs
 //! `est_k = eso.step(dt, q_k, u_{k−1})` with the observer built (and reset
-//! to q_0) by `gated::make_eso`, as the in-process loops build it, and
+//! to q_0) by `stages::make_eso`, as the in-process loops build it, and
 //! publishes Estimate{k}.
 //!
 //! `--restart` (a lost observer replaced mid-run, prepared off the chain):
@@ -13,43 +13,34 @@
 //! then READY (the launcher gives it the chain's placement) and it
 //! publishes from the next one.
 
-use std::path::PathBuf;
 use std::time::Duration;
 
 use clap::Parser;
 use iceoryx2::prelude::*;
-use serde_json::json;
-use slosh_control::gated::make_eso;
+use slosh_control::stages::make_eso;
 use slosh_model::{Input, Reference, Q4};
-use slosh_scenario::Scenario;
-use slosh_wire::clock::now_ns;
-use slosh_wire::clock::prepare_realtime;
-use slosh_wire::process::{
-    main_with, out_dir, ready_realtime, wait_start, wait_trajectory, write_json, Heartbeat,
-};
-use slosh_wire::stats::Latency;
+use slosh_node::args::{Common, Start};
+use slosh_node::clock::now_ns;
+use slosh_node::clock::prepare_realtime;
+use slosh_node::process::{main_with, ready_realtime, wait_start, wait_trajectory, Heartbeat};
+use slosh_node::stats::Latency;
+use slosh_node::waitset;
+use slosh_node::{report, ProcError};
 use slosh_wire::*;
 
 /// The observer process of the slosh stack.
 #[derive(Parser)]
 #[command(name = "slosh-eso", version, about)]
 struct Args {
-    /// Run name (services slosh/<run>/...).
-    #[arg(long)]
-    run: String,
-    /// Scenario TOML.
-    #[arg(long)]
-    scenario: PathBuf,
-    /// Directory for statistics (default runs/<run>).
-    #[arg(long)]
-    out: Option<PathBuf>,
+    #[command(flatten)]
+    common: Common,
     /// Replace a lost observer during the run (warm up, then publish).
     #[arg(long)]
     restart: bool,
 }
 
 #[global_allocator]
-static ALLOC: slosh_wire::alloc::Counting = slosh_wire::alloc::Counting;
+static ALLOC: slosh_node::alloc::Counting = slosh_node::alloc::Counting;
 
 fn main() {
     main_with("slosh-eso", || run(Args::parse()))
@@ -76,12 +67,10 @@ fn take_estimate_slot(member: &Member) -> Result<Pub<Estimate>, ProcError> {
 }
 
 fn run(args: Args) -> Result<(), ProcError> {
-    let scenario = Scenario::load(&args.scenario).map_err(|e| ProcError::Input(e.to_string()))?;
+    let Start { scenario, run, out } = args.common.start()?;
     // The stage exactly as the in-process loop builds it (reset to q_0).
     let mut eso = make_eso(&scenario).map_err(|e| ProcError::Input(e.to_string()))?;
     let dt = 1.0 / scenario.loop_.rate_hz;
-    let run = RunName::new(&args.run)?;
-    let out = out_dir(&args.out, run.as_str())?;
 
     let member = Member::join(&run, ProcessKind::Eso, 0)?;
     let meas = member.stack().subscriber::<Measurement>()?;
@@ -104,19 +93,13 @@ fn run(args: Args) -> Result<(), ProcError> {
         (locked, None, 0)
     };
 
-    let ws = WaitSetBuilder::new()
-        .create::<ipc::Service>()
-        .map_err(|e| ProcError::Failed(format!("waitset: {e}")))?;
+    let ws = waitset::new()?;
     // No measurement for this long = the plant is silent (counted).
     let silence = Duration::from_secs_f64(
         (scenario.faults.observer_timeout_cycles.max(1) as f64 * dt).max(0.05),
     );
-    let g_meas = ws
-        .attach_deadline(meas.listener().expect("listener"), silence)
-        .map_err(|e| ProcError::Failed(format!("waitset: {e}")))?;
-    let g_ctl = ws
-        .attach_notification(member.control().listener().expect("listener"))
-        .map_err(|e| ProcError::Failed(format!("waitset: {e}")))?;
+    let g_meas = waitset::on_or_after(&ws, waitset::listener(&meas)?, silence)?;
+    let g_ctl = waitset::on(&ws, waitset::listener(member.control())?)?;
 
     let mut heartbeat = Heartbeat::new(scenario.loop_.rate_hz, locked.is_ok());
     let mut compute = Latency::new();
@@ -124,7 +107,7 @@ fn run(args: Args) -> Result<(), ProcError> {
     let mut started = false;
     let mut stop = false;
     let mut fail: Option<String> = None;
-    let alloc0 = slosh_wire::alloc::allocations();
+    let alloc0 = slosh_node::alloc::allocations();
     while !stop {
         let r = ws.wait_and_process_once(|id| {
             if id.has_event_from(&g_meas) {
@@ -185,29 +168,28 @@ fn run(args: Args) -> Result<(), ProcError> {
             }
             CallbackProgression::Continue
         });
-        stop |= slosh_wire::process::wake_outcome(r)?;
+        stop |= slosh_node::process::wake_outcome(r)?;
         if let Some(f) = fail.take() {
             return Err(ProcError::Failed(f));
         }
     }
     drop(g_meas);
     drop(g_ctl);
-    let loop_allocations = slosh_wire::alloc::allocations() - alloc0;
+    let loop_allocations = slosh_node::alloc::allocations() - alloc0;
     compute.write_hgrm(&out.join("eso_compute.hgrm")).ok();
-    write_json(
+    report::write(
         &out,
-        "eso.json",
-        &json!({
-            "process": "eso",
-            "pid": std::process::id(),
-            "memory_locked": locked.is_ok(),
-            "memory_lock_error": locked.as_ref().err(),
-            "cycles": cycles,
-            "loop_allocations": loop_allocations,
-            "skipped_measurements": skipped,
-            "plant_silent_events": silent,
-            "compute_us": compute.summary(),
-        }),
+        report::file::ESO,
+        &report::EsoReport {
+            header: report::Header::this("eso"),
+            memory: report::MemoryLock::from_outcome(&locked),
+            cycles,
+            loop_allocations,
+            skipped_measurements: skipped,
+            plant_silent_events: silent,
+            restart: args.restart,
+            compute_us: compute.summary(),
+        },
     )?;
     member.status(status_state::EXITED, cycles, last_seq.unwrap_or(0));
     Ok(())

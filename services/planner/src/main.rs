@@ -6,29 +6,24 @@
 //! publisher next updates its connections; the planner therefore stays alive
 //! and does that every 20 ms (WaitSet interval) until STOP.
 
-use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use clap::Parser;
 use iceoryx2::prelude::*;
-use serde_json::json;
+use slosh_node::args::{Common, Start};
+use slosh_node::process::main_with;
+use slosh_node::report;
+use slosh_node::waitset;
+use slosh_node::ProcError;
 use slosh_scenario::Scenario;
-use slosh_wire::process::{main_with, out_dir, write_json};
 use slosh_wire::*;
 
 /// The planner process of the slosh stack.
 #[derive(Parser)]
 #[command(name = "slosh-planner", version, about)]
 struct Args {
-    /// Run name (services slosh/<run>/...).
-    #[arg(long)]
-    run: String,
-    /// Scenario TOML.
-    #[arg(long)]
-    scenario: PathBuf,
-    /// Directory for statistics (default runs/<run>).
-    #[arg(long)]
-    out: Option<PathBuf>,
+    #[command(flatten)]
+    common: Common,
     /// Publish a plan that breaks a limit (default: refuse it, exit 3).
     #[arg(long)]
     allow_infeasible: bool,
@@ -40,35 +35,32 @@ fn main() {
 
 /// Plan the scenario: the boxed trajectory, a JSON description and the
 /// limits it breaks.
-#[allow(clippy::type_complexity)]
-fn plan(s: &Scenario) -> Result<(Box<Trajectory>, serde_json::Value, Vec<String>), ProcError> {
+fn plan(s: &Scenario) -> Result<(Box<Trajectory>, report::PlanInfo), ProcError> {
     let t0 = Instant::now();
     let p = slosh_plan::plan_scenario(s).map_err(|e| ProcError::Input(format!("plan: {e}")))?;
-    let info = json!({
-        "method": p.method,
-        "t_f": p.t_f,
-        "segments": p.segments,
-        "solve_ms": t0.elapsed().as_secs_f64() * 1e3,
-        "max_eta_planned": p.max_eta_planned,
-        "feasible": p.feasible,
-        "infeasible_because": p.infeasible_because,
-    });
-    Ok((p.trajectory, info, p.infeasible_because))
+    let info = report::PlanInfo {
+        method: p.method.into(),
+        t_f: p.t_f,
+        segments: p.segments,
+        solve_ms: t0.elapsed().as_secs_f64() * 1e3,
+        max_eta_planned: p.max_eta_planned,
+        feasible: p.feasible,
+        infeasible_because: p.infeasible_because,
+    };
+    Ok((p.trajectory, info))
 }
 
 fn run(args: Args) -> Result<(), ProcError> {
-    let scenario = Scenario::load(&args.scenario).map_err(|e| ProcError::Input(e.to_string()))?;
-    let run = RunName::new(&args.run)?;
-    let out = out_dir(&args.out, run.as_str())?;
+    let Start { scenario, run, out } = args.common.start()?;
     let member = Member::join(&run, ProcessKind::Planner, 0)?;
     let traj_pub = member.stack().publisher::<TrajectorySample>()?;
 
-    let (trajectory, info, broken) = plan(&scenario)?;
+    let (trajectory, info) = plan(&scenario)?;
     let allowed = args.allow_infeasible || scenario.planner.allow_infeasible;
-    if !broken.is_empty() && !allowed {
+    if !info.infeasible_because.is_empty() && !allowed {
         return Err(ProcError::Violated(format!(
             "plan infeasible: {}",
-            broken.join("; ")
+            info.infeasible_because.join("; ")
         )));
     }
     traj_pub
@@ -76,15 +68,9 @@ fn run(args: Args) -> Result<(), ProcError> {
         .map_err(|e| ProcError::Failed(format!("trajectory: {e}")))?;
     member.status(status_state::READY, 0, 0);
 
-    let ws = WaitSetBuilder::new()
-        .create::<ipc::Service>()
-        .map_err(|e| ProcError::Failed(format!("waitset: {e}")))?;
-    let g_tick = ws
-        .attach_interval(Duration::from_millis(20))
-        .map_err(|e| ProcError::Failed(format!("waitset: {e}")))?;
-    let g_ctl = ws
-        .attach_notification(member.control().listener().expect("listener"))
-        .map_err(|e| ProcError::Failed(format!("waitset: {e}")))?;
+    let ws = waitset::new()?;
+    let g_tick = waitset::every(&ws, Duration::from_millis(20))?;
+    let g_ctl = waitset::on(&ws, waitset::listener(member.control())?)?;
     let mut stop = false;
     let mut ticks = 0u64;
     while !stop {
@@ -102,14 +88,17 @@ fn run(args: Args) -> Result<(), ProcError> {
             }
             CallbackProgression::Continue
         });
-        stop |= slosh_wire::process::wake_outcome(r)?;
+        stop |= slosh_node::process::wake_outcome(r)?;
     }
     drop(g_tick);
     drop(g_ctl);
-    write_json(
+    report::write(
         &out,
-        "planner.json",
-        &json!({"process": "planner", "pid": std::process::id(), "plan": info}),
+        report::file::PLANNER,
+        &report::PlannerReport {
+            header: report::Header::this("planner"),
+            plan: info,
+        },
     )?;
     member.status(status_state::EXITED, 0, 0);
     Ok(())

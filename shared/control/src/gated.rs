@@ -20,15 +20,16 @@
 //! law, started `restart_delay` cycles later, as the launcher's restart
 //! policy does) has warmed up and taken over.
 
-use slosh_model::{Input, Params, Reference};
+use slosh_model::{Input, Reference};
 use slosh_scenario::Scenario;
 
-use crate::cbf::{CbfFilter, CbfForm};
-use crate::gate::{CommandIn, Gate, GateConfig, SwapEvent, VetoCounts};
-use crate::indices::{Indices, IndicesSummary};
-use crate::sim::{run_steps, PlantSim, WhiteNoise};
+use crate::cbf::CbfForm;
+use crate::gate::{CommandIn, SwapEvent, VetoCounts};
+use crate::indices::IndicesSummary;
+use crate::sim::run_steps;
 use crate::stage::{Applied, ControllerStage, Phase};
-use crate::{make_controller, ControlError, Eso, Law};
+use crate::stages::{make_eso, make_gate, make_plant, make_stage, PlantStage};
+use crate::{ControlError, Law};
 
 /// Something that happens to the controllers during a run.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -88,84 +89,6 @@ pub fn warmup_start(k_switch: u64, warmup: u32) -> u64 {
     (k_switch + 1).saturating_sub(warmup.max(1) as u64)
 }
 
-/// The gate settings the safety-filter process uses (lockstep has no wall
-/// clock to be late against).
-pub fn gate_config(scenario: &Scenario, realtime: bool) -> GateConfig {
-    let f = &scenario.faults;
-    let rate = scenario.loop_.rate_hz;
-    let period_ns = (1e9 / rate).round() as u64;
-    GateConfig {
-        dt: 1.0 / rate,
-        controller_timeout: f.controller_timeout_cycles.max(1),
-        observer_timeout: f.observer_timeout_cycles.max(1),
-        warmup: f.swap_warmup_cycles.max(1),
-        track_propagated: f.track_propagated_cycles,
-        max_age_ns: if realtime {
-            2 * period_ns
-        } else {
-            u64::MAX / 4
-        },
-    }
-}
-
-/// The gate as the safety-filter process builds it: the CBF of `form`, or
-/// without one (`None`) a closed-form filter kept for the bounds and the
-/// fallback law with filtering off.
-pub fn make_gate(
-    scenario: &Scenario,
-    form: Option<CbfForm>,
-    realtime: bool,
-) -> Result<Gate, ControlError> {
-    let params = Params::from_config(&scenario.model)
-        .map_err(|e| ControlError::config("model", e.to_string()))?;
-    let dt = 1.0 / scenario.loop_.rate_hz;
-    let cbf = CbfFilter::new(
-        form.unwrap_or(CbfForm::ClosedForm),
-        &scenario.cbf,
-        &scenario.limits,
-        &params,
-    )?;
-    let cbf = match form {
-        Some(_) => cbf.with_eso(scenario.cbf.robust, &scenario.eso, dt),
-        None => cbf,
-    };
-    let mut gate = Gate::new(gate_config(scenario, realtime), cbf, &params, 1);
-    gate.set_filtering(form.is_some());
-    // LQR follows the reference while a controller is replaced: it is
-    // stateless (a fresh start costs nothing) and recovers from the largest
-    // errors of the four laws (tests/gated.rs).
-    gate.set_tracker(make_controller(Law::Lqr, scenario, &params)?);
-    Ok(gate)
-}
-
-/// The observer as the observer process builds it: reset to the measured
-/// start (the container at rest at `start`).
-pub fn make_eso(scenario: &Scenario) -> Result<Eso, ControlError> {
-    let params = Params::from_config(&scenario.model)
-        .map_err(|e| ControlError::config("model", e.to_string()))?;
-    let mut eso = Eso::new(&scenario.eso, &params)?;
-    eso.reset(PlantSim::new(scenario, &params).measure());
-    Ok(eso)
-}
-
-/// A controller stage of `law` with id `id` as the controller process
-/// builds it.
-pub fn make_stage(
-    scenario: &Scenario,
-    law: Law,
-    id: u32,
-    phase: Phase,
-) -> Result<ControllerStage, ControlError> {
-    let params = Params::from_config(&scenario.model)
-        .map_err(|e| ControlError::config("model", e.to_string()))?;
-    Ok(ControllerStage::new(
-        make_controller(law, scenario, &params)?,
-        id,
-        phase,
-        scenario.limits.u_hard(),
-    ))
-}
-
 /// Run the gated loop over the reference plus `loop.settle_s` with
 /// controller 1 = `law` and the events in time order.
 pub fn run(
@@ -176,24 +99,18 @@ pub fn run(
     seed: u64,
     events: &[LoopEvent],
 ) -> Result<GatedResult, ControlError> {
-    let params = Params::from_config(&scenario.model)
-        .map_err(|e| ControlError::config("model", e.to_string()))?;
     let rate = scenario.loop_.rate_hz;
     let dt = 1.0 / rate;
     let t_f = reference.duration();
     let n = run_steps(scenario, t_f) as u64;
     let warmup = scenario.faults.swap_warmup_cycles.max(1);
-    let mut plant = PlantSim::new(scenario, &params);
+    let PlantStage {
+        mut plant,
+        mut noise,
+        mut indices,
+    } = make_plant(scenario, seed, t_f)?;
     let mut eso = make_eso(scenario)?;
-    let mut noise = WhiteNoise::new(&scenario.disturbance, rate, seed)?;
     let mut gate = make_gate(scenario, cbf, false)?;
-    let mut indices = Indices::new(
-        &params,
-        scenario.limits.eta_max,
-        t_f,
-        (scenario.goal.x, scenario.goal.y),
-        dt,
-    );
     // Plan the stages: who runs from which cycle to which.
     let mut slots = vec![Slot {
         stage: make_stage(scenario, law, 1, Phase::Active)?,

@@ -11,12 +11,16 @@ use slosh_model::{Params, RefPoint, State};
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 pub struct AxisIndices {
     /// ∫ e² dt.
+    #[serde(deserialize_with = "slosh_model::nan_null::f64")]
     pub ise: f64,
     /// ∫ t e² dt.
+    #[serde(deserialize_with = "slosh_model::nan_null::f64")]
     pub itse: f64,
     /// ∫ |e| dt.
+    #[serde(deserialize_with = "slosh_model::nan_null::f64")]
     pub iae: f64,
     /// ∫ t |e| dt.
+    #[serde(deserialize_with = "slosh_model::nan_null::f64")]
     pub itae: f64,
 }
 
@@ -43,14 +47,19 @@ pub struct IndicesSummary {
     /// Container y.
     pub y0: AxisIndices,
     /// Largest η̄ over the run (m).
+    #[serde(deserialize_with = "slosh_model::nan_null::f64")]
     pub max_eta: f64,
     /// The limit η̄ max (m).
+    #[serde(deserialize_with = "slosh_model::nan_null::f64")]
     pub eta_max: f64,
     /// Time with η̄ > η̄ max (s).
+    #[serde(deserialize_with = "slosh_model::nan_null::f64")]
     pub violation_s: f64,
     /// |container position − goal| at the end (m).
+    #[serde(deserialize_with = "slosh_model::nan_null::f64")]
     pub final_error: f64,
     /// Largest η̄ after the planned arrival t_f (residual sloshing, m).
+    #[serde(deserialize_with = "slosh_model::nan_null::f64")]
     pub residual_eta: f64,
 }
 

@@ -8,6 +8,8 @@
 //!   can run exactly one of them.
 //! * [`gate`]: the safety gate: veto, watchdogs, fallback and live swap,
 //!   stepped by cycle (the safety-filter process runs it).
+//! * [`stages`]: every stage built from a scenario, once (the in-process
+//!   loops and the processes use the same constructors).
 //! * [`stage`]: one controller id with its law, active or in shadow (the
 //!   controller process runs it).
 //! * [`gated`]: the in-process loop through the gate, with scheduled swaps
@@ -32,6 +34,7 @@ pub mod mj;
 pub mod sim;
 pub mod smc;
 pub mod stage;
+pub mod stages;
 pub mod tsmc;
 
 pub use cbf::{CbfFilter, CbfForm, CbfOutput, Refusal};

@@ -267,18 +267,14 @@ impl ClosedLoop {
         seed: u64,
         t_f: f64,
     ) -> Result<Self, ControlError> {
-        let params = Params::from_config(&scenario.model)
-            .map_err(|e| ControlError::config("model", e.to_string()))?;
-        if !(scenario.loop_.rate_hz.is_finite() && scenario.loop_.rate_hz > 0.0) {
-            return Err(ControlError::config(
-                "loop.rate_hz",
-                format!("must be finite and > 0, got {}", scenario.loop_.rate_hz),
-            ));
-        }
+        let params = crate::stages::params_of(scenario)?;
+        let crate::stages::PlantStage {
+            plant,
+            noise,
+            indices,
+        } = crate::stages::make_plant(scenario, seed, t_f)?;
         let dt = 1.0 / scenario.loop_.rate_hz;
-        let plant = PlantSim::new(scenario, &params);
-        let mut eso = Eso::new(&scenario.eso, &params)?;
-        eso.reset(plant.measure());
+        let eso = crate::stages::make_eso(scenario)?;
         let controller = make_controller(law, scenario, &params)?;
         let cbf = match cbf {
             Some(form) => Some(
@@ -290,14 +286,6 @@ impl ClosedLoop {
             ),
             None => None,
         };
-        let noise = WhiteNoise::new(&scenario.disturbance, scenario.loop_.rate_hz, seed)?;
-        let indices = Indices::new(
-            &params,
-            scenario.limits.eta_max,
-            t_f,
-            (scenario.goal.x, scenario.goal.y),
-            dt,
-        );
         Ok(Self {
             plant,
             eso,

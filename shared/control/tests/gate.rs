@@ -282,7 +282,7 @@ fn without_filtering_valid_commands_pass_and_bad_ones_still_vetoed() {
 fn with_the_observer_silent_the_fallback_tracks_the_plan_then_brakes() {
     let mut s = scenario();
     s.faults.track_propagated_cycles = 100;
-    let mut g = slosh_control::gated::make_gate(&s, Some(CbfForm::ClosedForm), false).unwrap();
+    let mut g = slosh_control::stages::make_gate(&s, Some(CbfForm::ClosedForm), false).unwrap();
     // Moving at 0.2 m/s in x on a plan that keeps going at 0.2 m/s; from
     // cycle 1 on neither the observer nor the controller says anything.
     let v = 0.2;

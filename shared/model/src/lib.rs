@@ -15,6 +15,7 @@ pub mod dynamics;
 pub mod height;
 pub mod integrate;
 pub mod linear;
+pub mod nan_null;
 pub mod params;
 pub mod reference;
 

@@ -1,14 +1,13 @@
 //! slosh-plan: flatness-based motion planning for the sloshing container
 //! (thesis Chapter 2.3-2.5) and the classic baselines of Section 4.1.
 //!
-//! * [`flat`]: the approximate flat output (2.39), its inverse (2.40)-(2.43),
-//!   (2.51)-(2.52) and the closed-form inversion of the cubic (2.32).
 //! * [`r2r`]: rest-to-rest polynomials of any order (2.56)-(2.58) and the
 //!   via-point path (2.59)-(2.61).
 //! * [`timeopt`]: the time-optimal planner with obstacles (2.62)-(2.68) on
 //!   clarabel, and its fixed-T variant that minimises the peak η̄.
 //! * [`baseline`]: 2-1-2 profile and ZV/ZVD input shapers.
-//! * [`trajectory`]: the fixed-capacity [`Trajectory`] every planner returns.
+//! * [`trajectory`], [`flat`]: the fixed-capacity [`Trajectory`] every planner
+//!   returns and the flat map, from `slosh-reference`.
 //!
 //! Entry point: [`plan_scenario`].
 #![warn(missing_docs)]
@@ -16,20 +15,20 @@
 pub mod baseline;
 pub mod check;
 pub mod compare;
-pub mod flat;
 pub mod geometry;
 pub mod r2r;
 pub mod sim;
 pub mod timeopt;
-pub mod trajectory;
 
 use std::time::Instant;
 
 use slosh_model::Params;
 use slosh_scenario::{PlanMethod, Point, Scenario};
 
-pub use flat::{FlatDerivs, FlatModel};
-pub use trajectory::{Trajectory, TrajectoryData, MAX_SEGMENTS};
+// The trajectory and its evaluation live in slosh-reference (the process
+// contract carries them); re-exported under their old paths.
+pub use slosh_reference::{flat, trajectory};
+pub use slosh_reference::{FlatDerivs, FlatModel, Trajectory, TrajectoryData, MAX_SEGMENTS};
 
 /// Why no plan was produced. Every message is one line.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -64,6 +63,17 @@ pub enum PlanError {
     /// A received trajectory sample is malformed.
     #[error("invalid trajectory: {0}")]
     InvalidTrajectory(String),
+}
+
+impl From<slosh_reference::TrajectoryError> for PlanError {
+    fn from(e: slosh_reference::TrajectoryError) -> Self {
+        match e {
+            slosh_reference::TrajectoryError::Invalid { field, reason } => {
+                PlanError::Invalid { field, reason }
+            }
+            slosh_reference::TrajectoryError::Malformed(m) => PlanError::InvalidTrajectory(m),
+        }
+    }
 }
 
 /// A plan and what it cost.

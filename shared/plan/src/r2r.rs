@@ -4,6 +4,7 @@
 use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
 
 use crate::PlanError;
+pub use slosh_reference::polynomial::{compose4, falling, r2r_eval, via_eval};
 
 /// Coefficients α_0..α_{r+1} of (2.56): p(τ) = τ^{r+2} Σ α_k τ^k goes from 0
 /// to 1 with derivatives 1..r+1 zero at both ends. Solves A_r2r α = B_r2r
@@ -60,30 +61,6 @@ fn neumaier_sum(v: &[f64]) -> f64 {
     s + c
 }
 
-/// Falling factorial n (n−1) ... (n−j+1) as f64 (1 for j = 0, 0 for j > n).
-#[inline]
-pub(crate) fn falling(n: usize, j: usize) -> f64 {
-    if j > n {
-        return 0.0;
-    }
-    (0..j).fold(1.0, |acc, i| acc * (n - i) as f64)
-}
-
-/// p(τ) of (2.56) and its first four τ-derivatives, for τ in [0, 1].
-#[inline]
-pub fn r2r_eval(alpha: &[f64], r: usize, tau: f64) -> [f64; 5] {
-    let mut out = [0.0; 5];
-    for (k, &a) in alpha.iter().enumerate() {
-        let n = r + 2 + k;
-        for (m, o) in out.iter_mut().enumerate() {
-            if m <= n {
-                *o += a * falling(n, m) * tau.powi((n - m) as i32);
-            }
-        }
-    }
-    out
-}
-
 /// The via-point path (2.59)-(2.61): z2 − y_i = g(s), s = (z1 − x_i)/(x_f − x_i),
 /// g(s) = c0 s + c1 s² + c2 s³ (m), with g(1) = y_f − y_i, g(s_c) = y_c − y_i
 /// and g'(s_c) = 0 at s_c = (x_c − x_i)/(x_f − x_i). Returns [c0, c1, c2].
@@ -127,29 +104,4 @@ pub fn via_cubic(start: [f64; 2], goal: [f64; 2], via: [f64; 2]) -> Result<[f64;
         .solve(&b)
         .ok_or_else(|| PlanError::Solver("A_r2rcons singular".into()))?;
     Ok([c[2], c[1], c[0]])
-}
-
-/// g(s), g', g'', g''' of the via cubic.
-#[inline]
-pub fn via_eval(c: &[f64; 3], s: f64) -> [f64; 4] {
-    [
-        s * (c[0] + s * (c[1] + s * c[2])),
-        c[0] + s * (2.0 * c[1] + 3.0 * c[2] * s),
-        2.0 * c[1] + 6.0 * c[2] * s,
-        6.0 * c[2],
-    ]
-}
-
-/// Derivatives up to the 4th of g(p(t)) from those of p and g (Faà di Bruno).
-#[inline]
-pub fn compose4(g: &[f64; 4], p: &[f64; 5]) -> [f64; 5] {
-    let (p1, p2, p3, p4) = (p[1], p[2], p[3], p[4]);
-    [
-        g[0],
-        g[1] * p1,
-        g[2] * p1 * p1 + g[1] * p2,
-        g[3] * p1 * p1 * p1 + 3.0 * g[2] * p1 * p2 + g[1] * p3,
-        // g'''' = 0 for a cubic.
-        6.0 * g[3] * p1 * p1 * p2 + g[2] * (3.0 * p2 * p2 + 4.0 * p1 * p3) + g[1] * p4,
-    ]
 }

@@ -32,6 +32,11 @@
 //! ρ(T) ≤ 1, found by a safeguarded secant on log ρ vs log T (ρ ~ T⁻²),
 //! bracketed, to ρ ∈ [1 − 1e-5, 1 − 1e-6], i.e. T within ~1e-5 T of the optimum.
 //! Fixed T: minimise the peak of |v| (the planned η̄) with the other limits hard.
+//!
+//! One file (~1000 lines, a fifth of them its certification helpers): the
+//! problem assembly, the exchange loop, the T search and the between-node
+//! checks share one segment state; the planned rewrite for speed (structure
+//! reuse across the T search) is where it splits.
 
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};

@@ -6,27 +6,22 @@
 //! * [`tag`]: the layout/version tag every service carries as an attribute.
 //! * [`services`]: service names derived from a run name, the services'
 //!   settings, and opening them with the tag check (the loop contract).
-//! * [`clock`]: monotonic nanoseconds, absolute-deadline sleeps, placement.
-//! * [`wake`]: absolute-instant wake-ups for WaitSets (sub-millisecond).
-//! * [`stats`]: hdrhistogram summaries and `.hgrm` percentile files.
+//! * [`mode`]: the loop mode every process of a run is started in.
+//! * [`stamp`]: the CLOCK_MONOTONIC clock of every stamp.
 //!
-//! The hot-path types are plain data; everything that allocates (opening
-//! services, writing statistics) happens before the first or after the last
-//! cycle.
+//! The process runtime (exit codes, pacing, memory locking, statistics,
+//! reports) is `slosh-node`; this crate is only the contract between the
+//! processes. The hot-path types are plain data; everything that allocates
+//! (opening services) happens before the first or after the last cycle.
 #![warn(missing_docs)]
 
-pub mod alloc;
-pub mod clock;
 pub mod mode;
-pub mod process;
 pub mod samples;
 pub mod services;
-pub mod stats;
+pub mod stamp;
 pub mod tag;
-pub mod wake;
 
 pub use mode::Mode;
-pub use process::ProcError;
 pub use samples::*;
-pub use services::{release_run, Member, Pub, RunName, Stack, Sub, Topic, WireError};
+pub use services::{release_run, Member, Pub, RunName, SendError, Stack, Sub, Topic, WireError};
 pub use tag::{wire_tag, LAYOUT_TAG};

@@ -301,7 +301,7 @@ pub struct Control {
 
 /// The planned reference (slosh-plan's fixed-capacity POD), published
 /// once by the planner with history 1.
-pub use slosh_plan::Trajectory;
+pub use slosh_reference::Trajectory;
 
 /// Trajectory{}: the planner's plan, one fixed-size sample.
 #[derive(Debug, Clone, Copy)]

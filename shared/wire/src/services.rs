@@ -38,6 +38,12 @@ use iceoryx2::service::port_factory::{event as event_pf, publish_subscribe as pu
 use crate::samples::*;
 use crate::tag::{wire_tag, TAG_KEY};
 
+mod ports;
+mod topic;
+
+pub use ports::{Member, Pub, Sub};
+pub use topic::{Topic, TopicSettings, Topical};
+
 /// Longest run name accepted (the shm file names embed it).
 pub const MAX_RUN_NAME: usize = 48;
 
@@ -77,6 +83,21 @@ pub enum WireError {
     /// Node creation or another global iceoryx2 failure.
     #[error("iceoryx2: {0}")]
     Node(String),
+}
+
+/// Why a sample could not be published (the loop's hot path: the
+/// iceoryx2 cause is kept as it is, nothing allocates).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+pub enum SendError {
+    /// No chunk could be loaned (the subscribers hold every sample).
+    #[error("loan failed: {0:?}")]
+    Loan(iceoryx2::port::LoanError),
+    /// The sample could not be delivered.
+    #[error("send failed: {0:?}")]
+    Send(iceoryx2::port::SendError),
+    /// The listeners could not be woken.
+    #[error("notify failed: {0:?}")]
+    Notify(iceoryx2::port::notifier::NotifierNotifyError),
 }
 
 /// A validated run name: 1..=48 characters of `[A-Za-z0-9_-]`.
@@ -157,119 +178,6 @@ impl core::fmt::Display for RunName {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         f.write_str(&self.0)
     }
-}
-
-/// The topics of one stack.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub enum Topic {
-    /// Plant → ESO.
-    Measurement,
-    /// ESO → controllers, safety filter.
-    Estimate,
-    /// Controllers → safety filter.
-    Command,
-    /// Safety filter → plant (exactly one publisher).
-    Actuation,
-    /// Planner → controllers, safety filter, plant, launcher (history 1).
-    Trajectory,
-    /// Every process → launcher.
-    Status,
-    /// Launcher → every process.
-    Control,
-}
-
-/// Quality-of-service settings of a topic.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct TopicSettings {
-    /// Maximum publishers.
-    pub max_publishers: usize,
-    /// Maximum subscribers.
-    pub max_subscribers: usize,
-    /// Samples kept for late subscribers.
-    pub history: usize,
-    /// Subscriber buffer (newest overwrites oldest when full).
-    pub buffer: usize,
-}
-
-impl Topic {
-    /// All topics.
-    pub const ALL: [Topic; 7] = [
-        Topic::Measurement,
-        Topic::Estimate,
-        Topic::Command,
-        Topic::Actuation,
-        Topic::Trajectory,
-        Topic::Status,
-        Topic::Control,
-    ];
-
-    /// Last element of the service name.
-    pub fn name(self) -> &'static str {
-        match self {
-            Topic::Measurement => "measurement",
-            Topic::Estimate => "estimate",
-            Topic::Command => "command",
-            Topic::Actuation => "actuation",
-            Topic::Trajectory => "trajectory",
-            Topic::Status => "status",
-            Topic::Control => "control",
-        }
-    }
-
-    /// The settings. Cycle topics keep no history (a late sample is useless)
-    /// and a small overwriting buffer (a consumer that fell behind reads the
-    /// newest and skips the rest).
-    pub fn settings(self) -> TopicSettings {
-        let s = |max_publishers, max_subscribers, history, buffer| TopicSettings {
-            max_publishers,
-            max_subscribers,
-            history,
-            buffer,
-        };
-        match self {
-            Topic::Measurement => s(1, 4, 0, 4),
-            Topic::Estimate => s(1, 8, 0, 4),
-            // Active controller plus shadows during a swap.
-            Topic::Command => s(4, 4, 0, 8),
-            // The one publisher: the safety filter.
-            // Subscribers: plant, old and new controller (u_prev for the
-            // bumpless start), tools.
-            Topic::Actuation => s(1, 6, 0, 4),
-            // Published once; kept for late joiners (a swapped-in controller).
-            Topic::Trajectory => s(1, 8, 1, 1),
-            Topic::Status => s(16, 4, 0, 64),
-            // Launcher plus `slosh swap` tools.
-            Topic::Control => s(4, 16, 0, 8),
-        }
-    }
-}
-
-/// A sample type bound to its topic.
-pub trait Topical: Debug + Copy + ZeroCopySend + 'static {
-    /// Its topic.
-    const TOPIC: Topic;
-}
-
-impl Topical for Measurement {
-    const TOPIC: Topic = Topic::Measurement;
-}
-impl Topical for Estimate {
-    const TOPIC: Topic = Topic::Estimate;
-}
-impl Topical for Command {
-    const TOPIC: Topic = Topic::Command;
-}
-impl Topical for Actuation {
-    const TOPIC: Topic = Topic::Actuation;
-}
-impl Topical for TrajectorySample {
-    const TOPIC: Topic = Topic::Trajectory;
-}
-impl Topical for Status {
-    const TOPIC: Topic = Topic::Status;
-}
-impl Topical for Control {
-    const TOPIC: Topic = Topic::Control;
 }
 
 /// Maximum nodes per service: five processes, shadows, launcher, tools.
@@ -588,216 +496,6 @@ pub struct Services {
     _t: Pair<TrajectorySample>,
     _s: Pair<Status>,
     _k: Pair<Control>,
-}
-
-/// Sending side of a topic: publisher plus notifier.
-pub struct Pub<T: Topical> {
-    publisher: Publisher<ipc::Service, T, ()>,
-    notifier: Notifier<ipc::Service>,
-    _ps: pubsub_pf::PortFactory<ipc::Service, T, ()>,
-    _ev: event_pf::PortFactory<ipc::Service>,
-}
-
-impl<T: Topical> Pub<T> {
-    /// Write `value` into a shared-memory chunk, deliver it, wake the
-    /// listeners. Allocation-free.
-    #[inline]
-    pub fn send(&self, value: T) -> Result<(), &'static str> {
-        let sample = self.publisher.loan_uninit().map_err(|_| "loan failed")?;
-        sample
-            .write_payload(value)
-            .send()
-            .map_err(|_| "send failed")?;
-        self.notifier.notify().map_err(|_| "notify failed")?;
-        Ok(())
-    }
-
-    /// Deliver the history to subscribers that appeared since the last send
-    /// (iceoryx2 connects new subscribers lazily, on the publisher's side).
-    pub fn update_connections(&self) {
-        let _ = self.publisher.update_connections();
-    }
-}
-
-/// Receiving side of a topic: subscriber plus listener.
-pub struct Sub<T: Topical> {
-    subscriber: Subscriber<ipc::Service, T, ()>,
-    listener: Option<Listener<ipc::Service>>,
-    _ps: pubsub_pf::PortFactory<ipc::Service, T, ()>,
-    _ev: event_pf::PortFactory<ipc::Service>,
-}
-
-impl<T: Topical> Sub<T> {
-    /// The listener to attach to a WaitSet (None for a quiet subscriber).
-    pub fn listener(&self) -> Option<&Listener<ipc::Service>> {
-        self.listener.as_ref()
-    }
-
-    /// Consume pending notifications (must be done on every wake-up, or the
-    /// WaitSet wakes again at once).
-    #[inline]
-    pub fn clear_events(&self) {
-        if let Some(l) = &self.listener {
-            let _ = l.try_wait(|_| {});
-        }
-    }
-
-    /// The next received sample, copied out of shared memory.
-    #[inline]
-    pub fn next(&self) -> Option<T> {
-        match self.subscriber.receive() {
-            Ok(Some(s)) => Some(*s.payload()),
-            _ => None,
-        }
-    }
-
-    /// The newest pending sample; older pending ones are dropped.
-    #[inline]
-    pub fn latest(&self) -> Option<T> {
-        let mut last = None;
-        while let Some(v) = self.next() {
-            last = Some(v);
-        }
-        last
-    }
-
-    /// The next sample, left in shared memory (zero-copy; for the large
-    /// trajectory, held for the whole run).
-    pub fn next_in_place(&self) -> Option<Sample<ipc::Service, T, ()>> {
-        self.subscriber.receive().ok().flatten()
-    }
-}
-
-impl Pub<TrajectorySample> {
-    /// Publish a trajectory written straight into the shared-memory chunk
-    /// (it is ~180 kB: no copy through the stack).
-    pub fn send_trajectory(&self, seq: u64, trajectory: &Trajectory) -> Result<(), &'static str> {
-        let mut sample = self.publisher.loan_uninit().map_err(|_| "loan failed")?;
-        let p = sample.payload_mut().as_mut_ptr();
-        // SAFETY: p points to a loaned, properly aligned chunk of
-        // size_of::<TrajectorySample>(); every field is written before
-        // assume_init, Trajectory is Copy POD.
-        let sample = unsafe {
-            core::ptr::addr_of_mut!((*p).seq).write(seq);
-            core::ptr::addr_of_mut!((*p).published_ns).write(crate::clock::now_ns());
-            core::ptr::addr_of_mut!((*p).trajectory).copy_from_nonoverlapping(trajectory, 1);
-            sample.assume_init()
-        };
-        sample.send().map_err(|_| "send failed")?;
-        self.notifier.notify().map_err(|_| "notify failed")?;
-        Ok(())
-    }
-}
-
-/// A process' membership in a running stack: its node, its Status publisher
-/// and its Control subscriber.
-pub struct Member {
-    stack: Stack,
-    status: Pub<Status>,
-    control: Sub<Control>,
-    kind: ProcessKind,
-    id: u32,
-    seq: core::cell::Cell<u64>,
-    pid: u32,
-}
-
-impl Member {
-    /// Join `run` as `kind` (controller `id`, else 0).
-    pub fn join(run: &RunName, kind: ProcessKind, id: u32) -> Result<Self, WireError> {
-        let node_name = if id == 0 {
-            kind.name().to_string()
-        } else {
-            format!("{}-{id}", kind.name())
-        };
-        let stack = Stack::join(run, &node_name)?;
-        let status = stack.publisher::<Status>()?;
-        let control = stack.subscriber::<Control>()?;
-        Ok(Self {
-            stack,
-            status,
-            control,
-            kind,
-            id,
-            seq: core::cell::Cell::new(0),
-            pid: std::process::id(),
-        })
-    }
-
-    /// The stack (to open the process' own topics).
-    pub fn stack(&self) -> &Stack {
-        &self.stack
-    }
-
-    /// This process' kind.
-    pub fn kind(&self) -> ProcessKind {
-        self.kind
-    }
-
-    /// The Control subscriber (attach its listener to the WaitSet).
-    pub fn control(&self) -> &Sub<Control> {
-        &self.control
-    }
-
-    /// Publish a status sample.
-    pub fn status(&self, state: u32, cycles: u64, last_seq: u64) {
-        self.status_with(state, self.id, cycles, last_seq);
-    }
-
-    /// Publish a status sample carrying another id (the safety filter
-    /// reports controller ids in swaps and alarms).
-    pub fn status_with(&self, state: u32, id: u32, cycles: u64, last_seq: u64) {
-        self.report(Status {
-            state,
-            id,
-            cycles,
-            last_seq,
-            ..Default::default()
-        });
-    }
-
-    /// Publish `s` with this process' seq, stamp, kind and pid filled in.
-    pub fn report(&self, s: Status) {
-        self.seq.set(self.seq.get() + 1);
-        let _ = self.status.send(Status {
-            seq: self.seq.get(),
-            stamp_ns: crate::clock::now_ns(),
-            process: self.kind as u32,
-            pid: self.pid,
-            ..s
-        });
-    }
-
-    /// This process' controller id (0 for others).
-    pub fn id(&self) -> u32 {
-        self.id
-    }
-
-    /// Next pending Control sample addressed to this process (target 0 or
-    /// its kind); consumes the listener's notifications.
-    pub fn next_control(&self) -> Option<Control> {
-        self.control.clear_events();
-        while let Some(c) = self.control.next() {
-            // A STOP to one controller carries its id in `arg`.
-            let other_controller = c.kind == control_kind::STOP
-                && c.target == ProcessKind::Controller as u32
-                && c.arg != 0
-                && c.arg != self.id as u64;
-            if (c.target == 0 || c.target == self.kind as u32) && !other_controller {
-                return Some(c);
-            }
-        }
-        None
-    }
-
-    /// Drain the pending Control samples addressed to this process; true if
-    /// one of them was STOP (for processes that act on nothing else).
-    pub fn stop_requested(&self) -> bool {
-        let mut stop = false;
-        while let Some(c) = self.next_control() {
-            stop |= c.kind == control_kind::STOP;
-        }
-        stop
-    }
 }
 
 /// iceoryx2 0.10 creates the domain's node counter segment

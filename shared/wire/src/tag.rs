@@ -1,6 +1,8 @@
 //! The layout/version tag. It is a compile-time FNV-1a hash over this
-//! crate's version and, for every sample, its name, size, alignment and the
-//! name and offset of every field. The creator of a service stores it as the
+//! crate's version; for every sample its name, size, alignment and the
+//! name, type (checked against the struct at compile time) and offset of
+//! every field; and every code the samples carry (control kinds, law codes,
+//! status states). The creator of a service stores it as the
 //! attribute [`TAG_KEY`]; every opener requires the same value, so a process
 //! built from other sources refuses to connect instead of reading garbage.
 //! (iceoryx2 already compares type name, size and alignment of the payload;
@@ -39,12 +41,16 @@ const fn fnv_u64(h: u64, v: u64) -> u64 {
 }
 
 macro_rules! layout {
-    ($h:expr, $t:ty { $($f:ident),* $(,)? }) => {{
+    ($h:expr, $t:ty { $($f:ident: $ft:ty),* $(,)? }) => {{
         let mut h = fnv_bytes($h, stringify!($t).as_bytes());
         h = fnv_u64(h, size_of::<$t>() as u64);
         h = fnv_u64(h, align_of::<$t>() as u64);
         $(
+            // The stated type must be the field's (checked at compile
+            // time), so the tag changes when a field's type does.
+            const _: fn(&$t) -> &$ft = |s| &s.$f;
             h = fnv_bytes(h, stringify!($f).as_bytes());
+            h = fnv_bytes(h, stringify!($ft).as_bytes());
             h = fnv_u64(h, offset_of!($t, $f) as u64);
         )*
         h
@@ -57,97 +63,97 @@ pub const LAYOUT_TAG: u64 = {
     h = layout!(
         h,
         Chain {
-            m_pub,
-            e_recv,
-            e_pub,
-            c_recv,
-            c_pub,
-            a_recv,
-            a_pub
+            m_pub: u64,
+            e_recv: u64,
+            e_pub: u64,
+            c_recv: u64,
+            c_pub: u64,
+            a_recv: u64,
+            a_pub: u64
         }
     );
     h = layout!(
         h,
         Measurement {
-            seq,
-            t,
-            q,
-            u_applied,
-            deadline_ns,
-            chain
+            seq: u64,
+            t: f64,
+            q: [f64; 4],
+            u_applied: [f64; 2],
+            deadline_ns: u64,
+            chain: Chain
         }
     );
     h = layout!(
         h,
         Estimate {
-            seq,
-            t,
-            q1,
-            q2,
-            q3,
-            chain
+            seq: u64,
+            t: f64,
+            q1: [f64; 4],
+            q2: [f64; 4],
+            q3: [f64; 4],
+            chain: Chain
         }
     );
     h = layout!(
         h,
         Command {
-            seq,
-            t,
-            controller_id,
-            law,
-            u,
-            u_law,
-            chain
+            seq: u64,
+            t: f64,
+            controller_id: u32,
+            law: u32,
+            u: [f64; 2],
+            u_law: [f64; 2],
+            chain: Chain
         }
     );
     h = layout!(
         h,
         Actuation {
-            seq,
-            t,
-            u,
-            u_nominal,
-            h,
-            flags,
-            active_controller,
-            chain
+            seq: u64,
+            t: f64,
+            u: [f64; 2],
+            u_nominal: [f64; 2],
+            h: f64,
+            flags: u32,
+            active_controller: u32,
+            chain: Chain
         }
     );
     h = layout!(
         h,
         Status {
-            seq,
-            stamp_ns,
-            process,
-            pid,
-            state,
-            id,
-            cycles,
-            last_seq,
-            prev_id,
-            memory_locked,
-            du,
-            compute_p99_ns
+            seq: u64,
+            stamp_ns: u64,
+            process: u32,
+            pid: u32,
+            state: u32,
+            id: u32,
+            cycles: u64,
+            last_seq: u64,
+            prev_id: u32,
+            memory_locked: u32,
+            du: f64,
+            compute_p99_ns: u64
         }
     );
     h = layout!(
         h,
         Control {
-            seq,
-            stamp_ns,
-            kind,
-            target,
-            arg,
-            arg_ns,
-            arg_f64
+            seq: u64,
+            stamp_ns: u64,
+            kind: u32,
+            target: u32,
+            arg: u64,
+            arg_ns: u64,
+            arg_f64: f64
         }
     );
     h = layout!(
         h,
         TrajectorySample {
-            seq,
-            published_ns,
-            trajectory
+            seq: u64,
+            published_ns: u64,
+            trajectory: Trajectory
         }
     );
     h = fnv_u64(h, size_of::<Trajectory>() as u64);

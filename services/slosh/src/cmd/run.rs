@@ -27,8 +27,8 @@ use std::time::Instant;
 
 use serde_json::Value;
 use slosh_control::Law;
+use slosh_node::clock::set_affinity;
 use slosh_scenario::Scenario;
-use slosh_wire::clock::set_affinity;
 use slosh_wire::RunName;
 
 use args::{bin_dir, parse_affinity};
@@ -90,7 +90,7 @@ pub fn run(a: Args) -> Result<(), CliError> {
     std::fs::create_dir_all(&out)
         .map_err(|e| CliError::Input(format!("{}: {e}", out.display())))?;
     let _lock = RunLock::take(&run)?;
-    slosh_wire::process::owner_only();
+    slosh_node::process::owner_only();
     // Files of an earlier run with this name (a crash) would be stale.
     for f in [
         "plant.json",
@@ -153,13 +153,13 @@ pub struct Outcome {
     /// Law of every controller id started.
     laws: std::collections::BTreeMap<u32, Law>,
     /// The launcher's own alarms (process exits, policy actions).
-    alarms: Vec<Value>,
+    alarms: Vec<slosh_node::report::AlarmRecord>,
     /// Health of every process (heartbeats, last state, exit).
     health: Value,
     /// Where each process ran and why.
     placement: Value,
     canary: Option<canary::CanaryLog>,
-    probe: Option<slosh_wire::stats::Summary>,
+    probe: Option<slosh_node::stats::Summary>,
     probe_error: Option<String>,
     period_ns: u64,
     interrupted: bool,

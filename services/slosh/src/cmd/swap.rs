@@ -13,7 +13,7 @@ use std::time::{Duration, Instant};
 
 use serde_json::json;
 use slosh_control::Law;
-use slosh_wire::clock::now_ns;
+use slosh_node::clock::now_ns;
 use slosh_wire::{control_kind, status_state, Control, ProcessKind, RunName, Stack, Status};
 
 use super::run::{swap_gains_path, RunLock};

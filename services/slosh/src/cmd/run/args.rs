@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 
 use slosh_control::cbf::parse_filter;
 use slosh_control::{CbfForm, Law};
-use slosh_wire::clock::cpus;
+use slosh_node::clock::cpus;
 
 use crate::CliError;
 

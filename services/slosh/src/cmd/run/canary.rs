@@ -6,8 +6,9 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::thread::JoinHandle;
 
-use slosh_wire::clock::{now_ns, set_affinity, set_fifo, sleep_until, SleepMode};
-use slosh_wire::stats::Latency;
+use slosh_node::clock::{set_affinity, set_fifo, SleepMode};
+use slosh_node::pace::Pacer;
+use slosh_node::stats::Latency;
 
 /// What the canary saw.
 pub struct CanaryLog {
@@ -58,25 +59,17 @@ impl Canary {
                 rephased: 0,
                 errors,
             };
-            let mut t0 = t0_ns;
+            let mut pacer = Pacer::new(t0_ns, period_ns, SleepMode::Sleep);
             let mut k = 0u64;
             while !s.load(Ordering::Relaxed) {
-                let mut d = t0 + k * period_ns;
-                sleep_until(d, SleepMode::Sleep);
-                let woke = now_ns();
-                let late = woke.saturating_sub(d);
-                log.lateness.record(late.max(1));
-                if late > late_ns && log.late_spans.len() < log.late_spans.capacity() {
-                    log.late_spans.push((d, woke));
+                if let Some(tick) = pacer.wait(k) {
+                    log.lateness.record(tick.late.max(1));
+                    if tick.late > late_ns && log.late_spans.len() < log.late_spans.capacity() {
+                        // Spans against the schedule before re-phasing.
+                        log.late_spans.push((tick.woke - tick.late, tick.woke));
+                    }
                 }
-                // Re-phase exactly as the plant does.
-                if late > period_ns {
-                    let skip = late / period_ns;
-                    log.rephased += skip;
-                    t0 += skip * period_ns;
-                    d += skip * period_ns;
-                }
-                let _ = d;
+                log.rephased = pacer.rephased;
                 k += 1;
             }
             log

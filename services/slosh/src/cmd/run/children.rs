@@ -11,8 +11,8 @@ use std::process::{Child, Command as Proc, Stdio};
 use std::time::{Duration, Instant};
 
 use serde::Serialize;
-use slosh_wire::clock::{now_ns, set_affinity, set_fifo, set_normal};
-use slosh_wire::process::LAUNCHER_PID_ENV;
+use slosh_node::clock::{now_ns, set_affinity, set_fifo, set_normal};
+use slosh_node::process::LAUNCHER_PID_ENV;
 use slosh_wire::{control_kind, Control, Pub};
 
 use super::args::Placement;
@@ -100,7 +100,7 @@ pub fn spawn(
     let mut cmd = Proc::new(&exe);
     // No pre_exec hook: std then starts the child with posix_spawn (vfork),
     // which does not copy the launcher's page tables; the child sets its own
-    // parent-death signal (slosh_wire::process).
+    // parent-death signal (slosh_node::process).
     cmd.env(LAUNCHER_PID_ENV, std::process::id().to_string());
     let child = cmd
         .args(args)

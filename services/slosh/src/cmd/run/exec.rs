@@ -5,8 +5,8 @@
 
 use std::collections::BTreeMap;
 
-use serde_json::{json, Value};
-use slosh_wire::clock::now_ns;
+use slosh_node::clock::now_ns;
+use slosh_node::report::AlarmRecord;
 use slosh_wire::{control_kind, status_state, Control, ProcessKind, Pub, Status};
 
 use super::children::{spawn, Spawned};
@@ -27,7 +27,7 @@ pub struct Exec<'a> {
     pub health: BTreeMap<u32, (u64, u32, u64)>,
     /// Memory locked, per pid (from READY).
     pub locked: BTreeMap<u32, bool>,
-    pub alarms: Vec<Value>,
+    pub alarms: Vec<AlarmRecord>,
     pub replies: u64,
     pub last_cycle: u64,
     pub period_ns: u64,
@@ -48,8 +48,12 @@ impl Exec<'_> {
 
     pub fn alarm(&mut self, cycle: u64, source: &str, text: String) {
         eprintln!("slosh run: alarm at cycle {cycle} ({source}): {text}");
-        self.alarms
-            .push(json!({"cycle": cycle, "source": source, "text": text}));
+        self.alarms.push(AlarmRecord {
+            cycle,
+            source: source.into(),
+            kind: None,
+            text,
+        });
     }
 
     pub fn controller(&mut self, id: u32) -> Option<&mut Spawned> {

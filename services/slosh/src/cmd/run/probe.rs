@@ -11,8 +11,8 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use iceoryx2::prelude::*;
-use slosh_wire::clock::{now_ns, set_affinity, set_fifo};
-use slosh_wire::stats::Latency;
+use slosh_node::clock::{now_ns, set_affinity, set_fifo};
+use slosh_node::stats::Latency;
 use slosh_wire::RunName;
 
 fn event(

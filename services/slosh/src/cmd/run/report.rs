@@ -3,13 +3,21 @@
 
 use std::path::Path;
 
+use std::collections::BTreeMap;
+
+use serde::Serialize;
 use serde_json::{json, Value};
-use slosh_wire::stats::{table_header, table_row, Latency, Summary};
+use slosh_control::gate::VetoCounts;
+use slosh_control::indices::AxisIndices;
+use slosh_node::report::{
+    self, AlarmRecord, ControllerReport, EsoReport, MemoryLock, PlantReport, SafetyReport,
+};
+use slosh_node::stats::{table_header, table_row, Latency, Summary};
 use slosh_wire::RunName;
 
 use super::canary;
 use super::{Args, Mode, Outcome};
-use crate::cmd::verdict::{verdict, violations, RunEnd};
+use crate::cmd::verdict::{verdict, violations, RunEnd, Violation};
 use crate::CliError;
 use slosh_scenario::Scenario;
 
@@ -35,22 +43,144 @@ pub fn shm_leftovers(run: &RunName) -> Vec<String> {
     left
 }
 
-fn read_json(out: &Path, name: &str) -> Result<Value, CliError> {
-    let p = out.join(name);
-    let text = std::fs::read_to_string(&p).map_err(|e| {
-        CliError::Failed(format!(
-            "{}: {e} (the process wrote no statistics)",
-            p.display()
-        ))
-    })?;
-    serde_json::from_str(&text).map_err(|e| CliError::Failed(format!("{}: {e}", p.display())))
+/// p50 … max and the count of a latency summary (µs), as the run JSON
+/// carries them.
+#[derive(Debug, Clone, Copy, Default, Serialize)]
+pub struct Percentiles {
+    pub p50: f64,
+    pub p90: f64,
+    pub p99: f64,
+    pub p999: f64,
+    pub p9999: f64,
+    pub max: f64,
+    pub count: u64,
 }
 
-fn keys(s: &Value) -> Value {
-    json!({
-        "p50": s["p50"], "p90": s["p90"], "p99": s["p99"], "p999": s["p999"],
-        "p9999": s["p9999"], "max": s["max"], "count": s["count"],
-    })
+impl From<&Summary> for Percentiles {
+    fn from(s: &Summary) -> Self {
+        Self {
+            p50: s.p50,
+            p90: s.p90,
+            p99: s.p99,
+            p999: s.p999,
+            p9999: s.p9999,
+            max: s.max,
+            count: s.count,
+        }
+    }
+}
+
+/// One process of the run and how it ended.
+#[derive(Debug, Clone, Serialize)]
+pub struct ProcessEnd {
+    pub name: String,
+    pub pid: u32,
+    pub exit_code: Option<i32>,
+}
+
+/// A swap as the run JSON reports it (laws by name and by id).
+#[derive(Debug, Clone, Serialize)]
+pub struct SwapRecord {
+    pub cycle: u64,
+    pub from: Option<&'static str>,
+    pub to: Option<&'static str>,
+    pub from_id: u32,
+    pub to_id: u32,
+    pub du: f64,
+    pub outcome: slosh_control::gate::SwapOutcome,
+}
+
+/// The indices of Tables 4.2/4.3 per output.
+#[derive(Debug, Clone, Serialize)]
+pub struct AxisTable {
+    pub x1: AxisIndices,
+    pub y1: AxisIndices,
+    pub x0: AxisIndices,
+    pub y0: AxisIndices,
+}
+
+/// `slosh run --json` (and `<out>/run.json`).
+#[derive(Debug, Clone, Serialize)]
+pub struct RunReport {
+    pub schema: u32,
+    pub violations: Vec<Violation>,
+    pub run: String,
+    pub mode: &'static str,
+    pub scenario: String,
+    pub controller: &'static str,
+    pub cbf: Option<&'static str>,
+    pub processes: Vec<ProcessEnd>,
+    pub cycles: u64,
+    pub deadline_misses: u64,
+    pub misses_stack: u64,
+    pub misses_machine: u64,
+    pub latency_us: Percentiles,
+    pub hops_us: BTreeMap<String, Percentiles>,
+    pub compute_us: BTreeMap<String, Percentiles>,
+    pub plant_wake_late_us: Percentiles,
+    pub canary_us: Option<Percentiles>,
+    pub canary_rephased_periods: Option<u64>,
+    pub plant_rephased_periods: u64,
+    pub wake_probe_us: Option<Percentiles>,
+    pub wake_probe_error: Option<String>,
+    pub floor_us: Option<f64>,
+    pub vetoes: Option<u64>,
+    pub modified_cycles: Option<u64>,
+    pub max_eta: f64,
+    pub eta_max: f64,
+    pub final_error: f64,
+    pub indices: AxisTable,
+    pub t_f: f64,
+    pub placement: Value,
+    pub interrupted: bool,
+    pub shm_leftovers: Vec<String>,
+    pub out: String,
+    pub wall_s: f64,
+    pub vetoes_by_reason: VetoCounts,
+    pub fallback_cycles: Option<u64>,
+    pub active_last: Option<u32>,
+    pub swaps: Vec<SwapRecord>,
+    pub alarms: Vec<AlarmRecord>,
+    pub max_abs_u_applied: f64,
+    pub max_abs_u_gate: Option<f64>,
+    pub plant_non_finite_received: u64,
+    pub plant_beyond_bound_received: u64,
+    pub safe_stop_from: Option<u64>,
+    pub v_final: [f64; 2],
+    pub x_final: Vec<f64>,
+    pub health: Value,
+    /// Whether every real-time process locked its memory, or why not.
+    pub memory: BTreeMap<String, MemoryLock>,
+}
+
+/// The memory lock of every real-time process that wrote its report.
+fn memory_of(
+    out: &Path,
+    plant: &PlantReport,
+    safety: Option<&SafetyReport>,
+) -> BTreeMap<String, MemoryLock> {
+    let mut m = BTreeMap::new();
+    m.insert("plant".to_string(), plant.memory.clone());
+    if let Some(s) = safety {
+        m.insert("safety".to_string(), s.memory.clone());
+    }
+    if let Ok(e) = report::read::<EsoReport>(out, report::file::ESO) {
+        m.insert("eso".to_string(), e.memory);
+    }
+    let controllers = std::fs::read_dir(out).into_iter().flatten().flatten();
+    for f in controllers {
+        let name = f.file_name().to_string_lossy().into_owned();
+        let Some(id) = name
+            .strip_prefix("controller-")
+            .and_then(|n| n.strip_suffix(".json"))
+        else {
+            continue;
+        };
+        if let Ok(c) = report::read::<ControllerReport>(out, &name) {
+            m.insert(format!("controller-{id}"), c.memory);
+        }
+    }
+    m
 }
 
 pub fn report(
@@ -62,20 +192,17 @@ pub fn report(
     leftovers: Vec<String>,
     wall_s: f64,
 ) -> Result<(), CliError> {
-    let plant = read_json(out, "plant.json")?;
-    let safety = read_json(out, "safety.json").unwrap_or(Value::Null);
-    let hist = &plant["hist"];
-    let misses: Vec<u64> = plant["miss_deadlines_ns"]
-        .as_array()
-        .map(|v| v.iter().filter_map(Value::as_u64).collect())
-        .unwrap_or_default();
-    let deadline_misses = plant["deadline_misses"].as_u64().unwrap_or(0);
+    let plant: PlantReport = report::read(out, report::file::PLANT).map_err(CliError::Failed)?;
+    // The safety filter may have been killed (its report is then missing).
+    let safety: Option<SafetyReport> = report::read(out, report::file::SAFETY).ok();
+    let hist = &plant.hist;
+    let deadline_misses = plant.deadline_misses;
     let (machine, stack) = match &o.canary {
-        Some(c) => canary::attribute(&misses, &c.late_spans, o.period_ns),
+        Some(c) => canary::attribute(&plant.miss_deadlines_ns, &c.late_spans, o.period_ns),
         None => (0, deadline_misses),
     };
     // Misses beyond the recorded list (capacity) count as the stack's.
-    let stack = stack + deadline_misses.saturating_sub(misses.len() as u64);
+    let stack = stack + deadline_misses.saturating_sub(plant.miss_deadlines_ns.len() as u64);
     let canary_summary = o.canary.as_ref().map(|c| c.lateness.summary());
     if let Some(c) = &o.canary {
         c.lateness.write_hgrm(&out.join("canary.hgrm")).ok();
@@ -83,134 +210,127 @@ pub fn report(
             eprintln!("slosh run: placement of the canary not applied: {e}");
         }
     }
-    let hops_us: serde_json::Map<String, Value> = [
-        "hop_plant_to_eso",
-        "hop_eso_to_controller",
-        "hop_controller_to_safety",
-        "hop_safety_to_plant",
-    ]
-    .iter()
-    .map(|k| (k.trim_start_matches("hop_").to_string(), keys(&hist[*k])))
-    .collect();
-    let compute_us: serde_json::Map<String, Value> = [
-        "compute_plant",
-        "compute_eso",
-        "compute_controller",
-        "compute_safety",
-    ]
-    .iter()
-    .map(|k| {
-        (
-            k.trim_start_matches("compute_").to_string(),
-            keys(&hist[*k]),
-        )
-    })
-    .collect();
+    let pick = |prefix: &str| -> BTreeMap<String, Percentiles> {
+        hist.iter()
+            .filter_map(|(k, v)| Some((k.strip_prefix(prefix)?.to_string(), v.into())))
+            .collect()
+    };
+    let hops_us = pick("hop_");
+    let compute_us = pick("compute_");
     // Floor: four wake-ups on the chain's core plus the stages' compute
     // time, medians, both from this run.
-    let floor = o.probe.map(|p| {
-        let c: f64 = compute_us
-            .values()
-            .map(|v| v["p50"].as_f64().unwrap_or(0.0))
-            .sum();
-        4.0 * p.p50 + c
-    });
-    let e2e = keys(&hist["e2e"]);
-    let ind = &plant["indices"];
-    let law_of = |id: &Value| -> Value {
-        id.as_u64()
-            .and_then(|i| o.laws.get(&(i as u32)))
-            .map_or(Value::Null, |l| json!(l.name()))
-    };
-    let swaps: Vec<Value> = safety["swaps"]
-        .as_array()
-        .map(|v| {
-            v.iter()
-                .map(|w| {
-                    json!({"cycle": w["cycle"], "from": law_of(&w["from"]), "to": law_of(&w["to"]),
-                           "from_id": w["from"], "to_id": w["to"], "du": w["du"], "outcome": w["outcome"]})
-                })
-                .collect()
+    let floor = o
+        .probe
+        .map(|p| 4.0 * p.p50 + compute_us.values().map(|v| v.p50).sum::<f64>());
+    let get = |k: &str| hist.get(k).map(Percentiles::from).unwrap_or_default();
+    let ind = &plant.indices;
+    let law_of = |id: u32| o.laws.get(&id).map(|l| l.name());
+    let swaps = safety
+        .iter()
+        .flat_map(|s| &s.swaps)
+        .map(|w| SwapRecord {
+            cycle: w.cycle,
+            from: law_of(w.from),
+            to: law_of(w.to),
+            from_id: w.from,
+            to_id: w.to,
+            du: w.du,
+            outcome: w.outcome,
         })
-        .unwrap_or_default();
-    let mut alarms: Vec<Value> = safety["alarms"].as_array().cloned().unwrap_or_default();
+        .collect();
+    let mut alarms: Vec<AlarmRecord> = safety.iter().flat_map(|s| s.alarms.clone()).collect();
     alarms.extend(o.alarms.iter().cloned());
-    alarms.sort_by_key(|a| a["cycle"].as_u64().unwrap_or(0));
-    let zero_vetoes = json!({"non_finite": 0, "out_of_bounds": 0, "stale": 0,
-        "wrong_controller": 0, "cbf_modified": 0, "missing": 0});
+    alarms.sort_by_key(|a| a.cycle);
     // The goal is judged only if the run lasted the whole move.
-    let ran_s = plant["cycles"].as_f64().unwrap_or(0.0) * o.period_ns as f64 * 1e-9;
-    let whole_move = ran_s + 1e-9 >= plant["t_f"].as_f64().unwrap_or(f64::INFINITY);
+    let ran_s = plant.cycles as f64 * o.period_ns as f64 * 1e-9;
+    let whole_move = ran_s + 1e-9 >= plant.t_f;
     let verdict_on = RunEnd {
-        max_eta: ind["max_eta"].as_f64().unwrap_or(f64::NAN),
-        final_error: whole_move.then(|| ind["final_error"].as_f64().unwrap_or(f64::NAN)),
-        safe_stop_from: plant["safe_stop_from"].as_u64(),
+        max_eta: ind.max_eta,
+        final_error: whole_move.then_some(ind.final_error),
+        safe_stop_from: plant.safe_stop_from,
         misses_stack: (a.mode == Mode::Realtime).then_some(stack),
     };
-    let broken = violations(scenario, &verdict_on);
-    let result = json!({
-        "schema": 1,
-        "violations": broken,
-        "run": run.as_str(),
-        "mode": a.mode.name(),
-        "scenario": a.scenario.display().to_string(),
-        "controller": a.controller.name(),
-        "cbf": a.cbf.map(|c| c.name()),
-        "processes": o.processes.iter().map(|(n, pid, code)| json!({"name": n, "pid": pid, "exit_code": code})).collect::<Vec<_>>(),
-        "cycles": plant["cycles"],
-        "deadline_misses": deadline_misses,
-        "misses_stack": stack,
-        "misses_machine": machine,
-        "latency_us": e2e,
-        "hops_us": hops_us,
-        "compute_us": compute_us,
-        "plant_wake_late_us": keys(&hist["plant_wake_late"]),
-        "canary_us": canary_summary.map(|s| keys(&json!(s))),
-        "canary_rephased_periods": o.canary.as_ref().map(|c| c.rephased),
-        "plant_rephased_periods": plant["rephased_periods"],
-        "wake_probe_us": o.probe.map(|s| keys(&json!(s))),
-        "wake_probe_error": o.probe_error,
-        "floor_us": floor,
-        "vetoes": safety["vetoes"],
-        "modified_cycles": safety["modified"],
-        "max_eta": ind["max_eta"],
-        "eta_max": ind["eta_max"],
-        "final_error": ind["final_error"],
-        "indices": {"x1": ind["x1"], "y1": ind["y1"], "x0": ind["x0"], "y0": ind["y0"]},
-        "t_f": plant["t_f"],
-        "placement": o.placement,
-        "interrupted": o.interrupted,
-        "shm_leftovers": leftovers,
-        "out": out.display().to_string(),
-        "wall_s": wall_s,
-    });
-    let mut result = result;
-    let faults = json!({
-        "vetoes_by_reason": if safety["vetoes_by_reason"].is_object() { safety["vetoes_by_reason"].clone() } else { zero_vetoes },
-        "fallback_cycles": safety["fallback_cycles"],
-        "active_last": safety["active_last"],
-        "swaps": swaps,
-        "alarms": alarms,
-        "max_abs_u_applied": plant["max_abs_u_applied"],
-        "max_abs_u_gate": safety["max_abs_u_applied"],
-        "plant_non_finite_received": plant["non_finite_received"],
-        "plant_beyond_bound_received": plant["beyond_bound_received"],
-        "safe_stop_from": plant["safe_stop_from"],
-        "v_final": plant["v_final"],
-        "x_final": plant["x_final"],
-        "health": o.health,
-    });
-    if let (Some(r), Some(f)) = (result.as_object_mut(), faults.as_object()) {
-        for (k, v) in f {
-            r.insert(k.clone(), v.clone());
-        }
-    }
-    slosh_wire::process::write_json(out, "run.json", &result)
+    let result = RunReport {
+        schema: 1,
+        violations: violations(scenario, &verdict_on),
+        run: run.as_str().into(),
+        mode: a.mode.name(),
+        scenario: a.scenario.display().to_string(),
+        controller: a.controller.name(),
+        cbf: a.cbf.map(|c| c.name()),
+        processes: o
+            .processes
+            .iter()
+            .map(|(name, pid, exit_code)| ProcessEnd {
+                name: name.clone(),
+                pid: *pid,
+                exit_code: *exit_code,
+            })
+            .collect(),
+        cycles: plant.cycles,
+        deadline_misses,
+        misses_stack: stack,
+        misses_machine: machine,
+        latency_us: get("e2e"),
+        hops_us,
+        compute_us,
+        plant_wake_late_us: get("plant_wake_late"),
+        canary_us: canary_summary.as_ref().map(Percentiles::from),
+        canary_rephased_periods: o.canary.as_ref().map(|c| c.rephased),
+        plant_rephased_periods: plant.rephased_periods,
+        wake_probe_us: o.probe.as_ref().map(Percentiles::from),
+        wake_probe_error: o.probe_error.clone(),
+        floor_us: floor,
+        vetoes: safety.as_ref().map(|s| s.vetoes),
+        modified_cycles: safety.as_ref().map(|s| s.modified),
+        max_eta: ind.max_eta,
+        eta_max: ind.eta_max,
+        final_error: ind.final_error,
+        indices: AxisTable {
+            x1: ind.x1,
+            y1: ind.y1,
+            x0: ind.x0,
+            y0: ind.y0,
+        },
+        t_f: plant.t_f,
+        placement: o.placement.clone(),
+        interrupted: o.interrupted,
+        shm_leftovers: leftovers.clone(),
+        out: out.display().to_string(),
+        wall_s,
+        vetoes_by_reason: safety
+            .as_ref()
+            .map(|s| s.vetoes_by_reason)
+            .unwrap_or_default(),
+        fallback_cycles: safety.as_ref().map(|s| s.fallback_cycles),
+        active_last: safety.as_ref().map(|s| s.active_last),
+        swaps,
+        alarms,
+        max_abs_u_applied: plant.max_abs_u_applied,
+        max_abs_u_gate: safety.as_ref().map(|s| s.max_abs_u_applied),
+        plant_non_finite_received: plant.non_finite_received,
+        plant_beyond_bound_received: plant.beyond_bound_received,
+        safe_stop_from: plant.safe_stop_from,
+        v_final: plant.v_final,
+        x_final: plant.x_final.clone(),
+        health: o.health.clone(),
+        memory: memory_of(out, &plant, safety.as_ref()),
+    };
+    slosh_node::report::write(out, "run.json", &result)
         .map_err(|e| CliError::Failed(e.to_string()))?;
     if a.json {
-        println!("{result}");
+        println!(
+            "{}",
+            serde_json::to_string(&result).map_err(|e| CliError::Failed(e.to_string()))?
+        );
     } else {
-        print_human(&result, hist, canary_summary.as_ref(), o.probe.as_ref());
+        let value = json!(result);
+        print_human(
+            &value,
+            &json!(hist),
+            canary_summary.as_ref(),
+            o.probe.as_ref(),
+        );
     }
     if !leftovers.is_empty() {
         return Err(CliError::Failed(format!(
@@ -220,7 +340,7 @@ pub fn report(
             leftovers.join(" ")
         )));
     }
-    verdict(&broken)
+    verdict(&result.violations)
 }
 
 fn summary_of(v: &Value) -> Summary {

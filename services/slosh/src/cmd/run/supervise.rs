@@ -15,8 +15,8 @@ use slosh_control::gated::{cycle_of, warmup_start};
 use slosh_control::sim::run_steps;
 use slosh_control::Law;
 use slosh_model::Reference;
+use slosh_node::clock::now_ns;
 use slosh_scenario::Scenario;
-use slosh_wire::clock::now_ns;
 use slosh_wire::{
     control_kind, status_state, Control, Member, ProcessKind, RunName, Status, Sub,
     TrajectorySample,

@@ -8,7 +8,7 @@
 use std::time::Duration;
 
 use iceoryx2::prelude::*;
-use slosh_wire::alloc::{allocations, Counting};
+use slosh_node::alloc::{allocations, Counting};
 use slosh_wire::*;
 
 #[global_allocator]

@@ -1,17 +1,7 @@
 //! CLOCK_MONOTONIC time, absolute-deadline sleeps and CPU placement (Linux).
 
-/// CLOCK_MONOTONIC now, in ns. The same clock in every process of the
-/// machine, so stamps from different processes compare.
-#[inline]
-pub fn now_ns() -> u64 {
-    let mut ts = libc::timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
-    // SAFETY: ts is a valid, writable timespec; CLOCK_MONOTONIC always exists on Linux.
-    unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
-    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
-}
+/// CLOCK_MONOTONIC now, in ns (the clock of every sample's stamps).
+pub use slosh_wire::stamp::now_ns;
 
 /// How the plant waits for its next period.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -7,8 +7,8 @@ use serde::{Deserialize, Serialize};
 use slosh_model::{RefPoint, Reference};
 
 use crate::flat::{FlatDerivs, FlatModel};
-use crate::r2r::{compose4, r2r_eval, via_eval};
-use crate::PlanError;
+use crate::polynomial::{compose4, r2r_eval, via_eval};
+use crate::TrajectoryError;
 
 /// Most piecewise-polynomial segments a trajectory can hold.
 pub const MAX_SEGMENTS: usize = 2048;
@@ -146,9 +146,9 @@ impl Trajectory {
         r: usize,
         alpha: &[f64],
         via_c: Option<[f64; 3]>,
-    ) -> Result<Box<Self>, PlanError> {
+    ) -> Result<Box<Self>, TrajectoryError> {
         if alpha.len() != r + 2 || alpha.len() > MAX_R2R_COEFFS {
-            return Err(PlanError::Invalid {
+            return Err(TrajectoryError::Invalid {
                 field: "planner.r",
                 reason: format!("{} coefficients for order r = {r}", alpha.len()),
             });
@@ -176,10 +176,10 @@ impl Trajectory {
         goal: [f64; 2],
         breaks: &[f64],
         seg: &[[FlatDerivs; 2]],
-    ) -> Result<Box<Self>, PlanError> {
+    ) -> Result<Box<Self>, TrajectoryError> {
         let n = seg.len();
         if n == 0 || n > MAX_SEGMENTS || breaks.len() != n + 1 {
-            return Err(PlanError::Invalid {
+            return Err(TrajectoryError::Invalid {
                 field: "planner.segments",
                 reason: format!("must be in 1..={MAX_SEGMENTS}, got {n}"),
             });
@@ -201,8 +201,8 @@ impl Trajectory {
 
     /// Check a received sample: layout version, kind, counts, finiteness,
     /// increasing breaks, physical model constants.
-    pub fn validate(&self) -> Result<(), PlanError> {
-        let bad = |m: String| Err(PlanError::InvalidTrajectory(m));
+    pub fn validate(&self) -> Result<(), TrajectoryError> {
+        let bad = |m: String| Err(TrajectoryError::Malformed(m));
         if self.version != TRAJECTORY_VERSION {
             return bad(format!(
                 "version {} (expected {TRAJECTORY_VERSION})",
@@ -419,15 +419,13 @@ impl From<&Trajectory> for TrajectoryData {
 }
 
 impl TryFrom<&TrajectoryData> for Box<Trajectory> {
-    type Error = PlanError;
-    fn try_from(d: &TrajectoryData) -> Result<Self, PlanError> {
+    type Error = TrajectoryError;
+    fn try_from(d: &TrajectoryData) -> Result<Self, TrajectoryError> {
         if d.breaks.len() > MAX_SEGMENTS + 1
             || d.seg.len() > MAX_SEGMENTS
             || d.r2r_alpha.len() > MAX_R2R_COEFFS
         {
-            return Err(PlanError::InvalidTrajectory(
-                "arrays exceed capacity".into(),
-            ));
+            return Err(TrajectoryError::Malformed("arrays exceed capacity".into()));
         }
         let mut t = Trajectory::boxed_zeroed();
         t.version = d.version;
@@ -444,7 +442,7 @@ impl TryFrom<&TrajectoryData> for Box<Trajectory> {
         t.seg[..d.seg.len()].copy_from_slice(&d.seg);
         t.n_segments = d.seg.len() as u32;
         if d.kind == KIND_SEGMENTS && d.breaks.len() != d.seg.len() + 1 {
-            return Err(PlanError::InvalidTrajectory(
+            return Err(TrajectoryError::Malformed(
                 "breaks must have one more entry than seg".into(),
             ));
         }

@@ -8,9 +8,9 @@ use iceoryx2::prelude::*;
 use iceoryx2::sample::Sample;
 use iceoryx2::waitset::WaitSetRunResult;
 
-use crate::samples::*;
-use crate::services::{Member, Sub, WireError};
 use crate::stats::Latency;
+use slosh_wire::samples::*;
+use slosh_wire::services::{Member, Sub, WireError};
 
 /// A process failure: bad input or a refused connection (exit 2), or a
 /// failure while running (exit 1).
@@ -31,8 +31,21 @@ pub enum ProcError {
 }
 
 impl From<WireError> for ProcError {
+    /// A refused name or a stack built from other sources is the caller's
+    /// input (exit 2); iceoryx2 failing to open or create is a failure (1).
     fn from(e: WireError) -> Self {
-        ProcError::Input(e.to_string())
+        match e {
+            WireError::RunName { .. } | WireError::TagMismatch { .. } => {
+                ProcError::Input(e.to_string())
+            }
+            WireError::Service { .. } | WireError::Node(_) => ProcError::Failed(e.to_string()),
+        }
+    }
+}
+
+impl From<slosh_wire::SendError> for ProcError {
+    fn from(e: slosh_wire::SendError) -> Self {
+        ProcError::Failed(e.to_string())
     }
 }
 
@@ -43,7 +56,7 @@ pub fn wake_outcome<E: std::fmt::Display>(
 ) -> Result<bool, ProcError> {
     match r {
         Ok(WaitSetRunResult::Interrupt) | Ok(WaitSetRunResult::TerminationRequest) => Ok(true),
-        Err(e) => Err(ProcError::Failed(format!("waitset: {e}"))),
+        Err(e) => Err(crate::waitset::failed(e)),
         _ => Ok(false),
     }
 }
@@ -173,16 +186,8 @@ pub fn ready_realtime(member: &Member) -> Result<(), String> {
 /// Block (WaitSet on the Control listener) until START (returned) or STOP /
 /// a signal ([`ProcError::Stopped`]). READY must have been reported.
 pub fn wait_start(member: &Member) -> Result<Control, ProcError> {
-    let ws = WaitSetBuilder::new()
-        .create::<ipc::Service>()
-        .map_err(|e| ProcError::Failed(format!("waitset: {e}")))?;
-    let listener = member
-        .control()
-        .listener()
-        .ok_or_else(|| ProcError::Failed("control subscriber has no listener".into()))?;
-    let guard = ws
-        .attach_notification(listener)
-        .map_err(|e| ProcError::Failed(format!("waitset: {e}")))?;
+    let ws = crate::waitset::new()?;
+    let guard = crate::waitset::on(&ws, crate::waitset::listener(member.control())?)?;
     let mut got = None;
     loop {
         let r = ws.wait_and_process_once_with_timeout(
@@ -199,12 +204,8 @@ pub fn wait_start(member: &Member) -> Result<Control, ProcError> {
             },
             Duration::from_millis(500),
         );
-        match r {
-            Ok(WaitSetRunResult::Interrupt) | Ok(WaitSetRunResult::TerminationRequest) => {
-                return Err(ProcError::Stopped)
-            }
-            Err(e) => return Err(ProcError::Failed(format!("waitset: {e}"))),
-            _ => {}
+        if wake_outcome(r)? {
+            return Err(ProcError::Stopped);
         }
         match got {
             Some(c) if c.kind == control_kind::START => return Ok(c),

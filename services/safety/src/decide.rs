@@ -1,0 +1,213 @@
+//! The deciding half of the safety filter: the gate with its inputs
+//! (estimates, the reference) and outputs (Actuation, Status reports).
+
+use slosh_control::gate::{AlarmKind, Gate, SwapOutcome, Veto};
+use slosh_control::CbfForm;
+use slosh_model::{Reference, Q4};
+use slosh_node::clock::now_ns;
+use slosh_node::stats::Latency;
+use slosh_node::{report, ProcError};
+use slosh_wire::actuation_flags::{MODIFIED, REFUSED, SILENT, VETO};
+use slosh_wire::*;
+
+use crate::cycle::Pending;
+
+fn to_est(e: &Estimate) -> slosh_control::Estimate {
+    slosh_control::Estimate {
+        q1: Q4::from(e.q1),
+        q2: Q4::from(e.q2),
+        q3: Q4::from(e.q3),
+    }
+}
+
+#[derive(Default)]
+pub struct Counts {
+    /// Actuations published.
+    pub cycles: u64,
+    /// Shadow commands received.
+    pub shadow: u64,
+    /// Commands that came after their cycle was decided.
+    pub late: u64,
+    /// Cycles decided on a propagated estimate.
+    pub propagated: u64,
+}
+
+/// The gate plus its inputs and outputs.
+pub struct Fx<'a> {
+    pub gate: Gate,
+    pub member: &'a Member,
+    pub est_sub: &'a Sub<Estimate>,
+    pub act_pub: &'a Pub<Actuation>,
+    pub reference: &'a Trajectory,
+    pub held_est: Option<Estimate>,
+    pub fed_seq: Option<u64>,
+    pub alarms_seen: usize,
+    pub n: Counts,
+    pub compute: Latency,
+    pub dt: f64,
+}
+
+impl Fx<'_> {
+    /// Decide and publish Actuation{p.k}; report swaps and alarms.
+    pub fn decide(&mut self, p: &Pending, now: u64) -> Result<Option<Veto>, ProcError> {
+        if let Some(e) = self.est_sub.latest() {
+            self.held_est = Some(e);
+        }
+        // Feed each received estimate once (re-feeding an old one would
+        // restart the gate's propagation from it).
+        if let Some(e) = self.held_est {
+            if e.seq <= p.k && self.fed_seq.is_none_or(|f| e.seq > f) {
+                self.gate.on_estimate(e.seq, to_est(&e));
+                self.fed_seq = Some(e.seq);
+            }
+        }
+        self.gate
+            .set_reference(self.reference.at(p.k as f64 * self.dt));
+        let before = self.gate.active();
+        let d = self.gate.decide(p.k, now, &p.cmds[..p.n]);
+        let mut flags = 0;
+        match d.veto {
+            Some(Veto::CbfModified) => flags |= MODIFIED,
+            Some(Veto::Missing) => flags |= VETO | SILENT,
+            Some(_) => flags |= VETO | REFUSED,
+            None => {}
+        }
+        if d.fallback {
+            flags |= VETO;
+        }
+        let u_nominal = p.cmds[..p.n]
+            .iter()
+            .find(|c| c.controller_id == d.active)
+            .map_or([f64::NAN; 2], |c| [c.u.x, c.u.y]);
+        let mut chain = p.chain;
+        chain.a_recv = now;
+        chain.a_pub = now_ns();
+        self.act_pub
+            .send(Actuation {
+                seq: p.k,
+                t: p.k as f64 * self.dt,
+                u: [d.u.x, d.u.y],
+                u_nominal,
+                h: d.h,
+                flags,
+                active_controller: if d.fallback { 0 } else { d.active },
+                chain,
+            })
+            .map_err(|e| ProcError::Failed(format!("actuation {}: {e}", p.k)))?;
+        self.compute.record_span(now, chain.a_pub);
+        self.n.cycles += 1;
+        self.n.propagated += d.propagated as u64;
+        // Report what the launcher acts on.
+        if let Some(ev) = d.swap {
+            let state = match ev.outcome {
+                SwapOutcome::Switched => status_state::SWITCHED,
+                _ => status_state::SWAP_REFUSED,
+            };
+            self.member.report(Status {
+                state,
+                id: ev.to,
+                prev_id: before,
+                du: ev.du,
+                last_seq: ev.cycle,
+                ..Default::default()
+            });
+        }
+        let mut new_alarms = 0;
+        for a in self.gate.alarms.iter().skip(self.alarms_seen) {
+            new_alarms += 1;
+            match a.kind {
+                AlarmKind::ControllerSilent => self.member.status_with(
+                    status_state::CONTROLLER_SILENT,
+                    self.gate.active(),
+                    0,
+                    a.cycle,
+                ),
+                AlarmKind::ControllerRecovered => self.member.status_with(
+                    status_state::CONTROLLER_RECOVERED,
+                    self.gate.active(),
+                    0,
+                    a.cycle,
+                ),
+                AlarmKind::ObserverSilent => {
+                    self.member
+                        .status_with(status_state::OBSERVER_SILENT, 0, 0, a.cycle)
+                }
+                AlarmKind::ObserverRecovered => {
+                    self.member
+                        .status_with(status_state::OBSERVER_RECOVERED, 0, 0, a.cycle)
+                }
+                _ => {}
+            }
+        }
+        self.alarms_seen += new_alarms;
+        Ok(d.veto)
+    }
+
+    /// Act on one Control sample; `next_k` is the first cycle not yet
+    /// decided. True on STOP.
+    pub fn on_control(&mut self, c: &Control, next_k: u64) -> bool {
+        match c.kind {
+            control_kind::STOP => return true,
+            control_kind::SWAP => {
+                self.gate.request_swap(c.arg as u32, next_k);
+            }
+            control_kind::BRAKE => self.gate.brake(),
+            control_kind::CANCEL_SWAP => {
+                if let Some(ev) = self.gate.cancel_swap(c.arg as u32, next_k) {
+                    self.member.report(Status {
+                        state: status_state::SWAP_REFUSED,
+                        id: ev.to,
+                        prev_id: ev.from,
+                        last_seq: next_k,
+                        ..Default::default()
+                    });
+                }
+            }
+            _ => {}
+        }
+        false
+    }
+
+    /// What this process reports when it exits.
+    pub fn report(
+        &self,
+        cbf: Option<CbfForm>,
+        active_first: u32,
+        locked: &Result<(), String>,
+        loop_allocations: u64,
+    ) -> report::SafetyReport {
+        let gate = &self.gate;
+        let alarms = gate
+            .alarms
+            .iter()
+            .map(|a| report::AlarmRecord {
+                cycle: a.cycle,
+                source: "safety".into(),
+                kind: Some(a.kind),
+                text: a.kind.text().into(),
+            })
+            .collect();
+        let v = gate.vetoes;
+        report::SafetyReport {
+            header: report::Header::this("safety"),
+            memory: report::MemoryLock::from_outcome(locked),
+            cbf: cbf.map_or("none", |f| f.name()).into(),
+            active_first,
+            active_last: gate.active(),
+            cycles: self.n.cycles,
+            loop_allocations,
+            vetoes: v.total(),
+            vetoes_by_reason: v,
+            modified: v.cbf_modified,
+            fallback_cycles: gate.fallback_cycles,
+            propagated_cycles: self.n.propagated,
+            max_abs_u_applied: gate.max_abs_u,
+            shadow_commands: self.n.shadow,
+            late_commands: self.n.late,
+            alarms,
+            alarms_dropped: gate.alarms.dropped(),
+            swaps: gate.swaps.iter().copied().collect(),
+            compute_us: self.compute.summary(),
+        }
+    }
+}

@@ -1,0 +1,30 @@
+//! slosh-node: the runtime every process of the slosh stack shares, so a
+//! service main holds only what is its own.
+//!
+//! * [`args`]: the arguments every service takes.
+//! * [`pace`]: the fixed-period pacer of the plant and the canary.
+//! * [`process`]: errors and exit codes, `main_with`, parent-death signal,
+//!   umask, waiting for the trajectory and START, statistics files.
+//! * [`clock`]: CLOCK_MONOTONIC, absolute-deadline sleeps, placement,
+//!   memory locking and pre-faulting.
+//! * [`waitset`]: WaitSet set-up with the process errors.
+//! * [`wake`]: absolute-instant wake-ups for WaitSets (sub-millisecond).
+//! * [`stats`]: hdrhistogram summaries and `.hgrm` percentile files.
+//! * [`alloc`]: the counting allocator (allocations inside the loop).
+//! * [`report`]: the typed statistics every process hands to the launcher.
+//!
+//! The contract between the processes (samples, services, layout tag) is
+//! `slosh-wire`; this crate only uses it.
+#![warn(missing_docs)]
+
+pub mod alloc;
+pub mod args;
+pub mod clock;
+pub mod pace;
+pub mod process;
+pub mod report;
+pub mod stats;
+pub mod waitset;
+pub mod wake;
+
+pub use process::ProcError;
