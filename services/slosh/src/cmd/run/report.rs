@@ -43,33 +43,6 @@ pub fn shm_leftovers(run: &RunName) -> Vec<String> {
     left
 }
 
-/// p50 … max and the count of a latency summary (µs), as the run JSON
-/// carries them.
-#[derive(Debug, Clone, Copy, Default, Serialize)]
-pub struct Percentiles {
-    pub p50: f64,
-    pub p90: f64,
-    pub p99: f64,
-    pub p999: f64,
-    pub p9999: f64,
-    pub max: f64,
-    pub count: u64,
-}
-
-impl From<&Summary> for Percentiles {
-    fn from(s: &Summary) -> Self {
-        Self {
-            p50: s.p50,
-            p90: s.p90,
-            p99: s.p99,
-            p999: s.p999,
-            p9999: s.p9999,
-            max: s.max,
-            count: s.count,
-        }
-    }
-}
-
 /// One process of the run and how it ended.
 #[derive(Debug, Clone, Serialize)]
 pub struct ProcessEnd {
@@ -114,14 +87,14 @@ pub struct RunReport {
     pub deadline_misses: u64,
     pub misses_stack: u64,
     pub misses_machine: u64,
-    pub latency_us: Percentiles,
-    pub hops_us: BTreeMap<String, Percentiles>,
-    pub compute_us: BTreeMap<String, Percentiles>,
-    pub plant_wake_late_us: Percentiles,
-    pub canary_us: Option<Percentiles>,
+    pub latency_us: Summary,
+    pub hops_us: BTreeMap<String, Summary>,
+    pub compute_us: BTreeMap<String, Summary>,
+    pub plant_wake_late_us: Summary,
+    pub canary_us: Option<Summary>,
     pub canary_rephased_periods: Option<u64>,
     pub plant_rephased_periods: u64,
-    pub wake_probe_us: Option<Percentiles>,
+    pub wake_probe_us: Option<Summary>,
     pub wake_probe_error: Option<String>,
     pub floor_us: Option<f64>,
     pub vetoes: Option<u64>,
@@ -210,9 +183,9 @@ pub fn report(
             eprintln!("slosh run: placement of the canary not applied: {e}");
         }
     }
-    let pick = |prefix: &str| -> BTreeMap<String, Percentiles> {
+    let pick = |prefix: &str| -> BTreeMap<String, Summary> {
         hist.iter()
-            .filter_map(|(k, v)| Some((k.strip_prefix(prefix)?.to_string(), v.into())))
+            .filter_map(|(k, v)| Some((k.strip_prefix(prefix)?.to_string(), *v)))
             .collect()
     };
     let hops_us = pick("hop_");
@@ -222,7 +195,7 @@ pub fn report(
     let floor = o
         .probe
         .map(|p| 4.0 * p.p50 + compute_us.values().map(|v| v.p50).sum::<f64>());
-    let get = |k: &str| hist.get(k).map(Percentiles::from).unwrap_or_default();
+    let get = |k: &str| hist.get(k).copied().unwrap_or_default();
     let ind = &plant.indices;
     let law_of = |id: u32| o.laws.get(&id).map(|l| l.name());
     let swaps = safety
@@ -275,10 +248,10 @@ pub fn report(
         hops_us,
         compute_us,
         plant_wake_late_us: get("plant_wake_late"),
-        canary_us: canary_summary.as_ref().map(Percentiles::from),
+        canary_us: canary_summary,
         canary_rephased_periods: o.canary.as_ref().map(|c| c.rephased),
         plant_rephased_periods: plant.rephased_periods,
-        wake_probe_us: o.probe.as_ref().map(Percentiles::from),
+        wake_probe_us: o.probe,
         wake_probe_error: o.probe_error.clone(),
         floor_us: floor,
         vetoes: safety.as_ref().map(|s| s.vetoes),
@@ -459,6 +432,16 @@ fn print_human(r: &Value, hist: &Value, canary: Option<&Summary>, probe: Option<
             })
             .collect();
         println!("health: {}", line.join(", "));
+    }
+    if let Some(m) = r["memory"].as_object() {
+        let line: Vec<String> = m
+            .iter()
+            .map(|(p, l)| match l["memory_lock_error"].as_str() {
+                Some(why) if l["memory_locked"] != true => format!("{p} not locked ({why})"),
+                _ => format!("{p} locked"),
+            })
+            .collect();
+        println!("memory: {}", line.join(", "));
     }
     println!("statistics in {}", r["out"].as_str().unwrap_or(""));
     let _ = Latency::new;
