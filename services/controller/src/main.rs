@@ -26,7 +26,7 @@ use std::time::Duration;
 
 use clap::Parser;
 use iceoryx2::prelude::*;
-use slosh_control::stage::{Applied, ControllerStage, Phase};
+use slosh_control::stage::{Applied, Phase};
 use slosh_control::stages::make_stage;
 use slosh_control::Law;
 use slosh_model::{Input, Reference, Q4};
@@ -71,8 +71,7 @@ fn parse_inject(s: &str) -> Result<Inject, String> {
     Inject::parse(s)
 }
 
-/// Cycles of the dry run that measures the law and touches its memory.
-const DRY_RUN_CYCLES: usize = 200;
+mod faults;
 
 #[global_allocator]
 static ALLOC: slosh_node::alloc::Counting = slosh_node::alloc::Counting;
@@ -114,7 +113,7 @@ fn run(args: Args) -> Result<(), ProcError> {
             .map_err(|e| ProcError::Input(format!("controller {}: {e}", args.law)))
     };
     let mut stage = build(if shadow { Phase::Shadow } else { Phase::Active })?;
-    let dry_p99 = dry_run(build(Phase::Active)?, reference, dt);
+    let dry_p99 = faults::dry_run(build(Phase::Active)?, reference, dt);
     let locked = prepare_realtime();
     if let Err(e) = &locked {
         eprintln!("slosh-controller: {e} (memory not locked)");
@@ -181,20 +180,8 @@ fn run(args: Args) -> Result<(), ProcError> {
                 let Some(o) = stage.step(&est, &r, dt, last_act) else {
                     return CallbackProgression::Continue;
                 };
-                let (mut u, mut u_law, mut seq) = (o.u, o.u_law, e.seq);
                 let fault = Inject::at(&args.inject, e.seq);
-                match fault {
-                    Some(Fault::Nan) => {
-                        u = Input::new(f64::NAN, f64::NAN);
-                        u_law = u;
-                    }
-                    Some(Fault::Huge) => {
-                        u = Input::new(1e6, -1e6);
-                        u_law = u;
-                    }
-                    Some(Fault::Stale) => seq = e.seq.saturating_sub(1),
-                    _ => {}
-                }
+                let (u, u_law, seq) = faults::corrupt(fault, o.u, o.u_law, e.seq);
                 injected += fault.is_some() as u64;
                 if (cycles as usize) < first_u.len() {
                     first_u[cycles as usize] = [u.x, u.y];
@@ -259,27 +246,4 @@ fn run(args: Args) -> Result<(), ProcError> {
         .ok();
     member.status(status_state::EXITED, cycles, last_seq.unwrap_or(0));
     Ok(())
-}
-
-/// Run a copy of the law on the reference itself (estimate = reference
-/// point) for [`DRY_RUN_CYCLES`] consecutive cycles from the middle of the
-/// move (where swaps happen, and consecutive like the loop's, so warm
-/// starts work as they will): its compute p99 (ns) for the launcher's CPU
-/// budget; the heap and stack it touches are mapped before the lock.
-fn dry_run(mut stage: ControllerStage, reference: &Trajectory, dt: f64) -> u64 {
-    let mut lat = Latency::new();
-    let t_mid = 0.5 * reference.duration();
-    for i in 0..DRY_RUN_CYCLES {
-        let t = t_mid + i as f64 * dt;
-        let r = reference.at(t);
-        let est = slosh_control::Estimate {
-            q1: r.q,
-            q2: r.dq,
-            q3: Q4::zeros(),
-        };
-        let t0 = now_ns();
-        let _ = core::hint::black_box(stage.step(&est, &r, dt, None));
-        lat.record_span(t0, now_ns());
-    }
-    lat.p99_ns()
 }
