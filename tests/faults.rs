@@ -164,6 +164,14 @@ fn two_slosh_swap_requests_mid_move_end_on_target() {
         assert!(o.status.success(), "swap to {to}: {err}");
         let v: Value = serde_json::from_slice(&o.stdout).expect("json");
         assert_eq!(v["outcome"], "switched", "{v}");
+        assert_eq!(
+            (
+                v["schema"].as_u64(),
+                v["violations"].as_array().map(Vec::len)
+            ),
+            (Some(1), Some(0)),
+            "{v}"
+        );
         v
     };
     std::thread::sleep(Duration::from_secs(3));

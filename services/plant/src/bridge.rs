@@ -91,6 +91,47 @@ pub struct SafeStop {
 /// Time constant of the hold after the shaped stop (s).
 pub const HOLD_TAU: f64 = 1.0;
 
+/// The plant's own safe stop, latched from the cycle it was entered.
+pub struct Latched {
+    a_stop: [f64; 2],
+    u_max: [f64; 2],
+    omega1: f64,
+    zeta1: f64,
+    /// (first cycle, plan) once entered.
+    pub active: Option<(u64, SafeStop)>,
+}
+
+impl Latched {
+    /// Decelerations within `u_max` whose own transient stays within half of
+    /// η̄ max (the liquid may already slosh when the stop starts).
+    pub fn new(eta_max: f64, u_max: [f64; 2], omega1: f64, zeta1: f64, eta_gain: f64) -> Self {
+        let a_budget = SafeStop::a_for_budget(0.5 * eta_max, omega1, eta_gain);
+        Self {
+            a_stop: u_max.map(|u| u.min(a_budget)),
+            u_max,
+            omega1,
+            zeta1,
+            active: None,
+        }
+    }
+
+    /// Enter at cycle `k` from container velocity `v`; true the first time.
+    pub fn enter(&mut self, k: u64, v: [f64; 2]) -> bool {
+        if self.active.is_some() {
+            return false;
+        }
+        let plan = SafeStop::plan(v, self.a_stop, self.omega1, self.zeta1);
+        self.active = Some((k, plan));
+        true
+    }
+
+    /// The stop's input at cycle `k` (None until entered).
+    pub fn input(&self, k: u64, dt: f64, v: [f64; 2]) -> Option<Input> {
+        let (k0, stop) = self.active.as_ref()?;
+        Some(stop.input((k - k0) as f64 * dt, dt, v, self.u_max))
+    }
+}
+
 impl SafeStop {
     /// The largest deceleration whose own sloshing transient stays within
     /// `eta_budget` (m): a ZV-shaped step of magnitude a deflects the first

@@ -24,7 +24,7 @@ mod wait;
 
 use std::time::Duration;
 
-use bridge::{SafeStop, ServoBridge, SimBridge};
+use bridge::{Latched, ServoBridge, SimBridge};
 use clap::Parser;
 use slosh_control::stages::{make_plant, params_of, PlantStage};
 use slosh_model::{Input, Reference};
@@ -125,17 +125,9 @@ fn run(args: Args) -> Result<(), ProcError> {
     let mut cycles = 0u64;
     let mut stopped = false;
     let mut heartbeat = Heartbeat::new(rate, locked.is_ok());
-    // The safe stop, once entered: (first cycle, plan).
-    let mut safe: Option<(u64, SafeStop)> = None;
+    let (lim, p) = (&scenario.limits, &params);
+    let mut safe = Latched::new(lim.eta_max, lim.u_max, p.omega1, p.zeta1, p.eta_gain);
     let mut safe_request = false;
-    // Deceleration of the safe stop: within u_max, and its own transient
-    // within half of η̄ max (the liquid may already slosh when it starts).
-    let a_budget = SafeStop::a_for_budget(
-        0.5 * scenario.limits.eta_max,
-        params.omega1,
-        params.eta_gain,
-    );
-    let a_stop = scenario.limits.u_max.map(|u| u.min(a_budget));
     let u_hard = scenario.limits.u_hard();
 
     let alloc0 = slosh_node::alloc::allocations();
@@ -211,18 +203,14 @@ fn run(args: Args) -> Result<(), ProcError> {
                 (u_prev, u32::MAX)
             }
         };
-        if safe_request && safe.is_none() {
-            let v = bridge.container_velocity();
-            safe = Some((k, SafeStop::plan(v, a_stop, params.omega1, params.zeta1)));
+        if safe_request && safe.enter(k, bridge.container_velocity()) {
             member.status(status_state::SAFE_STOP, cycles, k);
         }
         // Once in the safe stop the bridge stays in it (latched).
-        let (u, flags) = match &safe {
-            Some((k0, stop)) => {
+        let (u, flags) = match safe.input(k, dt, bridge.container_velocity()) {
+            Some(u) => {
                 c.safe_stops += 1;
-                let tau = (k - k0) as f64 * dt;
-                let v = bridge.container_velocity();
-                (stop.input(tau, dt, v, scenario.limits.u_max), u32::MAX)
+                (u, u32::MAX)
             }
             None => (u, flags),
         };
@@ -260,7 +248,7 @@ fn run(args: Args) -> Result<(), ProcError> {
         late_actuations: c.late_actuations,
         rephased_periods: pacer.rephased,
         safe_stop_cycles: c.safe_stops,
-        safe_stop_from: safe.map(|(k, _)| k),
+        safe_stop_from: safe.active.map(|(k, _)| k),
         max_abs_u_applied: c.max_abs_u,
         u_max: scenario.limits.u_max[0].max(scenario.limits.u_max[1]),
         non_finite_received: c.non_finite_received,

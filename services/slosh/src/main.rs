@@ -18,12 +18,13 @@ pub use error::CliError;
     version,
     about,
     after_help = "Exit codes: 0 done and within every limit; 1 the program failed; \
-2 bad input (one line: file, field, reason); 3 (plan, sim, run) done but a \
+2 bad input (one line: file, field, reason); 3 (plan, sim, run, swap) done but a \
 limit was broken: an infeasible plan (run refuses it unless \
 --allow-infeasible), peak sloshing above limits.eta_max, final error above \
 loop.goal_tolerance_m, the plant's safe stop, or (realtime) more \
-stack-attributed deadline misses than loop.max_stack_misses; the reasons are \
-on one stderr line and in the JSON's \"violations\"."
+stack-attributed deadline misses than loop.max_stack_misses, or a swap the \
+safety filter refused; the reasons are on one stderr line and in the JSON's \
+\"violations\". compare judges nothing (0, 1 or 2)."
 )]
 struct Cli {
     #[command(subcommand)]

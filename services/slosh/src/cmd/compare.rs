@@ -36,6 +36,10 @@ pub fn run(a: Args) -> Result<(), CliError> {
     let c = section41(&s, a.window).map_err(|e| plan_error(&a.scenario, e))?;
     if a.json {
         let mut m = Map::new();
+        // A comparison judges nothing: every method gets the same T, so a
+        // baseline (or r2r at the time-optimal T) above η̄ max is the finding.
+        m.insert("schema".into(), json!(1));
+        m.insert("violations".into(), json!([]));
         m.insert("scenario".into(), json!(s.name));
         m.insert("t_f".into(), json!(c.t_f));
         m.insert("distance".into(), json!(c.distance));

@@ -102,13 +102,20 @@ pub fn run(a: Args) -> Result<(), CliError> {
                 }
                 (Some(i), status_state::SWITCHED) if s.id == i => {
                     done = Some(Ok(json!({
+                        "schema": 1, "violations": [],
                         "run": run.as_str(), "to": a.to.name(), "id": i, "outcome": "switched",
                         "cycle": s.last_seq, "from_id": s.prev_id, "du": s.du,
                     })));
                     break;
                 }
                 (Some(i), status_state::SWAP_REFUSED) if s.id == i => {
+                    let text = format!(
+                        "swap to {} refused by the safety filter: controller {} stays active",
+                        a.to.name(),
+                        s.prev_id
+                    );
                     done = Some(Ok(json!({
+                        "schema": 1, "violations": [{"kind": "swap_refused", "text": text}],
                         "run": run.as_str(), "to": a.to.name(), "id": i, "outcome": "refused",
                         "cycle": s.last_seq, "active_id": s.prev_id,
                     })));
@@ -166,9 +173,10 @@ pub fn run(a: Args) -> Result<(), CliError> {
             v["active_id"]
         );
     }
-    if v["outcome"] == "switched" {
-        Ok(())
-    } else {
-        Err(CliError::Failed(format!("swap to {} refused", a.to.name())))
+    // Refused: done, the loop goes on with the old controller, but what
+    // was asked did not happen (exit 3, like a broken limit).
+    match v["violations"][0]["text"].as_str() {
+        None => Ok(()),
+        Some(why) => Err(CliError::Violated(why.into())),
     }
 }
