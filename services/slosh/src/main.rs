@@ -49,6 +49,8 @@ enum Command {
     Run(cmd::run::Args),
     /// Live controller swap in a running `slosh run` (shadow warm-up, bumpless switch).
     Swap(cmd::swap::Args),
+    /// Can this machine run the 1 kHz loop? Requirements, latency settings, a 2 s canary.
+    Doctor(cmd::doctor::Args),
 }
 
 fn main() {
@@ -62,6 +64,7 @@ fn main() {
         Command::Gains(a) => cmd::gains::run(a),
         Command::Run(a) => cmd::run::run(a),
         Command::Swap(a) => cmd::swap::run(a),
+        Command::Doctor(a) => cmd::doctor::run(a),
     };
     if let Err(e) = result {
         eprintln!("slosh: {e}");

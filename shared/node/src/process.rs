@@ -75,6 +75,11 @@ impl ProcError {
 
 /// Run a process' body: one line on stderr and the exit code on failure.
 pub fn main_with(program: &str, body: impl FnOnce() -> Result<(), ProcError>) -> ! {
+    // `slosh doctor` asks every installed binary for the tag it was built with.
+    if std::env::args().nth(1).as_deref() == Some(WIRE_TAG_FLAG) {
+        println!("{}", slosh_wire::wire_tag());
+        std::process::exit(0);
+    }
     // iceoryx2 logs its own failures; ours are one line each.
     set_log_level_from_env_or(LogLevel::Fatal);
     owner_only();
@@ -92,6 +97,9 @@ pub fn main_with(program: &str, body: impl FnOnce() -> Result<(), ProcError>) ->
     };
     std::process::exit(code)
 }
+
+/// The only argument with which a process prints its layout tag and exits.
+pub const WIRE_TAG_FLAG: &str = "--wire-tag";
 
 /// Environment variable through which the launcher gives its pid to the
 /// processes it starts.

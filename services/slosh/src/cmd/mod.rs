@@ -1,6 +1,7 @@
 //! Subcommands, one module each.
 
 pub mod compare;
+pub mod doctor;
 pub mod gains;
 pub mod model;
 pub mod plan;

@@ -13,7 +13,7 @@
 //! cleanly; afterwards no iceoryx2 file of the run is left in /dev/shm.
 
 mod args;
-mod canary;
+pub mod canary;
 mod children;
 mod exec;
 mod lock;
@@ -32,7 +32,16 @@ use slosh_scenario::Scenario;
 use slosh_wire::RunName;
 
 use args::{bin_dir, parse_affinity};
-pub use args::{parse_swap, Args, Mode};
+pub use args::{parse_swap, Args, Mode, DEFAULT_FIFO};
+
+/// The process binaries a run starts (next to `slosh`, or in `--bin-dir`).
+pub const PROCESS_BINARIES: [&str; 5] = [
+    "slosh-plant",
+    "slosh-eso",
+    "slosh-controller",
+    "slosh-safety",
+    "slosh-planner",
+];
 pub use lock::RunLock;
 use report::{report, shm_leftovers};
 
@@ -67,13 +76,7 @@ pub fn run(a: Args) -> Result<(), CliError> {
         None => RunName::sanitize(&scenario.name, &std::process::id().to_string()),
     };
     let bins = bin_dir(&a)?;
-    for name in [
-        "slosh-plant",
-        "slosh-eso",
-        "slosh-controller",
-        "slosh-safety",
-        "slosh-planner",
-    ] {
+    for name in PROCESS_BINARIES {
         // Checked before anything starts; a wrong --bin-dir or an unbuilt
         // workspace is the caller's input (exit 2).
         if !bins.join(name).is_file() {

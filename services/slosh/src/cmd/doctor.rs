@@ -1,0 +1,267 @@
+//! `slosh doctor [--json]`: can this machine run the 1 kHz loop? Checks the
+//! requirements (CPUs, real-time priority, memory locking, /dev/shm, clock
+//! resolution, the installed binaries' layout tag, a 2 s canary on the
+//! chain's core) and reports what matters for latency without being
+//! required (kernel and preemption model, governor, isolated cores, SMT).
+//! Exit 0 when every requirement holds, 3 with each failed one on its own
+//! stderr line.
+
+mod system;
+
+use std::path::PathBuf;
+
+use serde::Serialize;
+use serde_json::{json, Value};
+use slosh_node::clock::cpus;
+use slosh_node::process::WIRE_TAG_FLAG;
+use slosh_wire::LAYOUT_TAG;
+
+use super::run::canary::Canary;
+use super::run::{DEFAULT_FIFO, PROCESS_BINARIES};
+use crate::CliError;
+use system::*;
+
+/// Memory a real-time process may lock: 17-18 MiB measured per process of
+/// sec43 (VmLck), with room for the LMPC and larger trajectories.
+const MEMLOCK_NEED: u64 = 64 << 20;
+/// Free /dev/shm a run needs: its segments are a few MiB; with margin.
+const SHM_NEED: u64 = 64 << 20;
+/// The canary's p99 lateness must leave most of the 1 ms period.
+const CANARY_P99_MAX_US: f64 = 300.0;
+
+/// Arguments of `slosh doctor`.
+#[derive(clap::Args)]
+pub struct Args {
+    /// Print one JSON object.
+    #[arg(long)]
+    pub json: bool,
+    /// Length of the canary measurement (s).
+    #[arg(long, default_value_t = 2.0)]
+    pub canary_s: f64,
+    /// Where the process binaries are (default: next to this executable).
+    #[arg(long)]
+    pub bin_dir: Option<PathBuf>,
+}
+
+/// One check: what was found and, for a requirement, whether it holds.
+#[derive(Debug, Clone, Serialize)]
+pub struct Check {
+    /// A requirement (a failure makes the exit code 3) or information.
+    pub required: bool,
+    /// The requirement holds (always true for information).
+    pub ok: bool,
+    /// What was found.
+    pub found: Value,
+    /// What is needed, or what the finding means.
+    pub need: String,
+}
+
+fn requirement(ok: bool, found: Value, need: impl Into<String>) -> Check {
+    Check {
+        required: true,
+        ok,
+        found,
+        need: need.into(),
+    }
+}
+
+fn info(found: Value, note: impl Into<String>) -> Check {
+    Check {
+        required: false,
+        ok: true,
+        found,
+        need: note.into(),
+    }
+}
+
+/// Run `slosh doctor`.
+pub fn run(a: Args) -> Result<(), CliError> {
+    if !(a.canary_s.is_finite() && a.canary_s > 0.0 && a.canary_s <= 600.0) {
+        return Err(CliError::Input(format!(
+            "--canary-s: must be in (0, 600] s, got {}",
+            a.canary_s
+        )));
+    }
+    let bins = match &a.bin_dir {
+        Some(d) => d.clone(),
+        None => std::env::current_exe()
+            .ok()
+            .and_then(|e| e.parent().map(PathBuf::from))
+            .unwrap_or_else(|| PathBuf::from(".")),
+    };
+    let mut checks: Vec<(&str, Check)> = Vec::new();
+    let n = cpus();
+    checks.push((
+        "cpus",
+        requirement(
+            n >= 2,
+            json!(n),
+            "2 or more: one carries the chain, one the rest",
+        ),
+    ));
+    let (rt_soft, _) = rlimit(libc::RLIMIT_RTPRIO);
+    let nice = has_capability(CAP_SYS_NICE);
+    let fifo = try_fifo(DEFAULT_FIFO);
+    checks.push((
+        "rt_priority",
+        requirement(
+            fifo.is_ok(),
+            json!({"rlimit_rtprio": rt_soft, "cap_sys_nice": nice, "fifo_try": fifo.as_ref().err()}),
+            format!("SCHED_FIFO {DEFAULT_FIFO} permitted (root, CAP_SYS_NICE or RLIMIT_RTPRIO >= {DEFAULT_FIFO})"),
+        ),
+    ));
+    let (ml_soft, _) = rlimit(libc::RLIMIT_MEMLOCK);
+    let ipc_lock = has_capability(CAP_IPC_LOCK);
+    let enough = ml_soft.is_none_or(|b| b >= MEMLOCK_NEED);
+    checks.push((
+        "memlock",
+        requirement(
+            enough || ipc_lock,
+            json!({"rlimit_memlock": mib(ml_soft), "cap_ipc_lock": ipc_lock}),
+            format!(
+                "RLIMIT_MEMLOCK >= {} per process (or CAP_IPC_LOCK): every real-time process locks its memory",
+                mib(Some(MEMLOCK_NEED))
+            ),
+        ),
+    ));
+    let shm = fs_space("/dev/shm");
+    checks.push((
+        "shm",
+        requirement(
+            shm.is_some_and(|(_, free)| free >= SHM_NEED),
+            json!(shm.map(|(size, free)| json!({"size": mib(Some(size)), "free": mib(Some(free))}))),
+            format!("/dev/shm mounted with {} free", mib(Some(SHM_NEED))),
+        ),
+    ));
+    let res = clock_resolution_ns();
+    checks.push((
+        "clock_resolution",
+        requirement(
+            res <= 1000,
+            json!(res),
+            "CLOCK_MONOTONIC resolution <= 1000 ns (high-resolution timers)",
+        ),
+    ));
+    checks.push(("layout_tag", layout_check(&bins)));
+    checks.push(("canary", canary_check(a.canary_s, n)));
+    let (release, version) = kernel();
+    checks.push((
+        "kernel",
+        info(
+            json!({"release": release, "version": version, "preemption": preemption(&version)}),
+            "PREEMPT_RT lowers the timer lateness the canary measures",
+        ),
+    ));
+    checks.push((
+        "governor",
+        info(
+            json!(read(
+                "/sys/devices/system/cpu/cpu0/cpufreq/scaling_governor"
+            )),
+            "performance avoids frequency ramps (null: no cpufreq, e.g. a VM)",
+        ),
+    ));
+    checks.push((
+        "isolated_cores",
+        info(
+            json!({"isolated": read("/sys/devices/system/cpu/isolated"),
+                   "nohz_full": read("/sys/devices/system/cpu/nohz_full")}),
+            "an isolated core (isolcpus=, nohz_full=) for the chain, see deploy/README.md",
+        ),
+    ));
+    checks.push((
+        "smt",
+        info(
+            json!({"active": read("/sys/devices/system/cpu/smt/active"),
+                   "cpu0_siblings": read("/sys/devices/system/cpu/cpu0/topology/thread_siblings_list")}),
+            "the chain's core should not share a physical core with a busy sibling",
+        ),
+    ));
+    report(a.json, &checks)
+}
+
+/// Every process binary answers `--wire-tag` with this build's tag.
+fn layout_check(bins: &std::path::Path) -> Check {
+    let ours = format!("{LAYOUT_TAG:016x}");
+    let mut found = serde_json::Map::new();
+    let mut ok = true;
+    for name in PROCESS_BINARIES {
+        let tag = std::process::Command::new(bins.join(name))
+            .arg(WIRE_TAG_FLAG)
+            .output()
+            .ok()
+            .filter(|o| o.status.success())
+            .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string());
+        ok &= tag.as_deref() == Some(ours.as_str());
+        found.insert(name.into(), json!(tag.unwrap_or_else(|| "missing".into())));
+    }
+    requirement(
+        ok,
+        Value::Object(found),
+        format!(
+            "every process binary in {} built with tag {ours}",
+            bins.display()
+        ),
+    )
+}
+
+/// A 1 kHz canary on the chain's core for `secs`: the machine's own floor.
+fn canary_check(secs: f64, n: usize) -> Check {
+    let period = 1_000_000;
+    let cpu = (n >= 2).then_some(1);
+    let fifo = try_fifo(DEFAULT_FIFO).is_ok().then_some(DEFAULT_FIFO);
+    let t0 = slosh_node::clock::now_ns() + 10 * period;
+    let c = Canary::start(t0, period, cpu, fifo, period / 2, 1024);
+    std::thread::sleep(std::time::Duration::from_secs_f64(secs + 0.01));
+    let log = c.finish();
+    let s = log.lateness.summary();
+    requirement(
+        s.count > 0 && s.p99 <= CANARY_P99_MAX_US,
+        json!({"cpu": cpu, "fifo": fifo, "seconds": secs, "lateness_us": s,
+               "rephased_periods": log.rephased, "errors": log.errors}),
+        format!("1 kHz wake-up lateness p99 <= {CANARY_P99_MAX_US} µs on the chain's core"),
+    )
+}
+
+fn report(as_json: bool, checks: &[(&str, Check)]) -> Result<(), CliError> {
+    let failed: Vec<String> = checks
+        .iter()
+        .filter(|(_, c)| c.required && !c.ok)
+        .map(|(name, c)| format!("{name}: found {}, need {}", c.found, c.need))
+        .collect();
+    if as_json {
+        let map: serde_json::Map<String, Value> = checks
+            .iter()
+            .map(|(k, c)| (k.to_string(), json!(c)))
+            .collect();
+        let violations: Vec<Value> = checks
+            .iter()
+            .filter(|(_, c)| c.required && !c.ok)
+            .map(|(name, c)| json!({"kind": name, "text": c.need}))
+            .collect();
+        println!(
+            "{}",
+            json!({"schema": 1, "ok": failed.is_empty(), "checks": map, "violations": violations})
+        );
+    } else {
+        for (name, c) in checks {
+            let mark = match (c.required, c.ok) {
+                (false, _) => "info",
+                (true, true) => "ok",
+                (true, false) => "FAIL",
+            };
+            println!("{mark:<4}  {name:<16} {}  ({})", c.found, c.need);
+        }
+    }
+    for f in &failed {
+        eprintln!("slosh doctor: {f}");
+    }
+    if failed.is_empty() {
+        Ok(())
+    } else {
+        Err(CliError::Violated(format!(
+            "{} requirement(s) of the loop not met",
+            failed.len()
+        )))
+    }
+}
