@@ -19,6 +19,7 @@ mod exec;
 mod lock;
 mod probe;
 mod report;
+pub mod rundir;
 pub mod supervise;
 pub mod supervisor;
 
@@ -183,7 +184,8 @@ pub fn check_gains(path: &Path, scenario: &Scenario) -> Result<(), CliError> {
     Ok(())
 }
 
-/// Where `slosh swap --gains` puts the gains of request `seq` of `run`.
-pub fn swap_gains_path(run: &RunName, seq: u64) -> PathBuf {
-    std::env::temp_dir().join(format!("slosh-run-{}.swap-{seq}.toml", run.as_str()))
+/// Where `slosh swap --gains` puts the gains of request `seq` of `run`
+/// (the user's runtime directory, see [`rundir`]).
+pub fn swap_gains_path(run: &RunName, seq: u64) -> Result<PathBuf, CliError> {
+    Ok(rundir::runtime_dir()?.join(format!("{}.swap-{seq}.toml", run.as_str())))
 }

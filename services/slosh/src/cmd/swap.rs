@@ -16,7 +16,7 @@ use slosh_control::Law;
 use slosh_node::clock::now_ns;
 use slosh_wire::{control_kind, status_state, Control, ProcessKind, RunName, Stack, Status};
 
-use super::run::{swap_gains_path, RunLock};
+use super::run::{rundir, swap_gains_path, RunLock};
 use crate::CliError;
 
 /// Arguments of `slosh swap`.
@@ -69,10 +69,19 @@ pub fn run(a: Args) -> Result<(), CliError> {
     let control = stack.publisher::<Control>().map_err(wire)?;
     // A request id no other tool uses.
     let seq = ((std::process::id() as u64) << 32) | (now_ns() & 0xffff_ffff);
-    if let Some(g) = &a.gains {
-        std::fs::copy(g, swap_gains_path(&run, seq))
-            .map_err(|e| CliError::Failed(format!("--gains {}: {e}", g.display())))?;
-    }
+    let gains_file = match &a.gains {
+        Some(g) => {
+            use std::io::Write;
+            let text = std::fs::read(g)
+                .map_err(|e| CliError::Input(format!("--gains {}: {e}", g.display())))?;
+            let path = swap_gains_path(&run, seq)?;
+            rundir::open_private(&path, true)?
+                .write_all(&text)
+                .map_err(|e| CliError::Failed(format!("{}: {e}", path.display())))?;
+            Some(path)
+        }
+        None => None,
+    };
     control
         .send(Control {
             seq,
@@ -152,7 +161,9 @@ pub fn run(a: Args) -> Result<(), CliError> {
             break Err(CliError::Failed("interrupted".into()));
         }
     };
-    let _ = std::fs::remove_file(swap_gains_path(&run, seq));
+    if let Some(p) = gains_file {
+        let _ = std::fs::remove_file(p);
+    }
     let v = result?;
     if a.json {
         println!("{v}");

@@ -4,6 +4,7 @@ use std::path::PathBuf;
 
 use slosh_wire::RunName;
 
+use super::rundir::{open_private, runtime_dir};
 use crate::CliError;
 
 /// refused. flock(2) is released by the kernel when the holder dies, even
@@ -18,17 +19,11 @@ pub struct RunLock {
 impl RunLock {
     /// Take the lock of `run` or fail with a one-line reason.
     pub fn take(run: &RunName) -> Result<Self, CliError> {
-        use std::os::unix::fs::{MetadataExt, OpenOptionsExt};
+        use std::os::unix::fs::MetadataExt;
         use std::os::unix::io::AsRawFd;
-        let path = std::env::temp_dir().join(format!("slosh-run-{}.lock", run.as_str()));
+        let path = runtime_dir()?.join(format!("{}.lock", run.as_str()));
         loop {
-            let file = std::fs::OpenOptions::new()
-                .create(true)
-                .truncate(false)
-                .write(true)
-                .mode(0o600)
-                .open(&path)
-                .map_err(|e| CliError::Failed(format!("{}: {e}", path.display())))?;
+            let file = open_private(&path, false)?;
             // SAFETY: plain syscall on an fd we own.
             if unsafe { libc::flock(file.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) } != 0 {
                 return Err(CliError::Input(format!(

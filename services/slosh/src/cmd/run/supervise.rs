@@ -26,7 +26,7 @@ use super::args::{Args, Mode, Placement};
 use super::children::{reap, spawn, stop_all};
 use super::exec::Exec;
 use super::supervisor::{Action, Event, Origin, Policy, Supervisor};
-use super::{canary, probe, swap_gains_path, Outcome};
+use super::{canary, probe, rundir, swap_gains_path, Outcome};
 use crate::CliError;
 
 /// Share of the period the chain's core may spend computing (sum of the
@@ -446,9 +446,11 @@ pub fn supervise(l: &Launch) -> Result<Outcome, CliError> {
         for c in &reqs {
             match Law::from_code(c.arg as u32) {
                 Some(law) => {
-                    // `slosh swap --gains` leaves its file under this name.
-                    let gp = swap_gains_path(l.run, c.seq);
-                    let gains: Option<PathBuf> = gp.is_file().then_some(gp);
+                    // `slosh swap --gains` leaves its file under this name
+                    // (only a regular file of this user counts).
+                    let gains: Option<PathBuf> = swap_gains_path(l.run, c.seq)
+                        .ok()
+                        .filter(|p| rundir::read_private(p).is_some());
                     x.step(Event::Request {
                         law,
                         gains,
