@@ -90,6 +90,16 @@ fn swap_tsmc_lmpc_or_lqr_smc_realtime_switches_bumplessly() {
     assert_move_as_good_as_without_faults(&r);
     assert!(f(&r["max_abs_u_applied"]) <= 2.0 + 1e-12);
     assert!(r["shm_leftovers"].as_array().unwrap().is_empty());
+    // The LMPC's solver record reaches the run's JSON (from its report).
+    if middle == "lmpc" {
+        let solves = r["lmpc_solves"].as_u64().expect("lmpc_solves");
+        assert!(
+            solves >= 3000,
+            "LMPC ran from its warm-up at ~3 s to 6 s: {solves}"
+        );
+        assert!(r["lmpc_failures"].as_u64().unwrap() <= solves);
+        assert!(r["slack_cycles"].as_u64().unwrap() <= solves);
+    }
 }
 
 /// What a swap or a restart must leave: the move completed on target

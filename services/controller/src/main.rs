@@ -239,6 +239,7 @@ fn run(args: Args) -> Result<(), ProcError> {
             first_u: first_u.to_vec(),
             compute_us: compute.summary(),
             dry_run_p99_us: dry_p99 as f64 * 1e-3,
+            solver: stage.solver_stats(),
         },
     )?;
     compute

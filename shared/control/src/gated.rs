@@ -69,6 +69,8 @@ pub struct GatedResult {
     pub x_final: slosh_model::State,
     /// Largest |Δu| between consecutive cycles at a switch cycle.
     pub max_du_at_switch: f64,
+    /// The LMPC stages' solver record, summed (None without an LMPC).
+    pub solver: Option<crate::SolverStats>,
 }
 
 /// A stage that starts at a cycle (and may die at one).
@@ -192,6 +194,9 @@ pub fn run(
         u: us,
         x_final,
         max_du_at_switch,
+        solver: slots.iter().fold(None, |acc, s| {
+            crate::SolverStats::sum(acc, s.stage.solver_stats())
+        }),
     })
 }
 

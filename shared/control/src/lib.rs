@@ -81,6 +81,36 @@ pub trait Controller {
     fn init_bumpless(&mut self, offset: Input);
     /// Short name ("tsmc", "smc", "lqr", "lmpc").
     fn name(&self) -> &'static str;
+    /// What its optimiser did, for a law that solves one per cycle (LMPC).
+    fn solver_stats(&self) -> Option<SolverStats> {
+        None
+    }
+}
+
+/// The per-cycle optimiser's record (LMPC): a failed solve applies the
+/// saturated SMC law instead, a slack cycle could not meet the η̄ cone.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct SolverStats {
+    /// Solves attempted.
+    pub solves: u64,
+    /// Solves that failed (the fallback law was applied).
+    pub failures: u64,
+    /// Cycles whose η̄ constraint needed the slack (σ > 0).
+    pub slack_cycles: u64,
+}
+
+impl SolverStats {
+    /// The sum of two records (None + None = None).
+    pub fn sum(a: Option<Self>, b: Option<Self>) -> Option<Self> {
+        match (a, b) {
+            (Some(a), Some(b)) => Some(Self {
+                solves: a.solves + b.solves,
+                failures: a.failures + b.failures,
+                slack_cycles: a.slack_cycles + b.slack_cycles,
+            }),
+            (a, b) => a.or(b),
+        }
+    }
 }
 
 /// Build a controller with the scenario's gains.

@@ -575,4 +575,11 @@ impl Controller for Lmpc {
     fn name(&self) -> &'static str {
         "lmpc"
     }
+    fn solver_stats(&self) -> Option<crate::SolverStats> {
+        Some(crate::SolverStats {
+            solves: self.solves,
+            failures: self.failures,
+            slack_cycles: self.slack_cycles,
+        })
+    }
 }

@@ -234,6 +234,8 @@ pub struct SimResult {
     pub refused_cycles: usize,
     /// Every cycle.
     pub rows: Vec<SimRow>,
+    /// The LMPC's solver record (None for the other laws).
+    pub solver: Option<crate::SolverStats>,
     /// Final plant state.
     pub x_final: State,
 }
@@ -366,6 +368,7 @@ pub fn run(
         steps: n,
         modified_cycles: rows.iter().filter(|r| r.modified).count(),
         refused_cycles: rows.iter().filter(|r| r.refused).count(),
+        solver: cl.controller.solver_stats(),
         rows,
         x_final,
     })

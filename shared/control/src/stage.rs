@@ -65,6 +65,11 @@ pub struct ControllerStage {
 }
 
 impl ControllerStage {
+    /// Its law's optimiser record (LMPC), if any.
+    pub fn solver_stats(&self) -> Option<crate::SolverStats> {
+        self.law.solver_stats()
+    }
+
     /// A stage for controller `id` (≥ 1) whose outputs saturate at
     /// ±`u_bound` per axis (the actuator bound, `limits.u_hard()`).
     pub fn new(law: Box<dyn Controller + Send>, id: u32, phase: Phase, u_bound: f64) -> Self {

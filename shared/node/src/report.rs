@@ -187,6 +187,9 @@ pub struct ControllerReport {
     pub compute_us: Summary,
     /// Compute p99 of the dry run before READY (µs).
     pub dry_run_p99_us: f64,
+    /// The LMPC's solver record over the run (null for the other laws).
+    #[serde(default)]
+    pub solver: Option<slosh_control::SolverStats>,
 }
 
 /// One alarm as a report carries it.
@@ -314,6 +317,7 @@ mod tests {
             first_u: vec![[1.0, f64::NAN]],
             compute_us: Summary::default(),
             dry_run_p99_us: 3.5,
+            solver: None,
         };
         write(&dir, &file::controller(2), &r).unwrap();
         let back: ControllerReport = read(&dir, "controller-2.json").unwrap();

@@ -86,6 +86,11 @@ struct Report<'a> {
     plan_ms: f64,
     wall_ms: f64,
     peak_rss_kb: Option<u64>,
+    /// LMPC solves, failed solves (the saturated SMC law applied) and
+    /// cycles that needed the η̄ slack; null for the other laws.
+    lmpc_solves: Option<u64>,
+    lmpc_failures: Option<u64>,
+    slack_cycles: Option<u64>,
 }
 
 /// Peak resident set size of this process (VmHWM of /proc/self/status), kB.
@@ -168,6 +173,9 @@ fn run_gated(a: &Args, s: &Scenario, plan: &slosh_plan::Plan, seed: u64) -> Resu
         "swaps": swaps,
         "vetoes_by_reason": res.vetoes,
         "fallback_cycles": res.fallback_cycles,
+        "lmpc_solves": res.solver.map(|s| s.solves),
+        "lmpc_failures": res.solver.map(|s| s.failures),
+        "slack_cycles": res.solver.map(|s| s.slack_cycles),
         "max_du_at_switch": res.max_du_at_switch,
         "steps": res.u.len(),
         "plan_ms": plan.solve_ms,
@@ -266,6 +274,9 @@ pub fn run(a: Args) -> Result<(), CliError> {
         plan_ms: plan.solve_ms,
         wall_ms,
         peak_rss_kb: peak_rss_kb(),
+        lmpc_solves: res.solver.map(|s| s.solves),
+        lmpc_failures: res.solver.map(|s| s.failures),
+        slack_cycles: res.solver.map(|s| s.slack_cycles),
     };
     if a.json {
         let text = serde_json::to_string(&r).map_err(|e| CliError::Failed(e.to_string()))?;

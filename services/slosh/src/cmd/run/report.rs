@@ -9,6 +9,7 @@ use serde::Serialize;
 use serde_json::{json, Value};
 use slosh_control::gate::VetoCounts;
 use slosh_control::indices::AxisIndices;
+use slosh_control::SolverStats;
 use slosh_node::report::{
     self, AlarmRecord, ControllerReport, EsoReport, MemoryLock, PlantReport, SafetyReport,
 };
@@ -124,13 +125,34 @@ pub struct RunReport {
     pub health: Value,
     /// Whether every real-time process locked its memory, or why not.
     pub memory: BTreeMap<String, MemoryLock>,
+    /// LMPC solves, failed solves and slack cycles over every controller
+    /// of the run (null when no LMPC ran).
+    pub lmpc_solves: Option<u64>,
+    pub lmpc_failures: Option<u64>,
+    pub slack_cycles: Option<u64>,
 }
 
 /// The memory lock of every real-time process that wrote its report.
+/// Every controller's report in `out`, keyed `controller-<id>`.
+fn controller_reports(out: &Path) -> Vec<(String, ControllerReport)> {
+    let files = std::fs::read_dir(out).into_iter().flatten().flatten();
+    let mut v: Vec<(String, ControllerReport)> = files
+        .filter_map(|f| {
+            let name = f.file_name().to_string_lossy().into_owned();
+            let key = name.strip_suffix(".json")?.to_string();
+            key.strip_prefix("controller-")?;
+            Some((key, report::read(out, &name).ok()?))
+        })
+        .collect();
+    v.sort_by(|a, b| a.0.cmp(&b.0));
+    v
+}
+
 fn memory_of(
     out: &Path,
     plant: &PlantReport,
     safety: Option<&SafetyReport>,
+    controllers: &[(String, ControllerReport)],
 ) -> BTreeMap<String, MemoryLock> {
     let mut m = BTreeMap::new();
     m.insert("plant".to_string(), plant.memory.clone());
@@ -140,18 +162,8 @@ fn memory_of(
     if let Ok(e) = report::read::<EsoReport>(out, report::file::ESO) {
         m.insert("eso".to_string(), e.memory);
     }
-    let controllers = std::fs::read_dir(out).into_iter().flatten().flatten();
-    for f in controllers {
-        let name = f.file_name().to_string_lossy().into_owned();
-        let Some(id) = name
-            .strip_prefix("controller-")
-            .and_then(|n| n.strip_suffix(".json"))
-        else {
-            continue;
-        };
-        if let Ok(c) = report::read::<ControllerReport>(out, &name) {
-            m.insert(format!("controller-{id}"), c.memory);
-        }
+    for (key, c) in controllers {
+        m.insert(key.clone(), c.memory.clone());
     }
     m
 }
@@ -169,6 +181,10 @@ pub fn report(
     // The safety filter may have been killed (its report is then missing).
     let safety: Option<SafetyReport> = report::read(out, report::file::SAFETY).ok();
     let hist = &plant.hist;
+    let controllers = controller_reports(out);
+    let solver = controllers
+        .iter()
+        .fold(None, |acc, (_, c)| SolverStats::sum(acc, c.solver));
     let deadline_misses = plant.deadline_misses;
     let (machine, stack) = match &o.canary {
         Some(c) => canary::attribute(&plant.miss_deadlines_ns, &c.late_spans, o.period_ns),
@@ -287,7 +303,10 @@ pub fn report(
         v_final: plant.v_final,
         x_final: plant.x_final.clone(),
         health: o.health.clone(),
-        memory: memory_of(out, &plant, safety.as_ref()),
+        memory: memory_of(out, &plant, safety.as_ref(), &controllers),
+        lmpc_solves: solver.map(|s| s.solves),
+        lmpc_failures: solver.map(|s| s.failures),
+        slack_cycles: solver.map(|s| s.slack_cycles),
     };
     slosh_node::report::write(out, "run.json", &result)
         .map_err(|e| CliError::Failed(e.to_string()))?;
