@@ -49,16 +49,25 @@ impl From<slosh_wire::SendError> for ProcError {
     }
 }
 
-/// What a WaitSet run means for the loop: `Ok(true)` to stop (a signal),
-/// `Ok(false)` to go on, or the failure.
+/// What a WaitSet run means for the loop: `Ok(true)` to stop (SIGINT or
+/// SIGTERM), `Ok(false)` to go on, or the failure.
 pub fn wake_outcome<E: std::fmt::Display>(
     r: Result<WaitSetRunResult, E>,
 ) -> Result<bool, ProcError> {
     match r {
-        Ok(WaitSetRunResult::Interrupt) | Ok(WaitSetRunResult::TerminationRequest) => Ok(true),
+        Ok(WaitSetRunResult::TerminationRequest) => Ok(true),
+        // iceoryx2 reports every EINTR of its epoll as Interrupt, also the
+        // one a process gets when it is continued after SIGSTOP (signal(7)):
+        // only a SIGINT or SIGTERM stops the loop (tests/attribution.rs).
+        Ok(WaitSetRunResult::Interrupt) => Ok(interrupted_by_termination()),
         Err(e) => Err(crate::waitset::failed(e)),
         _ => Ok(false),
     }
+}
+
+/// Whether the signal that interrupted a wait was SIGINT or SIGTERM.
+pub fn interrupted_by_termination() -> bool {
+    iceoryx2_bb_posix::signal::SignalHandler::termination_requested()
 }
 
 impl ProcError {

@@ -424,7 +424,14 @@ pub fn supervise(l: &Launch) -> Result<Outcome, CliError> {
             Duration::from_millis(20),
         );
         match r {
-            Ok(WaitSetRunResult::Interrupt) | Ok(WaitSetRunResult::TerminationRequest) => {
+            Ok(WaitSetRunResult::TerminationRequest) => {
+                interrupted = true;
+                break;
+            }
+            // Any EINTR (also SIGCONT after a stop) reads Interrupt.
+            Ok(WaitSetRunResult::Interrupt)
+                if slosh_node::process::interrupted_by_termination() =>
+            {
                 interrupted = true;
                 break;
             }

@@ -1,0 +1,136 @@
+//! Deadline-miss attribution, forced both ways on a running realtime stack
+//! (docs/runtime.md, "Deadline misses: the stack's or the machine's"):
+//! a stage that stops (SIGSTOP of the safety filter, the last stage, for
+//! 5 ms) makes misses the canary did not share: the stack's; a thread of
+//! higher priority than the chain taking the chain's core for 5 ms delays
+//! the canary as much as the chain: the machine's. (The plant is delayed
+//! too, so it re-phases over the lost periods: a window that falls while
+//! the plant sleeps gives re-phased periods and no miss; one that falls
+//! while the chain is working misses the period in flight. Hence many
+//! windows, and the assertion that none of their misses is the stack's.)
+
+use std::process::Child;
+use std::time::{Duration, Instant};
+
+use slosh_integration::*;
+
+/// Stops per run; a 5 ms stop of the last stage leaves at least 3 of the
+/// 4-5 periods it spans without their Actuation.
+const STOPS: u64 = 3;
+const MIN_PER_STOP: u64 = 3;
+/// Core takeovers per run (each misses a period only if it falls while
+/// the chain is working: measured 0-2 misses per 3 windows).
+const TAKEOVERS: u64 = 10;
+/// Misses of the other kind this VM produces by itself in a 7 s run (it
+/// stalls for 10-250 ms now and then; measured 0-4 stack misses per run
+/// in bench/scripts/swap_kill.py).
+const NOISE_MISSES: u64 = 4;
+
+fn start(tag: &str) -> (Child, u32) {
+    let run = run_name(tag);
+    let out = scratch(tag).display().to_string();
+    let sec43 = scenario("sec43").display().to_string();
+    let child = spawn_slosh_run(&[
+        &sec43,
+        "--duration",
+        "7",
+        "--run",
+        &run,
+        "--out",
+        &out,
+        "--no-probe",
+        "--json",
+    ]);
+    let t0 = Instant::now();
+    let safety = loop {
+        let found = children_of(child.id())
+            .into_iter()
+            .find(|p| exe_name(*p).as_deref() == Some("slosh-safety"));
+        if let Some(p) = found {
+            break p;
+        }
+        assert!(t0.elapsed() < Duration::from_secs(60), "no safety filter");
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    // Planning, READY, placement and START take about a second here.
+    std::thread::sleep(Duration::from_millis(2500));
+    (child, safety)
+}
+
+/// (stack misses, machine misses, plant's re-phased periods).
+fn misses(child: Child) -> (u64, u64, u64) {
+    let o = wait_output(child, Duration::from_secs(120), "slosh run");
+    let r = finished(&o, &[]).expect("run JSON");
+    let n = |k: &str| r[k].as_u64().unwrap();
+    let m = (
+        n("misses_stack"),
+        n("misses_machine"),
+        n("plant_rephased_periods"),
+    );
+    eprintln!("misses: stack {} machine {}, rephased {}", m.0, m.1, m.2);
+    m
+}
+
+#[test]
+fn a_stopped_stage_is_the_stacks_miss() {
+    let _serial = serial();
+    let (child, safety) = start("attr-stop");
+    for _ in 0..STOPS {
+        // SAFETY: plain signals to a child process of this test's run.
+        unsafe { libc::kill(safety as i32, libc::SIGSTOP) };
+        std::thread::sleep(Duration::from_millis(5));
+        // SAFETY: as above.
+        unsafe { libc::kill(safety as i32, libc::SIGCONT) };
+        std::thread::sleep(Duration::from_millis(500));
+    }
+    let (stack, _machine, _) = misses(child);
+    assert!(
+        stack >= STOPS * MIN_PER_STOP,
+        "a 5 ms stop of the safety filter, {STOPS} times: {stack} stack misses"
+    );
+}
+
+#[test]
+fn a_core_taken_by_a_higher_priority_thread_is_the_machines_miss() {
+    let _serial = serial();
+    let (child, _safety) = start("attr-hog");
+    for _ in 0..TAKEOVERS {
+        let hog = std::thread::spawn(|| {
+            // The chain's core (default placement) at a priority above the
+            // chain's (50): nothing of the stack and not the canary runs.
+            // SAFETY: cpu_set_t is plain data; the calls only place this thread.
+            let placed = unsafe {
+                let mut set: libc::cpu_set_t = core::mem::zeroed();
+                libc::CPU_SET(1, &mut set);
+                let p = libc::sched_param { sched_priority: 99 };
+                libc::sched_setaffinity(0, core::mem::size_of::<libc::cpu_set_t>(), &set) == 0
+                    && libc::sched_setscheduler(0, libc::SCHED_FIFO, &p) == 0
+            };
+            let t0 = Instant::now();
+            while t0.elapsed() < Duration::from_millis(5) {
+                core::hint::spin_loop();
+            }
+            placed
+        });
+        // SAFETY: geteuid has no preconditions.
+        let root = unsafe { libc::geteuid() } == 0;
+        let placed = hog.join().unwrap();
+        assert!(placed || !root, "root may take SCHED_FIFO 99 on CPU 1");
+        if !placed {
+            eprintln!("not permitted to take the chain's core: nothing to force");
+            let _ = misses(child);
+            return;
+        }
+        std::thread::sleep(Duration::from_millis(300));
+    }
+    let (stack, machine, rephased) = misses(child);
+    assert!(
+        machine >= 1 && rephased >= TAKEOVERS * 3,
+        "the chain's core taken for 5 ms, {TAKEOVERS} times: {machine} machine misses, \
+         {rephased} re-phased periods"
+    );
+    assert!(
+        stack <= NOISE_MISSES,
+        "{stack} stack misses while the machine took the core"
+    );
+}
