@@ -296,23 +296,45 @@ fn assert_memory_reported(r: &Value, why: Option<&str>) {
 }
 
 #[test]
-fn a_process_that_does_not_lock_its_memory_says_why() {
+fn a_launch_profile_places_the_processes_and_a_process_that_does_not_lock_says_why() {
     let _serial = serial();
     let run = run_name("nolock");
     let out = scratch("nolock");
     let out_s = out.display().to_string();
-    let child = Command::new(bin("slosh"))
-        .args(["run", &sec43(), "--mode", "lockstep", "--duration", "0.5"])
-        .args(["--run", &run, "--out", &out_s, "--json"])
-        .env(slosh_node::clock::NO_LOCK_ENV, "1")
-        .stdin(Stdio::null())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("spawn slosh run");
-    let o = wait_output(child, Duration::from_secs(90), "slosh run");
-    let r = finished(&o, &[]).expect("run JSON");
+    // Everything on CPU 0 (not the default's 1), no memory lock.
+    let profile = out.join("profile.toml");
+    std::fs::write(
+        &profile,
+        "fifo = 0\nmlockall = false\n[placement]\nplant = 0\neso = 0\ncontroller = 0\nsafety = 0\nplanner = 0\n",
+    )
+    .unwrap();
+    let profile_s = profile.display().to_string();
+    let r = slosh_run_json(
+        &[
+            &sec43(),
+            "--mode",
+            "lockstep",
+            "--duration",
+            "0.5",
+            "--profile",
+            &profile_s,
+            "--run",
+            &run,
+            "--out",
+            &out_s,
+            "--json",
+        ],
+        Duration::from_secs(90),
+    );
     assert_memory_reported(&r, Some(slosh_node::clock::NO_LOCK_ENV));
+    for p in ["plant", "eso", "controller-1", "safety"] {
+        assert_eq!(r["placement"][p]["cpu"], 0, "{p}: {}", r["placement"][p]);
+        assert!(
+            r["placement"][p]["fifo"].is_null(),
+            "{p}: {}",
+            r["placement"][p]
+        );
+    }
     assert!(shm_files(&run).is_empty(), "{:?}", shm_files(&run));
 }
 
@@ -517,6 +539,15 @@ fn bad_options_exit_2_with_one_line() {
     let empty_bins = dir.join("no-binaries");
     std::fs::create_dir_all(&empty_bins).unwrap();
     let empty_s = empty_bins.display().to_string();
+    let write = |name: &str, text: &str| {
+        let p = dir.join(name);
+        std::fs::write(&p, text).unwrap();
+        p.display().to_string()
+    };
+    let missing_s = dir.join("missing-profile.toml").display().to_string();
+    let bad_cpu_s = write("bad-cpu.toml", "[placement]\nplant = 99\n");
+    let bad_fifo_s = write("bad-fifo.toml", "fifo = 120\n");
+    let bad_key_s = write("bad-key.toml", "nice = 5\n");
     for (i, (args, needle)) in [
         (vec!["--affinity", "plant=99"], "--affinity"),
         (vec!["--affinity", "pump=0"], "unknown process 'pump'"),
@@ -527,6 +558,16 @@ fn bad_options_exit_2_with_one_line() {
         (vec!["--inject-swap", "nan@"], "--inject"),
         (vec!["--gains", &gains_s], "gains.toml"),
         (vec!["--bin-dir", &empty_s], "slosh-plant"),
+        (vec!["--profile", &missing_s], "missing-profile.toml"),
+        (
+            vec!["--profile", &bad_cpu_s],
+            "placement: CPU 99 of plant does not exist",
+        ),
+        (
+            vec!["--profile", &bad_fifo_s],
+            "fifo: must be 0 (off) or 1..=99",
+        ),
+        (vec!["--profile", &bad_key_s], "bad-key.toml: nice"),
     ]
     .into_iter()
     .enumerate()

@@ -11,4 +11,4 @@ mod validate;
 pub use inject::{Fault, Inject};
 pub use law::Law;
 pub use types::*;
-pub use validate::ScenarioError;
+pub use validate::{load_toml, ScenarioError};

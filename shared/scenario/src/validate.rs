@@ -439,16 +439,23 @@ pub(crate) fn validate_rest(s: &Scenario, _p: &slosh_model::Params) -> Result<()
     Ok(())
 }
 
+/// Read and parse a TOML file into `T` (a part of a scenario, a launch
+/// profile); errors as `path: field: reason`, the path as given.
+pub fn load_toml<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T, ScenarioError> {
+    let (file, text) = read(path)?;
+    let de = toml::Deserializer::parse(&text).map_err(|e| syntax_error(&file, &text, &e))?;
+    serde_path_to_error::deserialize(de).map_err(|e| field_error(&file, &text, e))
+}
+
 impl crate::Controllers {
     /// Read a gains file (the `[controller]` table of a scenario: `[tsmc]`,
     /// `[smc]`, ... tables); errors as `path: controller.field: reason`.
     /// The values are checked where the laws are built (slosh-control).
     pub fn load(path: impl AsRef<Path>) -> Result<Self, ScenarioError> {
-        let (file, text) = read(path.as_ref())?;
-        let de = toml::Deserializer::parse(&text).map_err(|e| syntax_error(&file, &text, &e))?;
-        serde_path_to_error::deserialize(de).map_err(|e| {
-            let mut err = field_error(&file, &text, e);
-            if !err.field.starts_with("line ") && !err.field.starts_with('(') {
+        load_toml(path.as_ref()).map_err(|mut err: ScenarioError| {
+            let located = err.field.starts_with("line ") || err.field.starts_with('(');
+            // A file that cannot be read has no field to prefix.
+            if !located && !err.field.is_empty() {
                 err.field = format!("controller.{}", err.field);
             }
             err

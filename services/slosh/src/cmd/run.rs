@@ -18,6 +18,7 @@ mod children;
 mod exec;
 mod lock;
 mod probe;
+mod profile;
 mod report;
 pub mod rundir;
 pub mod supervise;
@@ -49,7 +50,15 @@ use report::{report, shm_leftovers};
 use crate::CliError;
 
 /// Run `slosh run`.
-pub fn run(a: Args) -> Result<(), CliError> {
+pub fn run(mut a: Args) -> Result<(), CliError> {
+    if let Some(p) = &a.profile {
+        profile::Profile::load(p)?.apply(&mut a);
+    }
+    if a.no_mlock {
+        // Inherited by every process the launcher starts (before any
+        // thread of the launcher exists).
+        std::env::set_var(slosh_node::clock::NO_LOCK_ENV, "1");
+    }
     if let Some(d) = a.duration {
         if !(d.is_finite() && d > 0.0) {
             return Err(CliError::Input(format!(
@@ -91,10 +100,11 @@ pub fn run(a: Args) -> Result<(), CliError> {
         .out
         .clone()
         .unwrap_or_else(|| Path::new("runs").join(run.as_str()));
+    // Owner-only from here on: runs/<run> and everything in it.
+    slosh_node::process::owner_only();
     std::fs::create_dir_all(&out)
         .map_err(|e| CliError::Input(format!("{}: {e}", out.display())))?;
     let _lock = RunLock::take(&run)?;
-    slosh_node::process::owner_only();
     // Files of an earlier run with this name (a crash) would be stale.
     for f in [
         "plant.json",

@@ -55,6 +55,10 @@ pub struct Args {
     /// Directory for the statistics (default runs/<run>).
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Launch profile TOML (placement, fifo, mlockall, spin_us; see
+    /// deploy/profiles/): instead of --affinity, --fifo, --no-mlock, --spin-us.
+    #[arg(long, conflicts_with_all = ["affinity", "fifo", "no_mlock", "spin_us"])]
+    pub profile: Option<PathBuf>,
     /// CPU per process, e.g. "plant=1,eso=1,controller=1,safety=1,canary=1,planner=0,launcher=0";
     /// "none" leaves placement to the kernel.
     #[arg(long, default_value = DEFAULT_AFFINITY)]
@@ -62,6 +66,9 @@ pub struct Args {
     /// SCHED_FIFO priority (1-99) for plant, eso, controller, safety and the canary; 0 = off.
     #[arg(long, default_value_t = DEFAULT_FIFO)]
     pub fifo: i32,
+    /// Do not lock the real-time processes' memory (mlockall); each reports why.
+    #[arg(long)]
+    pub no_mlock: bool,
     /// Plant: sleep to this many µs before each deadline, then spin (0 = sleep only).
     #[arg(long, default_value_t = 0)]
     pub spin_us: u64,

@@ -1,0 +1,91 @@
+//! Launch profiles (`slosh run --profile FILE`): how the stack is laid out
+//! on a machine, kept apart from the scenario (what is moved): which CPU
+//! each process runs on, the chain's SCHED_FIFO priority, whether the
+//! real-time processes lock their memory, and the plant's final spin.
+//! `deploy/profiles/` holds one for a 2-core rig computer and one for 4
+//! cores with an isolated core. The loop rate is the scenario's.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use serde::Deserialize;
+
+use super::args::{parse_affinity, Args};
+use crate::CliError;
+
+/// A launch profile.
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Profile {
+    /// CPU per process (plant, eso, controller, safety, planner, canary,
+    /// launcher); an empty table leaves placement to the kernel.
+    pub placement: Option<BTreeMap<String, usize>>,
+    /// SCHED_FIFO priority of the chain and the canary (0 = off, 1..=99).
+    pub fifo: Option<i32>,
+    /// Lock every real-time process' memory (mlockall + pre-fault).
+    pub mlockall: Option<bool>,
+    /// The plant sleeps to this many µs before each deadline, then spins.
+    pub spin_us: Option<u64>,
+}
+
+impl Profile {
+    /// Read and check a profile; errors as `path: field: reason`.
+    pub fn load(path: &Path) -> Result<Self, CliError> {
+        let p: Profile =
+            slosh_scenario::load_toml(path).map_err(|e| CliError::Input(e.to_string()))?;
+        let bad = |field: &str, reason: String| {
+            CliError::Input(format!("{}: {field}: {reason}", path.display()))
+        };
+        if let Some(f) = p.fifo {
+            if !(0..=99).contains(&f) {
+                return Err(bad("fifo", format!("must be 0 (off) or 1..=99, got {f}")));
+            }
+        }
+        if let Some(s) = p.spin_us {
+            if s >= 1000 {
+                return Err(bad(
+                    "spin_us",
+                    format!("must be below the 1000 µs period, got {s}"),
+                ));
+            }
+        }
+        if let Some(pl) = &p.placement {
+            parse_affinity(&p.affinity_of(pl)).map_err(|e| {
+                let why = e.to_string();
+                bad(
+                    "placement",
+                    why.trim_start_matches("--affinity: ").to_string(),
+                )
+            })?;
+        }
+        Ok(p)
+    }
+
+    fn affinity_of(&self, placement: &BTreeMap<String, usize>) -> String {
+        if placement.is_empty() {
+            return "none".into();
+        }
+        placement
+            .iter()
+            .map(|(k, v)| format!("{k}={v}"))
+            .collect::<Vec<_>>()
+            .join(",")
+    }
+
+    /// Put the profile's settings into the run's arguments (the flags it
+    /// sets conflict with `--profile`, so nothing given is overridden).
+    pub fn apply(&self, a: &mut Args) {
+        if let Some(pl) = &self.placement {
+            a.affinity = self.affinity_of(pl);
+        }
+        if let Some(f) = self.fifo {
+            a.fifo = f;
+        }
+        if let Some(l) = self.mlockall {
+            a.no_mlock = !l;
+        }
+        if let Some(s) = self.spin_us {
+            a.spin_us = s;
+        }
+    }
+}
