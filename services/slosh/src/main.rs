@@ -15,7 +15,7 @@ pub use error::CliError;
 #[derive(Parser)]
 #[command(
     name = "slosh",
-    version,
+    version = concat!(env!("CARGO_PKG_VERSION"), " (git ", env!("SLOSH_GIT_REV"), ")"),
     about,
     after_help = "Exit codes: 0 done and within every limit; 1 the program failed; \
 2 bad input (one line: file, field, reason); 3 (plan, sim, run, swap) done but a \
