@@ -143,7 +143,8 @@ pub fn run(a: Args) -> Result<(), CliError> {
         ),
     ));
     checks.push(("layout_tag", layout_check(&bins)));
-    checks.push(("canary", canary_check(a.canary_s, n)));
+    let canary_fifo = fifo.is_ok().then_some(DEFAULT_FIFO);
+    checks.push(("canary", canary_check(a.canary_s, n, canary_fifo)));
     let (release, version) = kernel();
     checks.push((
         "kernel",
@@ -205,11 +206,11 @@ fn layout_check(bins: &std::path::Path) -> Check {
     )
 }
 
-/// A 1 kHz canary on the chain's core for `secs`: the machine's own floor.
-fn canary_check(secs: f64, n: usize) -> Check {
+/// A 1 kHz canary on the chain's core for `secs` (at `fifo` where the
+/// rt_priority check found it permitted): the machine's own floor.
+fn canary_check(secs: f64, n: usize, fifo: Option<i32>) -> Check {
     let period = 1_000_000;
     let cpu = (n >= 2).then_some(1);
-    let fifo = try_fifo(DEFAULT_FIFO).is_ok().then_some(DEFAULT_FIFO);
     let t0 = slosh_node::clock::now_ns() + 10 * period;
     let c = Canary::start(t0, period, cpu, fifo, period / 2, 1024);
     std::thread::sleep(std::time::Duration::from_secs_f64(secs + 0.01));

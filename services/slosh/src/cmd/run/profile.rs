@@ -50,7 +50,7 @@ impl Profile {
             }
         }
         if let Some(pl) = &p.placement {
-            parse_affinity(&p.affinity_of(pl)).map_err(|e| {
+            parse_affinity(&affinity_of(pl)).map_err(|e| {
                 let why = e.to_string();
                 bad(
                     "placement",
@@ -61,22 +61,11 @@ impl Profile {
         Ok(p)
     }
 
-    fn affinity_of(&self, placement: &BTreeMap<String, usize>) -> String {
-        if placement.is_empty() {
-            return "none".into();
-        }
-        placement
-            .iter()
-            .map(|(k, v)| format!("{k}={v}"))
-            .collect::<Vec<_>>()
-            .join(",")
-    }
-
     /// Put the profile's settings into the run's arguments (the flags it
     /// sets conflict with `--profile`, so nothing given is overridden).
     pub fn apply(&self, a: &mut Args) {
         if let Some(pl) = &self.placement {
-            a.affinity = self.affinity_of(pl);
+            a.affinity = affinity_of(pl);
         }
         if let Some(f) = self.fifo {
             a.fifo = f;
@@ -88,4 +77,16 @@ impl Profile {
             a.spin_us = s;
         }
     }
+}
+
+/// A placement table as `--affinity` text (empty: leave it to the kernel).
+fn affinity_of(placement: &BTreeMap<String, usize>) -> String {
+    if placement.is_empty() {
+        return "none".into();
+    }
+    placement
+        .iter()
+        .map(|(k, v)| format!("{k}={v}"))
+        .collect::<Vec<_>>()
+        .join(",")
 }
