@@ -69,8 +69,8 @@ fn main() {
         s_neso.eso.kind = EsoKind::Nonlinear;
         for (law, h) in ctl_h.iter_mut() {
             for _ in 0..reps {
-                let mut cl = ClosedLoop::new(&s, *law, None, s.disturbance.seed, r.duration())
-                    .expect("loop builds");
+                let mut cl =
+                    ClosedLoop::new(&s, *law, None, s.disturbance.seed, r).expect("loop builds");
                 let mut neso = slosh_control::Eso::new(&s_neso.eso, &p).expect("neso");
                 neso.reset(cl.plant.measure());
                 let mk = |f| {

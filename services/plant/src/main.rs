@@ -89,7 +89,7 @@ fn run(args: Args) -> Result<(), ProcError> {
         plant,
         noise,
         mut indices,
-    } = make_plant(&scenario, seed, t_f).map_err(bad)?;
+    } = make_plant(&scenario, seed, reference).map_err(bad)?;
     let params = params_of(&scenario).map_err(bad)?;
     let mut bridge = SimBridge::new(plant, noise);
     let sleep_mode = match args.spin_us {

@@ -110,7 +110,7 @@ pub fn run(
         mut plant,
         mut noise,
         mut indices,
-    } = make_plant(scenario, seed, t_f)?;
+    } = make_plant(scenario, seed, reference)?;
     let mut eso = make_eso(scenario)?;
     let mut gate = make_gate(scenario, cbf, false)?;
     // Plan the stages: who runs from which cycle to which.

@@ -113,6 +113,12 @@ impl Indices {
         self.last = Some(*x);
     }
 
+    /// A replan took over: judge against its goal and arrival from now on.
+    pub fn set_plan(&mut self, t_f: f64, goal: (f64, f64)) {
+        self.t_f = t_f;
+        self.goal = goal;
+    }
+
     /// Record the state reached at the end of the run (for the final error)
     /// without adding to the integrals.
     pub fn set_final(&mut self, x: &State) {

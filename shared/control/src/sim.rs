@@ -261,20 +261,21 @@ pub struct ClosedLoop {
 }
 
 impl ClosedLoop {
-    /// Build every stage from the scenario; `t_f` is the planned arrival.
+    /// Build every stage from the scenario; the indices judge the run
+    /// against where `reference` ends.
     pub fn new(
         scenario: &Scenario,
         law: Law,
         cbf: Option<CbfForm>,
         seed: u64,
-        t_f: f64,
+        reference: &dyn Reference,
     ) -> Result<Self, ControlError> {
         let params = crate::stages::params_of(scenario)?;
         let crate::stages::PlantStage {
             plant,
             noise,
             indices,
-        } = crate::stages::make_plant(scenario, seed, t_f)?;
+        } = crate::stages::make_plant(scenario, seed, reference)?;
         let dt = 1.0 / scenario.loop_.rate_hz;
         let eso = crate::stages::make_eso(scenario)?;
         let controller = make_controller(law, scenario, &params)?;
@@ -353,7 +354,7 @@ pub fn run(
     seed: u64,
 ) -> Result<SimResult, ControlError> {
     let t_f = reference.duration();
-    let mut cl = ClosedLoop::new(scenario, law, cbf, seed, t_f)?;
+    let mut cl = ClosedLoop::new(scenario, law, cbf, seed, reference)?;
     let n = run_steps(scenario, t_f);
     let mut rows = Vec::with_capacity(n);
     for _ in 0..n {

@@ -3,7 +3,7 @@
 //! these same constructors, so a process runs exactly the stage the
 //! in-process loop runs.
 
-use slosh_model::Params;
+use slosh_model::{Params, Reference};
 use slosh_scenario::{Law, Scenario};
 
 use crate::cbf::{CbfFilter, CbfForm};
@@ -29,8 +29,14 @@ pub fn params_of(scenario: &Scenario) -> Result<Params, ControlError> {
     Params::from_config(&scenario.model).map_err(|e| ControlError::config("model", e.to_string()))
 }
 
-/// The plant as the plant process builds it (`t_f`: the planned arrival).
-pub fn make_plant(scenario: &Scenario, seed: u64, t_f: f64) -> Result<PlantStage, ControlError> {
+/// The plant as the plant process builds it; its indices judge the run
+/// against where `reference` ends (its last plan's goal and arrival).
+pub fn make_plant(
+    scenario: &Scenario,
+    seed: u64,
+    reference: &dyn Reference,
+) -> Result<PlantStage, ControlError> {
+    let (t_f, goal) = end_of(reference);
     let params = params_of(scenario)?;
     let rate = scenario.loop_.rate_hz;
     if !(rate.is_finite() && rate > 0.0) {
@@ -42,14 +48,15 @@ pub fn make_plant(scenario: &Scenario, seed: u64, t_f: f64) -> Result<PlantStage
     Ok(PlantStage {
         plant: PlantSim::new(scenario, &params),
         noise: WhiteNoise::new(&scenario.disturbance, rate, seed)?,
-        indices: Indices::new(
-            &params,
-            scenario.limits.eta_max,
-            t_f,
-            (scenario.goal.x, scenario.goal.y),
-            1.0 / rate,
-        ),
+        indices: Indices::new(&params, scenario.limits.eta_max, t_f, goal, 1.0 / rate),
     })
+}
+
+/// Where a reference ends: its arrival time and the container's position there.
+pub fn end_of(reference: &dyn Reference) -> (f64, (f64, f64)) {
+    let t_f = reference.duration();
+    let q = reference.at(t_f).q;
+    (t_f, (q[2], q[3]))
 }
 
 /// The gate settings the safety-filter process uses (lockstep has no wall

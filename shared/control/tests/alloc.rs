@@ -57,7 +57,7 @@ fn per_cycle_steps_do_not_allocate() {
     let mut lmpc_allocs = 0;
     let mut qp_allocs = 0;
     for law in Law::ALL {
-        let mut cl = ClosedLoop::new(&s, law, None, 1, r.duration()).unwrap();
+        let mut cl = ClosedLoop::new(&s, law, None, 1, &r).unwrap();
         let mk = |f| {
             CbfFilter::new(f, &s.cbf, &s.limits, &p)
                 .unwrap()

@@ -144,7 +144,7 @@ fn bumpless_init_gives_the_applied_command() {
     let p = Params::from_config(&s.model).unwrap();
     let r = &*plan.trajectory;
     // Run TSMC for 3 s, then swap to each law with init_bumpless.
-    let mut cl = ClosedLoop::new(s, Law::Tsmc, None, 1, r.duration()).unwrap();
+    let mut cl = ClosedLoop::new(s, Law::Tsmc, None, 1, r).unwrap();
     for _ in 0..3000 {
         cl.cycle(r);
     }

@@ -20,14 +20,26 @@ pub struct Peaks {
 /// Sample `r` every `dt` seconds on [0, t_f] (both ends included) and at
 /// the instants just before each `extra` time, and take the peaks.
 pub fn peaks(r: &impl Reference, dt: f64, obstacles: &[Obstacle], inflate: f64) -> Peaks {
-    let tf = r.duration();
+    peaks_between(r, 0.0, r.duration(), dt, obstacles, inflate)
+}
+
+/// [`peaks`] on [t_begin, t_end] (a replan: from its switch time on).
+pub fn peaks_between(
+    r: &impl Reference,
+    t_begin: f64,
+    t_end: f64,
+    dt: f64,
+    obstacles: &[Obstacle],
+    inflate: f64,
+) -> Peaks {
+    let tf = t_end - t_begin;
     let n = ((tf / dt).ceil() as usize).max(1);
     let mut p = Peaks {
         clearance: f64::INFINITY,
         ..Default::default()
     };
     for i in 0..=n {
-        let t = (i as f64 * dt).min(tf);
+        let t = t_begin + (i as f64 * dt).min(tf);
         let rp = r.at(t);
         p.eta = p.eta.max(rp.eta);
         for a in 0..2 {

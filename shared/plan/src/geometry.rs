@@ -216,10 +216,19 @@ impl Inflated {
 /// (visibility graph on rings `extra` outside them, Dijkstra). `None` if the
 /// goal is walled off.
 pub fn visibility_path(a: P2, b: P2, obs: &[Inflated], extra: f64) -> Option<Vec<P2>> {
+    // A start already close to an obstacle (a replan from a plan that hugs
+    // it) may leave along edges that come no closer than it already is.
     let clear = |p: P2, q: P2| {
         obs.iter().all(|o| {
             let (s, c) = o.closest_to_segment(p, q);
-            norm(sub(s, c)) > o.rho + 0.5 * extra
+            let need = o.rho + 0.5 * extra;
+            let need = if p == a {
+                let (s0, c0) = o.closest_to_segment(a, a);
+                need.min(norm(sub(s0, c0)) - 1e-9)
+            } else {
+                need
+            };
+            norm(sub(s, c)) > need
         })
     };
     let mut nodes = vec![a, b];

@@ -17,6 +17,7 @@ pub mod check;
 pub mod compare;
 pub mod geometry;
 pub mod r2r;
+pub mod replan;
 pub mod sim;
 pub mod timeopt;
 
@@ -115,7 +116,7 @@ pub struct Plan {
 }
 
 /// The limits of `s` the dense-check peaks break, one line each.
-fn broken_limits(pk: &check::Peaks, s: &Scenario) -> Vec<String> {
+pub(crate) fn broken_limits(pk: &check::Peaks, s: &Scenario) -> Vec<String> {
     let tol = 1e-9;
     let mut v = Vec::new();
     if pk.eta > s.limits.eta_max * (1.0 + tol) {
@@ -280,7 +281,7 @@ fn positive_time(t_f: f64) -> Result<(), PlanError> {
     Ok(())
 }
 
-fn check_endpoints(s: &Scenario, inflate: f64) -> Result<(), PlanError> {
+pub(crate) fn check_endpoints(s: &Scenario, inflate: f64) -> Result<(), PlanError> {
     for (i, o) in s.obstacles.iter().enumerate() {
         let c = o.clearance(s.start, inflate);
         if c <= 0.0 {

@@ -105,8 +105,22 @@ pub struct ToProblem {
     pub obstacles: Vec<Inflated>,
     /// Initial guess through this point, if any.
     pub via: Option<P2>,
+    /// A replan's start: moving, not at rest (`None`: rest at `start`).
+    pub initial: Option<Initial>,
     /// Options.
     pub options: ToOptions,
+}
+
+/// The start of a replan: the flat output where the old plan is at the
+/// switch, and the range the first segment's snap may take (between the
+/// old plan's snap just before and just after the switch, so u does not
+/// jump there by more than the old plan itself does).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Initial {
+    /// z, ż, z̈, z⁽³⁾ per axis.
+    pub z: [[f64; 4]; 2],
+    /// [lo, hi] of z⁽⁴⁾ on the first segment, per axis.
+    pub snap: [[f64; 2]; 2],
 }
 
 /// The solution.
@@ -178,6 +192,7 @@ impl ToProblem {
                 .map(|o| Inflated::new(o, inflate))
                 .collect(),
             via: s.via.map(|p| [p.x, p.y]),
+            initial: None,
             options,
         })
     }
@@ -314,7 +329,8 @@ impl<'a> Solver<'a> {
             });
         }
         let d = (p.goal[0] - p.start[0]).hypot(p.goal[1] - p.start[1]);
-        if d.is_nan() || d <= 1e-9 {
+        // A moving start still has to stop at the goal, even where it is.
+        if d.is_nan() || (d <= 1e-9 && p.initial.is_none()) {
             return Err(PlanError::Invalid {
                 field: "goal",
                 reason: "equals start: nothing to plan".into(),
@@ -404,19 +420,38 @@ impl<'a> Solver<'a> {
                 }
             }
         }
+        let mut ineq = Block::default();
         for a in 0..2 {
-            for (k, z) in [(0, self.p.start[a]), (n, self.p.goal[a])] {
-                eq.row(&vec![(self.xi(k, a, 0), self.sc[0])], z, 1.0 / self.sc[0]);
-                for j in 1..4 {
-                    eq.row(&vec![(self.xi(k, a, j), 1.0)], 0.0, 1.0);
+            let z0 = match &self.p.initial {
+                Some(i) => i.z[a],
+                None => [self.p.start[a], 0.0, 0.0, 0.0],
+            };
+            let z_n = [self.p.goal[a], 0.0, 0.0, 0.0];
+            for (k, z) in [(0, z0), (n, z_n)] {
+                for (j, &zj) in z.iter().enumerate() {
+                    eq.row(&vec![(self.xi(k, a, j), self.sc[j])], zj, 1.0 / self.sc[j]);
                 }
             }
+            match &self.p.initial {
+                Some(i) => {
+                    let [lo, hi] = i.snap[a];
+                    let e = vec![(self.sv(0, a), self.sc[4])];
+                    if hi - lo <= 1e-12 * self.sc[4] {
+                        eq.row(&e, 0.5 * (lo + hi), 1.0 / self.sc[4]);
+                    } else {
+                        ineq.row(&e, hi, 1.0 / self.sc[4]);
+                        ineq.row(&vec![(self.sv(0, a), -self.sc[4])], -lo, 1.0 / self.sc[4]);
+                    }
+                }
+                None if self.p.options.rest_input => {
+                    eq.row(&vec![(self.sv(0, a), 1.0)], 0.0, 1.0);
+                }
+                None => {}
+            }
             if self.p.options.rest_input {
-                eq.row(&vec![(self.sv(0, a), 1.0)], 0.0, 1.0);
                 eq.row(&vec![(self.sv(n - 1, a), 1.0)], 0.0, 1.0);
             }
         }
-        let mut ineq = Block::default();
         let min_time = self.mode == Mode::MinTime;
         // Hard limits (fixed T) keep the same relative margin the T search keeps on ρ.
         let hard = 1.0 - self.p.options.rho_margin;
@@ -825,9 +860,20 @@ impl<'a> Solver<'a> {
         }
         // The boundary conditions hold to solver precision: store them exactly.
         for a in 0..2 {
-            sol.xi[0][a] = [self.p.start[a], 0.0, 0.0, 0.0];
+            match &self.p.initial {
+                Some(i) => {
+                    sol.xi[0][a] = i.z[a];
+                    let [lo, hi] = i.snap[a];
+                    sol.s[0][a] = sol.s[0][a].clamp(lo, hi);
+                }
+                None => {
+                    sol.xi[0][a] = [self.p.start[a], 0.0, 0.0, 0.0];
+                    if self.p.options.rest_input {
+                        sol.s[0][a] = 0.0;
+                    }
+                }
+            }
             if self.p.options.rest_input {
-                sol.s[0][a] = 0.0;
                 sol.s[self.n - 1][a] = 0.0;
             }
         }

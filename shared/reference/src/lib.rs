@@ -7,6 +7,8 @@
 //!   the via cubic (2.59).
 //! * [`trajectory`]: the fixed-capacity, plain-old-data [`Trajectory`] the
 //!   planner fills and publishes as one shared-memory sample.
+//! * [`schedule`]: the first plan and the replans after it, switched at
+//!   the same cycle by every stage.
 //!
 //! `slosh-plan` (which solves for trajectories) and `slosh-wire` (which
 //! carries them) both depend on this crate, so the process contract does
@@ -15,9 +17,11 @@
 
 pub mod flat;
 pub mod polynomial;
+pub mod schedule;
 pub mod trajectory;
 
 pub use flat::{FlatDerivs, FlatModel};
+pub use schedule::{Schedule, ScheduleError, SCHEDULE_CAPACITY};
 pub use trajectory::{Trajectory, TrajectoryData, MAX_SEGMENTS};
 
 /// Why a trajectory could not be built or was refused. One line each.

@@ -17,7 +17,7 @@ pub const MAX_R2R_ORDER: usize = 10;
 /// Capacity of the rest-to-rest coefficient array (r + 2 used).
 pub const MAX_R2R_COEFFS: usize = MAX_R2R_ORDER + 2;
 /// Layout version carried in every sample; bump when the layout changes.
-pub const TRAJECTORY_VERSION: u32 = 1;
+pub const TRAJECTORY_VERSION: u32 = 2;
 
 /// `kind`: N segments of the flat output, each a quartic in local time
 /// (snap held constant: the zero-order hold of (2.63)).
@@ -35,7 +35,9 @@ pub const PATH_VIA: u32 = 1;
 /// `seg[k][axis] = [z, ż, z̈, z⁽³⁾, z⁽⁴⁾]` at its start, z⁽⁴⁾ constant on it.
 /// For `KIND_R2R`, z1 = start + (goal − start) p(t/t_f) with p from
 /// `r2r_alpha`, and z2 likewise or through the via cubic `path_c`.
-/// Before t = 0 it holds the start at rest, after t_f the goal at rest.
+/// Local time is t − t0: a first plan has t0 = 0, a replan starts at its
+/// switch time t0 on the run's clock. Before t0 it holds the start at
+/// rest, after t0 + t_f the goal at rest.
 #[repr(C)]
 #[derive(Clone, Copy)]
 pub struct Trajectory {
@@ -61,7 +63,11 @@ pub struct Trajectory {
     pub eta_gain: f64,
     /// Duration t_f (s).
     pub t_f: f64,
-    /// Container position at rest at the start (m).
+    /// Start time on the run's clock (s): 0 for the first plan, the switch
+    /// time of a replan.
+    pub t0: f64,
+    /// Container position at the start (m): at rest for a first plan, the
+    /// reference position at the switch for a replan.
     pub start: [f64; 2],
     /// Container position at rest at the goal (m).
     pub goal: [f64; 2],
@@ -81,6 +87,7 @@ impl std::fmt::Debug for Trajectory {
             .field("kind", &self.kind)
             .field("n_segments", &self.n_segments)
             .field("t_f", &self.t_f)
+            .field("t0", &self.t0)
             .field("start", &self.start)
             .field("goal", &self.goal)
             .finish_non_exhaustive()
@@ -109,6 +116,7 @@ impl Trajectory {
             beta: 0.0,
             eta_gain: 0.0,
             t_f: 0.0,
+            t0: 0.0,
             start: [0.0; 2],
             goal: [0.0; 2],
             r2r_alpha: [0.0; MAX_R2R_COEFFS],
@@ -223,6 +231,9 @@ impl Trajectory {
                 return bad(format!("{name} must be finite and >= 0, got {v}"));
             }
         }
+        if !(self.t0.is_finite() && self.t0 >= 0.0) {
+            return bad(format!("t0 must be finite and >= 0, got {}", self.t0));
+        }
         if !self.start.iter().chain(&self.goal).all(|v| v.is_finite()) {
             return bad("start/goal not finite".into());
         }
@@ -281,9 +292,10 @@ impl Trajectory {
         Ok(())
     }
 
-    /// Flat output of both axes at time t (s), derivatives 0..4.
+    /// Flat output of both axes at time t (s, run clock), derivatives 0..4.
     #[inline]
     pub fn flat_at(&self, t: f64) -> (FlatDerivs, FlatDerivs) {
+        let t = t - self.t0;
         let rest = |p: [f64; 2]| ([p[0], 0.0, 0.0, 0.0, 0.0], [p[1], 0.0, 0.0, 0.0, 0.0]);
         if t.is_nan() || t <= 0.0 {
             return rest(self.start);
@@ -359,8 +371,9 @@ impl Reference for Trajectory {
         self.model().ref_point(t, &zx, &zy)
     }
 
+    /// When the move ends on the run's clock, t0 + t_f.
     fn duration(&self) -> f64 {
-        self.t_f
+        self.t0 + self.t_f
     }
 }
 
@@ -379,6 +392,9 @@ pub struct TrajectoryData {
     pub model: FlatModel,
     /// Duration (s).
     pub t_f: f64,
+    /// Start time on the run's clock (s).
+    #[serde(default)]
+    pub t0: f64,
     /// Start (m).
     pub start: [f64; 2],
     /// Goal (m).
@@ -408,6 +424,7 @@ impl From<&Trajectory> for TrajectoryData {
             path_kind: t.path_kind,
             model: t.model(),
             t_f: t.t_f,
+            t0: t.t0,
             start: t.start,
             goal: t.goal,
             r2r_alpha: t.r2r_alpha[..nr].to_vec(),
@@ -434,6 +451,7 @@ impl TryFrom<&TrajectoryData> for Box<Trajectory> {
         t.path_kind = d.path_kind;
         t.set_model(&d.model);
         t.t_f = d.t_f;
+        t.t0 = d.t0;
         t.start = d.start;
         t.goal = d.goal;
         t.r2r_alpha[..d.r2r_alpha.len()].copy_from_slice(&d.r2r_alpha);

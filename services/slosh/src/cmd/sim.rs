@@ -6,13 +6,19 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use crate::cmd::verdict::{plan_violation, verdict, violations, RunEnd, Violation};
+use crate::cmd::verdict::{
+    plan_violation, replan_violations, verdict, violations, RunEnd, Violation,
+};
 use serde::Serialize;
 use slosh_control::cbf::parse_filter;
 use slosh_control::gated::{self, LoopEvent};
 use slosh_control::sim::{self, SimResult};
 use slosh_control::{AxisIndices, CbfForm, Law};
+use slosh_model::Reference;
 use slosh_plan::plan_scenario;
+use slosh_plan::replan::{plan_retargets, ReplanOutcome, Retarget};
+use slosh_plan::Trajectory;
+use slosh_reference::Schedule;
 use slosh_scenario::Scenario;
 
 use crate::cmd::plan::plan_error;
@@ -48,6 +54,28 @@ pub struct Args {
     /// fallback drives, a restart of the same law takes over.
     #[arg(long = "kill")]
     pub kill: Vec<f64>,
+    /// Replan at plan time T to goal X,Y, adding obstacles
+    /// (`X,Y@T[;rect:x_min,x_max,y_min,y_max][;circle:x,y,r]`, repeatable):
+    /// time-optimal from the reference state at the switch; a request
+    /// that cannot be planned leaves the old plan (exit 3, `replan`).
+    #[arg(long = "retarget", value_parser = clap::builder::ValueParser::new(|s: &str| s.parse::<Retarget>()))]
+    pub retarget: Vec<Retarget>,
+}
+
+/// The first plan and the scheduled replans after it, planned ahead.
+pub fn schedule_of(
+    s: &Scenario,
+    plan: &slosh_plan::Plan,
+    retargets: &[Retarget],
+) -> (Schedule<Box<Trajectory>>, Vec<ReplanOutcome>) {
+    let dt = 1.0 / s.loop_.rate_hz;
+    let (plans, outcomes) = plan_retargets(s, &plan.trajectory, dt, retargets);
+    let mut schedule = Schedule::new(plan.trajectory.clone());
+    for p in plans {
+        // plan_retargets returns at most one plan per request, in order.
+        let _ = schedule.offer(p.trajectory, 0.0);
+    }
+    (schedule, outcomes)
 }
 
 fn parse_law(s: &str) -> Result<Law, String> {
@@ -71,6 +99,9 @@ struct Report<'a> {
     cbf: Option<&'a str>,
     seed: u64,
     t_f: f64,
+    /// Arrival of the last plan (t_f without replans).
+    t_end: f64,
+    replans: &'a [ReplanOutcome],
     indices: Indices4,
     max_eta: f64,
     eta_max: f64,
@@ -128,7 +159,14 @@ fn write_csv(path: &Path, res: &SimResult) -> Result<(), CliError> {
 }
 
 /// `slosh sim` with swaps or kills: the gated loop.
-fn run_gated(a: &Args, s: &Scenario, plan: &slosh_plan::Plan, seed: u64) -> Result<(), CliError> {
+fn run_gated(
+    a: &Args,
+    s: &Scenario,
+    plan: &slosh_plan::Plan,
+    seed: u64,
+    schedule: &Schedule<Box<Trajectory>>,
+    replans: &[ReplanOutcome],
+) -> Result<(), CliError> {
     crate::cmd::run::supervise::schedule(&a.swap, s)?;
     let mut events: Vec<LoopEvent> = a
         .swap
@@ -144,7 +182,7 @@ fn run_gated(a: &Args, s: &Scenario, plan: &slosh_plan::Plan, seed: u64) -> Resu
         events.push(LoopEvent::Kill { at });
     }
     let t0 = Instant::now();
-    let res = gated::run(s, &*plan.trajectory, a.controller, a.cbf, seed, &events)
+    let res = gated::run(s, schedule, a.controller, a.cbf, seed, &events)
         .map_err(|e| CliError::Input(format!("{}: {e}", a.scenario.display())))?;
     let wall_ms = t0.elapsed().as_secs_f64() * 1e3;
     let i = res.indices;
@@ -155,6 +193,7 @@ fn run_gated(a: &Args, s: &Scenario, plan: &slosh_plan::Plan, seed: u64) -> Resu
         .collect();
     let mut broken = violations(s, &end_of(&i));
     broken.extend(plan_violation(s, plan));
+    broken.extend(replan_violations(replans));
     let v = serde_json::json!({
         "schema": 1,
         "violations": broken,
@@ -163,6 +202,8 @@ fn run_gated(a: &Args, s: &Scenario, plan: &slosh_plan::Plan, seed: u64) -> Resu
         "cbf": a.cbf.map(|c| c.name()),
         "seed": seed,
         "t_f": plan.t_f,
+        "t_end": schedule.duration(),
+        "replans": replans,
         "indices": {"x1": i.x1, "y1": i.y1, "x0": i.x0, "y0": i.y0},
         "max_eta": i.max_eta,
         "eta_max": i.eta_max,
@@ -194,6 +235,7 @@ fn run_gated(a: &Args, s: &Scenario, plan: &slosh_plan::Plan, seed: u64) -> Resu
         a.cbf.map_or("none", |c| c.name()),
         seed
     );
+    print_replans(replans);
     for w in &res.swaps {
         println!(
             "  swap at cycle {:>6}: controller {} -> {} {:?}, |du| {:.2e} m/s^2",
@@ -208,6 +250,21 @@ fn run_gated(a: &Args, s: &Scenario, plan: &slosh_plan::Plan, seed: u64) -> Resu
         res.fallback_cycles
     );
     verdict(&broken)
+}
+
+fn print_replans(replans: &[ReplanOutcome]) {
+    for o in replans {
+        match (o.accepted, o.t_s, o.t_end) {
+            (true, Some(ts), Some(te)) => println!(
+                "  replan to ({}, {}) asked for {} s: switch at {:.4} s, arrival {:.3} s, planned in {:.0} ms",
+                o.goal[0], o.goal[1], o.requested_at, ts, te, o.solve_ms
+            ),
+            _ => println!(
+                "  replan to ({}, {}) asked for {} s refused: {}",
+                o.goal[0], o.goal[1], o.requested_at, o.reason
+            ),
+        }
+    }
 }
 
 fn state_array(x: &slosh_model::State) -> [f64; 8] {
@@ -231,11 +288,12 @@ pub fn run(a: Args) -> Result<(), CliError> {
     let s = Scenario::load(&a.scenario).map_err(|e| CliError::Input(e.to_string()))?;
     let plan = plan_scenario(&s).map_err(|e| plan_error(&a.scenario, e))?;
     let seed = a.seed.unwrap_or(s.disturbance.seed);
+    let (schedule, replans) = schedule_of(&s, &plan, &a.retarget);
     if !a.swap.is_empty() || !a.kill.is_empty() {
-        return run_gated(&a, &s, &plan, seed);
+        return run_gated(&a, &s, &plan, seed, &schedule, &replans);
     }
     let t0 = Instant::now();
-    let res = sim::run(&s, &*plan.trajectory, a.controller, a.cbf, seed)
+    let res = sim::run(&s, &schedule, a.controller, a.cbf, seed)
         .map_err(|e| CliError::Input(format!("{}: {e}", a.scenario.display())))?;
     let wall_ms = t0.elapsed().as_secs_f64() * 1e3;
     if let Some(out) = &a.out {
@@ -247,6 +305,7 @@ pub fn run(a: Args) -> Result<(), CliError> {
         .map(|_| res.rows.iter().map(|r| r.h).fold(f64::INFINITY, f64::min));
     let mut broken = violations(&s, &end_of(&i));
     broken.extend(plan_violation(&s, &plan));
+    broken.extend(replan_violations(&replans));
     let r = Report {
         schema: 1,
         violations: broken.clone(),
@@ -255,6 +314,8 @@ pub fn run(a: Args) -> Result<(), CliError> {
         cbf: a.cbf.map(|c| c.name()),
         seed,
         t_f: plan.t_f,
+        t_end: schedule.duration(),
+        replans: &replans,
         indices: Indices4 {
             x1: i.x1,
             y1: i.y1,
@@ -293,6 +354,7 @@ pub fn run(a: Args) -> Result<(), CliError> {
         r.cbf.unwrap_or("none"),
         seed
     );
+    print_replans(&replans);
     let _ = writeln!(o, "  output   ISE          ITSE         IAE          ITAE");
     for (n, x) in [("x1", &i.x1), ("y1", &i.y1), ("x0", &i.x0), ("y0", &i.y0)] {
         let _ = writeln!(
@@ -311,9 +373,9 @@ pub fn run(a: Args) -> Result<(), CliError> {
     let _ = writeln!(o, "  final error      {:.4} mm", r.final_error * 1e3);
     let _ = writeln!(
         o,
-        "  residual eta     {:.4} mm (after t_f = {:.4} s)",
+        "  residual eta     {:.4} mm (after the arrival at {:.4} s)",
         r.residual_eta * 1e3,
-        r.t_f
+        r.t_end
     );
     if let Some(h) = r.min_h {
         let _ = writeln!(

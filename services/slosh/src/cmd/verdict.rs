@@ -9,7 +9,8 @@ use crate::CliError;
 /// One broken limit.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Violation {
-    /// `eta`, `final_error`, `safe_stop` or `deadline_misses`.
+    /// `eta`, `final_error`, `safe_stop`, `deadline_misses`, `plan`,
+    /// `replan` or `swap_refused`.
     pub kind: &'static str,
     /// One line for people.
     pub text: String,
@@ -81,6 +82,21 @@ pub fn plan_violation(s: &Scenario, p: &slosh_plan::Plan) -> Option<Violation> {
         kind: "plan",
         text: format!("plan infeasible: {}", p.infeasible_because.join("; ")),
     })
+}
+
+/// Each replan request that was not taken (the old plan went on).
+pub fn replan_violations(outcomes: &[slosh_plan::replan::ReplanOutcome]) -> Vec<Violation> {
+    outcomes
+        .iter()
+        .filter(|o| !o.accepted)
+        .map(|o| Violation {
+            kind: "replan",
+            text: format!(
+                "replan to ({}, {}) at {} s refused: {}",
+                o.goal[0], o.goal[1], o.requested_at, o.reason
+            ),
+        })
+        .collect()
 }
 
 /// Exit 3 with the reasons on one line if any limit was broken.

@@ -1,0 +1,317 @@
+//! Replanning while the container moves: a new goal, and obstacles added,
+//! from the reference state of the plan in force at a switch time t_s.
+//!
+//! The thesis plans offline only. Here the new plan is the time-optimal
+//! problem (2.62)-(2.68) under the scenario's limits, with its start not at
+//! rest but at the old plan's z, ż, z̈, z⁽³⁾ at t_s (so q_r, q̇_r and q̈_r are
+//! continuous), and its first snap between the old plan's snap one cycle
+//! before and one cycle after t_s (so u_r = q̈0_r, which depends on z⁽⁴⁾,
+//! changes at the switch by no more than the old plan changes there). For
+//! a segmented old plan t_s is moved to the next break of the old plan at or
+//! after the requested time, where the old snap itself jumps; a smooth old
+//! plan switches at the requested time. The new plan carries t0 = t_s; the
+//! loop takes it from the first cycle with t ≥ t_s.
+
+use std::str::FromStr;
+use std::time::Instant;
+
+use slosh_model::{Params, Reference};
+use slosh_scenario::{Obstacle, Point, Scenario};
+
+use crate::timeopt::{self, Initial, ToOptions, ToProblem};
+use crate::trajectory::{Trajectory, KIND_SEGMENTS};
+use crate::{check, inflation, FlatModel, Plan, PlanError};
+
+/// A request to change the goal (and add obstacles) during the move.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Retarget {
+    /// New goal of the container (m).
+    pub goal: [f64; 2],
+    /// Obstacles added to the scenario's (m).
+    pub obstacles: Vec<Obstacle>,
+    /// Earliest switch time on the run's clock (s).
+    pub at: f64,
+}
+
+/// Parse `X,Y` (m).
+pub fn parse_point(s: &str) -> Result<[f64; 2], String> {
+    let v = parse_numbers(s, 2).map_err(|e| format!("'{s}': {e} (expected X,Y)"))?;
+    Ok([v[0], v[1]])
+}
+
+/// Parse `rect:x_min,x_max,y_min,y_max` or `circle:x,y,r` (m).
+pub fn parse_obstacle(s: &str) -> Result<Obstacle, String> {
+    let (kind, nums) = s
+        .split_once(':')
+        .ok_or_else(|| format!("'{s}': expected rect:x_min,x_max,y_min,y_max or circle:x,y,r"))?;
+    let o = match kind.trim() {
+        "rect" => {
+            let v = parse_numbers(nums, 4).map_err(|e| format!("'{s}': {e}"))?;
+            if !(v[0] < v[1] && v[2] < v[3]) {
+                return Err(format!("'{s}': needs x_min < x_max and y_min < y_max"));
+            }
+            Obstacle::Rect {
+                x_min: v[0],
+                x_max: v[1],
+                y_min: v[2],
+                y_max: v[3],
+            }
+        }
+        "circle" => {
+            let v = parse_numbers(nums, 3).map_err(|e| format!("'{s}': {e}"))?;
+            if v[2] <= 0.0 {
+                return Err(format!("'{s}': radius must be > 0"));
+            }
+            Obstacle::Circle {
+                cx: v[0],
+                cy: v[1],
+                r: v[2],
+            }
+        }
+        other => {
+            return Err(format!(
+                "'{s}': unknown obstacle kind '{other}' (rect or circle)"
+            ))
+        }
+    };
+    Ok(o)
+}
+
+fn parse_numbers(s: &str, n: usize) -> Result<Vec<f64>, String> {
+    let v: Vec<f64> = s
+        .split(',')
+        .map(|p| {
+            p.trim()
+                .parse::<f64>()
+                .map_err(|_| format!("'{}' is not a number", p.trim()))
+        })
+        .collect::<Result<_, _>>()?;
+    if v.len() != n {
+        return Err(format!("{} numbers, expected {n}", v.len()));
+    }
+    if let Some(x) = v.iter().find(|x| !x.is_finite()) {
+        return Err(format!("{x} is not finite"));
+    }
+    Ok(v)
+}
+
+/// `X,Y@T[;rect:…][;circle:…]`: the goal, the switch time (s) and obstacles
+/// to add.
+impl FromStr for Retarget {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        let mut parts = s.split(';');
+        let head = parts.next().unwrap_or_default();
+        let (goal, at) = head
+            .split_once('@')
+            .ok_or_else(|| format!("'{s}': expected X,Y@T[;rect:…|;circle:…]"))?;
+        let at: f64 = at
+            .trim()
+            .parse()
+            .map_err(|_| format!("'{s}': time '{at}' is not a number"))?;
+        if !(at.is_finite() && at >= 0.0) {
+            return Err(format!("'{s}': time must be finite and >= 0"));
+        }
+        Ok(Self {
+            goal: parse_point(goal)?,
+            obstacles: parts.map(parse_obstacle).collect::<Result<_, _>>()?,
+            at,
+        })
+    }
+}
+
+/// The scenario a replan solves: start at the reference position at the
+/// switch, the new goal, the scenario's obstacles plus the added ones.
+pub fn retargeted_scenario(s: &Scenario, from: [f64; 2], r: &Retarget) -> Scenario {
+    let mut s2 = s.clone();
+    s2.start = Point {
+        x: from[0],
+        y: from[1],
+    };
+    s2.goal = Point {
+        x: r.goal[0],
+        y: r.goal[1],
+    };
+    s2.via = None;
+    s2.obstacles.extend(r.obstacles.iter().cloned());
+    s2
+}
+
+/// When a replan of `current` requested for `at` takes over: the next
+/// break of a segmented plan at or after `at` (its snap jumps there
+/// anyway), else `at`; never before `at`.
+pub fn switch_time(current: &Trajectory, at: f64) -> f64 {
+    let local = at - current.t0;
+    if current.kind != KIND_SEGMENTS || local <= 0.0 || local >= current.t_f {
+        return at;
+    }
+    let n = current.n_segments as usize;
+    let b = &current.breaks[..=n];
+    let k = b.partition_point(|&x| x < local);
+    current.t0 + b[k.min(n)]
+}
+
+/// Plan the move from `current` (the plan in force at the switch) to the
+/// new goal; `dt` is the loop period. The returned plan starts at its t0.
+pub fn replan(
+    s: &Scenario,
+    current: &Trajectory,
+    dt: f64,
+    r: &Retarget,
+) -> Result<Plan, PlanError> {
+    let t_start = Instant::now();
+    let params = Params::from_config(&s.model).map_err(|e| PlanError::Invalid {
+        field: "model",
+        reason: e.to_string(),
+    })?;
+    let model = FlatModel::from_params(&params);
+    let t_s = switch_time(current, r.at);
+    let (zx, zy) = current.flat_at(t_s);
+    let from = [zx[0], zy[0]];
+    let s2 = retargeted_scenario(s, from, r);
+    let inflate = inflation(&s2);
+    crate::check_endpoints(&s2, inflate)?;
+    let moving = t_s < current.duration();
+    let mut prob = ToProblem::from_scenario(&s2, &model, ToOptions::default())?;
+    if moving {
+        let before = current.flat_at(t_s - dt);
+        let after = current.flat_at(t_s + dt);
+        let range = |b: f64, c: f64| [b.min(c), b.max(c)];
+        prob.initial = Some(Initial {
+            z: [[zx[0], zx[1], zx[2], zx[3]], [zy[0], zy[1], zy[2], zy[3]]],
+            snap: [
+                range(before.0[4], after.0[4]),
+                range(before.1[4], after.1[4]),
+            ],
+        });
+    }
+    let sol = timeopt::min_time(&prob)?;
+    let mut traj = sol.trajectory;
+    traj.t0 = t_s;
+    let solve_ms = t_start.elapsed().as_secs_f64() * 1e3;
+    let pk = check::peaks_between(&*traj, t_s, traj.duration(), 1e-3, &s2.obstacles, inflate);
+    let broken = crate::broken_limits(&pk, &s2);
+    Ok(Plan {
+        t_f: traj.t_f,
+        trajectory: traj,
+        method: "replan-time-optimal",
+        segments: prob.segments,
+        solve_ms,
+        max_eta_planned: pk.eta,
+        min_clearance: (!s2.obstacles.is_empty()).then_some(pk.clearance),
+        feasible: broken.is_empty(),
+        infeasible_because: broken,
+        peaks: pk,
+        socp_solves: sol.solves,
+        t_f_nominal: Some(sol.t_f),
+        eta_guard: 1.0,
+        // The open-loop true-η̄ check starts from rest; a replan does not.
+        max_eta_true: f64::NAN,
+    })
+}
+
+/// What became of one replan request.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct ReplanOutcome {
+    /// The requested goal (m).
+    pub goal: [f64; 2],
+    /// Obstacles added by the request.
+    pub obstacles_added: usize,
+    /// Earliest switch time asked for (s).
+    pub requested_at: f64,
+    /// Switch time t_s (s), when planned.
+    pub t_s: Option<f64>,
+    /// The new plan's end, t_s + t_f (s).
+    pub t_end: Option<f64>,
+    /// Whether the new plan was taken.
+    pub accepted: bool,
+    /// Why not (one line), empty when accepted.
+    pub reason: String,
+    /// Planning time (ms).
+    pub solve_ms: f64,
+    /// SOCPs solved.
+    pub socp_solves: usize,
+    /// Peak planned η̄ of the new plan (m).
+    #[serde(deserialize_with = "slosh_model::nan_null::f64")]
+    pub max_eta_planned: f64,
+}
+
+impl ReplanOutcome {
+    /// A request that produced no plan, or one that was not taken.
+    pub fn refused(r: &Retarget, reason: String) -> Self {
+        Self {
+            goal: r.goal,
+            obstacles_added: r.obstacles.len(),
+            requested_at: r.at,
+            t_s: None,
+            t_end: None,
+            accepted: false,
+            reason,
+            solve_ms: 0.0,
+            socp_solves: 0,
+            max_eta_planned: f64::NAN,
+        }
+    }
+}
+
+/// A replan of the scenario `s` (the one in force: its obstacles are kept),
+/// judged: `Ok` with the plan when it is feasible (or infeasible plans
+/// are allowed), else the outcome saying why not.
+pub fn replan_judged(
+    s: &Scenario,
+    current: &Trajectory,
+    dt: f64,
+    r: &Retarget,
+    allow_infeasible: bool,
+) -> (Option<Plan>, ReplanOutcome) {
+    match replan(s, current, dt, r) {
+        Err(e) => (None, ReplanOutcome::refused(r, e.to_string())),
+        Ok(p) => {
+            let accepted = p.feasible || allow_infeasible;
+            let reason = if accepted {
+                String::new()
+            } else {
+                format!("infeasible: {}", p.infeasible_because.join("; "))
+            };
+            let out = ReplanOutcome {
+                goal: r.goal,
+                obstacles_added: r.obstacles.len(),
+                requested_at: r.at,
+                t_s: Some(p.trajectory.t0),
+                t_end: Some(p.trajectory.duration()),
+                accepted,
+                reason,
+                solve_ms: p.solve_ms,
+                socp_solves: p.socp_solves,
+                max_eta_planned: p.max_eta_planned,
+            };
+            (accepted.then_some(p), out)
+        }
+    }
+}
+
+/// Scheduled retargets planned ahead (deterministic: each from the plan in
+/// force at its switch time): the plans to switch to, in order, with the
+/// scenario each leaves in force, and one outcome per request.
+pub fn plan_retargets(
+    s: &Scenario,
+    first: &Trajectory,
+    dt: f64,
+    retargets: &[Retarget],
+) -> (Vec<Plan>, Vec<ReplanOutcome>) {
+    let mut order: Vec<&Retarget> = retargets.iter().collect();
+    order.sort_by(|a, b| a.at.total_cmp(&b.at));
+    let mut cur = s.clone();
+    let mut plans: Vec<Plan> = Vec::new();
+    let mut outcomes = Vec::new();
+    for r in order {
+        let current = plans.last().map_or(first, |p| &*p.trajectory);
+        let (plan, out) = replan_judged(&cur, current, dt, r, s.planner.allow_infeasible);
+        if let Some(p) = plan {
+            cur = retargeted_scenario(&cur, [p.trajectory.start[0], p.trajectory.start[1]], r);
+            plans.push(p);
+        }
+        outcomes.push(out);
+    }
+    (plans, outcomes)
+}

@@ -1,0 +1,150 @@
+//! Replanning from a moving state (src/replan.rs): sec43 retargeted at 3 s
+//! and 6 s, and with a rectangle added across the old path.
+
+mod common;
+
+use slosh_model::Reference;
+use slosh_plan::replan::{plan_retargets, replan, switch_time, Retarget};
+use slosh_plan::{plan_scenario, Trajectory};
+use slosh_scenario::Obstacle;
+
+const DT: f64 = 1e-3;
+
+/// Largest |Δu_r| between consecutive cycles of a plan (its own jumps).
+fn max_cycle_du(tr: &impl Reference, t0: f64, t1: f64) -> f64 {
+    let n = ((t1 - t0) / DT) as usize;
+    let mut du: f64 = 0.0;
+    let mut prev = tr.at(t0).u;
+    for k in 1..=n {
+        let u = tr.at(t0 + k as f64 * DT).u;
+        du = du.max((u.x - prev.x).abs().max((u.y - prev.y).abs()));
+        prev = u;
+    }
+    du
+}
+
+fn check_switch(old: &Trajectory, new: &Trajectory) {
+    let ts = new.t0;
+    // The first cycle on the new plan and the last on the old.
+    let k_s = (ts / DT).ceil() as u64;
+    let (t_prev, t_new) = ((k_s - 1) as f64 * DT, k_s as f64 * DT);
+    let (a, b) = (old.at(t_prev), new.at(t_new));
+    let old_step = old.at(t_new);
+    let du_switch = (b.u.x - a.u.x).abs().max((b.u.y - a.u.y).abs());
+    let du_old = max_cycle_du(old, 0.0, old.duration());
+    assert!(
+        du_switch <= du_old * (1.0 + 1e-9) + 1e-12,
+        "|Δu| at the switch {du_switch} > the old plan's largest cycle change {du_old}"
+    );
+    // q_r and q̇_r continuous: the new plan at t_new is where the old one is.
+    for i in 0..4 {
+        assert!((b.q[i] - old_step.q[i]).abs() < 1e-6, "q[{i}] jumps");
+        assert!((b.dq[i] - old_step.dq[i]).abs() < 1e-4, "dq[{i}] jumps");
+    }
+}
+
+fn retarget(goal: [f64; 2], at: f64, obstacles: Vec<Obstacle>) -> Retarget {
+    Retarget {
+        goal,
+        obstacles,
+        at,
+    }
+}
+
+#[test]
+fn sec43_retargeted_at_3_and_6_s_stops_at_the_new_goal_within_limits() {
+    let s = common::scenario("sec43.toml");
+    let first = plan_scenario(&s).unwrap();
+    for at in [3.0, 6.0] {
+        let r = retarget([9.0, 4.0], at, vec![]);
+        let p = replan(&s, &first.trajectory, DT, &r).unwrap();
+        let tr = &*p.trajectory;
+        assert!(p.feasible, "at {at}: {:?}", p.infeasible_because);
+        assert!(tr.t0 >= at && tr.t0 < at + 0.2, "t_s {} for {at}", tr.t0);
+        assert_eq!(tr.t0, switch_time(&first.trajectory, at));
+        let end = tr.at(tr.duration());
+        assert!((end.q[2] - 9.0).abs() < 1e-9 && (end.q[3] - 4.0).abs() < 1e-9);
+        assert!(p.peaks.eta <= s.limits.eta_max * (1.0 + 1e-9));
+        assert!(p.peaks.u[0] <= 0.5 * (1.0 + 1e-9) && p.peaks.u[1] <= 0.5 * (1.0 + 1e-9));
+        check_switch(&first.trajectory, tr);
+    }
+}
+
+#[test]
+fn a_rectangle_across_the_old_path_is_avoided() {
+    let s = common::scenario("sec43.toml");
+    let first = plan_scenario(&s).unwrap();
+    // Where the old plan is at 6.5 s: put a wall across its way ahead.
+    let ahead = first.trajectory.at(6.5).q;
+    let wall = Obstacle::Rect {
+        x_min: ahead[2] - 0.1,
+        x_max: ahead[2] + 0.1,
+        y_min: ahead[3] - 0.6,
+        y_max: ahead[3] + 0.6,
+    };
+    let r = retarget([10.0, 2.0], 4.0, vec![wall]);
+    let p = replan(&s, &first.trajectory, DT, &r).unwrap();
+    assert!(p.feasible, "{:?}", p.infeasible_because);
+    // Clearance from every obstacle grown by R + margin, old and new.
+    assert!(p.min_clearance.unwrap() > 0.0);
+    let inflate = slosh_plan::inflation(&s);
+    let tr = &*p.trajectory;
+    let n = (tr.t_f / DT) as usize;
+    for k in 0..=n {
+        let q = tr.at(tr.t0 + k as f64 * DT).q;
+        let pt = slosh_scenario::Point { x: q[2], y: q[3] };
+        for o in s.obstacles.iter().chain([&wall]) {
+            assert!(o.clearance(pt, inflate) > 0.0, "inside at {k}");
+        }
+    }
+    check_switch(&first.trajectory, tr);
+}
+
+#[test]
+fn scheduled_retargets_chain_from_the_plan_in_force() {
+    let s = common::scenario("sec43.toml");
+    let first = plan_scenario(&s).unwrap();
+    let rs = [
+        retarget([9.0, 4.0], 3.0, vec![]),
+        retarget([8.0, 1.0], 6.0, vec![]),
+    ];
+    let (plans, out) = plan_retargets(&s, &first.trajectory, DT, &rs);
+    assert_eq!(plans.len(), 2, "{out:?}");
+    assert!(out.iter().all(|o| o.accepted));
+    check_switch(&plans[0].trajectory, &plans[1].trajectory);
+    let end = plans[1].trajectory.at(plans[1].trajectory.duration()).q;
+    assert!((end[2] - 8.0).abs() < 1e-9 && (end[3] - 1.0).abs() < 1e-9);
+}
+
+#[test]
+fn a_goal_inside_an_obstacle_is_refused_with_the_reason() {
+    let s = common::scenario("sec43.toml");
+    let first = plan_scenario(&s).unwrap();
+    let r = retarget([1.5, 3.0], 3.0, vec![]);
+    let (plan, out) = slosh_plan::replan::replan_judged(&s, &first.trajectory, DT, &r, false);
+    assert!(plan.is_none());
+    assert!(
+        !out.accepted && out.reason.contains("goal inside obstacle"),
+        "{}",
+        out.reason
+    );
+}
+
+#[test]
+fn retarget_specs_parse_or_name_the_problem() {
+    let r: Retarget = "9,4@3;rect:1,2,3,4;circle:5,5,0.5".parse().unwrap();
+    assert_eq!(r.goal, [9.0, 4.0]);
+    assert_eq!(r.at, 3.0);
+    assert_eq!(r.obstacles.len(), 2);
+    for (bad, says) in [
+        ("9,4", "expected X,Y@T"),
+        ("9@3", "expected X,Y"),
+        ("9,4@x", "not a number"),
+        ("9,4@3;rect:2,1,0,1", "x_min < x_max"),
+        ("9,4@3;box:1,2", "unknown obstacle kind"),
+        ("9,4@-1", ">= 0"),
+    ] {
+        let e = bad.parse::<Retarget>().unwrap_err();
+        assert!(e.contains(says), "{bad}: {e}");
+    }
+}
