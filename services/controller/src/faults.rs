@@ -6,7 +6,6 @@ use slosh_model::{Input, Reference, Q4};
 use slosh_node::clock::now_ns;
 use slosh_node::stats::Latency;
 use slosh_scenario::Fault;
-use slosh_wire::Trajectory;
 
 /// The command (u, u_law, seq) as a fault injected at this cycle makes it:
 /// NaN, 1e6 m/s², or the previous cycle's seq (silent is not sending).
@@ -33,7 +32,7 @@ const DRY_RUN_CYCLES: usize = 200;
 /// move (where swaps happen, and consecutive like the loop's, so warm
 /// starts work as they will): its compute p99 (ns) for the launcher's CPU
 /// budget; the heap and stack it touches are mapped before the lock.
-pub fn dry_run(mut stage: ControllerStage, reference: &Trajectory, dt: f64) -> u64 {
+pub fn dry_run(mut stage: ControllerStage, reference: &impl Reference, dt: f64) -> u64 {
     let mut lat = Latency::new();
     let t_mid = 0.5 * reference.duration();
     for i in 0..DRY_RUN_CYCLES {

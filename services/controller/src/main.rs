@@ -32,7 +32,8 @@ use slosh_control::Law;
 use slosh_model::{Input, Reference, Q4};
 use slosh_node::args::{Common, Start};
 use slosh_node::clock::{now_ns, prepare_realtime};
-use slosh_node::process::{main_with, wait_start, wait_trajectory, Heartbeat};
+use slosh_node::plans::PlanFeed;
+use slosh_node::process::{main_with, wait_start, Heartbeat};
 use slosh_node::stats::Latency;
 use slosh_node::waitset;
 use slosh_node::{report, ProcError};
@@ -106,14 +107,13 @@ fn run(args: Args) -> Result<(), ProcError> {
     let traj_sub = member.stack().subscriber_quiet::<TrajectorySample>()?;
     // u_{k−1} and who produced it: a shadow's command and its bumpless start.
     let act_sub = member.stack().subscriber_quiet::<Actuation>()?;
-    let traj = wait_trajectory(&member, &traj_sub, Duration::from_secs(300))?;
-    let reference = &traj.payload().trajectory;
+    let mut plans = PlanFeed::wait(&member, traj_sub, Duration::from_secs(300))?;
     let build = |phase| {
         make_stage(&scenario, args.law, args.id, phase)
             .map_err(|e| ProcError::Input(format!("controller {}: {e}", args.law)))
     };
     let mut stage = build(if shadow { Phase::Shadow } else { Phase::Active })?;
-    let dry_p99 = faults::dry_run(build(Phase::Active)?, reference, dt);
+    let dry_p99 = faults::dry_run(build(Phase::Active)?, plans.schedule(), dt);
     let locked = prepare_realtime();
     if let Err(e) = &locked {
         eprintln!("slosh-controller: {e} (memory not locked)");
@@ -174,7 +174,8 @@ fn run(args: Args) -> Result<(), ProcError> {
                     q3: Q4::from(e.q3),
                 };
                 let t = e.seq as f64 * dt;
-                let r = reference.at(t);
+                plans.poll(t);
+                let r = plans.schedule().at(t);
                 // A shadow with no Actuation seen yet has nothing to be
                 // bumpless to: it sends nothing.
                 let Some(o) = stage.step(&est, &r, dt, last_act) else {
@@ -240,6 +241,7 @@ fn run(args: Args) -> Result<(), ProcError> {
             compute_us: compute.summary(),
             dry_run_p99_us: dry_p99 as f64 * 1e-3,
             solver: stage.solver_stats(),
+            plans: (&plans).into(),
         },
     )?;
     compute

@@ -22,7 +22,8 @@ use slosh_model::{Input, Reference, Q4};
 use slosh_node::args::{Common, Start};
 use slosh_node::clock::now_ns;
 use slosh_node::clock::prepare_realtime;
-use slosh_node::process::{main_with, ready_realtime, wait_start, wait_trajectory, Heartbeat};
+use slosh_node::plans::PlanFeed;
+use slosh_node::process::{main_with, ready_realtime, wait_start, Heartbeat};
 use slosh_node::stats::Latency;
 use slosh_node::waitset;
 use slosh_node::{report, ProcError};
@@ -83,7 +84,7 @@ fn run(args: Args) -> Result<(), ProcError> {
     // cycles still to warm up before the first estimate is published.
     let (locked, mut plan, mut warm) = if args.restart {
         let traj_sub = member.stack().subscriber_quiet::<TrajectorySample>()?;
-        let traj = wait_trajectory(&member, &traj_sub, Duration::from_secs(60))?;
+        let traj = PlanFeed::wait(&member, traj_sub, Duration::from_secs(60))?;
         let locked = prepare_realtime();
         let warm = scenario.faults.swap_warmup_cycles.max(1);
         (locked, Some(traj), warm)
@@ -116,10 +117,11 @@ fn run(args: Args) -> Result<(), ProcError> {
                     let recv = now_ns();
                     let q = Q4::new(m.q[0], m.q[1], m.q[2], m.q[3]);
                     started = true;
-                    if let Some(traj) = &plan {
+                    if let Some(traj) = &mut plan {
                         // Warming up: (re)start on any gap, publish nothing.
                         if last_seq.is_none_or(|l| m.seq != l + 1) {
-                            let dq = traj.payload().trajectory.at(m.t).dq;
+                            traj.poll(m.t);
+                            let dq = traj.schedule().at(m.t).dq;
                             eso.reset_moving(q, dq);
                             warm = scenario.faults.swap_warmup_cycles.max(1);
                         } else {

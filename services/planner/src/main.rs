@@ -1,10 +1,16 @@
-//! slosh-planner: plans the scenario and publishes the Trajectory once.
+//! slosh-planner: plans the scenario, publishes the Trajectory, then the
+//! replans: scheduled ones (`--retarget`) before READY, live ones on
+//! request (`slosh retarget`) while the loop runs (see replans.rs).
 //!
-//! The Trajectory service keeps a history of one sample, so a process that
-//! subscribes later (a swapped-in controller) gets the plan at once. iceoryx2
-//! hands the history to a new subscriber from the publisher's side, when the
-//! publisher next updates its connections; the planner therefore stays alive
-//! and does that every 20 ms (WaitSet interval) until STOP.
+//! The Trajectory service keeps every plan still held in its history, so a
+//! process that subscribes later (a swapped-in controller) gets them at
+//! once. iceoryx2 hands the history to a new subscriber from the
+//! publisher's side, when the publisher next updates its connections; the
+//! planner therefore stays alive and does that every 20 ms (WaitSet
+//! interval) until STOP. A live replan blocks this thread while it plans
+//! (it runs on the planner's core, below the chain's priority).
+
+mod replans;
 
 use std::time::{Duration, Instant};
 
@@ -15,8 +21,11 @@ use slosh_node::process::main_with;
 use slosh_node::report;
 use slosh_node::waitset;
 use slosh_node::ProcError;
+use slosh_plan::replan::Retarget;
 use slosh_scenario::Scenario;
 use slosh_wire::*;
+
+use replans::Replans;
 
 /// The planner process of the slosh stack.
 #[derive(Parser)]
@@ -27,6 +36,9 @@ struct Args {
     /// Publish a plan that breaks a limit (default: refuse it, exit 3).
     #[arg(long)]
     allow_infeasible: bool,
+    /// Scheduled replan `X,Y@T[;rect:…|;circle:…]` (repeatable).
+    #[arg(long = "retarget", value_parser = clap::builder::ValueParser::new(|s: &str| s.parse::<Retarget>()))]
+    retarget: Vec<Retarget>,
 }
 
 fn main() {
@@ -54,6 +66,10 @@ fn run(args: Args) -> Result<(), ProcError> {
     let Start { scenario, run, out } = args.common.start()?;
     let member = Member::join(&run, ProcessKind::Planner, 0)?;
     let traj_pub = member.stack().publisher::<TrajectorySample>()?;
+    let requests = member.stack().subscriber::<ReplanMsg>()?;
+    let answers = member.stack().publisher::<ReplanMsg>()?;
+    // The loop's time: the newest measurement's.
+    let meas = member.stack().subscriber_quiet::<Measurement>()?;
 
     let (trajectory, info) = plan(&scenario)?;
     let allowed = args.allow_infeasible || scenario.planner.allow_infeasible;
@@ -64,15 +80,26 @@ fn run(args: Args) -> Result<(), ProcError> {
         )));
     }
     traj_pub
-        .send_trajectory(1, &trajectory)
+        .send_trajectory(1, 0, 0, &trajectory)
         .map_err(|e| ProcError::Failed(format!("trajectory: {e}")))?;
+    let mut book = Replans::new(&scenario, trajectory);
+    book.scheduled(&args.retarget, &traj_pub)?;
     member.status(status_state::READY, 0, 0);
 
     let ws = waitset::new()?;
     let g_tick = waitset::every(&ws, Duration::from_millis(20))?;
     let g_ctl = waitset::on(&ws, waitset::listener(member.control())?)?;
+    let g_req = waitset::on(&ws, waitset::listener(&requests)?)?;
+    let mut loop_t = 0.0f64;
+    let mut now = || {
+        if let Some(m) = meas.latest() {
+            loop_t = loop_t.max(m.t);
+        }
+        loop_t
+    };
     let mut stop = false;
     let mut ticks = 0u64;
+    let mut fail: Option<ProcError> = None;
     while !stop {
         let r = ws.wait_and_process_once(|id| {
             if id.has_event_from(&g_tick) {
@@ -83,21 +110,47 @@ fn run(args: Args) -> Result<(), ProcError> {
                     member.status(status_state::RUNNING, ticks, 0);
                 }
             }
+            if id.has_event_from(&g_req) {
+                requests.clear_events();
+                while let Some(req) = requests.next() {
+                    if req.kind != replan_kind::REQUEST {
+                        continue;
+                    }
+                    let answer = match book.request(&req, &mut now, &traj_pub) {
+                        Ok(a) => a,
+                        Err(e) => {
+                            fail = Some(e);
+                            return CallbackProgression::Stop;
+                        }
+                    };
+                    if let Err(e) = answers.send(ReplanMsg {
+                        stamp_ns: stamp::now_ns(),
+                        ..answer
+                    }) {
+                        eprintln!("slosh-planner: answer to request {}: {e}", req.request);
+                    }
+                }
+            }
             if id.has_event_from(&g_ctl) && member.stop_requested() {
                 stop = true;
             }
             CallbackProgression::Continue
         });
         stop |= slosh_node::process::wake_outcome(r)?;
+        if let Some(e) = fail.take() {
+            return Err(e);
+        }
     }
     drop(g_tick);
     drop(g_ctl);
+    drop(g_req);
     report::write(
         &out,
         report::file::PLANNER,
         &report::PlannerReport {
             header: report::Header::this("planner"),
             plan: info,
+            replans: book.records,
         },
     )?;
     member.status(status_state::EXITED, 0, 0);

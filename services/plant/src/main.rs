@@ -26,12 +26,14 @@ use std::time::Duration;
 
 use bridge::{Latched, ServoBridge, SimBridge};
 use clap::Parser;
-use slosh_control::stages::{make_plant, params_of, PlantStage};
+use slosh_control::sim::run_steps;
+use slosh_control::stages::{end_of, make_plant, params_of, PlantStage};
 use slosh_model::{Input, Reference};
 use slosh_node::args::{Common, Start};
 use slosh_node::clock::{now_ns, SleepMode};
 use slosh_node::pace::Pacer;
-use slosh_node::process::{main_with, ready_realtime, wait_start, wait_trajectory, Heartbeat};
+use slosh_node::plans::PlanFeed;
+use slosh_node::process::{main_with, ready_realtime, wait_start, Heartbeat};
 use slosh_node::wake::WakeAt;
 use slosh_node::{report, waitset, ProcError};
 use slosh_wire::*;
@@ -77,19 +79,17 @@ fn run(args: Args) -> Result<(), ProcError> {
     let meas = member.stack().publisher::<Measurement>()?;
     let act = member.stack().subscriber::<Actuation>()?;
     let traj_sub = member.stack().subscriber_quiet::<TrajectorySample>()?;
-    let traj = wait_trajectory(&member, &traj_sub, Duration::from_secs(300))?;
-    let reference = &traj.payload().trajectory;
+    let mut plans = PlanFeed::wait(&member, traj_sub, Duration::from_secs(300))?;
 
     let rate = scenario.loop_.rate_hz;
     let dt = 1.0 / rate;
     let period_ns = (1e9 / rate).round() as u64;
-    let t_f = reference.duration();
     let bad = |e: slosh_control::ControlError| ProcError::Input(e.to_string());
     let PlantStage {
         plant,
         noise,
         mut indices,
-    } = make_plant(&scenario, seed, reference).map_err(bad)?;
+    } = make_plant(&scenario, seed, plans.schedule()).map_err(bad)?;
     let params = params_of(&scenario).map_err(bad)?;
     let mut bridge = SimBridge::new(plant, noise);
     let sleep_mode = match args.spin_us {
@@ -99,7 +99,12 @@ fn run(args: Args) -> Result<(), ProcError> {
 
     let locked = ready_realtime(&member);
     let start = wait_start(&member)?;
-    let n = if start.arg == 0 { u64::MAX } else { start.arg };
+    let mut n = if start.arg == 0 { u64::MAX } else { start.arg };
+    // The run ends loop.settle_s after the last plan's end (a replan moves it).
+    let follow_plan = start.arg != 0 && start.arg_f64 == control_kind::START_FOLLOW_PLAN;
+    if follow_plan {
+        n = run_steps(&scenario, plans.schedule().duration()) as u64;
+    }
     let cap = n.min(10_000_000) as usize;
     let mut rows: Vec<Row> = Vec::with_capacity(if args.record { cap } else { 0 });
     let mut miss_ns: Vec<u64> = Vec::with_capacity(cap.min(1 << 20));
@@ -131,7 +136,8 @@ fn run(args: Args) -> Result<(), ProcError> {
     let u_hard = scenario.limits.u_hard();
 
     let alloc0 = slosh_node::alloc::allocations();
-    for k in 0..n {
+    let mut k = 0u64;
+    while k < n {
         let (deadline, wake) = if realtime {
             // A signal that is not a termination only interrupts the sleep.
             let tick = loop {
@@ -151,6 +157,13 @@ fn run(args: Args) -> Result<(), ProcError> {
             (0, now_ns())
         };
         let t = k as f64 * dt;
+        if plans.poll(t) > 0 {
+            let (t_end, goal) = end_of(plans.schedule());
+            indices.set_plan(t_end, goal);
+            if follow_plan {
+                n = run_steps(&scenario, t_end) as u64;
+            }
+        }
         let x = bridge.state();
         let q = bridge.measure();
         let m_pub = now_ns();
@@ -216,7 +229,7 @@ fn run(args: Args) -> Result<(), ProcError> {
         };
         c.max_abs_u = c.max_abs_u.max(u.x.abs().max(u.y.abs()));
         bridge.apply(k, u);
-        indices.push(t, &x, &reference.at(t));
+        indices.push(t, &x, &plans.schedule().at(t));
         plant_ns += now_ns() - apply_start;
         hops.plant.record(plant_ns.max(1));
         if rows.len() < rows.capacity() {
@@ -228,6 +241,7 @@ fn run(args: Args) -> Result<(), ProcError> {
         u_prev = u;
         cycles = k + 1;
         heartbeat.beat(&member, cycles, k, &hops.plant);
+        k += 1;
     }
     let loop_allocations = slosh_node::alloc::allocations() - alloc0;
     drop(waiting);
@@ -257,10 +271,11 @@ fn run(args: Args) -> Result<(), ProcError> {
         spin_us: args.spin_us,
         loop_allocations,
         seed,
-        t_f,
+        t_f: plans.schedule().duration(),
         hist: hops.summaries(&out)?,
         indices: indices.summary(),
         x_final: x_final.as_slice().to_vec(),
+        plans: (&plans).into(),
     };
     report::write(&out, report::file::PLANT, &result)?;
     if args.record {

@@ -5,6 +5,7 @@ use slosh_control::gate::{AlarmKind, Gate, SwapOutcome, Veto};
 use slosh_control::CbfForm;
 use slosh_model::{Reference, Q4};
 use slosh_node::clock::now_ns;
+use slosh_node::plans::PlanFeed;
 use slosh_node::stats::Latency;
 use slosh_node::{report, ProcError};
 use slosh_wire::actuation_flags::{MODIFIED, REFUSED, SILENT, VETO};
@@ -38,7 +39,8 @@ pub struct Fx<'a> {
     pub member: &'a Member,
     pub est_sub: &'a Sub<Estimate>,
     pub act_pub: &'a Pub<Actuation>,
-    pub reference: &'a Trajectory,
+    /// The plans; the reference of cycle k is theirs at t_k.
+    pub plans: PlanFeed,
     pub held_est: Option<Estimate>,
     pub fed_seq: Option<u64>,
     pub alarms_seen: usize,
@@ -61,8 +63,9 @@ impl Fx<'_> {
                 self.fed_seq = Some(e.seq);
             }
         }
-        self.gate
-            .set_reference(self.reference.at(p.k as f64 * self.dt));
+        let t = p.k as f64 * self.dt;
+        self.plans.poll(t);
+        self.gate.set_reference(self.plans.schedule().at(t));
         let before = self.gate.active();
         let d = self.gate.decide(p.k, now, &p.cmds[..p.n]);
         let mut flags = 0;
@@ -208,6 +211,7 @@ impl Fx<'_> {
             alarms_dropped: gate.alarms.dropped(),
             swaps: gate.swaps.iter().copied().collect(),
             compute_us: self.compute.summary(),
+            plans: (&self.plans).into(),
         }
     }
 }

@@ -38,9 +38,8 @@ use slosh_control::stages::make_gate;
 use slosh_control::CbfForm;
 use slosh_node::args::{Common, Start};
 use slosh_node::clock::now_ns;
-use slosh_node::process::{
-    main_with, ready_realtime, wait_start, wait_trajectory, wake_outcome, Heartbeat,
-};
+use slosh_node::plans::PlanFeed;
+use slosh_node::process::{main_with, ready_realtime, wait_start, wake_outcome, Heartbeat};
 use slosh_node::stats::Latency;
 use slosh_node::wake::WakeAt;
 use slosh_node::{report, waitset, ProcError};
@@ -121,7 +120,7 @@ fn run(args: Args) -> Result<(), ProcError> {
     let act_pub = member.stack().publisher::<Actuation>()?;
     // The fallback tracks the plan while a replacement controller comes.
     let traj_sub = member.stack().subscriber_quiet::<TrajectorySample>()?;
-    let traj = wait_trajectory(&member, &traj_sub, Duration::from_secs(300))?;
+    let plans = PlanFeed::wait(&member, traj_sub, Duration::from_secs(300))?;
     let locked = ready_realtime(&member);
     let _start = wait_start(&member)?;
 
@@ -139,7 +138,7 @@ fn run(args: Args) -> Result<(), ProcError> {
         member: &member,
         est_sub: &est_sub,
         act_pub: &act_pub,
-        reference: &traj.payload().trajectory,
+        plans,
         held_est: None,
         fed_seq: None,
         alarms_seen: 0,

@@ -18,12 +18,13 @@ pub use error::CliError;
     version = concat!(env!("CARGO_PKG_VERSION"), " (git ", env!("SLOSH_GIT_REV"), ")"),
     about,
     after_help = "Exit codes: 0 done and within every limit; 1 the program failed; \
-2 bad input (one line: file, field, reason); 3 (plan, sim, run, swap) done but a \
+2 bad input (one line: file, field, reason); 3 (plan, sim, run, swap, retarget) done but a \
 limit was broken: an infeasible plan (run refuses it unless \
 --allow-infeasible), peak sloshing above limits.eta_max, final error above \
 loop.goal_tolerance_m, the plant's safe stop, or (realtime) more \
 stack-attributed deadline misses than loop.max_stack_misses, or a swap the \
-safety filter refused; the reasons are on one stderr line and in the JSON's \
+safety filter refused, or a replan the planner refused (the old plan goes \
+on); the reasons are on one stderr line and in the JSON's \
 \"violations\". compare judges nothing (0, 1 or 2)."
 )]
 struct Cli {
@@ -49,6 +50,8 @@ enum Command {
     Run(cmd::run::Args),
     /// Live controller swap in a running `slosh run` (shadow warm-up, bumpless switch).
     Swap(cmd::swap::Args),
+    /// Replan a running `slosh run` to a new goal (and obstacles) while the container moves.
+    Retarget(cmd::retarget::Args),
     /// Can this machine run the 1 kHz loop? Requirements, latency settings, a 2 s canary.
     Doctor(cmd::doctor::Args),
 }
@@ -64,6 +67,7 @@ fn main() {
         Command::Gains(a) => cmd::gains::run(a),
         Command::Run(a) => cmd::run::run(a),
         Command::Swap(a) => cmd::swap::run(a),
+        Command::Retarget(a) => cmd::retarget::run(a),
         Command::Doctor(a) => cmd::doctor::run(a),
     };
     if let Err(e) = result {

@@ -3,6 +3,7 @@
 //!
 //! * [`args`]: the arguments every service takes.
 //! * [`pace`]: the fixed-period pacer of the plant and the canary.
+//! * [`plans`]: the first plan and the replans, held in place, switched by cycle.
 //! * [`process`]: errors and exit codes, `main_with`, parent-death signal,
 //!   umask, waiting for the trajectory and START, statistics files.
 //! * [`clock`]: CLOCK_MONOTONIC, absolute-deadline sleeps, placement,
@@ -21,6 +22,7 @@ pub mod alloc;
 pub mod args;
 pub mod clock;
 pub mod pace;
+pub mod plans;
 pub mod process;
 pub mod report;
 pub mod stats;

@@ -70,6 +70,56 @@ impl Header {
     }
 }
 
+/// The replans a stage took (see [`crate::plans::PlanFeed`]).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct PlanStats {
+    /// Replans taken.
+    pub replans: u64,
+    /// Replans that arrived after their switch time (this stage switched late).
+    pub late: u64,
+    /// Plan samples refused (malformed, or the schedule full).
+    pub refused: u64,
+}
+
+impl From<&crate::plans::PlanFeed> for PlanStats {
+    fn from(f: &crate::plans::PlanFeed) -> Self {
+        Self {
+            replans: f.replans,
+            late: f.late,
+            refused: f.refused,
+        }
+    }
+}
+
+/// One replan request and what became of it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ReplanRecord {
+    /// Request id (0: scheduled with `--retarget`).
+    pub request: u64,
+    /// New goal (m).
+    pub goal: [f64; 2],
+    /// Obstacles the request added.
+    pub obstacles_added: usize,
+    /// Earliest switch time asked for (s).
+    pub requested_at: f64,
+    /// Switch time t_s (s).
+    pub t_s: Option<f64>,
+    /// First cycle on the new plan.
+    pub switch_cycle: Option<u64>,
+    /// The new plan's end (s).
+    pub t_end: Option<f64>,
+    /// Published (the old plan goes on otherwise).
+    pub accepted: bool,
+    /// Why not.
+    pub reason: String,
+    /// Planning time (ms).
+    pub solve_ms: f64,
+    /// SOCPs solved.
+    pub socp_solves: usize,
+    /// Live requests: from the request being sent to the plan published (ms).
+    pub latency_ms: Option<f64>,
+}
+
 /// The plant / servo bridge.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct PlantReport {
@@ -130,6 +180,9 @@ pub struct PlantReport {
     /// The 8 states at the end.
     #[serde(deserialize_with = "nan_null::vec")]
     pub x_final: Vec<f64>,
+    /// Replans taken.
+    #[serde(default)]
+    pub plans: PlanStats,
 }
 
 /// The extended state observer.
@@ -190,6 +243,9 @@ pub struct ControllerReport {
     /// The LMPC's solver record over the run (null for the other laws).
     #[serde(default)]
     pub solver: Option<slosh_control::SolverStats>,
+    /// Replans taken.
+    #[serde(default)]
+    pub plans: PlanStats,
 }
 
 /// One alarm as a report carries it.
@@ -250,6 +306,9 @@ pub struct SafetyReport {
     pub swaps: Vec<SwapEvent>,
     /// Compute time per cycle (µs).
     pub compute_us: Summary,
+    /// Replans taken.
+    #[serde(default)]
+    pub plans: PlanStats,
 }
 
 /// What the planner made.
@@ -279,6 +338,9 @@ pub struct PlannerReport {
     pub header: Header,
     /// The plan it published.
     pub plan: PlanInfo,
+    /// Replan requests, scheduled and live, in order.
+    #[serde(default)]
+    pub replans: Vec<ReplanRecord>,
 }
 
 /// Write `report` to `<dir>/<name>`, whole or not at all.
@@ -318,6 +380,11 @@ mod tests {
             compute_us: Summary::default(),
             dry_run_p99_us: 3.5,
             solver: None,
+            plans: PlanStats {
+                replans: 1,
+                late: 0,
+                refused: 0,
+            },
         };
         write(&dir, &file::controller(2), &r).unwrap();
         let back: ControllerReport = read(&dir, "controller-2.json").unwrap();

@@ -120,6 +120,25 @@ impl FromStr for Retarget {
     }
 }
 
+/// The `X,Y@T[;…]` form [`Retarget::from_str`] reads (f64 printed exactly).
+impl std::fmt::Display for Retarget {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{},{}@{}", self.goal[0], self.goal[1], self.at)?;
+        for o in &self.obstacles {
+            match *o {
+                Obstacle::Rect {
+                    x_min,
+                    x_max,
+                    y_min,
+                    y_max,
+                } => write!(f, ";rect:{x_min},{x_max},{y_min},{y_max}")?,
+                Obstacle::Circle { cx, cy, r } => write!(f, ";circle:{cx},{cy},{r}")?,
+            }
+        }
+        Ok(())
+    }
+}
+
 /// The scenario a replan solves: start at the reference position at the
 /// switch, the new goal, the scenario's obstacles plus the added ones.
 pub fn retargeted_scenario(s: &Scenario, from: [f64; 2], r: &Retarget) -> Scenario {

@@ -255,6 +255,10 @@ pub struct Planner {
     /// closed loop, e.g. the CBF, to keep it): no exit 3 for the plan, and
     /// `slosh run` runs it.
     pub allow_infeasible: bool,
+    /// A live replan (`slosh retarget`) switches this long after the
+    /// loop's time at the request (s): the planner's time to plan, with
+    /// room. A plan not ready by then is refused and the old one goes on.
+    pub replan_lead_s: f64,
 }
 
 impl Default for Planner {
@@ -266,6 +270,7 @@ impl Default for Planner {
             r: 3,
             margin: 0.05,
             allow_infeasible: false,
+            replan_lead_s: 1.0,
         }
     }
 }

@@ -256,6 +256,7 @@ pub(crate) fn validate_rest(s: &Scenario, _p: &slosh_model::Params) -> Result<()
         return Err(bad("planner.r", format!("must be >= 1, got {}", pl.r)));
     }
     non_negative("planner.margin", pl.margin)?;
+    positive("planner.replan_lead_s", pl.replan_lead_s)?;
 
     // Obstacles must be well-formed before anything is tested against them.
     for (i, o) in s.obstacles.iter().enumerate() {

@@ -250,11 +250,168 @@ pub struct Status {
     pub compute_p99_ns: u64,
 }
 
+/// Codes carried in [`ReplanMsg::kind`].
+pub mod replan_kind {
+    /// From a tool to the planner: replan to `goal`, adding `obstacles`.
+    pub const REQUEST: u32 = 1;
+    /// From the planner: the new plan is published (`t_s`, `t_end`).
+    pub const ACCEPTED: u32 = 2;
+    /// From the planner: no new plan; the old one goes on (`reason`).
+    pub const REFUSED: u32 = 3;
+}
+
+/// Obstacles one replan request can add.
+pub const MAX_REPLAN_OBSTACLES: usize = 8;
+/// `obstacles[i][0]`: a rectangle [x_min, x_max, y_min, y_max].
+pub const OBSTACLE_RECT: f64 = 1.0;
+/// `obstacles[i][0]`: a circle [cx, cy, r, 0].
+pub const OBSTACLE_CIRCLE: f64 = 2.0;
+/// Bytes of [`ReplanMsg::reason`].
+pub const REPLAN_REASON_LEN: usize = 192;
+
+/// A replan request and its answer (the same sample type both ways).
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("slosh::ReplanMsg")]
+pub struct ReplanMsg {
+    /// The sender's counter.
+    pub seq: u64,
+    /// When it was sent (ns).
+    pub stamp_ns: u64,
+    /// Request id, chosen by the requester; the answer repeats it.
+    pub request: u64,
+    /// [`replan_kind`] value.
+    pub kind: u32,
+    /// Obstacles in use in `obstacles`.
+    pub n_obstacles: u32,
+    /// New goal of the container (m).
+    pub goal: [f64; 2],
+    /// [kind, a, b, c, d]: [`OBSTACLE_RECT`] or [`OBSTACLE_CIRCLE`] (m).
+    pub obstacles: [[f64; 5]; MAX_REPLAN_OBSTACLES],
+    /// Request: seconds ahead of the loop's time to switch (≤ 0: the
+    /// scenario's planner.replan_lead_s).
+    pub lead_s: f64,
+    /// Answer: switch time t_s on the run's clock (s).
+    pub t_s: f64,
+    /// Answer: the new plan's end (s).
+    pub t_end: f64,
+    /// Answer: planning time (ms).
+    pub solve_ms: f64,
+    /// Answer: first cycle on the new plan.
+    pub switch_cycle: u64,
+    /// Answer: why it was refused, UTF-8, zero-padded.
+    pub reason: [u8; REPLAN_REASON_LEN],
+}
+
+impl Default for ReplanMsg {
+    fn default() -> Self {
+        Self {
+            seq: 0,
+            stamp_ns: 0,
+            request: 0,
+            kind: 0,
+            n_obstacles: 0,
+            goal: [0.0; 2],
+            obstacles: [[0.0; 5]; MAX_REPLAN_OBSTACLES],
+            lead_s: 0.0,
+            t_s: 0.0,
+            t_end: 0.0,
+            solve_ms: 0.0,
+            switch_cycle: 0,
+            reason: [0; REPLAN_REASON_LEN],
+        }
+    }
+}
+
+impl ReplanMsg {
+    /// A request: `id` chosen by the requester, the new goal, obstacles to
+    /// add (at most [`MAX_REPLAN_OBSTACLES`]), the lead (≤ 0: default).
+    pub fn request(
+        id: u64,
+        goal: [f64; 2],
+        obstacles: &[slosh_scenario::Obstacle],
+        lead_s: f64,
+    ) -> Result<Self, String> {
+        if obstacles.len() > MAX_REPLAN_OBSTACLES {
+            return Err(format!(
+                "{} obstacles, at most {MAX_REPLAN_OBSTACLES} per request",
+                obstacles.len()
+            ));
+        }
+        let mut m = Self {
+            request: id,
+            kind: replan_kind::REQUEST,
+            n_obstacles: obstacles.len() as u32,
+            goal,
+            lead_s,
+            ..Default::default()
+        };
+        for (slot, o) in m.obstacles.iter_mut().zip(obstacles) {
+            *slot = match *o {
+                slosh_scenario::Obstacle::Rect {
+                    x_min,
+                    x_max,
+                    y_min,
+                    y_max,
+                } => [OBSTACLE_RECT, x_min, x_max, y_min, y_max],
+                slosh_scenario::Obstacle::Circle { cx, cy, r } => [OBSTACLE_CIRCLE, cx, cy, r, 0.0],
+            };
+        }
+        Ok(m)
+    }
+
+    /// The obstacles of a request; an unknown kind is an error.
+    pub fn obstacles(&self) -> Result<Vec<slosh_scenario::Obstacle>, String> {
+        let n = (self.n_obstacles as usize).min(MAX_REPLAN_OBSTACLES);
+        self.obstacles[..n]
+            .iter()
+            .map(|o| match o[0] {
+                k if k == OBSTACLE_RECT => Ok(slosh_scenario::Obstacle::Rect {
+                    x_min: o[1],
+                    x_max: o[2],
+                    y_min: o[3],
+                    y_max: o[4],
+                }),
+                k if k == OBSTACLE_CIRCLE => Ok(slosh_scenario::Obstacle::Circle {
+                    cx: o[1],
+                    cy: o[2],
+                    r: o[3],
+                }),
+                k => Err(format!("obstacle kind {k} unknown")),
+            })
+            .collect()
+    }
+
+    /// Store `text` as the reason (cut at a character boundary to fit).
+    pub fn set_reason(&mut self, text: &str) {
+        let mut end = text.len().min(REPLAN_REASON_LEN);
+        while !text.is_char_boundary(end) {
+            end -= 1;
+        }
+        self.reason = [0; REPLAN_REASON_LEN];
+        self.reason[..end].copy_from_slice(&text.as_bytes()[..end]);
+    }
+
+    /// The reason as text.
+    pub fn reason(&self) -> &str {
+        let n = self
+            .reason
+            .iter()
+            .position(|&b| b == 0)
+            .unwrap_or(REPLAN_REASON_LEN);
+        std::str::from_utf8(&self.reason[..n]).unwrap_or("(reason not UTF-8)")
+    }
+}
+
 /// Control codes carried in [`Control::kind`].
 pub mod control_kind {
     /// Start cycling: `arg` = number of cycles (0 = until STOP), `stamp_ns`
-    /// = when the launcher sent it; the plant starts period 0 at `arg_ns`.
+    /// = when the launcher sent it; the plant starts period 0 at `arg_ns`;
+    /// `arg_f64` = [`START_FOLLOW_PLAN`]: the run ends loop.settle_s after
+    /// the last plan's end instead (a replan moves it).
     pub const START: u32 = 1;
+    /// `arg_f64` of START: follow the plan's end.
+    pub const START_FOLLOW_PLAN: f64 = 1.0;
     /// Stop and write statistics (target 0 = everyone; target Controller
     /// with `arg` = id: that controller only, `arg` = 0: every controller).
     pub const STOP: u32 = 2;
@@ -303,14 +460,22 @@ pub struct Control {
 /// once by the planner with history 1.
 pub use slosh_reference::Trajectory;
 
-/// Trajectory{}: the planner's plan, one fixed-size sample.
+/// Trajectory{}: a plan of the planner, one fixed-size sample. The first
+/// plan has seq 1 and t0 = 0; each replan a higher seq and its t0, and
+/// every stage takes it from the first cycle with t_k ≥ t0 (see
+/// `slosh_reference::Schedule`).
 #[derive(Debug, Clone, Copy)]
 #[repr(C)]
 pub struct TrajectorySample {
-    /// Counter of plans published (1 = first).
+    /// Counter of plans published (1 = first): the plan's epoch.
     pub seq: u64,
     /// When it was published (ns).
     pub published_ns: u64,
+    /// First cycle on this plan (0 for the first plan).
+    pub switch_cycle: u64,
+    /// The [`ReplanMsg::request`] it answers (0: the first plan or a
+    /// scheduled replan).
+    pub request: u64,
     /// The plan; evaluate with `slosh_model::Reference::at`.
     pub trajectory: Trajectory,
 }

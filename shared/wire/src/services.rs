@@ -312,7 +312,7 @@ impl Stack {
                 .max_subscribers(s.max_subscribers)
                 .history_size(s.history)
                 .subscriber_max_buffer_size(s.buffer)
-                .subscriber_max_borrowed_samples(2)
+                .subscriber_max_borrowed_samples(s.borrowed)
                 .max_nodes(MAX_NODES)
                 .open_or_create_with_attributes(&verifier);
             match r {
@@ -470,6 +470,10 @@ impl Stack {
                 self.open_pubsub::<TrajectorySample>()?.1,
                 self.open_event::<TrajectorySample>()?.1,
             ),
+            _r: (
+                self.open_pubsub::<ReplanMsg>()?.1,
+                self.open_event::<ReplanMsg>()?.1,
+            ),
             _s: (
                 self.open_pubsub::<Status>()?.1,
                 self.open_event::<Status>()?.1,
@@ -494,6 +498,7 @@ pub struct Services {
     _c: Pair<Command>,
     _a: Pair<Actuation>,
     _t: Pair<TrajectorySample>,
+    _r: Pair<ReplanMsg>,
     _s: Pair<Status>,
     _k: Pair<Control>,
 }

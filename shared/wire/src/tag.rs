@@ -153,7 +153,27 @@ pub const LAYOUT_TAG: u64 = {
         TrajectorySample {
             seq: u64,
             published_ns: u64,
+            switch_cycle: u64,
+            request: u64,
             trajectory: Trajectory
+        }
+    );
+    h = layout!(
+        h,
+        ReplanMsg {
+            seq: u64,
+            stamp_ns: u64,
+            request: u64,
+            kind: u32,
+            n_obstacles: u32,
+            goal: [f64; 2],
+            obstacles: [[f64; 5]; MAX_REPLAN_OBSTACLES],
+            lead_s: f64,
+            t_s: f64,
+            t_end: f64,
+            solve_ms: f64,
+            switch_cycle: u64,
+            reason: [u8; REPLAN_REASON_LEN]
         }
     );
     h = fnv_u64(h, size_of::<Trajectory>() as u64);
@@ -169,6 +189,9 @@ pub const LAYOUT_TAG: u64 = {
         control_kind::SAFE_STOP,
         control_kind::CANCEL_SWAP,
         control_kind::BRAKE,
+        replan_kind::REQUEST,
+        replan_kind::ACCEPTED,
+        replan_kind::REFUSED,
         Law::Tsmc as u32,
         Law::Smc as u32,
         Law::Lqr as u32,
@@ -229,6 +252,10 @@ mod tests {
         assert_eq!(size_of::<Actuation>(), 8 + 8 + 16 + 16 + 8 + 4 + 4 + 56);
         assert_eq!(size_of::<Status>(), 8 + 8 + 4 * 4 + 8 + 8 + 4 + 4 + 8 + 8);
         assert_eq!(size_of::<Control>(), 8 + 8 + 4 + 4 + 8 + 8 + 8);
+        assert_eq!(
+            size_of::<ReplanMsg>(),
+            3 * 8 + 2 * 4 + 16 + 8 * 40 + 4 * 8 + 8 + REPLAN_REASON_LEN
+        );
     }
 
     #[test]

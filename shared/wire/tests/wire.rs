@@ -134,7 +134,7 @@ fn a_late_subscriber_gets_the_trajectory_from_history() {
         let publ = a.publisher::<TrajectorySample>().unwrap();
         let mut traj = Trajectory::boxed_zeroed();
         traj.t_f = 3.25;
-        publ.send_trajectory(1, &traj).unwrap();
+        publ.send_trajectory(1, 0, 0, &traj).unwrap();
         // Subscribes after the only send: the publisher hands over its
         // history when it next updates its connections.
         let b = Stack::join(&r, "late-controller").unwrap();

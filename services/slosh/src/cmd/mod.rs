@@ -5,6 +5,7 @@ pub mod doctor;
 pub mod gains;
 pub mod model;
 pub mod plan;
+pub mod retarget;
 pub mod run;
 pub mod sim;
 pub mod simulate_input;

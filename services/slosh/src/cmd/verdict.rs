@@ -89,14 +89,19 @@ pub fn replan_violations(outcomes: &[slosh_plan::replan::ReplanOutcome]) -> Vec<
     outcomes
         .iter()
         .filter(|o| !o.accepted)
-        .map(|o| Violation {
-            kind: "replan",
-            text: format!(
-                "replan to ({}, {}) at {} s refused: {}",
-                o.goal[0], o.goal[1], o.requested_at, o.reason
-            ),
-        })
+        .map(|o| replan_refused(o.goal, o.requested_at, &o.reason))
         .collect()
+}
+
+/// A replan request the planner did not take.
+pub fn replan_refused(goal: [f64; 2], requested_at: f64, reason: &str) -> Violation {
+    Violation {
+        kind: "replan",
+        text: format!(
+            "replan to ({}, {}) at {requested_at:.3} s refused: {reason}",
+            goal[0], goal[1]
+        ),
+    }
 }
 
 /// Exit 3 with the reasons on one line if any limit was broken.

@@ -84,7 +84,13 @@ impl<T: Topical> Sub<T> {
 impl Pub<TrajectorySample> {
     /// Publish a trajectory written straight into the shared-memory chunk
     /// (it is ~180 kB: no copy through the stack).
-    pub fn send_trajectory(&self, seq: u64, trajectory: &Trajectory) -> Result<(), SendError> {
+    pub fn send_trajectory(
+        &self,
+        seq: u64,
+        switch_cycle: u64,
+        request: u64,
+        trajectory: &Trajectory,
+    ) -> Result<(), SendError> {
         let mut sample = self.publisher.loan_uninit().map_err(SendError::Loan)?;
         let p = sample.payload_mut().as_mut_ptr();
         // SAFETY: p points to a loaned, properly aligned chunk of
@@ -93,6 +99,8 @@ impl Pub<TrajectorySample> {
         let sample = unsafe {
             core::ptr::addr_of_mut!((*p).seq).write(seq);
             core::ptr::addr_of_mut!((*p).published_ns).write(crate::stamp::now_ns());
+            core::ptr::addr_of_mut!((*p).switch_cycle).write(switch_cycle);
+            core::ptr::addr_of_mut!((*p).request).write(request);
             core::ptr::addr_of_mut!((*p).trajectory).copy_from_nonoverlapping(trajectory, 1);
             sample.assume_init()
         };

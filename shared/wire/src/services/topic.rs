@@ -14,8 +14,11 @@ pub enum Topic {
     Command,
     /// Safety filter → plant (exactly one publisher).
     Actuation,
-    /// Planner → controllers, safety filter, plant, launcher (history 1).
+    /// Planner → controllers, safety filter, plant, launcher: the plan and
+    /// the replans after it (history: every plan still held).
     Trajectory,
+    /// `slosh retarget` → planner (requests), planner → tools (answers).
+    Replan,
     /// Every process → launcher.
     Status,
     /// Launcher → every process.
@@ -33,16 +36,19 @@ pub struct TopicSettings {
     pub history: usize,
     /// Subscriber buffer (newest overwrites oldest when full).
     pub buffer: usize,
+    /// Samples one subscriber may hold at once.
+    pub borrowed: usize,
 }
 
 impl Topic {
     /// All topics.
-    pub const ALL: [Topic; 7] = [
+    pub const ALL: [Topic; 8] = [
         Topic::Measurement,
         Topic::Estimate,
         Topic::Command,
         Topic::Actuation,
         Topic::Trajectory,
+        Topic::Replan,
         Topic::Status,
         Topic::Control,
     ];
@@ -55,6 +61,7 @@ impl Topic {
             Topic::Command => "command",
             Topic::Actuation => "actuation",
             Topic::Trajectory => "trajectory",
+            Topic::Replan => "replan",
             Topic::Status => "status",
             Topic::Control => "control",
         }
@@ -69,9 +76,15 @@ impl Topic {
             max_subscribers,
             history,
             buffer,
+            borrowed: 2,
         };
+        // A stage holds every plan of its schedule in place, and one more
+        // arriving.
+        let held = slosh_reference::SCHEDULE_CAPACITY;
         match self {
-            Topic::Measurement => s(1, 4, 0, 4),
+            // Subscribers: the ESO, the safety filter, the planner (the
+            // loop's time for a replan), tools.
+            Topic::Measurement => s(1, 5, 0, 4),
             Topic::Estimate => s(1, 8, 0, 4),
             // Active controller plus shadows during a swap.
             Topic::Command => s(4, 4, 0, 8),
@@ -79,8 +92,13 @@ impl Topic {
             // Subscribers: plant, old and new controller (u_prev for the
             // bumpless start), tools.
             Topic::Actuation => s(1, 6, 0, 4),
-            // Published once; kept for late joiners (a swapped-in controller).
-            Topic::Trajectory => s(1, 8, 1, 1),
+            // Kept for late joiners (a swapped-in controller).
+            Topic::Trajectory => TopicSettings {
+                borrowed: held + 1,
+                ..s(1, 8, held, held)
+            },
+            // The planner and a few tools at once.
+            Topic::Replan => s(8, 8, 0, 8),
             Topic::Status => s(16, 4, 0, 64),
             // Launcher plus `slosh swap` tools.
             Topic::Control => s(4, 16, 0, 8),
@@ -108,6 +126,9 @@ impl Topical for Actuation {
 }
 impl Topical for TrajectorySample {
     const TOPIC: Topic = Topic::Trajectory;
+}
+impl Topical for ReplanMsg {
+    const TOPIC: Topic = Topic::Replan;
 }
 impl Topical for Status {
     const TOPIC: Topic = Topic::Status;

@@ -96,6 +96,12 @@ pub struct Args {
     /// restart (same syntax; cycles are the loop's).
     #[arg(long = "inject-swap")]
     pub inject_swap: Vec<String>,
+    /// Replan at plan time T to goal X,Y, adding obstacles
+    /// (`X,Y@T[;rect:x_min,x_max,y_min,y_max][;circle:x,y,r]`, repeatable),
+    /// planned before the loop starts, as `slosh sim --retarget`; live:
+    /// `slosh retarget`.
+    #[arg(long = "retarget", value_parser = clap::builder::ValueParser::new(|s: &str| s.parse::<slosh_plan::replan::Retarget>()))]
+    pub retarget: Vec<slosh_plan::replan::Retarget>,
 }
 
 pub fn parse_swap(s: &str) -> Result<(Law, f64), String> {

@@ -11,14 +11,15 @@ use slosh_control::gate::VetoCounts;
 use slosh_control::indices::AxisIndices;
 use slosh_control::SolverStats;
 use slosh_node::report::{
-    self, AlarmRecord, ControllerReport, EsoReport, MemoryLock, PlantReport, SafetyReport,
+    self, AlarmRecord, ControllerReport, EsoReport, MemoryLock, PlannerReport, PlantReport,
+    ReplanRecord, SafetyReport,
 };
 use slosh_node::stats::{table_header, table_row, Latency, Summary};
 use slosh_wire::RunName;
 
 use super::canary;
 use super::{Args, Mode, Outcome};
-use crate::cmd::verdict::{verdict, violations, RunEnd, Violation};
+use crate::cmd::verdict::{replan_refused, verdict, violations, RunEnd, Violation};
 use crate::CliError;
 use slosh_scenario::Scenario;
 
@@ -114,6 +115,8 @@ pub struct RunReport {
     pub fallback_cycles: Option<u64>,
     pub active_last: Option<u32>,
     pub swaps: Vec<SwapRecord>,
+    /// Replan requests (scheduled and live) and what became of them.
+    pub replans: Vec<ReplanRecord>,
     pub alarms: Vec<AlarmRecord>,
     pub max_abs_u_applied: f64,
     pub max_abs_u_gate: Option<f64>,
@@ -180,6 +183,9 @@ pub fn report(
     let plant: PlantReport = report::read(out, report::file::PLANT).map_err(CliError::Failed)?;
     // The safety filter may have been killed (its report is then missing).
     let safety: Option<SafetyReport> = report::read(out, report::file::SAFETY).ok();
+    let replans = report::read::<PlannerReport>(out, report::file::PLANNER)
+        .map(|p| p.replans)
+        .unwrap_or_default();
     let hist = &plant.hist;
     let controllers = controller_reports(out);
     let solver = controllers
@@ -241,7 +247,18 @@ pub fn report(
     };
     let result = RunReport {
         schema: 1,
-        violations: violations(scenario, &verdict_on),
+        violations: {
+            let mut v = violations(scenario, &verdict_on);
+            // Scheduled ones only: a refused live request is the
+            // requester's exit 3 (as a refused `slosh swap` is).
+            v.extend(
+                replans
+                    .iter()
+                    .filter(|r| !r.accepted && r.request == 0)
+                    .map(|r| replan_refused(r.goal, r.requested_at, &r.reason)),
+            );
+            v
+        },
         run: run.as_str().into(),
         mode: a.mode.name(),
         scenario: a.scenario.display().to_string(),
@@ -294,6 +311,7 @@ pub fn report(
         fallback_cycles: safety.as_ref().map(|s| s.fallback_cycles),
         active_last: safety.as_ref().map(|s| s.active_last),
         swaps,
+        replans,
         alarms,
         max_abs_u_applied: plant.max_abs_u_applied,
         max_abs_u_gate: safety.as_ref().map(|s| s.max_abs_u_applied),
@@ -367,6 +385,23 @@ fn print_human(r: &Value, hist: &Value, canary: Option<&Summary>, probe: Option<
         f(&r["eta_max"]) * 1e3,
         f(&r["final_error"]) * 1e3
     );
+    for p in r["replans"].as_array().into_iter().flatten() {
+        let goal = format!("({}, {})", f(&p["goal"][0]), f(&p["goal"][1]));
+        if p["accepted"] == true {
+            println!(
+                "replan to {goal}: switch at {:.3} s (cycle {}), arrival {:.3} s, planned in {:.0} ms",
+                f(&p["t_s"]),
+                p["switch_cycle"],
+                f(&p["t_end"]),
+                f(&p["solve_ms"])
+            );
+        } else {
+            println!(
+                "replan to {goal} refused: {}",
+                p["reason"].as_str().unwrap_or("")
+            );
+        }
+    }
     println!();
     println!("{}", table_header());
     for (label, key) in [

@@ -193,6 +193,9 @@ pub fn supervise(l: &Launch) -> Result<Outcome, CliError> {
             if l.a.allow_infeasible {
                 v.push("--allow-infeasible".into());
             }
+            for r in &l.a.retarget {
+                v.extend(["--retarget".into(), r.to_string()]);
+            }
             v
         }),
         ("plant", 0, plant_args),
@@ -337,8 +340,12 @@ pub fn supervise(l: &Launch) -> Result<Outcome, CliError> {
         }
         std::thread::sleep(Duration::from_millis(2));
     };
-    let t_f = traj.payload().trajectory.duration();
+    // Scheduled replans come after the first plan: the run follows the last.
+    let mut t_f = traj.payload().trajectory.duration();
     drop(traj);
+    while let Some(t) = traj_sub.next_in_place() {
+        t_f = t_f.max(t.payload().trajectory.duration());
+    }
     let cycles = match a.duration {
         Some(d) => (d * rate).ceil().max(1.0) as u64,
         None => run_steps(scenario, t_f) as u64,
@@ -374,13 +381,18 @@ pub fn supervise(l: &Launch) -> Result<Outcome, CliError> {
             target: 0,
             arg: cycles,
             arg_ns: t0,
-            arg_f64: 0.0,
+            // Without --duration the plant runs to the last plan's end.
+            arg_f64: if a.duration.is_none() {
+                control_kind::START_FOLLOW_PLAN
+            } else {
+                0.0
+            },
         })
         .map_err(|e| CliError::Failed(format!("START: {e}")))?;
 
     // Supervise: sleep on the Status and request listeners until the plant
     // is done, Ctrl-C, a failure or the wall-clock limit.
-    let limit = if realtime {
+    let mut limit = if realtime {
         Duration::from_secs_f64(cycles as f64 / rate + 30.0)
     } else {
         Duration::from_secs(1800)
@@ -477,6 +489,14 @@ pub fn supervise(l: &Launch) -> Result<Outcome, CliError> {
             Err(f) => {
                 failure = Some(f);
                 break;
+            }
+        }
+        // A live replan moves the end of the move (and of the run).
+        while let Some(t) = traj_sub.next_in_place() {
+            let end = t.payload().trajectory.duration();
+            if realtime && a.duration.is_none() && end > t_f {
+                limit += Duration::from_secs_f64(end - t_f);
+                t_f = end;
             }
         }
         if t_run.elapsed() > limit {

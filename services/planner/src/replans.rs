@@ -1,0 +1,209 @@
+//! The planner's replans: scheduled ones (`--retarget`, planned before the
+//! loop starts, so lockstep equals `slosh sim`) and live requests from
+//! `slosh retarget`, each planned from the plan in force at its switch time
+//! and published only if it is ready well before that time.
+
+use slosh_model::Reference;
+use slosh_node::report::ReplanRecord;
+use slosh_node::ProcError;
+use slosh_plan::replan::{plan_retargets, replan_judged, retargeted_scenario, Retarget};
+use slosh_plan::Trajectory;
+use slosh_reference::Schedule;
+use slosh_scenario::Scenario;
+use slosh_wire::{replan_kind, Pub, ReplanMsg, TrajectorySample};
+
+/// A plan must be published this long (loop time) before its switch: every
+/// stage reads new plans once per cycle, so all have it by then.
+const PUBLISH_GUARD_S: f64 = 0.02;
+
+/// The plans published so far and the scenario in force (obstacles added
+/// by earlier replans stay).
+pub struct Replans {
+    scenario: Scenario,
+    schedule: Schedule<Box<Trajectory>>,
+    dt: f64,
+    seq: u64,
+    /// One record per request, in order.
+    pub records: Vec<ReplanRecord>,
+}
+
+fn cycle_of(t: f64, dt: f64) -> u64 {
+    // The first cycle k with k·dt ≥ t (the stages compare t_k = k·dt with t0).
+    let k = (t / dt).ceil().max(0.0) as u64;
+    if k > 0 && (k - 1) as f64 * dt >= t {
+        k - 1
+    } else {
+        k
+    }
+}
+
+impl Replans {
+    /// After the first plan (published with seq 1).
+    pub fn new(scenario: &Scenario, first: Box<Trajectory>) -> Self {
+        Self {
+            scenario: scenario.clone(),
+            schedule: Schedule::new(first),
+            dt: 1.0 / scenario.loop_.rate_hz,
+            seq: 1,
+            records: Vec::new(),
+        }
+    }
+
+    fn publish(
+        &mut self,
+        out: &Pub<TrajectorySample>,
+        tr: Box<Trajectory>,
+        request: u64,
+    ) -> Result<u64, ProcError> {
+        self.seq += 1;
+        let k = cycle_of(tr.t0, self.dt);
+        out.send_trajectory(self.seq, k, request, &tr)
+            .map_err(|e| ProcError::Failed(format!("trajectory: {e}")))?;
+        let t0 = tr.t0;
+        self.schedule
+            .offer(tr, t0)
+            .map_err(|(_, e)| ProcError::Failed(format!("replan: {e}")))?;
+        Ok(k)
+    }
+
+    /// Plan and publish the scheduled retargets (before READY).
+    pub fn scheduled(
+        &mut self,
+        retargets: &[Retarget],
+        out: &Pub<TrajectorySample>,
+    ) -> Result<(), ProcError> {
+        let (plans, outcomes) =
+            plan_retargets(&self.scenario, self.schedule.last(), self.dt, retargets);
+        let mut plans = plans.into_iter();
+        let mut order: Vec<&Retarget> = retargets.iter().collect();
+        order.sort_by(|a, b| a.at.total_cmp(&b.at));
+        for (o, r) in outcomes.into_iter().zip(order) {
+            let mut switch_cycle = None;
+            if o.accepted {
+                let p = plans.next().expect("one plan per accepted request");
+                self.scenario = retargeted_scenario(&self.scenario, p.trajectory.start, r);
+                switch_cycle = Some(self.publish(out, p.trajectory, 0)?);
+            }
+            self.records.push(ReplanRecord {
+                request: 0,
+                goal: o.goal,
+                obstacles_added: o.obstacles_added,
+                requested_at: o.requested_at,
+                t_s: o.t_s,
+                switch_cycle,
+                t_end: o.t_end,
+                accepted: o.accepted,
+                reason: o.reason,
+                solve_ms: o.solve_ms,
+                socp_solves: o.socp_solves,
+                latency_ms: None,
+            });
+        }
+        Ok(())
+    }
+
+    /// Answer a live request; `loop_t` reads the loop's time now (s).
+    pub fn request(
+        &mut self,
+        req: &ReplanMsg,
+        loop_t: &mut dyn FnMut() -> f64,
+        out: &Pub<TrajectorySample>,
+    ) -> Result<ReplanMsg, ProcError> {
+        let now = loop_t();
+        let lead = if req.lead_s > 0.0 {
+            req.lead_s
+        } else {
+            self.scenario.planner.replan_lead_s
+        };
+        let mut answer = ReplanMsg {
+            request: req.request,
+            kind: replan_kind::REFUSED,
+            goal: req.goal,
+            n_obstacles: req.n_obstacles,
+            obstacles: req.obstacles,
+            lead_s: lead,
+            ..Default::default()
+        };
+        let retarget = req.obstacles().map(|obstacles| Retarget {
+            goal: req.goal,
+            obstacles,
+            at: now + lead,
+        });
+        let mut record = ReplanRecord {
+            request: req.request,
+            goal: req.goal,
+            obstacles_added: req.n_obstacles as usize,
+            requested_at: now + lead,
+            t_s: None,
+            switch_cycle: None,
+            t_end: None,
+            accepted: false,
+            reason: String::new(),
+            solve_ms: 0.0,
+            socp_solves: 0,
+            latency_ms: None,
+        };
+        let pending = self.schedule.last().t0 > now;
+        let verdict: Result<(f64, f64, u64), String> = match retarget {
+            Err(e) => Err(format!("bad request: {e}")),
+            Ok(_) if !req.goal.iter().all(|v| v.is_finite()) => {
+                Err("bad request: goal not finite".into())
+            }
+            Ok(_) if pending => Err(format!(
+                "a replan is pending (switch at {:.3} s); ask again after it",
+                self.schedule.last().t0
+            )),
+            Ok(r) => {
+                let current = self.schedule.plan_at(r.at);
+                let (plan, o) = replan_judged(
+                    &self.scenario,
+                    current,
+                    self.dt,
+                    &r,
+                    self.scenario.planner.allow_infeasible,
+                );
+                record.solve_ms = o.solve_ms;
+                record.socp_solves = o.socp_solves;
+                answer.solve_ms = o.solve_ms;
+                match plan {
+                    None => Err(o.reason),
+                    Some(p) => {
+                        let t_s = p.trajectory.t0;
+                        let late_by = loop_t() + PUBLISH_GUARD_S - t_s;
+                        if late_by >= 0.0 {
+                            Err(format!(
+                                "late: planned in {:.0} ms, past the switch at {t_s:.3} s \
+                                 (raise planner.replan_lead_s or --lead)",
+                                o.solve_ms
+                            ))
+                        } else {
+                            self.scenario =
+                                retargeted_scenario(&self.scenario, p.trajectory.start, &r);
+                            let t_end = p.trajectory.duration();
+                            let k = self.publish(out, p.trajectory, req.request)?;
+                            Ok((t_s, t_end, k))
+                        }
+                    }
+                }
+            }
+        };
+        match verdict {
+            Ok((t_s, t_end, k)) => {
+                answer.kind = replan_kind::ACCEPTED;
+                (answer.t_s, answer.t_end, answer.switch_cycle) = (t_s, t_end, k);
+                record.accepted = true;
+                (record.t_s, record.t_end, record.switch_cycle) = (Some(t_s), Some(t_end), Some(k));
+                let sent = req.stamp_ns;
+                let now_ns = slosh_wire::stamp::now_ns();
+                record.latency_ms =
+                    (sent > 0 && now_ns >= sent).then(|| (now_ns - sent) as f64 * 1e-6);
+            }
+            Err(reason) => {
+                answer.set_reason(&reason);
+                record.reason = reason;
+            }
+        }
+        self.records.push(record);
+        Ok(answer)
+    }
+}

@@ -1,0 +1,150 @@
+//! `slosh retarget --run NAME --goal X,Y [--obstacle …] [--lead S]`: replan a
+//! running stack to a new goal while the container moves.
+//!
+//! Sends a REQUEST on the run's Replan service; the planner plans from the
+//! reference state at t_s = the loop's time + lead (moved to the old plan's
+//! next break), publishes the new plan if it is ready 20 ms before t_s, and
+//! answers ACCEPTED (t_s, the new arrival) or REFUSED (why; the old plan
+//! goes on, exit 3). This command waits for the answer and prints it.
+
+use std::time::{Duration, Instant};
+
+use serde_json::json;
+use slosh_node::clock::now_ns;
+use slosh_plan::replan::{parse_obstacle, parse_point};
+use slosh_scenario::Obstacle;
+use slosh_wire::{replan_kind, ReplanMsg, RunName, Stack, MAX_REPLAN_OBSTACLES};
+
+use super::run::RunLock;
+use crate::CliError;
+
+/// Arguments of `slosh retarget`.
+#[derive(clap::Args)]
+pub struct Args {
+    /// Run name of the running `slosh run` (its --run).
+    #[arg(long)]
+    pub run: String,
+    /// New goal of the container, X,Y (m).
+    #[arg(long, value_parser = clap::builder::ValueParser::new(parse_point))]
+    pub goal: [f64; 2],
+    /// Obstacle to add: rect:x_min,x_max,y_min,y_max or circle:x,y,r (m),
+    /// repeatable (at most 8).
+    #[arg(long = "obstacle", value_parser = clap::builder::ValueParser::new(parse_obstacle))]
+    pub obstacles: Vec<Obstacle>,
+    /// Switch this many seconds after the loop's time at the request
+    /// (default: the scenario's planner.replan_lead_s).
+    #[arg(long)]
+    pub lead: Option<f64>,
+    /// Give up waiting for the answer after this many seconds.
+    #[arg(long, default_value_t = 30.0)]
+    pub timeout: f64,
+    /// Print one JSON object.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Run `slosh retarget`.
+pub fn run(a: Args) -> Result<(), CliError> {
+    let run = RunName::new(&a.run).map_err(|e| CliError::Input(format!("--run: {e}")))?;
+    for (flag, v) in [("--timeout", Some(a.timeout)), ("--lead", a.lead)] {
+        if let Some(v) = v.filter(|v| !(v.is_finite() && *v > 0.0)) {
+            return Err(CliError::Input(format!(
+                "{flag}: must be a positive number of seconds, got {v}"
+            )));
+        }
+    }
+    if a.obstacles.len() > MAX_REPLAN_OBSTACLES {
+        return Err(CliError::Input(format!(
+            "--obstacle: at most {MAX_REPLAN_OBSTACLES} per request, got {}",
+            a.obstacles.len()
+        )));
+    }
+    // If we can take the launcher's lock, no launcher runs this name.
+    if let Ok(lock) = RunLock::take(&run) {
+        drop(lock);
+        return Err(CliError::Input(format!(
+            "run '{}' is not running (start it with slosh run --run {})",
+            run.as_str(),
+            run.as_str()
+        )));
+    }
+    let wire = |e: slosh_wire::WireError| CliError::Failed(e.to_string());
+    let stack = Stack::join(&run, &format!("retarget-{}", std::process::id())).map_err(wire)?;
+    let answers = stack.subscriber::<ReplanMsg>().map_err(wire)?;
+    let requests = stack.publisher::<ReplanMsg>().map_err(wire)?;
+    // A request id no other tool uses.
+    let id = ((std::process::id() as u64) << 32) | (now_ns() & 0xffff_ffff);
+    let req = ReplanMsg::request(id, a.goal, &a.obstacles, a.lead.unwrap_or(0.0))
+        .map_err(|e| CliError::Input(format!("--obstacle: {e}")))?;
+    let sent = now_ns();
+    requests
+        .send(ReplanMsg {
+            stamp_ns: sent,
+            ..req
+        })
+        .map_err(|e| CliError::Failed(format!("replan request: {e}")))?;
+    let t0 = Instant::now();
+    let limit = Duration::from_secs_f64(a.timeout);
+    let answer = loop {
+        if let Some(m) = std::iter::from_fn(|| answers.next())
+            .find(|m| m.request == id && m.kind != replan_kind::REQUEST)
+        {
+            break m;
+        }
+        if t0.elapsed().as_millis() % 100 < 10 {
+            if let Ok(lock) = RunLock::take(&run) {
+                drop(lock);
+                return Err(CliError::Failed(format!(
+                    "run '{}' ended before the planner answered",
+                    run.as_str()
+                )));
+            }
+        }
+        if t0.elapsed() > limit {
+            return Err(CliError::Failed(format!(
+                "no answer within {} s (is the planner of this run alive?)",
+                a.timeout
+            )));
+        }
+        if stack.node().wait(Duration::from_millis(5)).is_err() {
+            return Err(CliError::Failed("interrupted".into()));
+        }
+    };
+    let latency_ms = now_ns().saturating_sub(sent) as f64 * 1e-6;
+    let accepted = answer.kind == replan_kind::ACCEPTED;
+    let text = format!(
+        "replan to ({}, {}) refused: {}",
+        a.goal[0],
+        a.goal[1],
+        answer.reason()
+    );
+    let v = json!({
+        "schema": 1,
+        "violations": if accepted { json!([]) } else { json!([{"kind": "replan", "text": text}]) },
+        "run": run.as_str(),
+        "goal": a.goal,
+        "obstacles_added": a.obstacles.len(),
+        "accepted": accepted,
+        "reason": answer.reason(),
+        "t_s": accepted.then_some(answer.t_s),
+        "switch_cycle": accepted.then_some(answer.switch_cycle),
+        "t_end": accepted.then_some(answer.t_end),
+        "solve_ms": answer.solve_ms,
+        "latency_ms": latency_ms,
+    });
+    if a.json {
+        println!("{v}");
+    } else if accepted {
+        println!(
+            "replanned to ({}, {}): switch at {:.3} s (cycle {}), arrival {:.3} s; planned in {:.0} ms, answered in {:.0} ms",
+            a.goal[0], a.goal[1], answer.t_s, answer.switch_cycle, answer.t_end, answer.solve_ms, latency_ms
+        );
+    } else {
+        println!("{text}");
+    }
+    if accepted {
+        Ok(())
+    } else {
+        Err(CliError::Violated(text))
+    }
+}
