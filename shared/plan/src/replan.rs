@@ -4,9 +4,9 @@
 //! The thesis plans offline only. Here the new plan is the time-optimal
 //! problem (2.62)-(2.68) under the scenario's limits, with its start not at
 //! rest but at the old plan's z, ż, z̈, z⁽³⁾ at t_s (so q_r, q̇_r and q̈_r are
-//! continuous), and its first snap between the old plan's snap one cycle
-//! before and one cycle after t_s (so u_r = q̈0_r, which depends on z⁽⁴⁾,
-//! changes at the switch by no more than the old plan changes there). For
+//! continuous), and its first snap within reach of the old plan's snap just
+//! before t_s (so u_r = q̈0_r, which depends on z⁽⁴⁾, changes at the switch
+//! by no more than the old plan's largest change over one cycle). For
 //! a segmented old plan t_s is moved to the next break of the old plan at or
 //! after the requested time, where the old snap itself jumps; a smooth old
 //! plan switches at the requested time. The new plan carries t0 = t_s; the
@@ -170,6 +170,48 @@ pub fn switch_time(current: &Trajectory, at: f64) -> f64 {
     current.t0 + b[k.min(n)]
 }
 
+/// The largest |Δu_r| (either axis) between consecutive cycles of a plan.
+pub fn largest_cycle_du(tr: &Trajectory, dt: f64) -> f64 {
+    let n = (tr.t_f / dt).ceil() as usize + 1;
+    let mut prev = tr.at(tr.t0).u;
+    let mut du: f64 = 0.0;
+    for k in 1..=n {
+        let u = tr.at(tr.t0 + k as f64 * dt).u;
+        du = du.max((u.x - prev.x).abs()).max((u.y - prev.y).abs());
+        prev = u;
+    }
+    du
+}
+
+/// Where the old plan goes from t_s for as long as braking at u_max would
+/// take (capped at its end), stopping short of any added obstacle: the first
+/// guess starts along it, so the first keep-out half-planes agree with the
+/// container's momentum (a straight guess from a state that curves round
+/// an obstacle admits no trajectory at any T).
+fn momentum_path(
+    current: &Trajectory,
+    t_s: f64,
+    u_max: [f64; 2],
+    added: &[Obstacle],
+    inflate: f64,
+) -> Vec<[f64; 2]> {
+    let v = current.at(t_s).dq;
+    let t_brake = v[2].hypot(v[3]) / u_max[0].min(u_max[1]);
+    let t_end = (t_s + t_brake).min(current.duration());
+    let mut path = Vec::new();
+    let mut t = t_s;
+    while t <= t_end {
+        let q = current.at(t).q;
+        let p = Point { x: q[2], y: q[3] };
+        if added.iter().any(|o| o.clearance(p, inflate) <= 0.0) {
+            break;
+        }
+        path.push([q[2], q[3]]);
+        t += 0.02;
+    }
+    path
+}
+
 /// Plan the move from `current` (the plan in force at the switch) to the
 /// new goal; `dt` is the loop period. The returned plan starts at its t0.
 pub fn replan(
@@ -194,15 +236,20 @@ pub fn replan(
     let mut prob = ToProblem::from_scenario(&s2, &model, ToOptions::default())?;
     if moving {
         let before = current.flat_at(t_s - dt);
-        let after = current.flat_at(t_s + dt);
-        let range = |b: f64, c: f64| [b.min(c), b.max(c)];
+        // u_r = z̈ + c1 z⁽³⁾ + c2 z⁽⁴⁾: a snap within w of the old one just
+        // before t_s moves u_r there by at most 90 % of the old plan's own
+        // largest change over one cycle (the rest is for the drift within
+        // the cycle). Fixing the snap exactly would pin the first segment's
+        // u on a bang arc, and no T would meet the limits.
+        let w = 0.9 * largest_cycle_du(current, dt) / model.c2();
+        let range = |b: f64| [b - w, b + w];
         prob.initial = Some(Initial {
             z: [[zx[0], zx[1], zx[2], zx[3]], [zy[0], zy[1], zy[2], zy[3]]],
-            snap: [
-                range(before.0[4], after.0[4]),
-                range(before.1[4], after.1[4]),
-            ],
+            snap: [range(before.0[4]), range(before.1[4])],
         });
+    }
+    if moving {
+        prob.guess_prefix = momentum_path(current, t_s, s2.limits.u_max, &r.obstacles, inflate);
     }
     let sol = timeopt::min_time(&prob)?;
     let mut traj = sol.trajectory;

@@ -107,14 +107,17 @@ pub struct ToProblem {
     pub via: Option<P2>,
     /// A replan's start: moving, not at rest (`None`: rest at `start`).
     pub initial: Option<Initial>,
+    /// First guess: follow this polyline from `start` before heading for
+    /// the goal (a replan: where the old plan's momentum carries it).
+    pub guess_prefix: Vec<P2>,
     /// Options.
     pub options: ToOptions,
 }
 
 /// The start of a replan: the flat output where the old plan is at the
-/// switch, and the range the first segment's snap may take (between the
-/// old plan's snap just before and just after the switch, so u does not
-/// jump there by more than the old plan itself does).
+/// switch, and the range the first segment's snap may take (near the old
+/// plan's, so u does not jump at the switch by more than the old plan's
+/// largest change over one cycle; see `replan`).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Initial {
     /// z, ż, z̈, z⁽³⁾ per axis.
@@ -193,6 +196,7 @@ impl ToProblem {
                 .collect(),
             via: s.via.map(|p| [p.x, p.y]),
             initial: None,
+            guess_prefix: Vec::new(),
             options,
         })
     }
@@ -705,6 +709,20 @@ impl<'a> Solver<'a> {
     fn initial_path(&self) -> Result<Vec<P2>, PlanError> {
         let p = self.p;
         let obs = &p.obstacles;
+        if let Some(&from) = p.guess_prefix.last() {
+            let extra = 0.05f64.max(0.02 * obs.iter().map(|o| o.rho).fold(0.0, f64::max));
+            let tail = if obs.is_empty() {
+                vec![from, p.goal]
+            } else {
+                geometry::visibility_path(from, p.goal, obs, extra).ok_or_else(|| {
+                    PlanError::GoalUnreachable("no collision-free path around the obstacles".into())
+                })?
+            };
+            let mut path = vec![p.start];
+            path.extend(p.guess_prefix.iter().copied().filter(|q| *q != p.start));
+            path.extend(tail.into_iter().skip(1));
+            return Ok(path);
+        }
         let poly = match p.via {
             Some(v)
                 if obs.is_empty()

@@ -36,10 +36,16 @@ fn check_switch(old: &Trajectory, new: &Trajectory) {
         du_switch <= du_old * (1.0 + 1e-9) + 1e-12,
         "|Δu| at the switch {du_switch} > the old plan's largest cycle change {du_old}"
     );
-    // q_r and q̇_r continuous: the new plan at t_new is where the old one is.
+    // q_r and q̇_r continuous: at the first cycle on the new plan they are
+    // where the old plan's would be, up to what a u_r differing by at most
+    // that largest cycle change for part of one cycle moves them.
     for i in 0..4 {
-        assert!((b.q[i] - old_step.q[i]).abs() < 1e-6, "q[{i}] jumps");
-        assert!((b.dq[i] - old_step.dq[i]).abs() < 1e-4, "dq[{i}] jumps");
+        let (eq, edq) = (
+            (b.q[i] - old_step.q[i]).abs(),
+            (b.dq[i] - old_step.dq[i]).abs(),
+        );
+        assert!(eq <= 1e-9 + du_old * DT * DT, "q[{i}] jumps by {eq}");
+        assert!(edq <= 1e-9 + 2.0 * du_old * DT, "dq[{i}] jumps by {edq}");
     }
 }
 
@@ -147,4 +153,21 @@ fn retarget_specs_parse_or_name_the_problem() {
         let e = bad.parse::<Retarget>().unwrap_err();
         assert!(e.contains(says), "{bad}: {e}");
     }
+}
+
+#[test]
+fn a_new_goal_can_be_planned_from_anywhere_along_the_move() {
+    let s = common::scenario("sec43.toml");
+    let first = plan_scenario(&s).unwrap();
+    let mut failed = Vec::new();
+    let mut at = 0.5;
+    while at < first.t_f - 0.5 {
+        match replan(&s, &first.trajectory, DT, &retarget([9.0, 4.0], at, vec![])) {
+            Ok(p) if p.feasible => check_switch(&first.trajectory, &p.trajectory),
+            Ok(p) => failed.push(format!("{at}: {:?}", p.infeasible_because)),
+            Err(e) => failed.push(format!("{at}: {e}")),
+        }
+        at += 0.5;
+    }
+    assert!(failed.is_empty(), "{failed:#?}");
 }

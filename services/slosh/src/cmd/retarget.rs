@@ -59,9 +59,8 @@ pub fn run(a: Args) -> Result<(), CliError> {
             a.obstacles.len()
         )));
     }
-    // If we can take the launcher's lock, no launcher runs this name.
-    if let Ok(lock) = RunLock::take(&run) {
-        drop(lock);
+    // No launcher holds the lock: none runs this name.
+    if !RunLock::is_held(&run) {
         return Err(CliError::Input(format!(
             "run '{}' is not running (start it with slosh run --run {})",
             run.as_str(),
@@ -91,14 +90,11 @@ pub fn run(a: Args) -> Result<(), CliError> {
         {
             break m;
         }
-        if t0.elapsed().as_millis() % 100 < 10 {
-            if let Ok(lock) = RunLock::take(&run) {
-                drop(lock);
-                return Err(CliError::Failed(format!(
-                    "run '{}' ended before the planner answered",
-                    run.as_str()
-                )));
-            }
+        if !RunLock::is_held(&run) {
+            return Err(CliError::Failed(format!(
+                "run '{}' ended before the planner answered",
+                run.as_str()
+            )));
         }
         if t0.elapsed() > limit {
             return Err(CliError::Failed(format!(

@@ -48,9 +48,8 @@ pub fn run(a: Args) -> Result<(), CliError> {
             a.timeout
         )));
     }
-    // If we can take the launcher's lock, no launcher runs this name.
-    if let Ok(lock) = RunLock::take(&run) {
-        drop(lock);
+    // No launcher holds the lock: none runs this name.
+    if !RunLock::is_held(&run) {
         return Err(CliError::Input(format!(
             "run '{}' is not running (start it with slosh run --run {})",
             run.as_str(),
@@ -137,14 +136,11 @@ pub fn run(a: Args) -> Result<(), CliError> {
             break d;
         }
         // The run ended (its launcher released the lock) while we waited.
-        if t0.elapsed().as_millis() % 100 < 10 {
-            if let Ok(lock) = RunLock::take(&run) {
-                drop(lock);
-                break Err(CliError::Failed(format!(
-                    "run '{}' ended before the swap finished",
-                    run.as_str()
-                )));
-            }
+        if !RunLock::is_held(&run) {
+            break Err(CliError::Failed(format!(
+                "run '{}' ended before the swap finished",
+                run.as_str()
+            )));
         }
         if t0.elapsed() > limit {
             break Err(CliError::Failed(format!(

@@ -22,10 +22,17 @@ impl RunLock {
         use std::os::unix::fs::MetadataExt;
         use std::os::unix::io::AsRawFd;
         let path = runtime_dir()?.join(format!("{}.lock", run.as_str()));
+        let mut busy = 0;
         loop {
             let file = open_private(&path, false)?;
             // SAFETY: plain syscall on an fd we own.
             if unsafe { libc::flock(file.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) } != 0 {
+                // A tool's probe ([`RunLock::is_held`]) holds it for microseconds.
+                busy += 1;
+                if busy < 20 {
+                    std::thread::sleep(std::time::Duration::from_millis(5));
+                    continue;
+                }
                 return Err(CliError::Input(format!(
                     "run '{}' is already running (another launcher holds {}); pick another --run name",
                     run.as_str(),
@@ -43,10 +50,49 @@ impl RunLock {
     }
 }
 
+impl RunLock {
+    /// Whether a launcher holds the lock of `run`, without taking it (a
+    /// shared lock for an instant; the file is neither created nor removed).
+    pub fn is_held(run: &RunName) -> bool {
+        use std::os::unix::fs::OpenOptionsExt;
+        use std::os::unix::io::AsRawFd;
+        let Ok(dir) = runtime_dir() else {
+            return false;
+        };
+        let Ok(file) = std::fs::OpenOptions::new()
+            .read(true)
+            .custom_flags(libc::O_NOFOLLOW | libc::O_CLOEXEC)
+            .open(dir.join(format!("{}.lock", run.as_str())))
+        else {
+            return false;
+        };
+        // SAFETY: plain syscalls on an fd we own; closing it unlocks.
+        unsafe { libc::flock(file.as_raw_fd(), libc::LOCK_SH | libc::LOCK_NB) != 0 }
+    }
+}
+
 impl Drop for RunLock {
     fn drop(&mut self) {
         // Unlink while still holding the lock, then the fd closes and unlocks.
         let _ = std::fs::remove_file(&self.path);
         let _ = &self.file;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_probe_sees_the_lock_without_taking_it() {
+        let run = RunName::new(&format!("lockprobe-{}", std::process::id())).unwrap();
+        assert!(!RunLock::is_held(&run));
+        let held = RunLock::take(&run).unwrap();
+        assert!(RunLock::is_held(&run));
+        // The probe left it alone: a second launcher is still refused.
+        assert!(RunLock::take(&run).is_err());
+        drop(held);
+        assert!(!RunLock::is_held(&run));
+        drop(RunLock::take(&run).unwrap());
     }
 }

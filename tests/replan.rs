@@ -1,0 +1,160 @@
+//! Replanning in the running stack: scheduled (`slosh run --retarget`,
+//! deterministic, equal to the in-process loop) and live (`slosh retarget`
+//! while the realtime loop runs). Judged on where the container ends.
+
+use std::process::{Command, Output};
+use std::time::{Duration, Instant};
+
+use serde_json::Value;
+use slosh_control::{sim, CbfForm, Law};
+use slosh_integration::*;
+use slosh_plan::replan::{plan_retargets, Retarget};
+use slosh_reference::Schedule;
+use slosh_scenario::Scenario;
+
+fn sec43() -> String {
+    scenario("sec43").display().to_string()
+}
+
+fn f(v: &Value) -> f64 {
+    v.as_f64().unwrap_or_else(|| panic!("not a number: {v}"))
+}
+
+fn distance_to(v: &Value, goal: [f64; 2]) -> f64 {
+    (f(&v["x_final"][2]) - goal[0]).hypot(f(&v["x_final"][3]) - goal[1])
+}
+
+fn read(out: &std::path::Path, name: &str) -> Value {
+    serde_json::from_str(&std::fs::read_to_string(out.join(name)).unwrap()).unwrap()
+}
+
+#[test]
+fn a_scheduled_retarget_in_lockstep_equals_the_in_process_loop() {
+    let _serial = serial();
+    let run = run_name("rtls");
+    let out = scratch("rtls");
+    let r = slosh_run_json(
+        &[
+            &sec43(),
+            "--mode",
+            "lockstep",
+            "--retarget",
+            "9,4@3",
+            "--run",
+            &run,
+            "--out",
+            &out.display().to_string(),
+            "--json",
+        ],
+        Duration::from_secs(180),
+    );
+    let s = Scenario::load(scenario("sec43")).unwrap();
+    let plan = slosh_plan::plan_scenario(&s).unwrap();
+    let rt: Retarget = "9,4@3".parse().unwrap();
+    let (plans, _) = plan_retargets(&s, &plan.trajectory, 1e-3, &[rt]);
+    let mut schedule = Schedule::new(plan.trajectory);
+    for p in plans {
+        schedule.offer(p.trajectory, 0.0).unwrap();
+    }
+    let g = sim::run(
+        &s,
+        &schedule,
+        Law::Tsmc,
+        Some(CbfForm::ClosedForm),
+        s.disturbance.seed,
+    )
+    .unwrap();
+    for i in 0..8 {
+        assert_eq!(f(&r["x_final"][i]), g.x_final[i], "x_final[{i}]");
+    }
+    assert_eq!(r["cycles"].as_u64(), Some(g.steps as u64));
+    assert!(distance_to(&r, [9.0, 4.0]) <= 0.020);
+    let rp = &r["replans"][0];
+    assert_eq!(rp["accepted"], true);
+    let k = rp["switch_cycle"].as_u64().unwrap();
+    assert!((3000..3200).contains(&k), "switch cycle {k}");
+    // Every stage took the replan, none late.
+    for p in ["plant.json", "safety.json", "controller-1.json"] {
+        let st = read(&out, p);
+        assert_eq!(st["plans"]["replans"], 1, "{p}: {}", st["plans"]);
+        assert_eq!(st["plans"]["late"], 0, "{p}");
+    }
+}
+
+fn retarget(run: &str, args: &[&str]) -> Output {
+    // The run may still be starting (its lock not yet taken): exit 2.
+    let t0 = Instant::now();
+    loop {
+        let o = Command::new(bin("slosh"))
+            .args(["retarget", "--run", run, "--json"])
+            .args(args)
+            .output()
+            .unwrap();
+        let not_yet = o.status.code() == Some(2)
+            && String::from_utf8_lossy(&o.stderr).contains("is not running");
+        if !not_yet || t0.elapsed() > Duration::from_secs(60) {
+            return o;
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+}
+
+#[test]
+fn a_live_retarget_mid_move_ends_at_the_new_goal_and_bad_ones_leave_the_plan() {
+    let _serial = serial();
+    let run = run_name("rtlive");
+    let out = scratch("rtlive");
+    let child = spawn_slosh_run(&[
+        &sec43(),
+        "--run",
+        &run,
+        "--out",
+        &out.display().to_string(),
+        "--json",
+    ]);
+    // Refused, the old plan goes on: a goal inside the obstacle, and a lead
+    // shorter than the planner's 20 ms guard.
+    let inside = retarget(&run, &["--goal", "1.5,3"]);
+    assert_eq!(inside.status.code(), Some(3), "{inside:?}");
+    let v: Value = serde_json::from_slice(&inside.stdout).unwrap();
+    assert_eq!(v["accepted"], false);
+    assert!(
+        v["reason"]
+            .as_str()
+            .unwrap()
+            .contains("goal inside obstacle"),
+        "{v}"
+    );
+    // The loop is running by now (START follows READY within 0.1 s).
+    std::thread::sleep(Duration::from_millis(1500));
+    let late = retarget(&run, &["--goal", "9,4", "--lead", "0.001"]);
+    assert_eq!(late.status.code(), Some(3));
+    let v: Value = serde_json::from_slice(&late.stdout).unwrap();
+    assert!(v["reason"].as_str().unwrap().starts_with("late"), "{v}");
+    // Taken: while the container moves.
+    let ok = retarget(&run, &["--goal", "9,4"]);
+    assert_eq!(
+        ok.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&ok.stderr)
+    );
+    let v: Value = serde_json::from_slice(&ok.stdout).unwrap();
+    let t_s = f(&v["t_s"]);
+    let o = wait_output(child, Duration::from_secs(120), "slosh run");
+    let r = finished(&o, &[]).expect("run JSON");
+    assert!(t_s < f(&r["t_f"]) - 2.0, "switch at {t_s} s: not mid-move");
+    assert!(
+        distance_to(&r, [9.0, 4.0]) <= 0.020,
+        "x_final {}",
+        r["x_final"]
+    );
+    assert!(f(&r["max_eta"]) <= f(&r["eta_max"]));
+    let replans = r["replans"].as_array().unwrap();
+    let accepted: Vec<&Value> = replans.iter().filter(|p| p["accepted"] == true).collect();
+    assert_eq!((replans.len(), accepted.len()), (3, 1), "{replans:?}");
+    assert!(f(&accepted[0]["latency_ms"]) > 0.0);
+    for p in ["plant.json", "safety.json", "controller-1.json"] {
+        assert_eq!(read(&out, p)["plans"]["replans"], 1, "{p}");
+    }
+}
