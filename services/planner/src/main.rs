@@ -113,7 +113,8 @@ fn run(args: Args) -> Result<(), ProcError> {
             if id.has_event_from(&g_req) {
                 requests.clear_events();
                 while let Some(req) = requests.next() {
-                    if req.kind != replan_kind::REQUEST {
+                    // A tool repeats its request until answered: once each.
+                    if req.kind != replan_kind::REQUEST || book.answered(req.request) {
                         continue;
                     }
                     let answer = match book.request(&req, &mut now, &traj_pub) {

@@ -102,6 +102,11 @@ impl Replans {
         Ok(())
     }
 
+    /// Whether request `id` has been answered already.
+    pub fn answered(&self, id: u64) -> bool {
+        self.records.iter().any(|r| r.request == id)
+    }
+
     /// Answer a live request; `loop_t` reads the loop's time now (s).
     pub fn request(
         &mut self,

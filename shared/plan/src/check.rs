@@ -56,3 +56,22 @@ pub fn peaks_between(
     }
     p
 }
+
+/// Smallest margin (m) by which the container, radius `radius`, stays inside
+/// `w` over [t_begin, t_end], sampled every `dt`; negative: it leaves.
+pub fn workspace_margin(
+    r: &impl Reference,
+    t_begin: f64,
+    t_end: f64,
+    dt: f64,
+    w: &slosh_scenario::Workspace,
+    radius: f64,
+) -> f64 {
+    let n = (((t_end - t_begin) / dt).ceil() as usize).max(1);
+    (0..=n)
+        .map(|i| {
+            let q = r.at((t_begin + i as f64 * dt).min(t_end)).q;
+            w.margin(Point { x: q[2], y: q[3] }, radius)
+        })
+        .fold(f64::INFINITY, f64::min)
+}

@@ -213,9 +213,19 @@ impl Inflated {
 }
 
 /// Shortest collision-free polyline from `a` to `b` around the obstacles
-/// (visibility graph on rings `extra` outside them, Dijkstra). `None` if the
-/// goal is walled off.
-pub fn visibility_path(a: P2, b: P2, obs: &[Inflated], extra: f64) -> Option<Vec<P2>> {
+/// (visibility graph on rings `extra` outside them, Dijkstra), through
+/// points inside `bounds` ([x_min, x_max, y_min, y_max]) if given. `None` if
+/// the goal is walled off.
+pub fn visibility_path(
+    a: P2,
+    b: P2,
+    obs: &[Inflated],
+    extra: f64,
+    bounds: Option<[f64; 4]>,
+) -> Option<Vec<P2>> {
+    let inside = |p: P2| {
+        bounds.is_none_or(|[x0, x1, y0, y1]| p[0] >= x0 && p[0] <= x1 && p[1] >= y0 && p[1] <= y1)
+    };
     // A start already close to an obstacle (a replan from a plan that hugs
     // it) may leave along edges that come no closer than it already is.
     let clear = |p: P2, q: P2| {
@@ -234,7 +244,7 @@ pub fn visibility_path(a: P2, b: P2, obs: &[Inflated], extra: f64) -> Option<Vec
     let mut nodes = vec![a, b];
     for o in obs {
         for p in o.ring(extra) {
-            if obs.iter().all(|q| q.clearance(p) > 0.75 * extra) {
+            if inside(p) && obs.iter().all(|q| q.clearance(p) > 0.75 * extra) {
                 nodes.push(p);
             }
         }

@@ -102,6 +102,9 @@ pub struct Plan {
     pub infeasible_because: Vec<String>,
     /// Peaks of the dense check.
     pub peaks: check::Peaks,
+    /// Smallest margin of the container inside `limits.workspace` (m),
+    /// dense check at 1 ms; `None` without a workspace.
+    pub workspace_margin: Option<f64>,
     /// SOCPs solved (0 for r2r).
     pub socp_solves: usize,
     /// Minimum time only: the optimum T of the stated problem (2.64) on the
@@ -147,6 +150,27 @@ pub(crate) fn broken_limits(pk: &check::Peaks, s: &Scenario) -> Vec<String> {
         ));
     }
     v
+}
+
+/// The plan's margin inside `limits.workspace` over [t_begin, t_end] (None
+/// without one), and the broken limit if it leaves it.
+pub(crate) fn workspace_check(
+    s: &Scenario,
+    r: &impl slosh_model::Reference,
+    t_begin: f64,
+    t_end: f64,
+) -> (Option<f64>, Option<String>) {
+    let Some(w) = s.limits.workspace else {
+        return (None, None);
+    };
+    let m = check::workspace_margin(r, t_begin, t_end, 1e-3, &w, s.model.radius);
+    let broken = (m < -1e-9).then(|| {
+        format!(
+            "the container leaves limits.workspace by {:.1} mm",
+            -m * 1e3
+        )
+    });
+    (Some(m), broken)
 }
 
 /// Relative margin the true-η̄ guard keeps below η̄max.
@@ -251,7 +275,10 @@ pub fn plan_scenario_with(s: &Scenario, opts: &timeopt::ToOptions) -> Result<Pla
     let run = sim::simulate_trajectory(&params, &traj, 2.0, 1e-4)?;
     let max_eta_true = run.iter().map(|r| r.eta).fold(0.0, f64::max);
     let pk = check::peaks(&*traj, 1e-3, &s.obstacles, inflate);
-    let broken = broken_limits(&pk, s);
+    let mut broken = broken_limits(&pk, s);
+    let (workspace_margin, outside) =
+        workspace_check(s, &*traj, 0.0, slosh_model::Reference::duration(&*traj));
+    broken.extend(outside);
     let feasible = broken.is_empty();
     Ok(Plan {
         t_f: traj.t_f,
@@ -264,6 +291,7 @@ pub fn plan_scenario_with(s: &Scenario, opts: &timeopt::ToOptions) -> Result<Pla
         feasible,
         infeasible_because: broken,
         peaks: pk,
+        workspace_margin,
         socp_solves: solves,
         t_f_nominal,
         eta_guard,
@@ -282,6 +310,15 @@ fn positive_time(t_f: f64) -> Result<(), PlanError> {
 }
 
 pub(crate) fn check_endpoints(s: &Scenario, inflate: f64) -> Result<(), PlanError> {
+    if let Some(w) = s.limits.workspace {
+        let m = w.margin(s.goal, s.model.radius);
+        if m < 0.0 {
+            return Err(PlanError::GoalUnreachable(format!(
+                "goal ({}, {}) puts the container {:.3} m outside limits.workspace",
+                s.goal.x, s.goal.y, -m
+            )));
+        }
+    }
     for (i, o) in s.obstacles.iter().enumerate() {
         let c = o.clearance(s.start, inflate);
         if c <= 0.0 {

@@ -183,6 +183,9 @@ pub fn largest_cycle_du(tr: &Trajectory, dt: f64) -> f64 {
     du
 }
 
+/// Time between the points of the momentum path (s).
+const MOMENTUM_DT: f64 = 0.02;
+
 /// Where the old plan goes from t_s for as long as braking at u_max would
 /// take (capped at its end), stopping short of any added obstacle: the first
 /// guess starts along it, so the first keep-out half-planes agree with the
@@ -207,7 +210,7 @@ fn momentum_path(
             break;
         }
         path.push([q[2], q[3]]);
-        t += 0.02;
+        t += MOMENTUM_DT;
     }
     path
 }
@@ -221,12 +224,34 @@ pub fn replan(
     r: &Retarget,
 ) -> Result<Plan, PlanError> {
     let t_start = Instant::now();
+    let mut t_s = switch_time(current, r.at);
+    // clarabel now and then stops on a NumericalError from one switch
+    // state; the old plan's next break is as good a start.
+    let mut tries = 0;
+    loop {
+        match replan_from(s, current, dt, r, t_s, t_start) {
+            Err(PlanError::Solver(_)) if tries < 2 && t_s < current.duration() => {
+                tries += 1;
+                t_s = switch_time(current, t_s + dt);
+            }
+            other => return other,
+        }
+    }
+}
+
+fn replan_from(
+    s: &Scenario,
+    current: &Trajectory,
+    dt: f64,
+    r: &Retarget,
+    t_s: f64,
+    t_start: Instant,
+) -> Result<Plan, PlanError> {
     let params = Params::from_config(&s.model).map_err(|e| PlanError::Invalid {
         field: "model",
         reason: e.to_string(),
     })?;
     let model = FlatModel::from_params(&params);
-    let t_s = switch_time(current, r.at);
     let (zx, zy) = current.flat_at(t_s);
     let from = [zx[0], zy[0]];
     let s2 = retargeted_scenario(s, from, r);
@@ -250,13 +275,16 @@ pub fn replan(
     }
     if moving {
         prob.guess_prefix = momentum_path(current, t_s, s2.limits.u_max, &r.obstacles, inflate);
+        prob.guess_prefix_dt = MOMENTUM_DT;
     }
     let sol = timeopt::min_time(&prob)?;
     let mut traj = sol.trajectory;
     traj.t0 = t_s;
     let solve_ms = t_start.elapsed().as_secs_f64() * 1e3;
     let pk = check::peaks_between(&*traj, t_s, traj.duration(), 1e-3, &s2.obstacles, inflate);
-    let broken = crate::broken_limits(&pk, &s2);
+    let mut broken = crate::broken_limits(&pk, &s2);
+    let (workspace_margin, outside) = crate::workspace_check(&s2, &*traj, t_s, traj.duration());
+    broken.extend(outside);
     Ok(Plan {
         t_f: traj.t_f,
         trajectory: traj,
@@ -268,6 +296,7 @@ pub fn replan(
         feasible: broken.is_empty(),
         infeasible_because: broken,
         peaks: pk,
+        workspace_margin,
         socp_solves: sol.solves,
         t_f_nominal: Some(sol.t_f),
         eta_guard: 1.0,

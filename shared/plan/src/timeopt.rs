@@ -103,13 +103,21 @@ pub struct ToProblem {
     pub eta_max: f64,
     /// Obstacles, grown.
     pub obstacles: Vec<Inflated>,
+    /// Where the container's centre may go: [x_min, x_max, y_min, y_max],
+    /// the workspace shrunk by the container radius.
+    pub workspace: Option<[f64; 4]>,
     /// Initial guess through this point, if any.
     pub via: Option<P2>,
     /// A replan's start: moving, not at rest (`None`: rest at `start`).
     pub initial: Option<Initial>,
     /// First guess: follow this polyline from `start` before heading for
-    /// the goal (a replan: where the old plan's momentum carries it).
+    /// the goal (a replan: where the old plan's momentum carries it), its
+    /// points `guess_prefix_dt` apart in time: the first guess's nodes on it
+    /// are placed by time, not by arc length, so the first keep-out
+    /// half-planes belong to where the container will be at each node.
     pub guess_prefix: Vec<P2>,
+    /// Time between the points of `guess_prefix` (s).
+    pub guess_prefix_dt: f64,
     /// Options.
     pub options: ToOptions,
 }
@@ -195,8 +203,13 @@ impl ToProblem {
                 .map(|o| Inflated::new(o, inflate))
                 .collect(),
             via: s.via.map(|p| [p.x, p.y]),
+            workspace: s.limits.workspace.map(|w| {
+                let r = s.model.radius;
+                [w.x_min + r, w.x_max - r, w.y_min + r, w.y_max - r]
+            }),
             initial: None,
             guess_prefix: Vec::new(),
+            guess_prefix_dt: 0.0,
             options,
         })
     }
@@ -508,6 +521,19 @@ impl<'a> Solver<'a> {
                 }
             }
         }
+        // Workspace: every node inside, by the bulge (a box is convex, so
+        // each chord is, and the curve departs from it by at most that).
+        if let Some([x0, x1, y0, y1]) = self.p.workspace {
+            let lim = [[x0, x1], [y0, y1]];
+            for k in 1..n {
+                for (a, [lo, hi]) in lim.into_iter().enumerate() {
+                    let e = self.combo(k, a, 0.0, 0);
+                    let neg: Lin = e.iter().map(|&(j, c)| (j, -c)).collect();
+                    ineq.row(&e, hi - bulge, 1.0 / self.sc[0]);
+                    ineq.row(&neg, -(lo + bulge), 1.0 / self.sc[0]);
+                }
+            }
+        }
         // η̄: (V ω² t, z̈_x, z̈_y) ∈ SOC, scaled by 1/S2.
         let mut soc = Block::default();
         let w2 = m.omega1 * m.omega1;
@@ -714,9 +740,13 @@ impl<'a> Solver<'a> {
             let tail = if obs.is_empty() {
                 vec![from, p.goal]
             } else {
-                geometry::visibility_path(from, p.goal, obs, extra).ok_or_else(|| {
-                    PlanError::GoalUnreachable("no collision-free path around the obstacles".into())
-                })?
+                geometry::visibility_path(from, p.goal, obs, extra, p.workspace).ok_or_else(
+                    || {
+                        PlanError::GoalUnreachable(
+                            "no collision-free path around the obstacles".into(),
+                        )
+                    },
+                )?
             };
             let mut path = vec![p.start];
             path.extend(p.guess_prefix.iter().copied().filter(|q| *q != p.start));
@@ -738,12 +768,61 @@ impl<'a> Solver<'a> {
             _ if obs.is_empty() => vec![p.start, p.goal],
             _ => {
                 let extra = 0.05f64.max(0.02 * obs.iter().map(|o| o.rho).fold(0.0, f64::max));
-                geometry::visibility_path(p.start, p.goal, obs, extra).ok_or_else(|| {
-                    PlanError::GoalUnreachable("no collision-free path around the obstacles".into())
-                })?
+                geometry::visibility_path(p.start, p.goal, obs, extra, p.workspace).ok_or_else(
+                    || {
+                        PlanError::GoalUnreachable(
+                            "no collision-free path around the obstacles".into(),
+                        )
+                    },
+                )?
             }
         };
         Ok(poly)
+    }
+
+    /// A first guess for T: bang-bang at the binding acceleration over a
+    /// path of length `len`, plus a sloshing period.
+    fn first_t_guess(&self, len: f64) -> f64 {
+        let m = self.p.model;
+        let a_eff = (m.omega1 * m.omega1 * self.vb).min(self.p.u_max[0].min(self.p.u_max[1]));
+        let vmin = self.p.v_max[0].min(self.p.v_max[1]);
+        let t_move = if (len * a_eff).sqrt() <= vmin {
+            2.0 * (len / a_eff).sqrt()
+        } else {
+            len / vmin + vmin / a_eff
+        };
+        t_move + 2.0 * std::f64::consts::PI / m.omega1
+    }
+
+    /// The N + 1 first-guess nodes for a replan over `t_guess`: on the
+    /// momentum prefix by time, then evenly along the rest of `poly`.
+    fn timed_guess(&self, poly: &[P2], t_guess: f64) -> Vec<P2> {
+        let pre = &self.p.guess_prefix;
+        let dt = self.p.guess_prefix_dt;
+        let pre_dur = dt * (pre.len() - 1) as f64;
+        // `poly` is the prefix (which starts at `start`), then the tail.
+        let tail = &poly[(pre.len() - 1).min(poly.len() - 1)..];
+        let rest = (t_guess - pre_dur).max(1e-9);
+        let n = self.n;
+        let on_tail = geometry::resample(tail, n);
+        (0..=n)
+            .map(|k| {
+                let t = t_guess * k as f64 / n as f64;
+                if t <= pre_dur {
+                    let f = t / dt;
+                    let i = (f.floor() as usize).min(pre.len() - 1);
+                    let j = (i + 1).min(pre.len() - 1);
+                    let w = f - i as f64;
+                    [
+                        pre[i][0] + w * (pre[j][0] - pre[i][0]),
+                        pre[i][1] + w * (pre[j][1] - pre[i][1]),
+                    ]
+                } else {
+                    let f = ((t - pre_dur) / rest).clamp(0.0, 1.0);
+                    on_tail[((f * n as f64).round() as usize).min(n)]
+                }
+            })
+            .collect()
     }
 
     fn run(
@@ -756,6 +835,10 @@ impl<'a> Solver<'a> {
         let warm = warm.filter(|w| w.positions.len() == self.n + 1);
         let mut planes = match warm {
             Some(w) => self.planes_for(&w.positions),
+            None if !self.p.guess_prefix.is_empty() && self.p.guess_prefix_dt > 0.0 => {
+                let t_guess = self.first_t_guess(len);
+                self.planes_for(&self.timed_guess(&poly, t_guess))
+            }
             None => self.planes_for(&geometry::resample(&poly, self.n)),
         };
         let mut pts = warm.map_or_else(Points::default, |w| w.pts.clone());
@@ -763,17 +846,7 @@ impl<'a> Solver<'a> {
         let margin = self.p.options.rho_margin;
         let target_hi = 1.0 - margin;
         let target_lo = 1.0 - 10.0 * margin;
-        // A first guess for T: bang-bang at the binding acceleration plus a sloshing period.
-        let a_eff = (m.omega1 * m.omega1 * self.vb).min(self.p.u_max[0].min(self.p.u_max[1]));
-        let vmin = self.p.v_max[0].min(self.p.v_max[1]);
-        let mut t_cur = fixed_t.unwrap_or_else(|| {
-            let t_move = if (len * a_eff).sqrt() <= vmin {
-                2.0 * (len / a_eff).sqrt()
-            } else {
-                len / vmin + vmin / a_eff
-            };
-            t_move + 2.0 * std::f64::consts::PI / m.omega1
-        });
+        let mut t_cur = fixed_t.unwrap_or_else(|| self.first_t_guess(len));
         let mut t_lower = 0.0f64;
         let mut last: Option<NodeSol> = None;
         let mut scp_iters = 0;
@@ -950,11 +1023,13 @@ impl<'a> Solver<'a> {
             if !(r.is_finite() && r > 0.0) {
                 return Err(PlanError::Solver(format!("epigraph value {r} at T = {t}")));
             }
+            let mut flat = false;
             if let Some((tp, rp)) = prev {
                 let s = (r.ln() - rp.ln()) / (t.ln() - tp.ln());
                 if s.is_finite() && s < -0.05 {
                     slope = s.clamp(-8.0, -0.3);
                 }
+                flat = s.abs() < 0.05;
             }
             prev = Some((t, r));
             if r <= hi {
@@ -996,6 +1071,14 @@ impl<'a> Solver<'a> {
                 let _ = rb;
             } else {
                 tn = tn.clamp(0.25 * t, 4.0 * t);
+                // ρ flat in T (a limit pinned by a replan's start, below
+                // `lo`) makes the secant crawl: step at least 2 % until
+                // bracketed.
+                if flat && r < lo {
+                    tn = tn.min(0.98 * t);
+                } else if flat && r > hi {
+                    tn = tn.max(1.02 * t);
+                }
             }
             if tn > 1e5 {
                 return Err(PlanError::LimitsContradictory(

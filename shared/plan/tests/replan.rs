@@ -160,14 +160,55 @@ fn a_new_goal_can_be_planned_from_anywhere_along_the_move() {
     let s = common::scenario("sec43.toml");
     let first = plan_scenario(&s).unwrap();
     let mut failed = Vec::new();
-    let mut at = 0.5;
-    while at < first.t_f - 0.5 {
+    // 0.25 s apart: the stretch past the rectangle's corner (2.5-3 s) is
+    // where a guess by arc length failed.
+    // 2.95 s: clarabel stops on a NumericalError from that switch state
+    // (the replan then starts from the next break).
+    let times = (2..(4.0 * first.t_f) as usize - 1).map(|i| i as f64 * 0.25);
+    for at in times.chain([2.95]) {
         match replan(&s, &first.trajectory, DT, &retarget([9.0, 4.0], at, vec![])) {
             Ok(p) if p.feasible => check_switch(&first.trajectory, &p.trajectory),
             Ok(p) => failed.push(format!("{at}: {:?}", p.infeasible_because)),
             Err(e) => failed.push(format!("{at}: {e}")),
         }
-        at += 0.5;
     }
     assert!(failed.is_empty(), "{failed:#?}");
+}
+
+#[test]
+fn the_workspace_holds_on_the_plan_and_on_a_replan() {
+    let mut s = common::scenario("sec43.toml");
+    // sec43's plan dips to y ≈ −0.59 below the rectangle: a floor at −0.45
+    // (container centre ≥ −0.4) cuts it.
+    let unbounded = plan_scenario(&s).unwrap();
+    s.limits.workspace = Some(slosh_scenario::Workspace {
+        x_min: -1.0,
+        x_max: 11.0,
+        y_min: -0.45,
+        y_max: 6.0,
+    });
+    let first = plan_scenario(&s).unwrap();
+    assert!(first.feasible, "{:?}", first.infeasible_because);
+    let m = first.workspace_margin.unwrap();
+    assert!(m >= 0.0, "margin {m}");
+    assert!(first.t_f > unbounded.t_f, "the floor costs time");
+    // A replan to a goal near the floor stays above it too.
+    let p = replan(
+        &s,
+        &first.trajectory,
+        DT,
+        &retarget([8.0, -0.3], 4.0, vec![]),
+    )
+    .unwrap();
+    assert!(p.feasible, "{:?}", p.infeasible_because);
+    assert!(p.workspace_margin.unwrap() >= 0.0);
+    // A goal outside is refused.
+    let e = replan(
+        &s,
+        &first.trajectory,
+        DT,
+        &retarget([8.0, -2.0], 4.0, vec![]),
+    )
+    .unwrap_err();
+    assert!(e.to_string().contains("outside limits.workspace"), "{e}");
 }

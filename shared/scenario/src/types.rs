@@ -77,6 +77,34 @@ pub struct Limits {
     /// Actuator bound the safety filter enforces on any command (m/s²);
     /// commands beyond it are vetoed. Defaults to 4 × u_max when 0.
     pub u_hard: f64,
+    /// The rig's travel: the whole container (its centre and radius R)
+    /// stays inside on every plan and replan. None: unbounded.
+    pub workspace: Option<Workspace>,
+}
+
+/// An axis-aligned region of the plane (m).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Workspace {
+    /// Left edge (m).
+    pub x_min: f64,
+    /// Right edge (m).
+    pub x_max: f64,
+    /// Bottom edge (m).
+    pub y_min: f64,
+    /// Top edge (m).
+    pub y_max: f64,
+}
+
+impl Workspace {
+    /// How far a disc of radius `r` centred at `p` stays inside (m);
+    /// negative: that far outside.
+    pub fn margin(&self, p: Point, r: f64) -> f64 {
+        (p.x - self.x_min - r)
+            .min(self.x_max - r - p.x)
+            .min(p.y - self.y_min - r)
+            .min(self.y_max - r - p.y)
+    }
 }
 
 impl Default for Limits {
@@ -86,6 +114,7 @@ impl Default for Limits {
             v_max: [3.0, 3.0],
             eta_max: 0.0025,
             u_hard: 0.0,
+            workspace: None,
         }
     }
 }

@@ -236,6 +236,28 @@ pub(crate) fn validate_rest(s: &Scenario, _p: &slosh_model::Params) -> Result<()
         ));
     }
 
+    if let Some(w) = l.workspace {
+        for (f, v) in [
+            ("x_min", w.x_min),
+            ("x_max", w.x_max),
+            ("y_min", w.y_min),
+            ("y_max", w.y_max),
+        ] {
+            finite(&format!("limits.workspace.{f}"), v)?;
+        }
+        let d = 2.0 * s.model.radius;
+        if w.x_max - w.x_min <= d || w.y_max - w.y_min <= d {
+            return Err(bad(
+                "limits.workspace",
+                format!(
+                    "must be wider and taller than the container ({d} m across), got {} x {} m",
+                    w.x_max - w.x_min,
+                    w.y_max - w.y_min
+                ),
+            ));
+        }
+    }
+
     // Planner (before the task: the inflation uses the margin).
     let pl = &s.planner;
     if !(10..=2000).contains(&pl.segments) {
@@ -317,6 +339,18 @@ pub(crate) fn validate_rest(s: &Scenario, _p: &slosh_model::Params) -> Result<()
     }
     let inflate = s.obstacle_inflation();
     for (name, p) in points {
+        if let Some(w) = l.workspace {
+            let m = w.margin(p, s.model.radius);
+            if m < 0.0 {
+                return Err(bad(
+                    name,
+                    format!(
+                        "({}, {}) puts the container (radius {} m) {:.3} m outside limits.workspace",
+                        p.x, p.y, s.model.radius, -m
+                    ),
+                ));
+            }
+        }
         for (i, o) in s.obstacles.iter().enumerate() {
             let c = o.clearance(p, inflate);
             if c <= 0.0 {

@@ -509,3 +509,43 @@ fn shipped_scenarios_match_the_thesis() {
     assert!(s44.disturbance.sigma > 0.0 && s44.disturbance.mismatch);
     assert_eq!(s44.limits.eta_max, 0.01);
 }
+
+#[test]
+fn the_workspace_is_validated_and_holds_start_goal_and_via() {
+    let ws = |x0: f64, x1: f64, y0: f64, y1: f64| {
+        with(&format!(
+            "[limits]\nworkspace = {{ x_min = {x0}, x_max = {x1}, y_min = {y0}, y_max = {y1} }}"
+        ))
+    };
+    let s = Scenario::from_toml(&ws(-1.0, 11.0, -1.0, 6.0), "t.toml").unwrap();
+    assert_eq!(s.limits.workspace.unwrap().y_max, 6.0);
+    check(
+        &ws(0.0, 0.05, -1.0, 6.0),
+        "limits.workspace",
+        "wider and taller",
+    );
+    // The goal (10, 2) with the container's 0.05 m radius needs x_max >= 10.05.
+    check(
+        &ws(-1.0, 10.02, -1.0, 6.0),
+        "goal",
+        "outside limits.workspace",
+    );
+    check(
+        &ws(0.01, 11.0, -1.0, 6.0),
+        "start",
+        "outside limits.workspace",
+    );
+    check(
+        &format!(
+            "via = {{ x = 5.0, y = 7.0 }}\n{}",
+            ws(-1.0, 11.0, -1.0, 6.0)
+        ),
+        "via",
+        "outside limits.workspace",
+    );
+    check(
+        &with("[limits]\nworkspace = { x_min = -1.0, x_max = 11.0, y_min = -1.0 }"),
+        "limits.workspace.y_max",
+        "missing",
+    );
+}

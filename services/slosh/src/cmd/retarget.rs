@@ -76,15 +76,26 @@ pub fn run(a: Args) -> Result<(), CliError> {
     let req = ReplanMsg::request(id, a.goal, &a.obstacles, a.lead.unwrap_or(0.0))
         .map_err(|e| CliError::Input(format!("--obstacle: {e}")))?;
     let sent = now_ns();
-    requests
-        .send(ReplanMsg {
-            stamp_ns: sent,
-            ..req
-        })
-        .map_err(|e| CliError::Failed(format!("replan request: {e}")))?;
+    let req = ReplanMsg {
+        stamp_ns: sent,
+        ..req
+    };
+    let send = |m: &ReplanMsg| {
+        requests
+            .send(*m)
+            .map_err(|e| CliError::Failed(format!("replan request: {e}")))
+    };
+    send(&req)?;
     let t0 = Instant::now();
     let limit = Duration::from_secs_f64(a.timeout);
+    let mut last_send = Instant::now();
     let answer = loop {
+        // A planner still starting has no subscriber yet (the sample is
+        // lost): send again until answered; it answers an id once.
+        if last_send.elapsed() > Duration::from_millis(250) {
+            send(&req)?;
+            last_send = Instant::now();
+        }
         if let Some(m) = std::iter::from_fn(|| answers.next())
             .find(|m| m.request == id && m.kind != replan_kind::REQUEST)
         {
