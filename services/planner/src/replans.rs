@@ -8,7 +8,7 @@ use slosh_node::report::ReplanRecord;
 use slosh_node::ProcError;
 use slosh_plan::replan::{plan_retargets, replan_judged, retargeted_scenario, Retarget};
 use slosh_plan::Trajectory;
-use slosh_reference::Schedule;
+use slosh_reference::{first_cycle_at, Schedule};
 use slosh_scenario::Scenario;
 use slosh_wire::{replan_kind, Pub, ReplanMsg, TrajectorySample};
 
@@ -25,16 +25,6 @@ pub struct Replans {
     seq: u64,
     /// One record per request, in order.
     pub records: Vec<ReplanRecord>,
-}
-
-fn cycle_of(t: f64, dt: f64) -> u64 {
-    // The first cycle k with k·dt ≥ t (the stages compare t_k = k·dt with t0).
-    let k = (t / dt).ceil().max(0.0) as u64;
-    if k > 0 && (k - 1) as f64 * dt >= t {
-        k - 1
-    } else {
-        k
-    }
 }
 
 impl Replans {
@@ -56,7 +46,7 @@ impl Replans {
         request: u64,
     ) -> Result<u64, ProcError> {
         self.seq += 1;
-        let k = cycle_of(tr.t0, self.dt);
+        let k = first_cycle_at(tr.t0, self.dt);
         out.send_trajectory(self.seq, k, request, &tr)
             .map_err(|e| ProcError::Failed(format!("trajectory: {e}")))?;
         let t0 = tr.t0;

@@ -21,7 +21,7 @@ pub mod schedule;
 pub mod trajectory;
 
 pub use flat::{FlatDerivs, FlatModel};
-pub use schedule::{Schedule, ScheduleError, SCHEDULE_CAPACITY};
+pub use schedule::{first_cycle_at, Schedule, ScheduleError, SCHEDULE_CAPACITY};
 pub use trajectory::{Trajectory, TrajectoryData, MAX_SEGMENTS};
 
 /// Why a trajectory could not be built or was refused. One line each.

@@ -7,6 +7,17 @@ use slosh_model::{RefPoint, Reference};
 
 use crate::Trajectory;
 
+/// The first cycle on a plan starting at `t0` in a loop of period `dt`:
+/// the first k with t_k = k·dt ≥ t0, the rule [`Schedule::plan_at`] applies.
+pub fn first_cycle_at(t0: f64, dt: f64) -> u64 {
+    let k = (t0 / dt).ceil().max(0.0) as u64;
+    if k > 0 && (k - 1) as f64 * dt >= t0 {
+        k - 1
+    } else {
+        k
+    }
+}
+
 /// Plans held at once: the one in force and replans waiting for their t0.
 pub const SCHEDULE_CAPACITY: usize = 4;
 
@@ -133,6 +144,16 @@ mod tests {
         assert_eq!(s.len(), 2, "the first plan retired at 3.5 s");
         assert_eq!([3.9, 4.0, 6.5].map(|t| goal_at(&s, t)), [2.0, 4.0, 4.0]);
         assert_eq!(s.last().goal[0], 4.0);
+    }
+
+    #[test]
+    fn the_first_cycle_on_a_plan_is_the_first_at_or_after_its_t0() {
+        let dt = 1e-3;
+        for (t0, k) in [(0.0, 0), (3.0, 3000), (3.0445, 3045), (2.9999, 3000)] {
+            let got = first_cycle_at(t0, dt);
+            assert_eq!(got, k, "t0 {t0}");
+            assert!(got as f64 * dt >= t0 && (got == 0 || (got - 1) as f64 * dt < t0));
+        }
     }
 
     #[test]
