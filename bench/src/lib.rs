@@ -25,3 +25,9 @@ pub fn median_p90(samples_ms: &[f64]) -> (f64, f64) {
         h.value_at_quantile(0.9) as f64 / 1e3,
     )
 }
+
+pub mod hop;
+pub mod loopbench;
+pub mod place;
+pub mod plot;
+pub mod table;

@@ -1,0 +1,512 @@
+//! `slosh-bench loop`: the four-stage loop with the real algorithms over
+//! three transports, interleaved in short blocks so all three see the same
+//! machine: (a) one process, plain calls; (b) iceoryx2 between processes;
+//! (c) Unix domain sockets between the same processes.
+//!
+//! This process is the plant: it wakes at every 1 ms deadline, sends
+//! Measurement{k} round the chain of the transport whose block it is and
+//! times until Actuation{k} is back (the end-to-end latency). A cycle whose
+//! actuation arrives after the next deadline is a deadline miss. Every
+//! transport has its own plant and stages, so each runs its own move;
+//! a finished move starts again from rest (that cycle is not timed).
+
+pub mod child;
+pub mod frame;
+pub mod stages;
+pub mod transport;
+
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::Duration;
+
+use serde_json::{json, Value};
+use slosh_control::cbf::CbfForm;
+use slosh_control::sim::run_steps;
+use slosh_control::stages::{make_plant, PlantStage};
+use slosh_control::Law;
+use slosh_model::{Input, Reference};
+use slosh_node::clock::{now_ns, sleep_until, SleepMode};
+use slosh_node::stats::{Latency, Summary};
+use slosh_wire::{Actuation, Chain as Stamps, Measurement};
+
+use crate::place::Placement;
+use frame::{Frame, RESET, STOP};
+use stages::{Chain, Role, Setup};
+use transport::{iox_node, Hop, IoxHop, IoxRx, IoxTx, Transport, UdsHop};
+
+/// Arguments of `slosh-bench loop`.
+#[derive(Debug, clap::Args)]
+pub struct LoopArgs {
+    /// Seconds of measurement (all transports together).
+    #[arg(long, default_value_t = 60.0)]
+    pub secs: f64,
+    /// Length of one block (s); the transports take turns.
+    #[arg(long, default_value_t = 2.0)]
+    pub block: f64,
+    /// Keep the other core busy with a spinning thread.
+    #[arg(long)]
+    pub hog: bool,
+    /// CPU of the hog.
+    #[arg(long, default_value_t = 0)]
+    pub hog_cpu: usize,
+    /// Scenario of the move.
+    #[arg(long, default_value = "deploy/scenarios/sec43.toml")]
+    pub scenario: PathBuf,
+    /// Controller law.
+    #[arg(long, default_value = "tsmc")]
+    pub law: Law,
+    /// CBF form.
+    #[arg(long, default_value = "closed-form")]
+    pub cbf: CbfForm,
+    /// Skip the payload sweep.
+    #[arg(long)]
+    pub no_sweep: bool,
+    /// Print one JSON object instead of the tables.
+    #[arg(long)]
+    pub json: bool,
+    /// Directory for the .hgrm files, the PNG and the JSON (default
+    /// target/slosh-bench/loop-idle or loop-hog).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Where this process runs.
+    #[command(flatten)]
+    pub place: Placement,
+}
+
+/// The plant's side of one transport: its own plant, its hop, its figures.
+struct Lane {
+    transport: Transport,
+    hop: Box<dyn Hop>,
+    plant: PlantStage,
+    k: u64,
+    prev: Actuation,
+    all: Latency,
+    blocks: Vec<Latency>,
+    misses: u64,
+    lost: u64,
+    moves: u64,
+    /// Where the time goes: the hops and stages of every timed cycle.
+    spans: [Latency; 7],
+}
+
+/// Names of [`Lane::spans`], in chain order.
+const SPANS: [&str; 7] = [
+    "plant_to_eso",
+    "eso",
+    "eso_to_controller",
+    "controller",
+    "controller_to_safety",
+    "safety",
+    "safety_to_plant",
+];
+
+/// The in-process transport: the three stages called in turn.
+struct InProcess {
+    chain: Chain,
+    setup: Setup,
+    pending: Option<Frame>,
+}
+
+impl Hop for InProcess {
+    fn send(&mut self, f: &Frame) -> Result<(), String> {
+        let mut f = *f;
+        if f.flags & RESET != 0 {
+            self.chain = Chain::new(&self.setup)?;
+        } else if f.flags & STOP == 0 {
+            self.chain.step(&mut f, &self.setup);
+        }
+        self.pending = Some(f);
+        Ok(())
+    }
+
+    fn recv(&mut self) -> Result<Option<Frame>, String> {
+        Ok(self.pending.take())
+    }
+}
+
+/// A receive gives up after this long (a lost frame, counted).
+const RECV_TIMEOUT: Duration = Duration::from_millis(200);
+
+/// The stage processes of one transport.
+struct Children(Vec<Child>);
+
+impl Drop for Children {
+    fn drop(&mut self) {
+        for c in &mut self.0 {
+            if matches!(c.try_wait(), Ok(None)) {
+                let _ = c.kill();
+            }
+            let _ = c.wait();
+        }
+    }
+}
+
+fn spawn_stages(
+    a: &LoopArgs,
+    t: Transport,
+    name: &str,
+    dir: Option<&Path>,
+) -> Result<Children, String> {
+    let exe = std::env::current_exe().map_err(|e| e.to_string())?;
+    let mut kids = Children(Vec::new());
+    for role in Role::CHAIN {
+        let mut cmd = Command::new(&exe);
+        cmd.arg("stage")
+            .args(["--role", role.name()])
+            .args([
+                "--transport",
+                if t == Transport::Uds {
+                    "uds"
+                } else {
+                    "iceoryx2"
+                },
+            ])
+            .args(["--name", name])
+            .arg("--scenario")
+            .arg(&a.scenario)
+            .args(["--law", a.law.name()])
+            .args(["--cbf", a.cbf.name()])
+            .args(a.place.args())
+            .stdout(Stdio::piped());
+        if let Some(d) = dir {
+            cmd.arg("--dir").arg(d);
+        }
+        kids.0
+            .push(cmd.spawn().map_err(|e| format!("spawn stage: {e}"))?);
+    }
+    Ok(kids)
+}
+
+/// Wait until every stage process has said it is ready.
+fn wait_ready(kids: &mut Children) -> Result<(), String> {
+    for c in &mut kids.0 {
+        let out = c.stdout.take().ok_or("stage stdout")?;
+        let mut line = String::new();
+        BufReader::new(out)
+            .read_line(&mut line)
+            .map_err(|e| e.to_string())?;
+        if line.trim() != "ready" {
+            return Err("a stage process failed to start (see its error above)".into());
+        }
+    }
+    Ok(())
+}
+
+fn new_lane(t: Transport, hop: Box<dyn Hop>, setup: &Setup) -> Result<Lane, String> {
+    Ok(Lane {
+        transport: t,
+        hop,
+        plant: make_plant(&setup.scenario, 1, &*setup.reference).map_err(|e| e.to_string())?,
+        k: 0,
+        prev: Actuation::default(),
+        all: Latency::new(),
+        blocks: Vec::new(),
+        misses: 0,
+        lost: 0,
+        moves: 0,
+        spans: Default::default(),
+    })
+}
+
+/// Send `f` round the lane's chain and wait for it to come back.
+fn round_trip(lane: &mut Lane, f: &Frame) -> Result<Option<Frame>, String> {
+    lane.hop.send(f)?;
+    loop {
+        match lane.hop.recv()? {
+            Some(b) if b.seq == f.seq && b.flags == f.flags => return Ok(Some(b)),
+            Some(_) => continue, // an older frame that came back late
+            None => return Ok(None),
+        }
+    }
+}
+
+/// Start the lane's move again from rest (not timed).
+fn restart_move(lane: &mut Lane, setup: &Setup) -> Result<(), String> {
+    let f = Frame {
+        seq: u64::MAX,
+        flags: RESET,
+        ..Default::default()
+    };
+    round_trip(lane, &f)?.ok_or("a stage did not answer the reset")?;
+    lane.plant = make_plant(&setup.scenario, 1, &*setup.reference).map_err(|e| e.to_string())?;
+    lane.k = 0;
+    lane.prev = Actuation::default();
+    lane.moves += 1;
+    Ok(())
+}
+
+/// One block of `cycles` cycles of `lane` at the period; `timed` false for
+/// the warm-up.
+fn run_block(
+    lane: &mut Lane,
+    setup: &Setup,
+    cycles: u64,
+    timed: bool,
+    timer: &mut Latency,
+) -> Result<(), String> {
+    let period = (1e9 / setup.scenario.loop_.rate_hz).round() as u64;
+    let n = run_steps(&setup.scenario, setup.reference.duration()) as u64;
+    let dt = setup.dt();
+    let mut block = Latency::new();
+    let mut deadline = now_ns() + period;
+    for _ in 0..cycles {
+        if lane.k >= n {
+            restart_move(lane, setup)?;
+            deadline = now_ns() + period;
+        }
+        sleep_until(deadline, SleepMode::Sleep);
+        let woke = now_ns();
+        let k = lane.k;
+        let q = lane.plant.plant.measure();
+        let mut f = Frame {
+            seq: k,
+            flags: 0,
+            m: Measurement {
+                seq: k,
+                t: k as f64 * dt,
+                q: q.into(),
+                u_applied: lane.prev.u,
+                deadline_ns: deadline,
+                chain: Stamps::default(),
+            },
+            a: lane.prev,
+            ..Default::default()
+        };
+        let t0 = now_ns();
+        f.m.chain.m_pub = t0;
+        let back = round_trip(lane, &f)?;
+        let t1 = now_ns();
+        match back {
+            Some(b) => {
+                if timed {
+                    timer.record(woke.saturating_sub(deadline));
+                    block.record(t1 - t0);
+                    lane.all.record(t1 - t0);
+                    if t1 > deadline + period {
+                        lane.misses += 1;
+                    }
+                    let c = &b.a.chain;
+                    let stamps = [
+                        c.m_pub, c.e_recv, c.e_pub, c.c_recv, c.c_pub, c.a_recv, c.a_pub, t1,
+                    ];
+                    for (i, span) in lane.spans.iter_mut().enumerate() {
+                        span.record_span(stamps[i], stamps[i + 1]);
+                    }
+                }
+                let u = Input::new(b.a.u[0], b.a.u[1]);
+                let d = lane.plant.noise.sample(k);
+                lane.plant.plant.step(u, d);
+                lane.prev = b.a;
+            }
+            None => {
+                if timed {
+                    lane.lost += 1;
+                    lane.misses += 1;
+                }
+            }
+        }
+        lane.k += 1;
+        deadline += period;
+        let now = now_ns();
+        if now > deadline {
+            // Overran a whole period: the next cycle starts at the next
+            // period boundary (the skipped one was a miss already).
+            deadline += (now - deadline).div_ceil(period) * period;
+        }
+    }
+    if timed {
+        lane.blocks.push(block);
+    }
+    Ok(())
+}
+
+fn stop_lane(lane: &mut Lane) {
+    let f = Frame {
+        seq: u64::MAX - 1,
+        flags: STOP,
+        ..Default::default()
+    };
+    let _ = round_trip(lane, &f);
+}
+
+/// Median, smallest and largest of per-round ratios.
+fn spread(mut r: Vec<f64>) -> Value {
+    r.retain(|v| v.is_finite());
+    if r.is_empty() {
+        return Value::Null;
+    }
+    r.sort_by(f64::total_cmp);
+    json!({
+        "median": r[r.len() / 2],
+        "min": r[0],
+        "max": r[r.len() - 1],
+        "rounds": r.len(),
+    })
+}
+
+/// Per-round ratios of `num` over `den` at quantile `q`.
+fn ratios(num: &Lane, den: &Lane, q: f64) -> Value {
+    let at = |l: &Latency| l.histogram().value_at_quantile(q) as f64;
+    spread(
+        num.blocks
+            .iter()
+            .zip(&den.blocks)
+            .map(|(a, b)| at(a) / at(b))
+            .collect(),
+    )
+}
+
+fn summary_json(s: &Summary) -> Value {
+    json!({
+        "p50": s.p50, "p90": s.p90, "p99": s.p99,
+        "p999": s.p999, "p9999": s.p9999, "max": s.max,
+    })
+}
+
+/// Run the benchmark; returns the JSON object (also written to `out`).
+pub fn run(a: LoopArgs) -> Result<Value, String> {
+    let setup = Setup::plan(&a.scenario, a.law, a.cbf)?;
+    let out = a.out.clone().unwrap_or_else(|| {
+        PathBuf::from(format!(
+            "target/slosh-bench/loop-{}",
+            if a.hog { "hog" } else { "idle" }
+        ))
+    });
+    std::fs::create_dir_all(&out).map_err(|e| format!("--out {}: {e}", out.display()))?;
+    let name = format!("bench{}", std::process::id());
+    // Socket files in a fresh private directory (no predictable /tmp path).
+    let sockets = tempfile::Builder::new()
+        .prefix("slosh-bench-")
+        .tempdir()
+        .map_err(|e| format!("socket directory: {e}"))?;
+
+    // The plant's ends are made first: the children connect to them.
+    let node = iox_node(&name, "plant")?;
+    let iox = IoxHop {
+        tx: IoxTx::new(&node, &name, 0)?,
+        rx: IoxRx::new(&node, &name, 3)?,
+        timeout: Some(RECV_TIMEOUT),
+    };
+    let plant_sock = std::os::unix::net::UnixListener::bind(sockets.path().join("plant.sock"))
+        .map_err(|e| format!("bind plant.sock: {e}"))?;
+    let mut iox_kids = spawn_stages(&a, Transport::Iceoryx2, &name, None)?;
+    let mut uds_kids = spawn_stages(&a, Transport::Uds, &name, Some(sockets.path()))?;
+    let uds = UdsHop::ring_bound(plant_sock, sockets.path(), "eso", Some(RECV_TIMEOUT))?;
+    wait_ready(&mut iox_kids)?;
+    wait_ready(&mut uds_kids)?;
+
+    let mut lanes = vec![
+        new_lane(
+            Transport::InProcess,
+            Box::new(InProcess {
+                chain: Chain::new(&setup)?,
+                setup: setup.clone(),
+                pending: None,
+            }),
+            &setup,
+        )?,
+        new_lane(Transport::Iceoryx2, Box::new(iox), &setup)?,
+        new_lane(Transport::Uds, Box::new(uds), &setup)?,
+    ];
+
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let hog = a.hog.then(|| crate::place::hog(a.hog_cpu, stop.clone()));
+    let refused = a.place.apply();
+    for r in &refused {
+        eprintln!("slosh-bench: placement refused: {r}");
+    }
+    let rate = setup.scenario.loop_.rate_hz;
+    let block_cycles = (a.block * rate).round().max(1.0) as u64;
+    let mut timers: Vec<Latency> = (0..3).map(|_| Latency::new()).collect();
+    // Warm-up: half a block each, not timed.
+    for (lane, timer) in lanes.iter_mut().zip(&mut timers) {
+        run_block(lane, &setup, block_cycles / 2, false, timer)?;
+    }
+    let rounds = ((a.secs / a.block / 3.0).round() as usize).max(1);
+    for _ in 0..rounds {
+        for (lane, timer) in lanes.iter_mut().zip(&mut timers) {
+            run_block(lane, &setup, block_cycles, true, timer)?;
+        }
+    }
+    let sweep = if a.no_sweep {
+        Value::Null
+    } else {
+        crate::hop::payload_sweep(&name, a.place)?
+    };
+    stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    if let Some(h) = hog {
+        let _ = h.join();
+    }
+    for lane in &mut lanes {
+        stop_lane(lane);
+    }
+    drop(iox_kids);
+    drop(uds_kids);
+
+    let mut transports = serde_json::Map::new();
+    for (lane, timer) in lanes.iter().zip(&timers) {
+        let s = lane.all.summary();
+        let key = lane.transport.key();
+        lane.all
+            .write_hgrm(&out.join(format!("{key}.hgrm")))
+            .map_err(|e| format!("{}: {e}", out.display()))?;
+        transports.insert(
+            key.into(),
+            json!({
+                "latency_us": summary_json(&s),
+                "deadline_misses": lane.misses,
+                "lost": lane.lost,
+                "cycles": s.count,
+                "moves_completed": lane.moves,
+                "plant_timer_late_us": summary_json(&timer.summary()),
+                "spans_us": SPANS.iter().zip(&lane.spans).map(|(n, l)| {
+                    let s = l.summary();
+                    (n.to_string(), json!({"p50": s.p50, "p99": s.p99}))
+                }).collect::<serde_json::Map<_, _>>(),
+                // The plant after the same number of cycles on every
+                // transport: equal bit for bit when every frame arrived intact.
+                "x_final": lane.plant.plant.state().iter().copied().collect::<Vec<f64>>(),
+            }),
+        );
+    }
+    let (inp, iox, uds) = (&lanes[0], &lanes[1], &lanes[2]);
+    let result = json!({
+        "scenario": a.scenario.display().to_string(),
+        "law": a.law.name(),
+        "cbf": a.cbf.name(),
+        "hog": a.hog,
+        "secs": a.secs,
+        "block_s": a.block,
+        "rate_hz": rate,
+        "placement": {"cpu": a.place.cpu, "fifo": a.place.fifo, "refused": refused},
+        "frame_bytes": std::mem::size_of::<Frame>(),
+        "transports": transports,
+        "ratios": {
+            "iceoryx2_over_uds": {"p50": ratios(iox, uds, 0.5), "p99": ratios(iox, uds, 0.99)},
+            "iceoryx2_over_in_process": {"p50": ratios(iox, inp, 0.5), "p99": ratios(iox, inp, 0.99)},
+        },
+        "payload_sweep": sweep,
+    });
+    crate::plot::percentiles(
+        &out.join("loop_percentiles.png"),
+        &format!(
+            "loop end-to-end latency, {}",
+            if a.hog {
+                "CPU hog on the other core"
+            } else {
+                "idle"
+            }
+        ),
+        &lanes
+            .iter()
+            .map(|l| (l.transport.key(), l.all.histogram()))
+            .collect::<Vec<_>>(),
+    )?;
+    std::fs::write(
+        out.join("loop.json"),
+        serde_json::to_string_pretty(&result).unwrap_or_default(),
+    )
+    .map_err(|e| format!("{}: {e}", out.display()))?;
+    Ok(result)
+}

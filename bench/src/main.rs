@@ -1,0 +1,57 @@
+//! slosh-bench: the loop over three transports (`loop`), the cost of one
+//! hop and of waking up (`hops`); `stage` and `hop-rx` are the child
+//! processes they start.
+
+use clap::{Parser, Subcommand};
+use serde_json::Value;
+
+use slosh_bench::{hop, loopbench};
+
+#[derive(Parser)]
+#[command(
+    name = "slosh-bench",
+    version,
+    about = "Latency benchmarks of the slosh stack"
+)]
+struct Cli {
+    #[command(subcommand)]
+    cmd: Cmd,
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// The four-stage loop in-process, over iceoryx2 and over UDS, interleaved.
+    Loop(loopbench::LoopArgs),
+    /// Per-hop latency: event wake-up against busy polling, same and cross core.
+    Hops(hop::HopsArgs),
+    /// (child) one stage of the loop in its own process.
+    #[command(hide = true)]
+    Stage(loopbench::child::StageArgs),
+    /// (child) the receiving end of one hop.
+    #[command(hide = true)]
+    HopRx(hop::RxArgs),
+}
+
+fn main() {
+    let r = match Cli::parse().cmd {
+        Cmd::Loop(a) => {
+            let json = a.json;
+            loopbench::run(a).map(|v| print(&v, json, slosh_bench::table::loop_table))
+        }
+        Cmd::Hops(a) => hop::hops(&a).map(|v| print(&v, a.json, slosh_bench::table::hops_table)),
+        Cmd::Stage(a) => loopbench::child::run(a),
+        Cmd::HopRx(a) => hop::run_rx(a),
+    };
+    if let Err(e) = r {
+        eprintln!("slosh-bench: {e}");
+        std::process::exit(1);
+    }
+}
+
+fn print(v: &Value, json: bool, table: fn(&Value) -> String) {
+    if json {
+        println!("{}", serde_json::to_string_pretty(v).unwrap_or_default());
+    } else {
+        print!("{}", table(v));
+    }
+}
