@@ -158,3 +158,74 @@ fn a_live_retarget_mid_move_ends_at_the_new_goal_and_bad_ones_leave_the_plan() {
         assert_eq!(read(&out, p)["plans"]["replans"], 1, "{p}");
     }
 }
+
+#[test]
+fn a_held_run_takes_a_new_move_after_the_first_ended_and_stops_on_sigint() {
+    let _serial = serial();
+    let run = run_name("hold");
+    let out = scratch("hold");
+    let scenario = Scenario::load(sec43()).unwrap();
+    let first_t_f = slosh_plan::plan_scenario(&scenario).unwrap().t_f;
+    // Without --hold the run would have ended here.
+    let first_end = first_t_f + scenario.loop_.settle_s;
+    let child = spawn_slosh_run(&[
+        &sec43(),
+        "--hold",
+        "--run",
+        &run,
+        "--out",
+        &out.display().to_string(),
+        "--json",
+    ]);
+    let pid = child.id() as i32;
+    // Wait for the loop (a probe answers once the run holds its lock), then
+    // past the first move's end and settling: the container rests at the goal.
+    let probe = retarget(&run, &["--goal", "1.5,3"]);
+    assert_eq!(probe.status.code(), Some(3), "{probe:?}");
+    std::thread::sleep(Duration::from_secs_f64(first_end + 1.5));
+    assert!(child_alive(pid), "a held run must outlive its first move");
+    let ok = retarget(&run, &["--goal", "9,3"]);
+    assert_eq!(
+        ok.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&ok.stderr)
+    );
+    let v: Value = serde_json::from_slice(&ok.stdout).unwrap();
+    let (t_s, t_end) = (f(&v["t_s"]), f(&v["t_end"]));
+    assert!(
+        t_s > first_end,
+        "the new move starts after the first ended ({t_s} s)"
+    );
+    // The answer comes about one lead before t_s: wait for the new move's
+    // end plus settling, then stop the service as systemd would.
+    std::thread::sleep(Duration::from_secs_f64(t_end - t_s + 3.0));
+    // SAFETY: plain kill(2) of our own child.
+    assert_eq!(unsafe { libc::kill(pid, libc::SIGINT) }, 0);
+    let o = wait_output(child, Duration::from_secs(30), "slosh run --hold");
+    let r = finished(&o, &[]).expect("run JSON");
+    assert!(
+        distance_to(&r, [9.0, 3.0]) <= 0.020,
+        "x_final {}",
+        r["x_final"]
+    );
+    assert!(f(&r["max_eta"]) <= f(&r["eta_max"]));
+    assert!(f(&r["final_error"]) <= 0.020, "{}", r["final_error"]);
+    let replans = r["replans"].as_array().unwrap();
+    assert_eq!(
+        replans.iter().filter(|p| p["accepted"] == true).count(),
+        1,
+        "{replans:?}"
+    );
+    // The loop ran past both moves: it was held, not ended by the plan.
+    assert!(f(&r["cycles"]) / 1000.0 > t_end, "{} cycles", r["cycles"]);
+}
+
+fn child_alive(pid: i32) -> bool {
+    // SAFETY: signal 0 only checks that the process exists.
+    let exists = unsafe { libc::kill(pid, 0) } == 0;
+    let zombie = std::fs::read_to_string(format!("/proc/{pid}/stat"))
+        .map(|s| s.contains(") Z "))
+        .unwrap_or(true);
+    exists && !zombie
+}

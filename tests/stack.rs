@@ -553,6 +553,14 @@ fn bad_options_exit_2_with_one_line() {
         (vec!["--affinity", "pump=0"], "unknown process 'pump'"),
         (vec!["--fifo", "120"], "--fifo"),
         (vec!["--duration", "0"], "--duration"),
+        (
+            vec!["--hold", "--mode", "lockstep"],
+            "--hold: only in realtime mode",
+        ),
+        (
+            vec!["--hold", "--duration", "5"],
+            "--hold: runs until stopped",
+        ),
         (vec!["--run", "bad/name"], "--run"),
         (vec!["--inject", "boom@10"], "--inject"),
         (vec!["--inject-swap", "nan@"], "--inject"),

@@ -42,6 +42,7 @@ fn main() {
         Cmd::Stage(a) => loopbench::child::run(a),
         Cmd::HopRx(a) => hop::run_rx(a),
     };
+    loopbench::transport::release_domains();
     if let Err(e) = r {
         eprintln!("slosh-bench: {e}");
         std::process::exit(1);

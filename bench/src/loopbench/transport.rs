@@ -50,15 +50,37 @@ pub trait Hop {
     fn recv(&mut self) -> Result<Option<Frame>, String>;
 }
 
-/// An iceoryx2 node of benchmark run `name`.
+/// The iceoryx2 domains (run names) this process has joined.
+static DOMAINS: std::sync::Mutex<Vec<String>> = std::sync::Mutex::new(Vec::new());
+
+/// An iceoryx2 node of benchmark run `name` (its files owner-only, as the
+/// stack's).
 pub fn iox_node(name: &str, process: &str) -> Result<Node<ipc::Service>, String> {
     let run = RunName::new(name).map_err(|e| e.to_string())?;
     let config = run.config().map_err(|e| e.to_string())?;
-    NodeBuilder::new()
+    let node = NodeBuilder::new()
         .name(&NodeName::new(process).map_err(|e| format!("{e:?}"))?)
         .config(&config)
         .create::<ipc::Service>()
-        .map_err(|e| format!("node: {e}"))
+        .map_err(|e| format!("node: {e}"))?;
+    slosh_wire::services::tighten_global_mgmt(&run);
+    if let Ok(mut d) = DOMAINS.lock() {
+        if !d.iter().any(|n| n == name) {
+            d.push(name.to_string());
+        }
+    }
+    Ok(node)
+}
+
+/// Remove what iceoryx2 leaves of every domain joined (its node counter in
+/// /dev/shm), once all nodes of this process are gone.
+pub fn release_domains() {
+    let names = DOMAINS.lock().map(|d| d.clone()).unwrap_or_default();
+    for n in names {
+        if let Ok(run) = RunName::new(&n) {
+            let _ = slosh_wire::release_run(&run);
+        }
+    }
 }
 
 /// A hop's publish-subscribe and event services, held open.

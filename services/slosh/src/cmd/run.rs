@@ -66,6 +66,16 @@ pub fn run(mut a: Args) -> Result<(), CliError> {
             )));
         }
     }
+    if a.hold && a.duration.is_some() {
+        return Err(CliError::Input(
+            "--hold: runs until stopped, not for a --duration".into(),
+        ));
+    }
+    if a.hold && a.mode != Mode::Realtime {
+        return Err(CliError::Input(
+            "--hold: only in realtime mode (a lockstep run would never end)".into(),
+        ));
+    }
     if !(0..=99).contains(&a.fifo) {
         return Err(CliError::Input(format!(
             "--fifo: priority must be 0 (off) or 1..=99, got {}",

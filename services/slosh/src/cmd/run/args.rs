@@ -43,6 +43,11 @@ pub struct Args {
     /// Run for this many seconds of plan time instead of the move plus loop.settle_s.
     #[arg(long)]
     pub duration: Option<f64>,
+    /// Keep the stack running after the move, holding the last goal, until
+    /// stopped (SIGINT/SIGTERM): the rig's service; each `slosh retarget`
+    /// starts a new move from wherever the container is.
+    #[arg(long)]
+    pub hold: bool,
     /// Print exactly one JSON object instead of the summary and tables.
     #[arg(long)]
     pub json: bool,

@@ -346,10 +346,14 @@ pub fn supervise(l: &Launch) -> Result<Outcome, CliError> {
     while let Some(t) = traj_sub.next_in_place() {
         t_f = t_f.max(t.payload().trajectory.duration());
     }
+    // 0 = until STOP (--hold).
     let cycles = match a.duration {
+        _ if a.hold => 0,
         Some(d) => (d * rate).ceil().max(1.0) as u64,
         None => run_steps(scenario, t_f) as u64,
     };
+    // What the canary keeps: a held run keeps the first 10^7 periods.
+    let cycles_kept = if a.hold { 10_000_000 } else { cycles };
     let chain_cpu = l.placement.chain_cpu();
     let (probe, probe_error) = if realtime && !a.no_probe {
         match probe::wake_probe(l.run, chain_cpu, l.fifo, 1000, Duration::from_micros(500)) {
@@ -369,7 +373,7 @@ pub fn supervise(l: &Launch) -> Result<Outcome, CliError> {
             l.placement.cpu.get("canary").copied().or(chain_cpu),
             l.fifo,
             period_ns / 4,
-            (cycles as usize).min(10_000_000) + 1000,
+            (cycles_kept as usize).min(10_000_000) + 1000,
         )
     });
     x.control_seq += 1;
@@ -382,7 +386,7 @@ pub fn supervise(l: &Launch) -> Result<Outcome, CliError> {
             arg: cycles,
             arg_ns: t0,
             // Without --duration the plant runs to the last plan's end.
-            arg_f64: if a.duration.is_none() {
+            arg_f64: if a.duration.is_none() && !a.hold {
                 control_kind::START_FOLLOW_PLAN
             } else {
                 0.0
@@ -392,7 +396,9 @@ pub fn supervise(l: &Launch) -> Result<Outcome, CliError> {
 
     // Supervise: sleep on the Status and request listeners until the plant
     // is done, Ctrl-C, a failure or the wall-clock limit.
-    let mut limit = if realtime {
+    let mut limit = if a.hold {
+        Duration::MAX
+    } else if realtime {
         Duration::from_secs_f64(cycles as f64 / rate + 30.0)
     } else {
         Duration::from_secs(1800)
@@ -494,7 +500,7 @@ pub fn supervise(l: &Launch) -> Result<Outcome, CliError> {
         // A live replan moves the end of the move (and of the run).
         while let Some(t) = traj_sub.next_in_place() {
             let end = t.payload().trajectory.duration();
-            if realtime && a.duration.is_none() && end > t_f {
+            if realtime && a.duration.is_none() && !a.hold && end > t_f {
                 limit += Duration::from_secs_f64(end - t_f);
                 t_f = end;
             }
