@@ -65,7 +65,7 @@ fn lockstep_sec43_tsmc_cbf_equals_the_in_process_loop() {
             &run,
             "--out",
             &out_s,
-            "--record",
+            "--plant-rows",
             "--json",
         ],
         Duration::from_secs(120),

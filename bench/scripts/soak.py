@@ -27,7 +27,7 @@ SCN = "deploy/scenarios/sec43.toml"
 def rss_kib(run):
     """VmRSS of every process of the run, by program name."""
     out = {}
-    pids = subprocess.run(["pgrep", "-f", f"--run {run}"], capture_output=True, text=True).stdout.split()
+    pids = subprocess.run(["pgrep", "-f", "--", f"--run {run}"], capture_output=True, text=True).stdout.split()
     for pid in pids:
         try:
             with open(f"/proc/{pid}/status") as f:

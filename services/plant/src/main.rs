@@ -61,13 +61,58 @@ struct Args {
     /// Lockstep: fail when Actuation{k} has not arrived after this many s.
     #[arg(long, default_value_t = 10.0)]
     watchdog_s: f64,
+    /// Lockstep with the flight recorder: never run more than
+    /// `RECORDER_LAG` cycles ahead of what it has drained, so a lockstep
+    /// log is loss-free however slow the recorder's core is.
+    #[arg(long)]
+    paced_by_recorder: bool,
 }
+
+/// Cycles a lockstep plant may run ahead of the recorder (a quarter of its
+/// buffer).
+const RECORDER_LAG: u64 = (slosh_wire::services::RECORDER_BUFFER / 4) as u64;
 
 #[global_allocator]
 static ALLOC: slosh_node::alloc::Counting = slosh_node::alloc::Counting;
 
 fn main() {
     main_with("slosh-plant", || run(Args::parse()))
+}
+
+/// Lockstep: wait until the recorder has drained up to `k − RECORDER_LAG`
+/// (its RUNNING status carries the last measurement it holds).
+fn wait_for_recorder(
+    status: &Sub<Status>,
+    member: &Member,
+    k: u64,
+    recorded: &mut u64,
+    watchdog_s: f64,
+) -> Result<(), ProcError> {
+    let t0 = std::time::Instant::now();
+    loop {
+        while let Some(s) = status.next() {
+            if s.process == ProcessKind::Recorder as u32 && s.state == status_state::RUNNING {
+                *recorded = (*recorded).max(s.last_seq);
+            }
+        }
+        if k < *recorded + RECORDER_LAG {
+            return Ok(());
+        }
+        if t0.elapsed().as_secs_f64() > watchdog_s {
+            return Err(ProcError::Failed(format!(
+                "lockstep: the recorder has not drained cycle {} within {watchdog_s} s",
+                k - RECORDER_LAG
+            )));
+        }
+        if member
+            .stack()
+            .node()
+            .wait(Duration::from_micros(200))
+            .is_err()
+        {
+            return Ok(());
+        }
+    }
 }
 
 fn run(args: Args) -> Result<(), ProcError> {
@@ -79,6 +124,10 @@ fn run(args: Args) -> Result<(), ProcError> {
     let meas = member.stack().publisher::<Measurement>()?;
     let act = member.stack().subscriber::<Actuation>()?;
     let traj_sub = member.stack().subscriber_quiet::<TrajectorySample>()?;
+    let recorder = (args.paced_by_recorder && !realtime)
+        .then(|| member.stack().subscriber_quiet::<Status>())
+        .transpose()?;
+    let mut recorded: u64 = 0;
     let mut plans = PlanFeed::wait(&member, traj_sub, Duration::from_secs(300))?;
 
     let rate = scenario.loop_.rate_hz;
@@ -156,6 +205,9 @@ fn run(args: Args) -> Result<(), ProcError> {
         } else {
             (0, now_ns())
         };
+        if let Some(st) = &recorder {
+            wait_for_recorder(st, &member, k, &mut recorded, args.watchdog_s)?;
+        }
         let t = k as f64 * dt;
         if plans.poll(t) > 0 {
             let (t_end, goal) = end_of(plans.schedule());

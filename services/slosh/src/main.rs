@@ -54,6 +54,8 @@ enum Command {
     Retarget(cmd::retarget::Args),
     /// Can this machine run the 1 kHz loop? Requirements, latency settings, a 2 s canary.
     Doctor(cmd::doctor::Args),
+    /// A flight-recorder log (`run --record`, `sim --record`) as one CSV per topic.
+    Export(cmd::export::Args),
 }
 
 fn main() {
@@ -69,6 +71,7 @@ fn main() {
         Command::Swap(a) => cmd::swap::run(a),
         Command::Retarget(a) => cmd::retarget::run(a),
         Command::Doctor(a) => cmd::doctor::run(a),
+        Command::Export(a) => cmd::export::run(a),
     };
     if let Err(e) = result {
         eprintln!("slosh: {e}");

@@ -87,6 +87,11 @@ impl<P: AsRef<Trajectory>> Schedule<P> {
         self.plans[self.plans.len() - 1].as_ref()
     }
 
+    /// The plans held, by t0.
+    pub fn plans(&self) -> impl Iterator<Item = &Trajectory> {
+        self.plans.iter().map(|p| p.as_ref())
+    }
+
     /// Plans held.
     pub fn len(&self) -> usize {
         self.plans.len()

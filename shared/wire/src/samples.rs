@@ -13,7 +13,9 @@ use iceoryx2::prelude::ZeroCopySend;
 /// plant → eso → controller → safety → plant. Each sample carries the stamps
 /// of its predecessors, so the plant gets every hop of cycle k in
 /// Actuation{k}. 0 = not stamped.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, serde::Serialize, serde::Deserialize,
+)]
 #[repr(C)]
 #[type_name("slosh::Chain")]
 pub struct Chain {
@@ -34,7 +36,9 @@ pub struct Chain {
 }
 
 /// Measurement{k}: what the plant/servo bridge sampled at the start of period k.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, serde::Serialize, serde::Deserialize,
+)]
 #[repr(C)]
 #[type_name("slosh::Measurement")]
 pub struct Measurement {
@@ -53,7 +57,9 @@ pub struct Measurement {
 }
 
 /// Estimate{k}: the ESO's state after processing Measurement{k}.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, serde::Serialize, serde::Deserialize,
+)]
 #[repr(C)]
 #[type_name("slosh::Estimate")]
 pub struct Estimate {
@@ -72,7 +78,9 @@ pub struct Estimate {
 }
 
 /// Command{k}: a controller's nominal input for cycle k.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, serde::Serialize, serde::Deserialize,
+)]
 #[repr(C)]
 #[type_name("slosh::Command")]
 pub struct Command {
@@ -102,7 +110,9 @@ pub use slosh_scenario::Law;
 
 /// Actuation{k}: the filtered input the plant applies over period k. Exactly
 /// one publisher (the safety filter).
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, serde::Serialize, serde::Deserialize,
+)]
 #[repr(C)]
 #[type_name("slosh::Actuation")]
 pub struct Actuation {
@@ -153,17 +163,20 @@ pub enum ProcessKind {
     Planner = 5,
     /// The launcher.
     Launcher = 6,
+    /// The flight recorder.
+    Recorder = 7,
 }
 
 impl ProcessKind {
     /// All kinds in chain order.
-    pub const ALL: [ProcessKind; 6] = [
+    pub const ALL: [ProcessKind; 7] = [
         ProcessKind::Plant,
         ProcessKind::Eso,
         ProcessKind::Controller,
         ProcessKind::Safety,
         ProcessKind::Planner,
         ProcessKind::Launcher,
+        ProcessKind::Recorder,
     ];
     /// From the wire code.
     pub fn from_u32(v: u32) -> Option<Self> {
@@ -178,6 +191,7 @@ impl ProcessKind {
             ProcessKind::Safety => "safety",
             ProcessKind::Planner => "planner",
             ProcessKind::Launcher => "launcher",
+            ProcessKind::Recorder => "recorder",
         }
     }
 }
@@ -218,7 +232,9 @@ pub mod status_state {
 }
 
 /// Status/heartbeat of a process, read by the launcher.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, serde::Serialize, serde::Deserialize,
+)]
 #[repr(C)]
 #[type_name("slosh::Status")]
 pub struct Status {
@@ -436,7 +452,9 @@ pub mod control_kind {
 }
 
 /// A command from the launcher/supervisor to the processes.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, serde::Serialize, serde::Deserialize,
+)]
 #[repr(C)]
 #[type_name("slosh::Control")]
 pub struct Control {

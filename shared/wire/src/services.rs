@@ -42,7 +42,7 @@ mod ports;
 mod topic;
 
 pub use ports::{Member, Pub, Sub};
-pub use topic::{Topic, TopicSettings, Topical};
+pub use topic::{Topic, TopicSettings, Topical, RECORDER_BUFFER};
 
 /// Longest run name accepted (the shm file names embed it).
 pub const MAX_RUN_NAME: usize = 48;
@@ -311,7 +311,7 @@ impl Stack {
                 .max_publishers(s.max_publishers)
                 .max_subscribers(s.max_subscribers)
                 .history_size(s.history)
-                .subscriber_max_buffer_size(s.buffer)
+                .subscriber_max_buffer_size(s.buffer.max(s.deep))
                 .subscriber_max_borrowed_samples(s.borrowed)
                 .max_nodes(MAX_NODES)
                 .open_or_create_with_attributes(&verifier);
@@ -399,51 +399,53 @@ impl Stack {
         })
     }
 
-    /// Open the topic of `T` and create its subscriber and listener.
-    pub fn subscriber<T: Topical>(&self) -> Result<Sub<T>, WireError> {
+    /// Open the topic of `T` and create a subscriber with `buffer`, and its
+    /// listener if `wake`.
+    fn make_subscriber<T: Topical>(&self, buffer: usize, wake: bool) -> Result<Sub<T>, WireError> {
         let (service, ps) = self.open_pubsub::<T>()?;
         let (_, ev) = self.open_event::<T>()?;
+        let failed = |what: &str, e: String| WireError::Service {
+            service: service.clone(),
+            reason: format!("cannot create {what}: {e}"),
+        };
         let subscriber = ps
             .subscriber_builder()
+            .buffer_size(buffer)
             .create()
-            .map_err(|e| WireError::Service {
-                service: service.clone(),
-                reason: format!("cannot create subscriber: {e}"),
-            })?;
-        let listener = ev
-            .listener_builder()
-            .create()
-            .map_err(|e| WireError::Service {
-                service: service.clone(),
-                reason: format!("cannot create listener: {e}"),
-            })?;
+            .map_err(|e| failed("subscriber", e.to_string()))?;
+        let listener = if wake {
+            Some(
+                ev.listener_builder()
+                    .create()
+                    .map_err(|e| failed("listener", e.to_string()))?,
+            )
+        } else {
+            None
+        };
         Ok(Sub {
             subscriber,
-            listener: Some(listener),
+            listener,
             _ps: ps,
             _ev: ev,
         })
+    }
+
+    /// Open the topic of `T` and create its subscriber and listener.
+    pub fn subscriber<T: Topical>(&self) -> Result<Sub<T>, WireError> {
+        self.make_subscriber(T::TOPIC.settings().buffer, true)
     }
 
     /// Open the topic of `T` and create only its subscriber: for inputs read
     /// on another input's wake-up (the safety filter reads the newest
     /// Estimate when Command{k} arrives), so nobody is woken for them.
     pub fn subscriber_quiet<T: Topical>(&self) -> Result<Sub<T>, WireError> {
-        let (service, ps) = self.open_pubsub::<T>()?;
-        let (_, ev) = self.open_event::<T>()?;
-        let subscriber = ps
-            .subscriber_builder()
-            .create()
-            .map_err(|e| WireError::Service {
-                service: service.clone(),
-                reason: format!("cannot create subscriber: {e}"),
-            })?;
-        Ok(Sub {
-            subscriber,
-            listener: None,
-            _ps: ps,
-            _ev: ev,
-        })
+        self.make_subscriber(T::TOPIC.settings().buffer, false)
+    }
+
+    /// A quiet subscriber with the deep buffer ([`TopicSettings::deep`]):
+    /// the flight recorder's, drained in batches, never the loop's.
+    pub fn subscriber_deep<T: Topical>(&self) -> Result<Sub<T>, WireError> {
+        self.make_subscriber(T::TOPIC.settings().deep, false)
     }
 
     /// Open every topic of the stack without creating ports (the launcher

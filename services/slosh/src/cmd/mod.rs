@@ -2,12 +2,14 @@
 
 pub mod compare;
 pub mod doctor;
+pub mod export;
 pub mod gains;
 pub mod model;
 pub mod plan;
 pub mod retarget;
 pub mod run;
 pub mod sim;
+pub mod sim_log;
 pub mod simulate_input;
 pub mod swap;
 pub mod verdict;

@@ -66,6 +66,15 @@ pub fn run(mut a: Args) -> Result<(), CliError> {
             )));
         }
     }
+    if let Some(f) = &a.record {
+        let dir = f.parent().filter(|d| !d.as_os_str().is_empty());
+        if f.is_dir() || dir.is_some_and(|d| !d.is_dir()) {
+            return Err(CliError::Input(format!(
+                "--record {}: not a file in an existing directory",
+                f.display()
+            )));
+        }
+    }
     if a.hold && a.duration.is_some() {
         return Err(CliError::Input(
             "--hold: runs until stopped, not for a --duration".into(),
@@ -123,6 +132,7 @@ pub fn run(mut a: Args) -> Result<(), CliError> {
         "planner.json",
         "controller-1.json",
         "plant_rows.json",
+        "recorder.json",
     ] {
         let _ = std::fs::remove_file(out.join(f));
     }

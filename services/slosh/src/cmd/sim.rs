@@ -45,6 +45,10 @@ pub struct Args {
     /// Write every cycle as CSV (SI units).
     #[arg(long, value_name = "RUN.csv")]
     pub out: Option<PathBuf>,
+    /// Write every cycle in the flight recorder's format (`slosh export`
+    /// reads it; the same format as `slosh run --record`).
+    #[arg(long, value_name = "FILE")]
+    pub record: Option<PathBuf>,
     /// Live swap so that LAW is active from plan time SECONDS (repeatable):
     /// the loop then runs through the safety gate exactly as
     /// `slosh run --mode lockstep --swap` does.
@@ -290,6 +294,12 @@ pub fn run(a: Args) -> Result<(), CliError> {
     let seed = a.seed.unwrap_or(s.disturbance.seed);
     let (schedule, replans) = schedule_of(&s, &plan, &a.retarget);
     if !a.swap.is_empty() || !a.kill.is_empty() {
+        if a.record.is_some() {
+            return Err(CliError::Input(
+                "--record: not with --swap or --kill yet (record a lockstep slosh run instead)"
+                    .into(),
+            ));
+        }
         return run_gated(&a, &s, &plan, seed, &schedule, &replans);
     }
     let t0 = Instant::now();
@@ -298,6 +308,17 @@ pub fn run(a: Args) -> Result<(), CliError> {
     let wall_ms = t0.elapsed().as_secs_f64() * 1e3;
     if let Some(out) = &a.out {
         write_csv(out, &res)?;
+    }
+    if let Some(file) = &a.record {
+        let run = crate::cmd::sim_log::SimRun {
+            scenario_path: &a.scenario,
+            name: &s.name,
+            law: a.controller,
+            cbf: a.cbf.map_or("none", |c| c.name()),
+            u_hard: s.limits.u_hard(),
+            rate_hz: s.loop_.rate_hz,
+        };
+        crate::cmd::sim_log::write(file, &run, &schedule, &res)?;
     }
     let i = res.indices;
     let min_h = a

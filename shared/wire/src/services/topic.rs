@@ -34,11 +34,19 @@ pub struct TopicSettings {
     pub max_subscribers: usize,
     /// Samples kept for late subscribers.
     pub history: usize,
-    /// Subscriber buffer (newest overwrites oldest when full).
+    /// Subscriber buffer of the loop's processes (newest overwrites oldest
+    /// when full).
     pub buffer: usize,
+    /// Buffer of the flight recorder's subscriber (the service's maximum):
+    /// it drains in batches and must not lose a sample when it is late.
+    pub deep: usize,
     /// Samples one subscriber may hold at once.
     pub borrowed: usize,
 }
+
+/// Samples the recorder's subscriber holds per topic: 256 ms of one sample
+/// per cycle at 1 kHz before the oldest is overwritten.
+pub const RECORDER_BUFFER: usize = 256;
 
 impl Topic {
     /// All topics.
@@ -71,11 +79,13 @@ impl Topic {
     /// and a small overwriting buffer (a consumer that fell behind reads the
     /// newest and skips the rest).
     pub fn settings(self) -> TopicSettings {
-        let s = |max_publishers, max_subscribers, history, buffer| TopicSettings {
+        // One subscriber more than the loop needs: the recorder's.
+        let s = |max_publishers, max_subscribers: usize, history, buffer| TopicSettings {
             max_publishers,
-            max_subscribers,
+            max_subscribers: max_subscribers + 1,
             history,
             buffer,
+            deep: RECORDER_BUFFER,
             borrowed: 2,
         };
         // A stage holds every plan of its schedule in place, and one more
@@ -93,8 +103,11 @@ impl Topic {
             // bumpless start), tools.
             Topic::Actuation => s(1, 6, 0, 4),
             // Kept for late joiners (a swapped-in controller).
+            // The recorder copies a plan out at once: no deep buffer of
+            // 180 kB chunks.
             Topic::Trajectory => TopicSettings {
                 borrowed: held + 1,
+                deep: held,
                 ..s(1, 8, held, held)
             },
             // The planner and a few tools at once.

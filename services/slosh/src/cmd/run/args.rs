@@ -77,9 +77,13 @@ pub struct Args {
     /// Plant: sleep to this many µs before each deadline, then spin (0 = sleep only).
     #[arg(long, default_value_t = 0)]
     pub spin_us: u64,
-    /// Write every cycle of the plant to <out>/plant_rows.json.
+    /// Write every cycle's true plant state and input to <out>/plant_rows.json.
     #[arg(long)]
-    pub record: bool,
+    pub plant_rows: bool,
+    /// Flight recorder: write every sample of every topic to this log
+    /// (`slosh export LOG --csv DIR` reads it).
+    #[arg(long, value_name = "FILE")]
+    pub record: Option<PathBuf>,
     /// Skip the wake-up probe (the floor is then not reported).
     #[arg(long)]
     pub no_probe: bool,

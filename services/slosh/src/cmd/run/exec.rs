@@ -393,6 +393,14 @@ impl Exec<'_> {
                         Err(e) => self.alarm(cycle, "launcher", format!("planner restart: {e}")),
                     }
                 }
+                "recorder" => {
+                    self.children[i].faulted = true;
+                    self.alarm(
+                        cycle,
+                        "launcher",
+                        format!("recorder exited ({how}): the log ends at its last whole chunk"),
+                    );
+                }
                 _ => {}
             }
         }

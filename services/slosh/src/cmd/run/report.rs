@@ -133,6 +133,9 @@ pub struct RunReport {
     pub lmpc_solves: Option<u64>,
     pub lmpc_failures: Option<u64>,
     pub slack_cycles: Option<u64>,
+    /// The flight recorder's file, records, bytes, samples kept and lost
+    /// per topic (null without `--record`).
+    pub recorder: Option<Value>,
 }
 
 /// The memory lock of every real-time process that wrote its report.
@@ -325,6 +328,7 @@ pub fn report(
         lmpc_solves: solver.map(|s| s.solves),
         lmpc_failures: solver.map(|s| s.failures),
         slack_cycles: solver.map(|s| s.slack_cycles),
+        recorder: recorder_report(out),
     };
     slosh_node::report::write(out, "run.json", &result)
         .map_err(|e| CliError::Failed(e.to_string()))?;
@@ -355,6 +359,43 @@ pub fn report(
 
 fn summary_of(v: &Value) -> Summary {
     serde_json::from_value(v.clone()).unwrap_or_default()
+}
+
+/// The recorder's report with `lost` per loop topic: what the stages
+/// published (their own counts) minus what the log kept. A gap in a
+/// topic's sequence that no stage published is not a loss.
+fn recorder_report(out: &Path) -> Option<Value> {
+    let read = |name: &str| -> Option<Value> {
+        serde_json::from_str(&std::fs::read_to_string(out.join(name)).ok()?).ok()
+    };
+    let mut r = read("recorder.json")?;
+    let cycles = |v: Option<Value>| v.and_then(|v| v["cycles"].as_u64());
+    let commands: u64 = std::fs::read_dir(out)
+        .into_iter()
+        .flatten()
+        .flatten()
+        .filter_map(|e| {
+            let n = e.file_name().to_string_lossy().into_owned();
+            (n.starts_with("controller-") && n.ends_with(".json"))
+                .then(|| cycles(read(&n)))
+                .flatten()
+        })
+        .sum();
+    let published = [
+        ("measurement", cycles(read("plant.json"))),
+        ("estimate", cycles(read("eso.json"))),
+        ("command", Some(commands)),
+        ("actuation", cycles(read("safety.json"))),
+    ];
+    let mut lost = serde_json::Map::new();
+    for (topic, sent) in published {
+        let kept = r["kept"][topic].as_u64().unwrap_or(0);
+        if let Some(sent) = sent {
+            lost.insert(topic.into(), json!(sent.saturating_sub(kept)));
+        }
+    }
+    r["lost"] = Value::Object(lost);
+    Some(r)
 }
 
 fn print_human(r: &Value, hist: &Value, canary: Option<&Summary>, probe: Option<&Summary>) {

@@ -155,8 +155,11 @@ pub fn supervise(l: &Launch) -> Result<Outcome, CliError> {
         "--spin-us".into(),
         a.spin_us.to_string(),
     ]);
-    if a.record {
+    if a.plant_rows {
         plant_args.push("--record".into());
+    }
+    if a.record.is_some() && a.mode != Mode::Realtime {
+        plant_args.push("--paced-by-recorder".into());
     }
     let mut sup = Supervisor::new(
         a.controller,
@@ -207,6 +210,22 @@ pub fn supervise(l: &Launch) -> Result<Outcome, CliError> {
         ),
         ("safety", 0, safety_args),
     ];
+    if let Some(file) = &a.record {
+        let mut v = l.common();
+        v.extend([
+            "--file".into(),
+            file.display().to_string(),
+            "--git-rev".into(),
+            env!("SLOSH_GIT_REV").into(),
+            "--mode".into(),
+            a.mode.to_string(),
+            "--controller".into(),
+            a.controller.name().into(),
+            "--cbf".into(),
+            a.cbf.map_or("none", |c| c.name()).into(),
+        ]);
+        plan.push(("recorder", 0, v));
+    }
     for (id, s) in &prepared {
         let mut extra = vec!["--from-cycle".to_string(), s.from.to_string()];
         if let Some(g) = &a.gains {
@@ -315,7 +334,8 @@ pub fn supervise(l: &Launch) -> Result<Outcome, CliError> {
     status.clear_events();
     for c in x.children.iter_mut() {
         match (c.name, c.id) {
-            ("planner", _) => {}
+            // Off the chain at normal priority, where they were started.
+            ("planner", _) | ("recorder", _) => {}
             ("controller", id) if id != 1 => c.place(
                 "ready",
                 l.placement.off_chain_cpu(),

@@ -1,0 +1,261 @@
+//! slosh-recorder: the flight recorder. Subscribes to every topic of a run
+//! (Measurement, Estimate, every controller's Command, Actuation, Status,
+//! Control, the trajectory and its replans) with a deep buffer of its own
+//! and writes every sample to a log (slosh-record: checksummed frames,
+//! flushed chunk by chunk, so a crash loses at most the last chunk).
+//!
+//! It runs off the chain (the launcher leaves it on the other core at
+//! normal priority) and never makes a publisher wait: it wakes every
+//! `DRAIN_MS` and drains what arrived into its deep buffers
+//! (`slosh_wire::services::RECORDER_BUFFER` samples per topic); a recorder
+//! that fell further behind loses the oldest, which is counted from the
+//! sequence numbers and reported, never silent. READY once subscribed, so
+//! the log starts at cycle 0.
+
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+use std::time::Duration;
+
+use clap::Parser;
+use iceoryx2::prelude::*;
+use serde::Serialize;
+use slosh_node::args::{Common, Start};
+use slosh_node::clock::now_ns;
+use slosh_node::process::main_with;
+use slosh_node::{report, waitset, ProcError};
+use slosh_record::{Header, PlanRecord, Record, ReplanRecord, Sample, Writer, FORMAT_VERSION};
+use slosh_wire::*;
+
+/// How often the recorder drains its subscriptions (realtime; lockstep
+/// drains every `LOCKSTEP_DRAIN_MS` and reports its progress each time, the
+/// plant waits for it).
+const DRAIN_MS: u64 = 5;
+const LOCKSTEP_DRAIN_MS: u64 = 1;
+
+/// The flight recorder of the slosh stack.
+#[derive(Parser)]
+#[command(name = "slosh-recorder", version, about)]
+struct Args {
+    #[command(flatten)]
+    common: Common,
+    /// The log to write.
+    #[arg(long)]
+    file: PathBuf,
+    /// Git revision of the launcher (the log's header).
+    #[arg(long, default_value = "unknown")]
+    git_rev: String,
+    /// The run's mode (header).
+    #[arg(long, default_value = "realtime")]
+    mode: String,
+    /// The run's controller (header).
+    #[arg(long, default_value = "")]
+    controller: String,
+    /// The run's CBF form (header).
+    #[arg(long, default_value = "")]
+    cbf: String,
+}
+
+/// What the recorder kept and lost, per topic (`recorder.json`).
+#[derive(Debug, Default, Serialize)]
+struct RecorderReport {
+    file: String,
+    records: u64,
+    bytes: u64,
+    /// Samples per topic.
+    kept: BTreeMap<&'static str, u64>,
+    /// Samples missing from a topic's sequence: never published (a cycle
+    /// a stage skipped) or overwritten before the recorder drained them;
+    /// `slosh run` compares `kept` with what each stage published.
+    gaps: BTreeMap<&'static str, u64>,
+}
+
+/// Counts a sequence's gaps, per source.
+#[derive(Default)]
+struct Gaps {
+    last: BTreeMap<u64, u64>,
+    lost: u64,
+}
+
+impl Gaps {
+    fn see(&mut self, source: u64, seq: u64) {
+        if let Some(&l) = self.last.get(&source) {
+            self.lost += seq.saturating_sub(l + 1);
+        }
+        self.last.insert(source, seq);
+    }
+}
+
+fn main() {
+    main_with("slosh-recorder", || run(Args::parse()))
+}
+
+/// Every subscription of the recorder.
+struct Subs {
+    meas: Sub<Measurement>,
+    est: Sub<Estimate>,
+    cmd: Sub<Command>,
+    act: Sub<Actuation>,
+    status: Sub<Status>,
+    control: Sub<Control>,
+    traj: Sub<TrajectorySample>,
+    replan: Sub<ReplanMsg>,
+}
+
+/// The log being written and its bookkeeping.
+struct Recorder {
+    log: Writer,
+    rep: RecorderReport,
+    gaps: BTreeMap<&'static str, Gaps>,
+    err: Option<ProcError>,
+}
+
+impl Recorder {
+    fn push(&mut self, s: Sample, source_seq: Option<(u64, u64)>) {
+        let topic = s.topic();
+        *self.rep.kept.entry(topic).or_default() += 1;
+        if let Some((source, seq)) = source_seq {
+            self.gaps.entry(topic).or_default().see(source, seq);
+        }
+        let r = Record {
+            recv_ns: now_ns(),
+            sample: s,
+        };
+        if let Err(e) = self.log.push(&r) {
+            self.err.get_or_insert(ProcError::Failed(e.to_string()));
+        }
+    }
+
+    /// Everything that arrived since the last drain, topic by topic;
+    /// returns the newest measurement's cycle.
+    fn drain(&mut self, s: &Subs) -> Option<u64> {
+        let mut newest = None;
+        while let Some(t) = s.traj.next_in_place() {
+            // Copied out at once: the recorder must not hold a plan chunk.
+            let p = PlanRecord::of(t.payload());
+            drop(t);
+            self.push(Sample::Plan(p), None);
+        }
+        while let Some(m) = s.meas.next() {
+            newest = Some(m.seq);
+            self.push(Sample::Measurement(m), Some((0, m.seq)));
+        }
+        while let Some(e) = s.est.next() {
+            self.push(Sample::Estimate(e), Some((0, e.seq)));
+        }
+        while let Some(c) = s.cmd.next() {
+            self.push(Sample::Command(c), Some((c.controller_id as u64, c.seq)));
+        }
+        while let Some(a) = s.act.next() {
+            self.push(Sample::Actuation(a), Some((0, a.seq)));
+        }
+        while let Some(st) = s.status.next() {
+            self.push(Sample::Status(st), Some((st.pid as u64, st.seq)));
+        }
+        while let Some(c) = s.control.next() {
+            self.push(Sample::Control(c), None);
+        }
+        while let Some(r) = s.replan.next() {
+            self.push(Sample::Replan(ReplanRecord::from(&r)), None);
+        }
+        newest
+    }
+}
+
+fn run(args: Args) -> Result<(), ProcError> {
+    let Start { run, out, .. } = args.common.start()?;
+    let scenario_text = std::fs::read_to_string(&args.common.scenario)
+        .map_err(|e| ProcError::Input(format!("{}: {e}", args.common.scenario.display())))?;
+    let member = Member::join(&run, ProcessKind::Recorder, 0)?;
+    let st = member.stack();
+    let subs = Subs {
+        meas: st.subscriber_deep::<Measurement>()?,
+        est: st.subscriber_deep::<Estimate>()?,
+        cmd: st.subscriber_deep::<Command>()?,
+        act: st.subscriber_deep::<Actuation>()?,
+        status: st.subscriber_deep::<Status>()?,
+        control: st.subscriber_deep::<Control>()?,
+        traj: st.subscriber_quiet::<TrajectorySample>()?,
+        replan: st.subscriber_deep::<ReplanMsg>()?,
+    };
+    let header = Header {
+        format: FORMAT_VERSION,
+        slosh_version: env!("CARGO_PKG_VERSION").into(),
+        git_rev: args.git_rev.clone(),
+        layout_tag: wire_tag(),
+        run: run.as_str().into(),
+        mode: args.mode.clone(),
+        scenario_path: args.common.scenario.display().to_string(),
+        scenario_text,
+        controller: args.controller.clone(),
+        cbf: args.cbf.clone(),
+        created_unix_ms: std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| d.as_millis() as u64),
+    };
+    let log = Writer::create(&args.file, &header).map_err(|e| ProcError::Input(e.to_string()))?;
+    let mut rec = Recorder {
+        log,
+        rep: RecorderReport {
+            file: args.file.display().to_string(),
+            ..Default::default()
+        },
+        gaps: BTreeMap::new(),
+        err: None,
+    };
+    member.report(Status {
+        state: status_state::READY,
+        ..Default::default()
+    });
+
+    let ws = waitset::new()?;
+    let lockstep = args.mode == "lockstep";
+    let every = if lockstep {
+        LOCKSTEP_DRAIN_MS
+    } else {
+        DRAIN_MS
+    };
+    let g_tick = waitset::every(&ws, Duration::from_millis(every))?;
+    let mut drained = 0u64;
+    let g_ctl = waitset::on(&ws, waitset::listener(member.control())?)?;
+    let mut stop = false;
+    while !stop {
+        let r = ws.wait_and_process_once(|id| {
+            if id.has_event_from(&g_ctl) && member.stop_requested() {
+                stop = true;
+            }
+            CallbackProgression::Continue
+        });
+        if let Some(k) = rec.drain(&subs) {
+            drained += 1;
+            // The lockstep plant runs only so far ahead of this.
+            if lockstep || drained.is_multiple_of(20) {
+                member.status(status_state::RUNNING, drained, k);
+            }
+        }
+        stop |= slosh_node::process::wake_outcome(r)?;
+        if rec.err.is_some() {
+            break;
+        }
+    }
+    drop(g_tick);
+    drop(g_ctl);
+    // What the stages sent just before STOP.
+    std::thread::sleep(Duration::from_millis(2 * DRAIN_MS));
+    rec.drain(&subs);
+    let Recorder {
+        log,
+        mut rep,
+        gaps,
+        err,
+    } = rec;
+    rep.gaps = gaps.iter().map(|(t, g)| (*t, g.lost)).collect();
+    rep.records = log.records();
+    let (_, bytes) = log.finish().map_err(|e| ProcError::Failed(e.to_string()))?;
+    rep.bytes = bytes;
+    report::write(&out, "recorder.json", &rep)?;
+    member.status(status_state::EXITED, 0, 0);
+    match err {
+        Some(e) => Err(e),
+        None => Ok(()),
+    }
+}
