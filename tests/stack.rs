@@ -305,7 +305,7 @@ fn a_launch_profile_places_the_processes_and_a_process_that_does_not_lock_says_w
     let profile = out.join("profile.toml");
     std::fs::write(
         &profile,
-        "fifo = 0\nmlockall = false\n[placement]\nplant = 0\neso = 0\ncontroller = 0\nsafety = 0\nplanner = 0\n",
+        "fifo = 0\nmlockall = false\nrecorder = true\n[placement]\nplant = 0\neso = 0\ncontroller = 0\nsafety = 0\nplanner = 0\n",
     )
     .unwrap();
     let profile_s = profile.display().to_string();
@@ -327,6 +327,18 @@ fn a_launch_profile_places_the_processes_and_a_process_that_does_not_lock_says_w
         Duration::from_secs(90),
     );
     assert_memory_reported(&r, Some(slosh_node::clock::NO_LOCK_ENV));
+    // `recorder = true`: the flight log in the run's directory, every
+    // measurement of the 500 cycles in it.
+    assert_eq!(
+        r["recorder"]["file"],
+        out.join("flight.slog").display().to_string()
+    );
+    assert_eq!(
+        r["recorder"]["kept"]["measurement"], 500,
+        "{}",
+        r["recorder"]
+    );
+    assert!(out.join("flight.slog").is_file());
     for p in ["plant", "eso", "controller-1", "safety"] {
         assert_eq!(r["placement"][p]["cpu"], 0, "{p}: {}", r["placement"][p]);
         assert!(

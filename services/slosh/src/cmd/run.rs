@@ -123,6 +123,9 @@ pub fn run(mut a: Args) -> Result<(), CliError> {
     slosh_node::process::owner_only();
     std::fs::create_dir_all(&out)
         .map_err(|e| CliError::Input(format!("{}: {e}", out.display())))?;
+    if a.record.is_none() && a.record_in_out {
+        a.record = Some(out.join("flight.slog"));
+    }
     let _lock = RunLock::take(&run)?;
     // Files of an earlier run with this name (a crash) would be stale.
     for f in [

@@ -84,6 +84,9 @@ pub struct Args {
     /// (`slosh export LOG --csv DIR` reads it).
     #[arg(long, value_name = "FILE")]
     pub record: Option<PathBuf>,
+    /// A profile's `recorder = true`: record to <out>/flight.slog.
+    #[arg(skip)]
+    pub record_in_out: bool,
     /// Skip the wake-up probe (the floor is then not reported).
     #[arg(long)]
     pub no_probe: bool,

@@ -1,7 +1,8 @@
 //! Launch profiles (`slosh run --profile FILE`): how the stack is laid out
 //! on a machine, kept apart from the scenario (what is moved): which CPU
 //! each process runs on, the chain's SCHED_FIFO priority, whether the
-//! real-time processes lock their memory, and the plant's final spin.
+//! real-time processes lock their memory, the plant's final spin, and
+//! whether the flight recorder runs.
 //! `deploy/profiles/` holds one for a 2-core rig computer and one for 4
 //! cores with an isolated core. The loop rate is the scenario's.
 
@@ -26,6 +27,9 @@ pub struct Profile {
     pub mlockall: Option<bool>,
     /// The plant sleeps to this many µs before each deadline, then spins.
     pub spin_us: Option<u64>,
+    /// Start the flight recorder: the log goes to `<out>/flight.slog`
+    /// unless `--record FILE` names another.
+    pub recorder: Option<bool>,
 }
 
 impl Profile {
@@ -75,6 +79,9 @@ impl Profile {
         }
         if let Some(s) = self.spin_us {
             a.spin_us = s;
+        }
+        if let Some(r) = self.recorder {
+            a.record_in_out = r;
         }
     }
 }
