@@ -56,6 +56,11 @@ enum Command {
     Doctor(cmd::doctor::Args),
     /// A flight-recorder log (`run --record`, `sim --record`) as one CSV per topic.
     Export(cmd::export::Args),
+    /// Print the shell completion script: `slosh completions bash > /etc/bash_completion.d/slosh`.
+    Completions {
+        /// bash, zsh, fish, elvish or powershell.
+        shell: clap_complete::Shell,
+    },
 }
 
 fn main() {
@@ -72,6 +77,11 @@ fn main() {
         Command::Retarget(a) => cmd::retarget::run(a),
         Command::Doctor(a) => cmd::doctor::run(a),
         Command::Export(a) => cmd::export::run(a),
+        Command::Completions { shell } => {
+            use clap::CommandFactory;
+            clap_complete::generate(shell, &mut Cli::command(), "slosh", &mut std::io::stdout());
+            Ok(())
+        }
     };
     if let Err(e) = result {
         eprintln!("slosh: {e}");

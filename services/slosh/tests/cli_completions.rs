@@ -1,0 +1,32 @@
+//! `slosh completions SHELL` prints a script that completes every command.
+
+use std::process::Command;
+
+#[test]
+fn completions_name_every_subcommand_and_a_bad_shell_exits_2() {
+    let o = Command::new(env!("CARGO_BIN_EXE_slosh"))
+        .args(["completions", "bash"])
+        .output()
+        .unwrap();
+    assert!(o.status.success());
+    let script = String::from_utf8_lossy(&o.stdout);
+    assert!(script.contains("complete -F _slosh"), "not a bash script");
+    for cmd in [
+        "run",
+        "sim",
+        "swap",
+        "retarget",
+        "export",
+        "doctor",
+        "completions",
+    ] {
+        assert!(script.contains(cmd), "{cmd} missing");
+    }
+    // Flags of a subcommand complete too.
+    assert!(script.contains("--record") && script.contains("--hold"));
+    let o = Command::new(env!("CARGO_BIN_EXE_slosh"))
+        .args(["completions", "tcsh"])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+}
