@@ -54,7 +54,7 @@ enum Command {
     Retarget(cmd::retarget::Args),
     /// Can this machine run the 1 kHz loop? Requirements, latency settings, a 2 s canary.
     Doctor(cmd::doctor::Args),
-    /// A flight-recorder log (`run --record`, `sim --record`) as one CSV per topic.
+    /// A flight-recorder log (`run --record`, `sim --record`) as CSV per topic or as MCAP.
     Export(cmd::export::Args),
     /// Print the shell completion script: `slosh completions bash > /etc/bash_completion.d/slosh`.
     Completions {

@@ -145,7 +145,7 @@ pub const CSV_FILES: &[(&str, &[&str])] = &[
 ];
 
 /// The fields of one sample, as CSV cells in the order of [`CSV_FILES`].
-fn cells(recv_ns: u64, s: &Sample) -> Vec<String> {
+pub(crate) fn cells(recv_ns: u64, s: &Sample) -> Vec<String> {
     let mut c = vec![recv_ns.to_string()];
     let f = |c: &mut Vec<String>, v: &[f64]| c.extend(v.iter().map(|x| x.to_string()));
     let u = |c: &mut Vec<String>, v: &[u64]| c.extend(v.iter().map(|x| x.to_string()));
@@ -245,10 +245,18 @@ fn cells(recv_ns: u64, s: &Sample) -> Vec<String> {
     c
 }
 
+/// The columns of a topic.
+pub(crate) fn columns(topic: &str) -> &'static [&'static str] {
+    CSV_FILES
+        .iter()
+        .find(|(n, _)| *n == topic)
+        .map_or(&[][..], |(_, c)| c)
+}
+
 /// What an export wrote.
 #[derive(Debug, Clone)]
 pub struct Exported {
-    /// Files written and their data rows.
+    /// Files (CSV) or channels (MCAP) written and their rows or messages.
     pub files: Vec<(PathBuf, u64)>,
     /// How reading the log ended.
     pub end: End,
@@ -274,11 +282,7 @@ pub fn export_csv(reader: Reader, dir: &Path) -> Result<Exported, RecordError> {
                 let path = dir.join(format!("{topic}.csv.partial"));
                 let mut w = csv::Writer::from_path(&path)
                     .map_err(|e| io(&path)(std::io::Error::other(e)))?;
-                let cols = CSV_FILES
-                    .iter()
-                    .find(|(n, _)| *n == topic)
-                    .map_or(&[][..], |(_, c)| c);
-                w.write_record(cols)
+                w.write_record(columns(topic))
                     .map_err(|e| io(&path)(std::io::Error::other(e)))?;
                 writers.insert(topic, (w, path, 0));
             }

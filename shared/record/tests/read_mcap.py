@@ -1,0 +1,21 @@
+#!/usr/bin/env python3
+"""An independent reader of `slosh export --mcap` (Python's mcap package):
+prints {"topic": count, ...} and checks every message against its schema's
+properties. Used by tests/mcap.rs; exits 1 with a reason on a bad file."""
+import json
+import sys
+
+from mcap.reader import make_reader
+
+counts = {}
+with open(sys.argv[1], "rb") as f:
+    reader = make_reader(f)
+    for schema, channel, message in reader.iter_messages():
+        if schema.encoding != "jsonschema" or channel.message_encoding != "json":
+            sys.exit(f"{channel.topic}: encodings {schema.encoding}/{channel.message_encoding}")
+        props = json.loads(schema.data)["properties"]
+        m = json.loads(message.data)
+        if set(m) != set(props):
+            sys.exit(f"{channel.topic}: fields {sorted(m)} != schema {sorted(props)}")
+        counts[channel.topic] = counts.get(channel.topic, 0) + 1
+print(json.dumps(counts))
