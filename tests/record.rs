@@ -139,7 +139,7 @@ fn a_lockstep_recording_equals_the_in_process_loop_cycle_for_cycle() {
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let v: Value = serde_json::from_slice(&o.stdout).unwrap();
-    assert_eq!(v["complete"], true);
+    assert_eq!(v["exports"][0]["complete"], true);
     let text = std::fs::read_to_string(csv.join("actuation.csv")).unwrap();
     assert_eq!(text.lines().count(), aa.len() + 1);
 }

@@ -560,6 +560,8 @@ fn bad_options_exit_2_with_one_line() {
     let bad_cpu_s = write("bad-cpu.toml", "[placement]\nplant = 99\n");
     let bad_fifo_s = write("bad-fifo.toml", "fifo = 120\n");
     let bad_key_s = write("bad-key.toml", "nice = 5\n");
+    // A log whose directory would have to be inside a regular file.
+    let under_a_file_s = dir.join("gains.toml/x.slog").display().to_string();
     for (i, (args, needle)) in [
         (vec!["--affinity", "plant=99"], "--affinity"),
         (vec!["--affinity", "pump=0"], "unknown process 'pump'"),
@@ -572,6 +574,10 @@ fn bad_options_exit_2_with_one_line() {
         (
             vec!["--hold", "--duration", "5"],
             "--hold: runs until stopped",
+        ),
+        (
+            vec!["--record", &under_a_file_s],
+            "not a file in a directory that can be made",
         ),
         (vec!["--run", "bad/name"], "--run"),
         (vec!["--inject", "boom@10"], "--inject"),

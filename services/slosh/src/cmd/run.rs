@@ -67,10 +67,13 @@ pub fn run(mut a: Args) -> Result<(), CliError> {
         }
     }
     if let Some(f) = &a.record {
+        // Its directory is made like --out's; a path that cannot hold a
+        // file is refused before anything starts.
         let dir = f.parent().filter(|d| !d.as_os_str().is_empty());
-        if f.is_dir() || dir.is_some_and(|d| !d.is_dir()) {
+        let made = dir.map_or(Ok(()), std::fs::create_dir_all);
+        if f.is_dir() || made.is_err() {
             return Err(CliError::Input(format!(
-                "--record {}: not a file in an existing directory",
+                "--record {}: not a file in a directory that can be made",
                 f.display()
             )));
         }
