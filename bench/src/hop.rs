@@ -248,10 +248,7 @@ struct Pair {
 
 impl Drop for Pair {
     fn drop(&mut self) {
-        if matches!(self.child.try_wait(), Ok(None)) {
-            let _ = self.child.kill();
-        }
-        let _ = self.child.wait();
+        crate::place::reap(&mut self.child);
     }
 }
 
@@ -290,14 +287,7 @@ fn open_pair(
     };
     let mut cmd = Command::new(exe);
     cmd.arg("hop-rx")
-        .args([
-            "--transport",
-            if t == Transport::Uds {
-                "uds"
-            } else {
-                "iceoryx2"
-            },
-        ])
+        .args(["--transport", t.arg()])
         .args([
             "--wait",
             match wait {

@@ -54,3 +54,11 @@ pub fn hog(
         }
     })
 }
+
+/// End a child process: kill it if it still runs, then reap it.
+pub fn reap(child: &mut std::process::Child) {
+    if matches!(child.try_wait(), Ok(None)) {
+        let _ = child.kill();
+    }
+    let _ = child.wait();
+}

@@ -133,12 +133,7 @@ struct Children(Vec<Child>);
 
 impl Drop for Children {
     fn drop(&mut self) {
-        for c in &mut self.0 {
-            if matches!(c.try_wait(), Ok(None)) {
-                let _ = c.kill();
-            }
-            let _ = c.wait();
-        }
+        self.0.iter_mut().for_each(crate::place::reap);
     }
 }
 
@@ -154,14 +149,7 @@ fn spawn_stages(
         let mut cmd = Command::new(&exe);
         cmd.arg("stage")
             .args(["--role", role.name()])
-            .args([
-                "--transport",
-                if t == Transport::Uds {
-                    "uds"
-                } else {
-                    "iceoryx2"
-                },
-            ])
+            .args(["--transport", t.arg()])
             .args(["--name", name])
             .arg("--scenario")
             .arg(&a.scenario)

@@ -32,6 +32,15 @@ impl Transport {
     /// The three, in the order the blocks rotate.
     pub const ALL: [Transport; 3] = [Transport::InProcess, Transport::Iceoryx2, Transport::Uds];
 
+    /// The command-line value (clap's name of the variant).
+    pub fn arg(self) -> &'static str {
+        match self {
+            Transport::InProcess => "in-process",
+            Transport::Iceoryx2 => "iceoryx2",
+            Transport::Uds => "uds",
+        }
+    }
+
     /// JSON key.
     pub fn key(self) -> &'static str {
         match self {

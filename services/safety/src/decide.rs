@@ -194,7 +194,7 @@ impl Fx<'_> {
         report::SafetyReport {
             header: report::Header::this("safety"),
             memory: report::MemoryLock::from_outcome(locked),
-            cbf: cbf.map_or("none", |f| f.name()).into(),
+            cbf: slosh_control::cbf::filter_name(cbf).into(),
             active_first,
             active_last: gate.active(),
             cycles: self.n.cycles,

@@ -98,6 +98,12 @@ pub fn parse_filter(s: &str) -> Result<Option<CbfForm>, String> {
     }
 }
 
+/// The command-line name of a filter choice: the form's, or "none"
+/// (the inverse of [`parse_filter`]).
+pub fn filter_name(f: Option<CbfForm>) -> &'static str {
+    f.map_or("none", CbfForm::name)
+}
+
 /// Why a nominal command was refused.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub enum Refusal {

@@ -236,7 +236,7 @@ fn run_gated(
         a.scenario.display(),
         a.controller,
         events.len(),
-        a.cbf.map_or("none", |c| c.name()),
+        slosh_control::cbf::filter_name(a.cbf),
         seed
     );
     print_replans(replans);
@@ -314,7 +314,7 @@ pub fn run(a: Args) -> Result<(), CliError> {
             scenario_path: &a.scenario,
             name: &s.name,
             law: a.controller,
-            cbf: a.cbf.map_or("none", |c| c.name()),
+            cbf: slosh_control::cbf::filter_name(a.cbf),
             u_hard: s.limits.u_hard(),
             rate_hz: s.loop_.rate_hz,
         };

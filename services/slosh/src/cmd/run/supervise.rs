@@ -222,7 +222,7 @@ pub fn supervise(l: &Launch) -> Result<Outcome, CliError> {
             "--controller".into(),
             a.controller.name().into(),
             "--cbf".into(),
-            a.cbf.map_or("none", |c| c.name()).into(),
+            slosh_control::cbf::filter_name(a.cbf).into(),
         ]);
         plan.push(("recorder", 0, v));
     }
