@@ -2,12 +2,16 @@
 //! (docs/runtime.md, "Deadline misses: the stack's or the machine's"):
 //! a stage that stops (SIGSTOP of the safety filter, the last stage, for
 //! 5 ms) makes misses the canary did not share: the stack's; a thread of
-//! higher priority than the chain taking the chain's core for 5 ms delays
-//! the canary as much as the chain: the machine's. (The plant is delayed
-//! too, so it re-phases over the lost periods: a window that falls while
-//! the plant sleeps gives re-phased periods and no miss; one that falls
-//! while the chain is working misses the period in flight. Hence many
-//! windows, and the assertion that none of their misses is the stack's.)
+//! higher priority than the chain taking the chain's core delays the
+//! canary as much as the chain: the machine's.
+//!
+//! A takeover that falls while the plant sleeps delays the plant too, so it
+//! re-phases over the lost periods and nothing misses. To hit the chain at
+//! work the takeover is bursts with short gaps: in a gap the late plant
+//! publishes and the chain starts its period, and the next burst takes the
+//! core back before the chain is through. Gaps of several lengths, so a
+//! quicker machine's chain is caught too (one unbroken 5 ms takeover, ten
+//! times, gave 6-8 machine misses here and none on CI's machine).
 
 use std::process::Child;
 use std::time::{Duration, Instant};
@@ -18,9 +22,11 @@ use slosh_integration::*;
 /// 4-5 periods it spans without their Actuation.
 const STOPS: u64 = 3;
 const MIN_PER_STOP: u64 = 3;
-/// Core takeovers per run (each misses a period only if it falls while
-/// the chain is working: measured 0-2 misses per 3 windows).
+/// Core takeovers per run.
 const TAKEOVERS: u64 = 10;
+/// Each takeover: bursts of spinning, with gaps in which the chain starts.
+const BURST: Duration = Duration::from_millis(2);
+const GAPS_US: [u64; 4] = [5, 20, 50, 100];
 /// Misses of the other kind this VM produces by itself in a 7 s run (it
 /// stalls for 10-250 ms now and then; measured 0-4 stack misses per run
 /// in bench/scripts/swap_kill.py).
@@ -106,9 +112,17 @@ fn a_core_taken_by_a_higher_priority_thread_is_the_machines_miss() {
                 libc::sched_setaffinity(0, core::mem::size_of::<libc::cpu_set_t>(), &set) == 0
                     && libc::sched_setscheduler(0, libc::SCHED_FIFO, &p) == 0
             };
-            let t0 = Instant::now();
-            while t0.elapsed() < Duration::from_millis(5) {
-                core::hint::spin_loop();
+            let spin = || {
+                let t0 = Instant::now();
+                while t0.elapsed() < BURST {
+                    core::hint::spin_loop();
+                }
+            };
+            spin();
+            for gap in GAPS_US {
+                // The hog sleeps: the late plant publishes, the chain starts.
+                std::thread::sleep(Duration::from_micros(gap));
+                spin();
             }
             placed
         });
@@ -126,8 +140,9 @@ fn a_core_taken_by_a_higher_priority_thread_is_the_machines_miss() {
     let (stack, machine, rephased) = misses(child);
     assert!(
         machine >= 1 && rephased >= TAKEOVERS * 3,
-        "the chain's core taken for 5 ms, {TAKEOVERS} times: {machine} machine misses, \
-         {rephased} re-phased periods"
+        "the chain's core taken {TAKEOVERS} times ({} bursts of {BURST:?}): \
+         {machine} machine misses, {rephased} re-phased periods",
+        GAPS_US.len() + 1
     );
     assert!(
         stack <= NOISE_MISSES,
