@@ -10,7 +10,7 @@ use slosh_control::{eso::Eso, Law};
 use slosh_model::{Input, Reference, Q4};
 use slosh_reference::Trajectory;
 use slosh_scenario::Scenario;
-use slosh_wire::{Actuation, Command, Estimate};
+use slosh_wire::{Actuation, Command, Estimate, NO_ACTUATION};
 
 use super::frame::Frame;
 
@@ -141,6 +141,7 @@ impl Stage {
                     law: s.law.code(),
                     u: [u[0], u[1]],
                     u_law: [u_law[0], u_law[1]],
+                    applied_seq: NO_ACTUATION,
                     chain: f.e.chain,
                 };
                 f.c.chain.c_recv = recv_ns;

@@ -29,9 +29,10 @@ use iceoryx2::prelude::*;
 use slosh_control::stage::{Applied, Phase};
 use slosh_control::stages::make_stage;
 use slosh_control::Law;
-use slosh_model::{Input, Reference, Q4};
+use slosh_model::{Input, Reference};
 use slosh_node::args::{Common, Start};
 use slosh_node::clock::{now_ns, prepare_realtime};
+use slosh_node::convert::estimate_of;
 use slosh_node::plans::PlanFeed;
 use slosh_node::process::{main_with, wait_start, Heartbeat};
 use slosh_node::stats::Latency;
@@ -130,6 +131,7 @@ fn run(args: Args) -> Result<(), ProcError> {
         wait_start(&member)?;
     }
     let mut last_act: Option<Applied> = None;
+    let mut last_act_seq = NO_ACTUATION;
     let mut heartbeat = Heartbeat::new(scenario.loop_.rate_hz, locked.is_ok());
     let mut injected = 0u64;
     // The first commands (the bumpless start, reported in the JSON).
@@ -158,6 +160,7 @@ fn run(args: Args) -> Result<(), ProcError> {
                     skipped += e.seq.saturating_sub(l + 1);
                 }
                 // Only a shadow uses u_{k−1} (the active stage ignores it).
+                let was_shadow = stage.phase() == Phase::Shadow;
                 let newest = match stage.phase() {
                     Phase::Shadow => act_sub.latest(),
                     Phase::Active => None,
@@ -167,12 +170,9 @@ fn run(args: Args) -> Result<(), ProcError> {
                         u: Input::new(a.u[0], a.u[1]),
                         active: a.active_controller,
                     });
+                    last_act_seq = a.seq;
                 }
-                let est = slosh_control::Estimate {
-                    q1: Q4::from(e.q1),
-                    q2: Q4::from(e.q2),
-                    q3: Q4::from(e.q3),
-                };
+                let est = estimate_of(&e);
                 let t = e.seq as f64 * dt;
                 plans.poll(t);
                 let r = plans.schedule().at(t);
@@ -203,6 +203,11 @@ fn run(args: Args) -> Result<(), ProcError> {
                     law,
                     u: [u.x, u.y],
                     u_law: [u_law.x, u_law.y],
+                    applied_seq: if was_shadow {
+                        last_act_seq
+                    } else {
+                        NO_ACTUATION
+                    },
                     chain,
                 }) {
                     fail = Some(format!("command {}: {err}", e.seq));

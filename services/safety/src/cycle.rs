@@ -3,6 +3,7 @@
 
 use slosh_control::gate::{CommandIn, Veto};
 use slosh_model::Input;
+use slosh_node::convert::command_in;
 use slosh_node::ProcError;
 use slosh_wire::{Chain, Command, Measurement};
 
@@ -51,13 +52,7 @@ impl Pending {
 
     pub fn push(&mut self, c: &Command, active: u32, now: u64) {
         if self.n < SLOTS {
-            self.cmds[self.n] = CommandIn {
-                controller_id: c.controller_id,
-                seq: c.seq,
-                u: Input::new(c.u[0], c.u[1]),
-                u_law: Input::new(c.u_law[0], c.u_law[1]),
-                published_ns: c.chain.c_pub,
-            };
+            self.cmds[self.n] = command_in(c);
             self.n += 1;
         }
         if c.controller_id == active {

@@ -3,23 +3,15 @@
 
 use slosh_control::gate::{AlarmKind, Gate, SwapOutcome, Veto};
 use slosh_control::CbfForm;
-use slosh_model::{Reference, Q4};
+use slosh_model::Reference;
 use slosh_node::clock::now_ns;
+use slosh_node::convert::{actuation_of, estimate_of};
 use slosh_node::plans::PlanFeed;
 use slosh_node::stats::Latency;
 use slosh_node::{report, ProcError};
-use slosh_wire::actuation_flags::{MODIFIED, REFUSED, SILENT, VETO};
 use slosh_wire::*;
 
 use crate::cycle::Pending;
-
-fn to_est(e: &Estimate) -> slosh_control::Estimate {
-    slosh_control::Estimate {
-        q1: Q4::from(e.q1),
-        q2: Q4::from(e.q2),
-        q3: Q4::from(e.q3),
-    }
-}
 
 #[derive(Default)]
 pub struct Counts {
@@ -59,7 +51,7 @@ impl Fx<'_> {
         // restart the gate's propagation from it).
         if let Some(e) = self.held_est {
             if e.seq <= p.k && self.fed_seq.is_none_or(|f| e.seq > f) {
-                self.gate.on_estimate(e.seq, to_est(&e));
+                self.gate.on_estimate(e.seq, estimate_of(&e));
                 self.fed_seq = Some(e.seq);
             }
         }
@@ -68,34 +60,12 @@ impl Fx<'_> {
         self.gate.set_reference(self.plans.schedule().at(t));
         let before = self.gate.active();
         let d = self.gate.decide(p.k, now, &p.cmds[..p.n]);
-        let mut flags = 0;
-        match d.veto {
-            Some(Veto::CbfModified) => flags |= MODIFIED,
-            Some(Veto::Missing) => flags |= VETO | SILENT,
-            Some(_) => flags |= VETO | REFUSED,
-            None => {}
-        }
-        if d.fallback {
-            flags |= VETO;
-        }
-        let u_nominal = p.cmds[..p.n]
-            .iter()
-            .find(|c| c.controller_id == d.active)
-            .map_or([f64::NAN; 2], |c| [c.u.x, c.u.y]);
         let mut chain = p.chain;
         chain.a_recv = now;
         chain.a_pub = now_ns();
+        let act = actuation_of(p.k, self.dt, &d, &p.cmds[..p.n], chain);
         self.act_pub
-            .send(Actuation {
-                seq: p.k,
-                t: p.k as f64 * self.dt,
-                u: [d.u.x, d.u.y],
-                u_nominal,
-                h: d.h,
-                flags,
-                active_controller: if d.fallback { 0 } else { d.active },
-                chain,
-            })
+            .send(act)
             .map_err(|e| ProcError::Failed(format!("actuation {}: {e}", p.k)))?;
         self.compute.record_span(now, chain.a_pub);
         self.n.cycles += 1;

@@ -18,13 +18,14 @@ pub use error::CliError;
     version = concat!(env!("CARGO_PKG_VERSION"), " (git ", env!("SLOSH_GIT_REV"), ")"),
     about,
     after_help = "Exit codes: 0 done and within every limit; 1 the program failed; \
-2 bad input (one line: file, field, reason); 3 (plan, sim, run, swap, retarget) done but a \
+2 bad input (one line: file, field, reason); 3 (plan, sim, run, swap, retarget, replay) done but a \
 limit was broken: an infeasible plan (run refuses it unless \
 --allow-infeasible), peak sloshing above limits.eta_max, final error above \
 loop.goal_tolerance_m, the plant's safe stop, or (realtime) more \
 stack-attributed deadline misses than loop.max_stack_misses, or a swap the \
 safety filter refused, or a replan the planner refused (the old plan goes \
-on); the reasons are on one stderr line and in the JSON's \
+on), or a replay with the recorded settings that does not reproduce the \
+recording bit for bit; the reasons are on one stderr line and in the JSON's \
 \"violations\". compare judges nothing (0, 1 or 2)."
 )]
 struct Cli {
@@ -56,6 +57,8 @@ enum Command {
     Doctor(cmd::doctor::Args),
     /// A flight-recorder log (`run --record`, `sim --record`) as CSV per topic or as MCAP.
     Export(cmd::export::Args),
+    /// A log's measurements through the observer, controllers and safety filter offline (bit for bit, or another law).
+    Replay(cmd::replay::Args),
     /// Print the shell completion script: `slosh completions bash > /etc/bash_completion.d/slosh`.
     Completions {
         /// bash, zsh, fish, elvish or powershell.
@@ -77,6 +80,7 @@ fn main() {
         Command::Retarget(a) => cmd::retarget::run(a),
         Command::Doctor(a) => cmd::doctor::run(a),
         Command::Export(a) => cmd::export::run(a),
+        Command::Replay(a) => cmd::replay::run(a),
         Command::Completions { shell } => {
             use clap::CommandFactory;
             clap_complete::generate(shell, &mut Cli::command(), "slosh", &mut std::io::stdout());

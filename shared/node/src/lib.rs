@@ -13,6 +13,7 @@
 //! * [`stats`]: hdrhistogram summaries and `.hgrm` percentile files.
 //! * [`alloc`]: the counting allocator (allocations inside the loop).
 //! * [`report`]: the typed statistics every process hands to the launcher.
+//! * [`convert`]: wire samples to stage inputs and a decision to Actuation.
 //!
 //! The contract between the processes (samples, services, layout tag) is
 //! `slosh-wire`; this crate only uses it.
@@ -21,6 +22,7 @@
 pub mod alloc;
 pub mod args;
 pub mod clock;
+pub mod convert;
 pub mod pace;
 pub mod plans;
 pub mod process;

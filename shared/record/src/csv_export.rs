@@ -60,6 +60,7 @@ pub const CSV_FILES: &[(&str, &[&str])] = &[
             "u_y_mps2",
             "u_law_x_mps2",
             "u_law_y_mps2",
+            "applied_seq",
             "c_recv_ns",
             "c_pub_ns",
         ],
@@ -171,7 +172,7 @@ pub(crate) fn cells(recv_ns: u64, s: &Sample) -> Vec<String> {
             u(&mut c, &[m.controller_id as u64, m.law as u64]);
             f(&mut c, &m.u);
             f(&mut c, &m.u_law);
-            u(&mut c, &[m.chain.c_recv, m.chain.c_pub]);
+            u(&mut c, &[m.applied_seq, m.chain.c_recv, m.chain.c_pub]);
         }
         Sample::Actuation(a) => {
             u(&mut c, &[a.seq]);

@@ -129,6 +129,31 @@ impl Writer {
     }
 }
 
+/// Write a whole log at `path`: as `path.partial`, filled by `fill`,
+/// synced, then renamed; on any error the partial file is removed, so a
+/// failed write leaves nothing behind. Returns (records, bytes).
+pub fn write_log(
+    path: &Path,
+    header: &Header,
+    fill: impl FnOnce(&mut Writer) -> Result<(), RecordError>,
+) -> Result<(u64, u64), RecordError> {
+    let partial = PathBuf::from(format!("{}.partial", path.display()));
+    let result = (|| {
+        let mut w = Writer::create(&partial, header)?;
+        fill(&mut w)?;
+        let done = w.finish()?;
+        std::fs::rename(&partial, path).map_err(|source| RecordError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Ok(done)
+    })();
+    if result.is_err() {
+        let _ = std::fs::remove_file(&partial);
+    }
+    result
+}
+
 /// How reading a log ended.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum End {

@@ -17,6 +17,6 @@ mod mcap_export;
 mod sample;
 
 pub use csv_export::{export_csv, Exported, CSV_FILES};
-pub use frame::{End, Reader, RecordError, Writer, CHUNK_BYTES};
+pub use frame::{write_log, End, Reader, RecordError, Writer, CHUNK_BYTES};
 pub use mcap_export::{export_mcap, schema};
 pub use sample::{Header, PlanRecord, Record, ReplanRecord, Sample, FORMAT_VERSION, MAGIC};

@@ -9,7 +9,7 @@ use slosh_wire::{
 /// First bytes of every log.
 pub const MAGIC: &[u8; 8] = b"SLOSHLOG";
 /// Version of the frame and record layout; a reader refuses others.
-pub const FORMAT_VERSION: u32 = 1;
+pub const FORMAT_VERSION: u32 = 2;
 
 /// Where a log came from.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -84,6 +84,17 @@ pub struct Record {
     pub recv_ns: u64,
     /// The sample.
     pub sample: Sample,
+}
+
+impl Record {
+    /// A record of a log without a clock (`slosh sim`, `slosh replay`),
+    /// stamped with its cycle's plan time `t` (s) in ns.
+    pub fn at_plan_time(t: f64, sample: Sample) -> Self {
+        Self {
+            recv_ns: (t * 1e9).round().max(0.0) as u64,
+            sample,
+        }
+    }
 }
 
 /// A plan as published: its epoch and the trajectory's bytes (the fixed

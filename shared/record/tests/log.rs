@@ -66,6 +66,7 @@ fn records(n: u64) -> Vec<Record> {
                 law: 3,
                 u: [x, 2.0 * x],
                 u_law: [x, 3.0 * x],
+                applied_seq: k.wrapping_sub(1),
                 chain,
             }),
         });

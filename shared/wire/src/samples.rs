@@ -101,9 +101,16 @@ pub struct Command {
     /// bound (= `u` once active, apart from the fading bumpless offset): the
     /// safety filter refuses a shadow whose law output is not finite.
     pub u_law: [f64; 2],
+    /// Seq of the Actuation a shadow took as u_{k−1} for this command
+    /// ([`NO_ACTUATION`]: none, or an active controller, which does not use
+    /// it); what `slosh replay` feeds the shadow again.
+    pub applied_seq: u64,
     /// Stamps up to `c_pub`.
     pub chain: Chain,
 }
+
+/// [`Command::applied_seq`] of a command that used no Actuation.
+pub const NO_ACTUATION: u64 = u64::MAX;
 
 /// Controller law codes carried in [`Command::law`]: [`Law::code`].
 pub use slosh_scenario::Law;

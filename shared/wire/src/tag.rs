@@ -103,6 +103,7 @@ pub const LAYOUT_TAG: u64 = {
             law: u32,
             u: [f64; 2],
             u_law: [f64; 2],
+            applied_seq: u64,
             chain: Chain
         }
     );
@@ -248,7 +249,7 @@ mod tests {
         assert_eq!(size_of::<Chain>(), 7 * 8);
         assert_eq!(size_of::<Measurement>(), 8 + 8 + 32 + 16 + 8 + 56);
         assert_eq!(size_of::<Estimate>(), 8 + 8 + 3 * 32 + 56);
-        assert_eq!(size_of::<Command>(), 8 + 8 + 4 + 4 + 16 + 16 + 56);
+        assert_eq!(size_of::<Command>(), 8 + 8 + 4 + 4 + 16 + 16 + 8 + 56);
         assert_eq!(size_of::<Actuation>(), 8 + 8 + 16 + 16 + 8 + 4 + 4 + 56);
         assert_eq!(size_of::<Status>(), 8 + 8 + 4 * 4 + 8 + 8 + 4 + 4 + 8 + 8);
         assert_eq!(size_of::<Control>(), 8 + 8 + 4 + 4 + 8 + 8 + 8);

@@ -6,6 +6,7 @@ pub mod export;
 pub mod gains;
 pub mod model;
 pub mod plan;
+pub mod replay;
 pub mod retarget;
 pub mod run;
 pub mod sim;

@@ -7,9 +7,9 @@ use std::path::Path;
 
 use slosh_control::sim::{actuator, SimResult};
 use slosh_control::Law;
-use slosh_record::{Header, PlanRecord, Record, Sample, Writer, FORMAT_VERSION};
+use slosh_record::{write_log, Header, PlanRecord, Record, Sample, Writer, FORMAT_VERSION};
 use slosh_reference::{first_cycle_at, Schedule, Trajectory};
-use slosh_wire::{actuation_flags, Actuation, Chain, Command, Estimate, Measurement};
+use slosh_wire::{actuation_flags, Actuation, Chain, Command, Estimate, Measurement, NO_ACTUATION};
 
 use crate::CliError;
 
@@ -29,7 +29,7 @@ pub struct SimRun<'a> {
     pub rate_hz: f64,
 }
 
-/// Write `res` to `path` (as `path.partial`, renamed when complete).
+/// Write `res` to `path` (nothing is left behind if that fails).
 pub fn write(
     path: &Path,
     run: &SimRun,
@@ -54,20 +54,12 @@ pub fn write(
             .duration_since(std::time::UNIX_EPOCH)
             .map_or(0, |d| d.as_millis() as u64),
     };
-    let partial = std::path::PathBuf::from(format!("{}.partial", path.display()));
-    let mut w = Writer::create(&partial, &header).map_err(failed)?;
     let dt = 1.0 / run.rate_hz;
-    let ns = |t: f64| (t * 1e9).round().max(0.0) as u64;
-    let push = |w: &mut Writer, t: f64, sample: Sample| {
-        w.push(&Record {
-            recv_ns: ns(t),
-            sample,
-        })
-    };
-    let result = (|| {
+    let push = |w: &mut Writer, t: f64, sample: Sample| w.push(&Record::at_plan_time(t, sample));
+    write_log(path, &header, |w| {
         for (i, tr) in schedule.plans().enumerate() {
             let p = PlanRecord::from_trajectory(i as u64 + 1, 0, first_cycle_at(tr.t0, dt), 0, tr);
-            push(&mut w, tr.t0, Sample::Plan(p))?;
+            push(w, tr.t0, Sample::Plan(p))?;
         }
         let mut u_applied = [0.0; 2];
         for (k, r) in res.rows.iter().enumerate() {
@@ -75,7 +67,7 @@ pub fn write(
             let q = [r.x[0], r.x[1], r.x[2], r.x[3]];
             let chain = Chain::default();
             push(
-                &mut w,
+                w,
                 t,
                 Sample::Measurement(Measurement {
                     seq: k,
@@ -87,7 +79,7 @@ pub fn write(
                 }),
             )?;
             push(
-                &mut w,
+                w,
                 t,
                 Sample::Estimate(Estimate {
                     seq: k,
@@ -100,7 +92,7 @@ pub fn write(
             )?;
             let u_nom = [r.u_nom.x, r.u_nom.y];
             push(
-                &mut w,
+                w,
                 t,
                 Sample::Command(Command {
                     seq: k,
@@ -109,11 +101,12 @@ pub fn write(
                     law: run.law.code(),
                     u: u_nom,
                     u_law: u_nom,
+                    applied_seq: NO_ACTUATION,
                     chain,
                 }),
             )?;
             push(
-                &mut w,
+                w,
                 t,
                 Sample::Actuation(Actuation {
                     seq: k,
@@ -134,9 +127,7 @@ pub fn write(
             u_applied = [a.x, a.y];
         }
         Ok(())
-    })();
-    result.map_err(failed)?;
-    w.finish().map_err(failed)?;
-    std::fs::rename(&partial, path)
-        .map_err(|e| CliError::Failed(format!("{}: {e}", path.display())))
+    })
+    .map(|_| ())
+    .map_err(failed)
 }

@@ -10,7 +10,7 @@ use crate::CliError;
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Violation {
     /// `eta`, `final_error`, `safe_stop`, `deadline_misses`, `plan`,
-    /// `replan` or `swap_refused`.
+    /// `replan`, `swap_refused` or `replay_differs`.
     pub kind: &'static str,
     /// One line for people.
     pub text: String,

@@ -1,0 +1,289 @@
+//! The chain replayed offline on a log's measurements: the observer, the
+//! controllers and the safety filter, built by `slosh_control::stages` as
+//! the processes build them and fed what each process was fed.
+//!
+//! * The observer steps on every measurement the recorded observer
+//!   answered (an estimate with that seq is in the log).
+//! * As recorded, each controller id steps on the estimates it answered (a
+//!   controller that fell behind skipped some), a shadow with the
+//!   Actuation it read as u_{k−1} (`Command::applied_seq`). With another law, one
+//!   controller steps on every estimate.
+//! * The gate decides every recorded cycle at the instant the recorded
+//!   filter did (`a_recv`), on the commands and the newest estimate that
+//!   had been published by then (their stamps; one ahead of k is not
+//!   fed, as the filter does not), with the live swap
+//!   requests it had read; a shadow without one warms up from its first
+//!   command (a swap scheduled before the run).
+//!
+//! The measurements stay the recorded ones: with another law this shows
+//! what it would have commanded on the same data, not where the container
+//! would have gone.
+
+use std::collections::BTreeMap;
+
+use slosh_control::gate::CommandIn;
+use slosh_control::stage::{Applied, ControllerStage, Phase};
+use slosh_control::stages::{make_eso, make_gate, make_stage};
+use slosh_control::{CbfForm, Law};
+use slosh_model::{Input, Reference, Q4};
+use slosh_node::convert::{actuation_of, command_in, estimate_of};
+use slosh_reference::{Schedule, Trajectory};
+use slosh_wire::{Actuation, Command, Estimate, NO_ACTUATION};
+
+use super::log::Log;
+use crate::CliError;
+
+/// What the replay produced.
+pub struct Replayed {
+    pub estimates: BTreeMap<u64, Estimate>,
+    /// In the order the recorded ones came.
+    pub commands: Vec<Command>,
+    pub actuations: BTreeMap<u64, Actuation>,
+    /// Measurements the recorded observer did not answer (not stepped).
+    pub observer_skipped: u64,
+}
+
+fn input(e: impl std::fmt::Display) -> CliError {
+    CliError::Input(format!("replay: {e}"))
+}
+
+/// Replay `log`: its own laws (`law` None) or `law` for the controller in
+/// charge, and the safety filter with `cbf`.
+pub fn replay(
+    log: &Log,
+    schedule: &Schedule<Box<Trajectory>>,
+    law: Option<Law>,
+    cbf: Option<CbfForm>,
+) -> Result<Replayed, CliError> {
+    let (estimates, observer_skipped) = observer(log)?;
+    let commands = match law {
+        None => controllers_as_recorded(log, schedule, &estimates)?,
+        Some(law) => controller_alone(log, schedule, &estimates, law)?,
+    };
+    let actuations = gate(log, schedule, &estimates, &commands, cbf, law.is_none())?;
+    Ok(Replayed {
+        estimates,
+        commands,
+        actuations,
+        observer_skipped,
+    })
+}
+
+fn dt(log: &Log) -> f64 {
+    1.0 / log.scenario.loop_.rate_hz
+}
+
+/// The log's samples carry the processes' clock stamps (not a sim log).
+fn clocked(log: &Log) -> bool {
+    log.header.mode != "sim"
+}
+
+/// The id the safety filter applied first.
+fn first_active(log: &Log) -> u32 {
+    log.actuations
+        .values()
+        .map(|a| a.active_controller)
+        .find(|&id| id != 0)
+        .unwrap_or(1)
+}
+
+fn observer(log: &Log) -> Result<(BTreeMap<u64, Estimate>, u64), CliError> {
+    let mut eso = make_eso(&log.scenario).map_err(input)?;
+    let dt = dt(log);
+    let follow = !log.estimates.is_empty();
+    let (mut out, mut skipped) = (BTreeMap::new(), 0);
+    for (&k, m) in &log.measurements {
+        let recorded = log.estimates.get(&k);
+        if follow && recorded.is_none() {
+            skipped += 1;
+            continue;
+        }
+        let q = Q4::new(m.q[0], m.q[1], m.q[2], m.q[3]);
+        let e = eso.step(dt, q, Input::new(m.u_applied[0], m.u_applied[1]));
+        out.insert(
+            k,
+            Estimate {
+                seq: k,
+                t: m.t,
+                q1: e.q1.into(),
+                q2: e.q2.into(),
+                q3: e.q3.into(),
+                chain: recorded.map_or(m.chain, |r| r.chain),
+            },
+        );
+    }
+    Ok((out, skipped))
+}
+
+fn command(c: &Command, t: f64, u: Input, u_law: Input) -> Command {
+    Command {
+        t,
+        u: [u.x, u.y],
+        u_law: [u_law.x, u_law.y],
+        ..*c
+    }
+}
+
+fn controllers_as_recorded(
+    log: &Log,
+    schedule: &Schedule<Box<Trajectory>>,
+    est: &BTreeMap<u64, Estimate>,
+) -> Result<Vec<Command>, CliError> {
+    let dt = dt(log);
+    let active = first_active(log);
+    let mut stages: Vec<(u32, ControllerStage, Option<Applied>)> = Vec::new();
+    let mut out = Vec::with_capacity(log.commands.len());
+    for c in &log.commands {
+        let i = match stages.iter().position(|s| s.0 == c.controller_id) {
+            Some(i) => i,
+            None => {
+                let law = Law::from_code(c.law)
+                    .ok_or_else(|| input(format!("command {}: unknown law {}", c.seq, c.law)))?;
+                let phase = if c.controller_id == active {
+                    Phase::Active
+                } else {
+                    Phase::Shadow
+                };
+                let stage =
+                    make_stage(&log.scenario, law, c.controller_id, phase).map_err(input)?;
+                stages.push((c.controller_id, stage, None));
+                stages.len() - 1
+            }
+        };
+        let Some(e) = est.get(&c.seq) else { continue };
+        let (_, stage, last_act) = &mut stages[i];
+        if stage.phase() == Phase::Shadow {
+            // The Actuation it read (realtime: a filter that did not wait
+            // for this shadow may already have decided cycle k).
+            let newest = match c.applied_seq {
+                NO_ACTUATION => None,
+                seq => log.actuations.get(&seq),
+            };
+            if let Some(a) = newest {
+                *last_act = Some(Applied {
+                    u: Input::new(a.u[0], a.u[1]),
+                    active: a.active_controller,
+                });
+            }
+        }
+        let t = c.seq as f64 * dt;
+        let r = schedule.at(t);
+        if let Some(o) = stage.step(&estimate_of(e), &r, dt, *last_act) {
+            out.push(command(c, t, o.u, o.u_law));
+        }
+    }
+    Ok(out)
+}
+
+fn controller_alone(
+    log: &Log,
+    schedule: &Schedule<Box<Trajectory>>,
+    est: &BTreeMap<u64, Estimate>,
+    law: Law,
+) -> Result<Vec<Command>, CliError> {
+    let dt = dt(log);
+    let id = first_active(log);
+    let mut stage = make_stage(&log.scenario, law, id, Phase::Active).map_err(input)?;
+    // Stamped as the recorded controller in charge was (the gate's age check).
+    let stamps: BTreeMap<u64, &Command> = log
+        .commands
+        .iter()
+        .filter(|c| c.controller_id == id)
+        .map(|c| (c.seq, c))
+        .collect();
+    let mut out = Vec::with_capacity(est.len());
+    for (&k, e) in est {
+        let t = k as f64 * dt;
+        let r = schedule.at(t);
+        let Some(o) = stage.step(&estimate_of(e), &r, dt, None) else {
+            continue;
+        };
+        let base = stamps.get(&k).map_or(
+            Command {
+                seq: k,
+                t,
+                controller_id: id,
+                law: law.code(),
+                u: [0.0; 2],
+                u_law: [0.0; 2],
+                applied_seq: NO_ACTUATION,
+                chain: e.chain,
+            },
+            |c| **c,
+        );
+        out.push(Command {
+            law: law.code(),
+            applied_seq: NO_ACTUATION,
+            ..command(&base, t, o.u, o.u_law)
+        });
+    }
+    Ok(out)
+}
+
+fn gate(
+    log: &Log,
+    schedule: &Schedule<Box<Trajectory>>,
+    est: &BTreeMap<u64, Estimate>,
+    commands: &[Command],
+    cbf: Option<CbfForm>,
+    swaps: bool,
+) -> Result<BTreeMap<u64, Actuation>, CliError> {
+    let dt = dt(log);
+    let mut gate = make_gate(&log.scenario, cbf, log.realtime).map_err(input)?;
+    let mut by_cycle: BTreeMap<u64, Vec<&Command>> = BTreeMap::new();
+    for c in commands {
+        by_cycle.entry(c.seq).or_default().push(c);
+    }
+    let active = first_active(log);
+    if swaps {
+        // A shadow no live request named was scheduled before the run.
+        let mut firsts: Vec<(u32, u64)> = Vec::new();
+        for c in commands.iter().filter(|c| c.controller_id != active) {
+            let live = log.swaps.iter().any(|s| s.arg as u32 == c.controller_id);
+            if !live && !firsts.iter().any(|f| f.0 == c.controller_id) {
+                firsts.push((c.controller_id, c.seq));
+            }
+        }
+        for (id, k) in firsts {
+            gate.schedule_swap(id, k);
+        }
+    }
+    let mut live = log.swaps.iter().filter(|_| swaps).peekable();
+    let mut fed: Option<u64> = None;
+    let mut out = BTreeMap::new();
+    for (&k, rec) in &log.actuations {
+        let now = rec.chain.a_recv;
+        while let Some(s) = live.next_if(|s| s.stamp_ns <= now) {
+            gate.request_swap(s.arg as u32, k);
+        }
+        // The newest estimate published by `now`: the filter feeds it only
+        // if it is not ahead of cycle k (a filter behind the observer
+        // decides k on its propagation of an older one). A sim log has no
+        // clock: estimate k.
+        let newest = if clocked(log) {
+            est.range(..=k + 8)
+                .rev()
+                .take(16)
+                .find(|(_, e)| e.chain.e_pub <= now)
+        } else {
+            est.get_key_value(&k)
+        };
+        if let Some((&seq, e)) = newest {
+            if seq <= k && fed.is_none_or(|f| seq > f) {
+                gate.on_estimate(seq, estimate_of(e));
+                fed = Some(seq);
+            }
+        }
+        let cmds: Vec<CommandIn> = by_cycle
+            .get(&k)
+            .into_iter()
+            .flatten()
+            .filter(|c| c.chain.c_pub <= now)
+            .map(|c| command_in(c))
+            .collect();
+        gate.set_reference(schedule.at(k as f64 * dt));
+        let d = gate.decide(k, now, &cmds);
+        out.insert(k, actuation_of(k, dt, &d, &cmds, rec.chain));
+    }
+    Ok(out)
+}
