@@ -57,6 +57,10 @@ enum Command {
     Doctor(cmd::doctor::Args),
     /// A flight-recorder log (`run --record`, `sim --record`) as CSV per topic or as MCAP.
     Export(cmd::export::Args),
+    /// The thesis' figures (PNG, SVG) of logs, CSV exports and .hgrm latency files, overlaid.
+    Plot(cmd::plot::Args),
+    /// The thesis' Chapter 4 regenerated: Section 4.1, Tables 4.2 and 4.3 with their figures.
+    Report(cmd::report::Args),
     /// A log's measurements through the observer, controllers and safety filter offline (bit for bit, or another law).
     Replay(cmd::replay::Args),
     /// Print the shell completion script: `slosh completions bash > /etc/bash_completion.d/slosh`.
@@ -81,6 +85,8 @@ fn main() {
         Command::Doctor(a) => cmd::doctor::run(a),
         Command::Export(a) => cmd::export::run(a),
         Command::Replay(a) => cmd::replay::run(a),
+        Command::Plot(a) => cmd::plot::run(a),
+        Command::Report(a) => cmd::report::run(a),
         Command::Completions { shell } => {
             use clap::CommandFactory;
             clap_complete::generate(shell, &mut Cli::command(), "slosh", &mut std::io::stdout());

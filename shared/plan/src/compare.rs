@@ -6,7 +6,7 @@ use slosh_model::{Params, Reference};
 use slosh_scenario::Scenario;
 
 use crate::baseline::{Baseline, Shaper};
-use crate::sim::{eta_metrics, simulate_open_loop};
+use crate::sim::{eta_metrics, simulate_open_loop, Sample};
 use crate::timeopt::{self, ToOptions, ToProblem};
 use crate::{FlatModel, PlanError, Trajectory};
 
@@ -23,6 +23,11 @@ pub struct Row {
     pub peak_u: [f64; 2],
     /// Peak |q̇0| per axis of the reference (m/s).
     pub peak_v: [f64; 2],
+    /// The open-loop run through the nonlinear plant, every 1 ms (the
+    /// figures of Section 4.1).
+    pub run: Vec<Sample>,
+    /// The reference's input at each sample of `run` (m/s²).
+    pub u: Vec<[f64; 2]>,
 }
 
 /// The whole comparison.
@@ -84,6 +89,13 @@ pub fn section41(s: &Scenario, window: f64) -> Result<Comparison, PlanError> {
     for (key, b) in [("212", &b212), ("zv", &zv), ("zvd", &zvd)] {
         let run = simulate_open_loop(&params, start, |t| b.u(t), &b.breaks(), t_end, dt)?;
         let (m, r) = eta_metrics(&run, t_f, window);
+        let u = run
+            .iter()
+            .map(|s| {
+                let u = b.u(s.t);
+                [u.x, u.y]
+            })
+            .collect();
         let (pu, pv) = peaks_of(
             |t| {
                 let l = b.line(t);
@@ -100,6 +112,8 @@ pub fn section41(s: &Scenario, window: f64) -> Result<Comparison, PlanError> {
             residual_eta: r,
             peak_u: pu,
             peak_v: pv,
+            run,
+            u,
         });
     }
     for (key, tr) in [("r2r", &*r2r), ("to", &*to_traj)] {
@@ -110,6 +124,13 @@ pub fn section41(s: &Scenario, window: f64) -> Result<Comparison, PlanError> {
         };
         let run = simulate_open_loop(&params, start, |t| tr.at(t).u, &breaks, t_end, dt)?;
         let (m, r) = eta_metrics(&run, t_f, window);
+        let u = run
+            .iter()
+            .map(|s| {
+                let u = tr.at(s.t).u;
+                [u.x, u.y]
+            })
+            .collect();
         let (pu, pv) = peaks_of(
             |t| {
                 let p = tr.at(t);
@@ -123,6 +144,8 @@ pub fn section41(s: &Scenario, window: f64) -> Result<Comparison, PlanError> {
             residual_eta: r,
             peak_u: pu,
             peak_v: pv,
+            run,
+            u,
         });
     }
     Ok(Comparison {

@@ -5,7 +5,8 @@
 use std::path::PathBuf;
 
 use serde_json::{json, Map, Value};
-use slosh_plan::compare::section41;
+use slosh_plan::compare::{section41, Row};
+use slosh_plot::{open_loop_figures, Scene, Series};
 use slosh_scenario::Scenario;
 
 use crate::cmd::plan::plan_error;
@@ -22,6 +23,32 @@ pub struct Args {
     /// Residual window after arrival (s).
     #[arg(long, default_value_t = 2.0)]
     pub window: f64,
+    /// Draw Fig. 4.1-4.4 (position, velocity, acceleration, sloshing
+    /// height of every method overlaid; PNG and SVG) into DIR.
+    #[arg(long, value_name = "DIR")]
+    pub plot: Option<PathBuf>,
+}
+
+/// A method's open-loop run as a plot series.
+fn series_of(r: &Row) -> Series {
+    let t: Vec<f64> = r.run.iter().map(|s| s.t).collect();
+    let mut series = Series::new(label_of(r.key), t);
+    let col = |i: usize| r.run.iter().map(|s| s.x[i]).collect::<Vec<f64>>();
+    series.q = [0, 1, 2, 3].map(col);
+    series.dq = [4, 5, 6, 7].map(col);
+    series.eta = r.run.iter().map(|s| s.eta).collect();
+    series.u = [0, 1].map(|a| r.u.iter().map(|u| u[a]).collect());
+    series
+}
+
+fn label_of(key: &str) -> &'static str {
+    match key {
+        "212" => "2-1-2",
+        "zv" => "ZV shaper",
+        "zvd" => "ZVD shaper",
+        "r2r" => "rest-to-rest",
+        _ => "time-optimal",
+    }
 }
 
 /// Run `slosh compare`.
@@ -34,6 +61,12 @@ pub fn run(a: Args) -> Result<(), CliError> {
     }
     let s = Scenario::load(&a.scenario).map_err(|e| CliError::Input(e.to_string()))?;
     let c = section41(&s, a.window).map_err(|e| plan_error(&a.scenario, e))?;
+    if let Some(dir) = &a.plot {
+        let series: Vec<Series> = c.rows.iter().map(series_of).collect();
+        let files = open_loop_figures(&series, &Scene::from_scenario(&s), dir)
+            .map_err(|e| CliError::Failed(format!("--plot: {e}")))?;
+        eprintln!("slosh: {} figures in {}", files.len(), dir.display());
+    }
     if a.json {
         let mut m = Map::new();
         // A comparison judges nothing: every method gets the same T, so a

@@ -126,7 +126,7 @@ pub fn run(mut a: Args) -> Result<(), CliError> {
     slosh_node::process::owner_only();
     std::fs::create_dir_all(&out)
         .map_err(|e| CliError::Input(format!("{}: {e}", out.display())))?;
-    if a.record.is_none() && a.record_in_out {
+    if a.record.is_none() && (a.record_in_out || a.plot.is_some()) {
         a.record = Some(out.join("flight.slog"));
     }
     let _lock = RunLock::take(&run)?;
@@ -175,6 +175,9 @@ pub fn run(mut a: Args) -> Result<(), CliError> {
         eprintln!("slosh run: {e}");
     }
     let outcome = outcome?;
+    if let (Some(dir), Some(log)) = (&a.plot, &a.record) {
+        plot_note(log, dir);
+    }
     // A `slosh swap` client still waiting when the run ended lets go of
     // the run's files within its next poll: give it that long.
     let mut leftovers = shm_leftovers(&run);
@@ -185,6 +188,15 @@ pub fn run(mut a: Args) -> Result<(), CliError> {
         leftovers = shm_leftovers(&run);
     }
     report(&a, &scenario, &run, &out, outcome, leftovers, wall_s)
+}
+
+/// Draw the figures of `log` into `dir`; the outcome on one stderr line
+/// (the run's own result and exit code stay what the run decided).
+pub fn plot_note(log: &Path, dir: &Path) {
+    match crate::cmd::plot::figures_of_logs(&[(log, None)], dir) {
+        Ok(files) => eprintln!("slosh: {} figures in {}", files.len(), dir.display()),
+        Err(e) => eprintln!("slosh: --plot: {e}"),
+    }
 }
 
 /// What the supervised run produced, before reading the files.

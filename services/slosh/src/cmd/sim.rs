@@ -49,6 +49,10 @@ pub struct Args {
     /// reads it; the same format as `slosh run --record`).
     #[arg(long, value_name = "FILE")]
     pub record: Option<PathBuf>,
+    /// Draw the run's figures (PNG and SVG) into DIR; the log they are
+    /// drawn from is --record's, or DIR/<scenario>.slog.
+    #[arg(long, value_name = "DIR")]
+    pub plot: Option<PathBuf>,
     /// Live swap so that LAW is active from plan time SECONDS (repeatable):
     /// the loop then runs through the safety gate exactly as
     /// `slosh run --mode lockstep --swap` does.
@@ -294,9 +298,9 @@ pub fn run(a: Args) -> Result<(), CliError> {
     let seed = a.seed.unwrap_or(s.disturbance.seed);
     let (schedule, replans) = schedule_of(&s, &plan, &a.retarget);
     if !a.swap.is_empty() || !a.kill.is_empty() {
-        if a.record.is_some() {
+        if a.record.is_some() || a.plot.is_some() {
             return Err(CliError::Input(
-                "--record: not with --swap or --kill yet (record a lockstep slosh run instead)"
+                "--record, --plot: not with --swap or --kill yet (record a lockstep slosh run instead)"
                     .into(),
             ));
         }
@@ -309,7 +313,15 @@ pub fn run(a: Args) -> Result<(), CliError> {
     if let Some(out) = &a.out {
         write_csv(out, &res)?;
     }
-    if let Some(file) = &a.record {
+    let record = a
+        .record
+        .clone()
+        .or_else(|| a.plot.as_ref().map(|d| d.join(format!("{}.slog", s.name))));
+    if let Some(dir) = &a.plot {
+        std::fs::create_dir_all(dir)
+            .map_err(|e| CliError::Input(format!("--plot {}: {e}", dir.display())))?;
+    }
+    if let Some(file) = &record {
         let run = crate::cmd::sim_log::SimRun {
             scenario_path: &a.scenario,
             name: &s.name,
@@ -319,6 +331,9 @@ pub fn run(a: Args) -> Result<(), CliError> {
             rate_hz: s.loop_.rate_hz,
         };
         crate::cmd::sim_log::write(file, &run, &schedule, &res)?;
+        if let Some(dir) = &a.plot {
+            crate::cmd::run::plot_note(file, dir);
+        }
     }
     let i = res.indices;
     let min_h = a

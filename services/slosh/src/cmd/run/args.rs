@@ -87,6 +87,10 @@ pub struct Args {
     /// A profile's `recorder = true`: record to <out>/flight.slog.
     #[arg(skip)]
     pub record_in_out: bool,
+    /// Draw the run's figures (PNG and SVG) into DIR when it ends; records
+    /// to <out>/flight.slog unless --record names a log.
+    #[arg(long, value_name = "DIR")]
+    pub plot: Option<PathBuf>,
     /// Skip the wake-up probe (the floor is then not reported).
     #[arg(long)]
     pub no_probe: bool,
