@@ -10,7 +10,11 @@
 //! (`slosh_wire::services::RECORDER_BUFFER` samples per topic); a recorder
 //! that fell further behind loses the oldest, which is counted from the
 //! sequence numbers and reported, never silent. READY once subscribed, so
-//! the log starts at cycle 0.
+//! the log starts at cycle 0. With `--live ADDR` it also serves the live
+//! view (`live`: Foxglove WebSocket, decimated); with `--file` it writes
+//! the log; either or both.
+
+mod live;
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -40,7 +44,10 @@ struct Args {
     common: Common,
     /// The log to write.
     #[arg(long)]
-    file: PathBuf,
+    file: Option<PathBuf>,
+    /// Serve the live view (Foxglove WebSocket) on HOST:PORT.
+    #[arg(long)]
+    live: Option<String>,
     /// Git revision of the launcher (the log's header).
     #[arg(long, default_value = "unknown")]
     git_rev: String,
@@ -67,6 +74,9 @@ struct RecorderReport {
     /// a stage skipped) or overwritten before the recorder drained them;
     /// `slosh run` compares `kept` with what each stage published.
     gaps: BTreeMap<&'static str, u64>,
+    /// The live view's port and the messages it published (null without).
+    live_port: Option<u16>,
+    live_published: Option<u64>,
 }
 
 /// Counts a sequence's gaps, per source.
@@ -103,7 +113,8 @@ struct Subs {
 
 /// The log being written and its bookkeeping.
 struct Recorder {
-    log: Writer,
+    log: Option<Writer>,
+    live: Option<live::Live>,
     rep: RecorderReport,
     gaps: BTreeMap<&'static str, Gaps>,
     err: Option<ProcError>,
@@ -120,7 +131,15 @@ impl Recorder {
             recv_ns: now_ns(),
             sample: s,
         };
-        if let Err(e) = self.log.push(&r) {
+        if let Some(live) = &mut self.live {
+            match &r.sample {
+                Sample::Plan(p) => live.on_plan(p),
+                Sample::Measurement(m) => live.on_measurement(m),
+                Sample::Actuation(a) => live.on_actuation(a),
+                _ => {}
+            }
+        }
+        if let Some(Err(e)) = self.log.as_mut().map(|l| l.push(&r)) {
             self.err.get_or_insert(ProcError::Failed(e.to_string()));
         }
     }
@@ -135,18 +154,27 @@ impl Recorder {
             drop(t);
             self.push(Sample::Plan(p), None);
         }
-        while let Some(m) = s.meas.next() {
-            newest = Some(m.seq);
-            self.push(Sample::Measurement(m), Some((0, m.seq)));
+        // Measurement and Actuation interleaved by cycle, so the live view
+        // pairs each published cycle's two.
+        loop {
+            let m = s.meas.next();
+            if let Some(m) = m {
+                newest = Some(m.seq);
+                self.push(Sample::Measurement(m), Some((0, m.seq)));
+            }
+            let a = s.act.next();
+            if let Some(a) = a {
+                self.push(Sample::Actuation(a), Some((0, a.seq)));
+            }
+            if m.is_none() && a.is_none() {
+                break;
+            }
         }
         while let Some(e) = s.est.next() {
             self.push(Sample::Estimate(e), Some((0, e.seq)));
         }
         while let Some(c) = s.cmd.next() {
             self.push(Sample::Command(c), Some((c.controller_id as u64, c.seq)));
-        }
-        while let Some(a) = s.act.next() {
-            self.push(Sample::Actuation(a), Some((0, a.seq)));
         }
         while let Some(st) = s.status.next() {
             self.push(Sample::Status(st), Some((st.pid as u64, st.seq)));
@@ -162,7 +190,12 @@ impl Recorder {
 }
 
 fn run(args: Args) -> Result<(), ProcError> {
-    let Start { run, out, .. } = args.common.start()?;
+    let Start {
+        run, out, scenario, ..
+    } = args.common.start()?;
+    if args.file.is_none() && args.live.is_none() {
+        return Err(ProcError::Input("give --file and/or --live".into()));
+    }
     let scenario_text = std::fs::read_to_string(&args.common.scenario)
         .map_err(|e| ProcError::Input(format!("{}: {e}", args.common.scenario.display())))?;
     let member = Member::join(&run, ProcessKind::Recorder, 0)?;
@@ -192,13 +225,25 @@ fn run(args: Args) -> Result<(), ProcError> {
             .duration_since(std::time::UNIX_EPOCH)
             .map_or(0, |d| d.as_millis() as u64),
     };
-    let log = Writer::create(&args.file, &header).map_err(|e| ProcError::Input(e.to_string()))?;
+    let log = match &args.file {
+        Some(f) => Some(Writer::create(f, &header).map_err(|e| ProcError::Input(e.to_string()))?),
+        None => None,
+    };
+    let live = match &args.live {
+        Some(addr) => Some(live::Live::start(addr, &scenario).map_err(ProcError::Input)?),
+        None => None,
+    };
     let mut rec = Recorder {
         log,
         rep: RecorderReport {
-            file: args.file.display().to_string(),
+            file: args
+                .file
+                .as_ref()
+                .map_or(String::new(), |f| f.display().to_string()),
+            live_port: live.as_ref().map(live::Live::port),
             ..Default::default()
         },
+        live,
         gaps: BTreeMap::new(),
         err: None,
     };
@@ -244,14 +289,21 @@ fn run(args: Args) -> Result<(), ProcError> {
     rec.drain(&subs);
     let Recorder {
         log,
+        live,
         mut rep,
         gaps,
         err,
     } = rec;
     rep.gaps = gaps.iter().map(|(t, g)| (*t, g.lost)).collect();
-    rep.records = log.records();
-    let (_, bytes) = log.finish().map_err(|e| ProcError::Failed(e.to_string()))?;
-    rep.bytes = bytes;
+    if let Some(live) = live {
+        rep.live_published = Some(live.published);
+        live.stop();
+    }
+    if let Some(log) = log {
+        rep.records = log.records();
+        let (_, bytes) = log.finish().map_err(|e| ProcError::Failed(e.to_string()))?;
+        rep.bytes = bytes;
+    }
     report::write(&out, "recorder.json", &rep)?;
     member.status(status_state::EXITED, 0, 0);
     match err {

@@ -48,7 +48,7 @@ enum Command {
     /// Print the controller and observer gains a scenario uses (LQR K, ESO poles, ...).
     Gains(cmd::gains::Args),
     /// The multi-process stack over iceoryx2: plant, ESO, controller, safety filter, planner.
-    Run(cmd::run::Args),
+    Run(Box<cmd::run::Args>),
     /// Live controller swap in a running `slosh run` (shadow warm-up, bumpless switch).
     Swap(cmd::swap::Args),
     /// Replan a running `slosh run` to a new goal (and obstacles) while the container moves.
@@ -79,7 +79,7 @@ fn main() {
         Command::Compare(a) => cmd::compare::run(a),
         Command::Sim(a) => cmd::sim::run(a),
         Command::Gains(a) => cmd::gains::run(a),
-        Command::Run(a) => cmd::run::run(a),
+        Command::Run(a) => cmd::run::run(*a),
         Command::Swap(a) => cmd::swap::run(a),
         Command::Retarget(a) => cmd::retarget::run(a),
         Command::Doctor(a) => cmd::doctor::run(a),

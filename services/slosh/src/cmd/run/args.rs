@@ -87,6 +87,11 @@ pub struct Args {
     /// A profile's `recorder = true`: record to <out>/flight.slog.
     #[arg(skip)]
     pub record_in_out: bool,
+    /// Serve the live view from the recorder process: Foxglove WebSocket on
+    /// ADDR (default 127.0.0.1:8765; 0.0.0.0:8765 for the rig's network),
+    /// 50 Hz: container path and errors, η̄ and its limit, u, vetoes, latency.
+    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = "127.0.0.1:8765")]
+    pub live: Option<String>,
     /// Draw the run's figures (PNG and SVG) into DIR when it ends; records
     /// to <out>/flight.slog unless --record names a log.
     #[arg(long, value_name = "DIR")]

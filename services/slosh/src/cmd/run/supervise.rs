@@ -210,11 +210,16 @@ pub fn supervise(l: &Launch) -> Result<Outcome, CliError> {
         ),
         ("safety", 0, safety_args),
     ];
-    if let Some(file) = &a.record {
+    if a.record.is_some() || a.live.is_some() {
         let mut v = l.common();
+        if let Some(file) = &a.record {
+            v.extend(["--file".into(), file.display().to_string()]);
+        }
+        if let Some(addr) = &a.live {
+            v.extend(["--live".into(), addr.clone()]);
+            eprintln!("slosh run: live view on ws://{addr} (Foxglove: Open connection)");
+        }
         v.extend([
-            "--file".into(),
-            file.display().to_string(),
             "--git-rev".into(),
             env!("SLOSH_GIT_REV").into(),
             "--mode".into(),

@@ -1,0 +1,179 @@
+//! The live view of a running stack: a WebSocket client offering the
+//! `foxglove.websocket.v1` subprotocol (and `foxglove.sdk.v1`, the name the
+//! foxglove crate's server speaks for the same protocol) connects to
+//! `slosh run --live`, reads the advertised channels and their schemas,
+//! subscribes, and receives the run's samples at the decimated rate; the
+//! run still completes its move.
+
+use std::net::{TcpListener, TcpStream};
+use std::time::{Duration, Instant};
+
+use serde_json::Value;
+use slosh_integration::*;
+use tungstenite::client::IntoClientRequest;
+use tungstenite::http::HeaderValue;
+use tungstenite::Message;
+
+fn free_port() -> u16 {
+    TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+type Ws = tungstenite::WebSocket<TcpStream>;
+
+/// Connect (the server starts with the recorder: retry for a while).
+fn connect(port: u16) -> (Ws, String) {
+    let t0 = Instant::now();
+    loop {
+        let mut req = format!("ws://127.0.0.1:{port}")
+            .into_client_request()
+            .unwrap();
+        req.headers_mut().insert(
+            "Sec-WebSocket-Protocol",
+            HeaderValue::from_static("foxglove.websocket.v1, foxglove.sdk.v1"),
+        );
+        if let Ok(tcp) = TcpStream::connect(("127.0.0.1", port)) {
+            tcp.set_read_timeout(Some(Duration::from_secs(5))).unwrap();
+            if let Ok((ws, resp)) = tungstenite::client(req, tcp) {
+                let proto = resp
+                    .headers()
+                    .get("sec-websocket-protocol")
+                    .map(|v| v.to_str().unwrap().to_string())
+                    .unwrap_or_default();
+                return (ws, proto);
+            }
+        }
+        assert!(
+            t0.elapsed() < Duration::from_secs(60),
+            "no live view on {port}"
+        );
+        std::thread::sleep(Duration::from_millis(100));
+    }
+}
+
+fn text(ws: &mut Ws) -> Value {
+    loop {
+        match ws.read().expect("read") {
+            Message::Text(t) => return serde_json::from_str(&t).unwrap(),
+            Message::Ping(_) | Message::Pong(_) => continue,
+            m => panic!("expected a text message, got {m:?}"),
+        }
+    }
+}
+
+#[test]
+fn a_foxglove_client_watches_a_running_move() {
+    let _serial = serial();
+    let port = free_port();
+    let run = run_name("live");
+    let out = scratch("live").display().to_string();
+    let sec43 = scenario("sec43").display().to_string();
+    let addr = format!("127.0.0.1:{port}");
+    let child = spawn_slosh_run(&[
+        &sec43,
+        "--run",
+        &run,
+        "--out",
+        &out,
+        "--live",
+        &addr,
+        "--no-probe",
+        "--json",
+    ]);
+    let (mut ws, proto) = connect(port);
+    assert!(proto.starts_with("foxglove."), "subprotocol {proto}");
+    let info = text(&mut ws);
+    assert_eq!(info["op"], "serverInfo", "{info}");
+    assert_eq!(info["name"], "slosh");
+    let mut channels: Vec<Value> = Vec::new();
+    while channels.len() < 5 {
+        let m = text(&mut ws);
+        assert_eq!(m["op"], "advertise", "{m}");
+        channels.extend(m["channels"].as_array().unwrap().iter().cloned());
+    }
+    let find = |topic: &str| {
+        channels
+            .iter()
+            .find(|c| c["topic"] == topic)
+            .unwrap_or_else(|| panic!("{topic} not advertised: {channels:?}"))
+            .clone()
+    };
+    for topic in ["/container", "/sloshing", "/input", "/safety", "/latency"] {
+        let c = find(topic);
+        assert_eq!(c["encoding"], "json");
+        assert_eq!(c["schemaEncoding"], "jsonschema");
+        let schema: Value = serde_json::from_str(c["schema"].as_str().unwrap()).unwrap();
+        assert!(schema["properties"]["t"].is_object(), "{topic}: {schema}");
+    }
+    let (slosh_id, input_id) = (
+        find("/sloshing")["id"].clone(),
+        find("/input")["id"].clone(),
+    );
+    let sub = serde_json::json!({"op": "subscribe", "subscriptions": [
+        {"id": 1, "channelId": slosh_id}, {"id": 2, "channelId": input_id}]});
+    ws.send(Message::text(sub.to_string())).unwrap();
+
+    // Two seconds of messages: η̄ under its limit, |u| within the bound,
+    // times increasing at the decimated 50 Hz.
+    let (mut eta_t, mut n_u) = (Vec::new(), 0);
+    let t0 = Instant::now();
+    while t0.elapsed() < Duration::from_secs(2) {
+        let Message::Binary(b) = ws.read().unwrap() else {
+            continue;
+        };
+        assert_eq!(b[0], 0x01, "messageData opcode");
+        let sub = u32::from_le_bytes(b[1..5].try_into().unwrap());
+        let v: Value = serde_json::from_slice(&b[13..]).unwrap();
+        match sub {
+            1 => {
+                let (eta, max) = (
+                    v["eta_bar"].as_f64().unwrap(),
+                    v["eta_max"].as_f64().unwrap(),
+                );
+                assert!((0.0..=max).contains(&eta), "{v}");
+                eta_t.push(v["t"].as_f64().unwrap());
+            }
+            2 => {
+                let u_max = v["u_max"].as_f64().unwrap();
+                for k in ["ux", "uy"] {
+                    assert!(v[k].as_f64().unwrap().abs() <= 10.0 * u_max, "{v}");
+                }
+                n_u += 1;
+            }
+            s => panic!("subscription {s}"),
+        }
+    }
+    assert!(
+        eta_t.len() >= 50 && n_u >= 50,
+        "{} η̄, {n_u} u messages in 2 s",
+        eta_t.len()
+    );
+    assert!(
+        eta_t.windows(2).all(|w| w[1] > w[0]),
+        "times not increasing"
+    );
+    let dt = (eta_t[eta_t.len() - 1] - eta_t[0]) / (eta_t.len() - 1) as f64;
+    assert!(
+        (dt - 0.02).abs() < 1e-9,
+        "one message per 20 cycles, got {dt} s"
+    );
+    ws.close(None).ok();
+    drop(ws);
+
+    // The move completed as without a viewer.
+    let o = wait_output(child, Duration::from_secs(120), "slosh run --live");
+    let r = finished(&o, &[]).expect("run JSON");
+    assert!(
+        r["final_error"].as_f64().unwrap() < 0.02,
+        "{}",
+        r["final_error"]
+    );
+    assert!(
+        r["recorder"]["live_published"].as_u64().unwrap() > 0,
+        "{}",
+        r["recorder"]
+    );
+}
