@@ -117,7 +117,7 @@ fn run(args: Args) -> Result<(), ProcError> {
     let dry_p99 = faults::dry_run(build(Phase::Active)?, plans.schedule(), dt);
     let locked = prepare_realtime();
     if let Err(e) = &locked {
-        eprintln!("slosh-controller: {e} (memory not locked)");
+        tracing::warn!("slosh-controller: {e} (memory not locked)");
     }
     let ready = Status {
         state: status_state::READY,

@@ -128,7 +128,7 @@ fn run(args: Args) -> Result<(), ProcError> {
                         stamp_ns: stamp::now_ns(),
                         ..answer
                     }) {
-                        eprintln!("slosh-planner: answer to request {}: {e}", req.request);
+                        tracing::warn!("slosh-planner: answer to request {}: {e}", req.request);
                     }
                 }
             }

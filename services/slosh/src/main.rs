@@ -31,6 +31,12 @@ recording bit for bit; the reasons are on one stderr line and in the JSON's \
 struct Cli {
     #[command(subcommand)]
     command: Command,
+    /// More detail on stderr (-v debug, -vv trace; iceoryx2's own log from -v on).
+    #[arg(short, long, global = true, action = clap::ArgAction::Count)]
+    verbose: u8,
+    /// Errors only on stderr (no notes, no progress bars).
+    #[arg(short, long, global = true, conflicts_with = "verbose")]
+    quiet: bool,
 }
 
 #[derive(Subcommand)]
@@ -72,6 +78,8 @@ enum Command {
 
 fn main() {
     let cli = Cli::parse();
+    // Before any thread: the processes started from here inherit the level.
+    slosh_node::log::init(slosh_node::log::level_of(cli.verbose, cli.quiet));
     let result = match cli.command {
         Command::Model(a) => cmd::model::run(a),
         Command::SimulateInput(a) => cmd::simulate_input::run(a),

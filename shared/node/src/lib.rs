@@ -13,6 +13,7 @@
 //! * [`stats`]: hdrhistogram summaries and `.hgrm` percentile files.
 //! * [`alloc`]: the counting allocator (allocations inside the loop).
 //! * [`report`]: the typed statistics every process hands to the launcher.
+//! * [`log`]: `-v`/`-q` for every process (tracing, iceoryx2's level).
 //! * [`convert`]: wire samples to stage inputs and a decision to Actuation.
 //!
 //! The contract between the processes (samples, services, layout tag) is
@@ -23,6 +24,7 @@ pub mod alloc;
 pub mod args;
 pub mod clock;
 pub mod convert;
+pub mod log;
 pub mod pace;
 pub mod plans;
 pub mod process;

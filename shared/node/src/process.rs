@@ -89,8 +89,8 @@ pub fn main_with(program: &str, body: impl FnOnce() -> Result<(), ProcError>) ->
         println!("{}", slosh_wire::wire_tag());
         std::process::exit(0);
     }
-    // iceoryx2 logs its own failures; ours are one line each.
-    set_log_level_from_env_or(LogLevel::Fatal);
+    // The launcher's -v/-q; iceoryx2's own log off unless -v.
+    crate::log::init_from_env();
     owner_only();
     if let Err(e) = die_with_launcher() {
         eprintln!("{program}: {e}");

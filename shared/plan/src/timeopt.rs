@@ -61,8 +61,6 @@ pub struct ToOptions {
     pub max_scp_iters: usize,
     /// Exchange (interior-point) rounds at most per convexification.
     pub max_exchange_rounds: usize,
-    /// Print progress to stderr.
-    pub verbose: bool,
     /// Minimum time only: after solving the stated problem (on the
     /// approximate model), run u_r open loop through the nonlinear plant
     /// and, while the true η̄ exceeds η̄max, re-plan with η̄max scaled down by
@@ -78,7 +76,6 @@ impl Default for ToOptions {
             rho_margin: 1e-6,
             max_scp_iters: 40,
             max_exchange_rounds: 12,
-            verbose: false,
             guard_true_eta: true,
         }
     }
@@ -593,9 +590,9 @@ impl<'a> Solver<'a> {
             .map_err(|e| PlanError::Solver(format!("clarabel setup: {e:?}")))?;
         solver.solve();
         self.solves += 1;
-        if self.p.options.verbose {
-            eprintln!(
-                "  socp T = {t_f:.7}: {:?} t = {:.9} in {} iterations, {:.1} ms ({} rows, {} vars)",
+        {
+            tracing::debug!(
+                "socp T = {t_f:.7}: {:?} t = {:.9} in {} iterations, {:.1} ms ({} rows, {} vars)",
                 solver.solution.status,
                 solver.solution.x[tv],
                 solver.solution.iterations,
@@ -891,9 +888,9 @@ impl<'a> Solver<'a> {
                 // Interior excess below half the margin on ρ still leaves every
                 // limit strictly met: ρ (1 + tol) ≤ (1 − m)(1 + m/2) < 1.
                 let v = self.violations(&sol, 0.5 * margin);
-                if self.p.options.verbose {
-                    eprintln!(
-                        "  exchange: {} u, {} velocity, {} eta points violate",
+                {
+                    tracing::debug!(
+                        "exchange: {} u, {} velocity, {} eta points violate",
                         v.u.len(),
                         v.vel.len(),
                         v.eta.len()
@@ -916,8 +913,8 @@ impl<'a> Solver<'a> {
                     .fold(0.0, f64::max)
             });
             let obj = if fixed_t.is_some() { sol.t } else { t_cur };
-            if self.p.options.verbose {
-                eprintln!(
+            {
+                tracing::debug!(
                     "scp {it}: T = {t_cur:.6} rho = {:.8} moved = {moved:.2e} pts = {} solves = {}",
                     sol.t,
                     pts.len(),

@@ -65,7 +65,7 @@ pub fn run(a: Args) -> Result<(), CliError> {
         let series: Vec<Series> = c.rows.iter().map(series_of).collect();
         let files = open_loop_figures(&series, &Scene::from_scenario(&s), dir)
             .map_err(|e| CliError::Failed(format!("--plot: {e}")))?;
-        eprintln!("slosh: {} figures in {}", files.len(), dir.display());
+        tracing::info!("{} figures in {}", files.len(), dir.display());
     }
     if a.json {
         let mut m = Map::new();

@@ -93,7 +93,7 @@ pub fn run(a: Args) -> Result<(), CliError> {
             }
         }
         if done.end != End::Complete {
-            eprintln!("slosh export: {}: {stopped}", a.log.display());
+            tracing::warn!("{}: {stopped}", a.log.display());
         }
     }
     Ok(())

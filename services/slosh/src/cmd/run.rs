@@ -153,7 +153,7 @@ pub fn run(mut a: Args) -> Result<(), CliError> {
     let fifo = (a.fifo > 0).then_some(a.fifo);
     if let Some(&c) = placement.cpu.get("launcher") {
         if let Err(e) = set_affinity(0, c) {
-            eprintln!("slosh run: launcher: {e}");
+            tracing::warn!("launcher: {e}");
         }
     }
 
@@ -172,7 +172,7 @@ pub fn run(mut a: Args) -> Result<(), CliError> {
     let wall_s = started.elapsed().as_secs_f64();
     // Also after a failure: a SIGKILLed child's node and segments go too.
     if let Err(e) = slosh_wire::release_run(&run) {
-        eprintln!("slosh run: {e}");
+        tracing::warn!("{e}");
     }
     let outcome = outcome?;
     if let (Some(dir), Some(log)) = (&a.plot, &a.record) {
@@ -194,8 +194,8 @@ pub fn run(mut a: Args) -> Result<(), CliError> {
 /// (the run's own result and exit code stay what the run decided).
 pub fn plot_note(log: &Path, dir: &Path) {
     match crate::cmd::plot::figures_of_logs(&[(log, None)], dir) {
-        Ok(files) => eprintln!("slosh: {} figures in {}", files.len(), dir.display()),
-        Err(e) => eprintln!("slosh: --plot: {e}"),
+        Ok(files) => tracing::info!("{} figures in {}", files.len(), dir.display()),
+        Err(e) => tracing::warn!("--plot: {e}"),
     }
 }
 

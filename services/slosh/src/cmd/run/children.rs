@@ -73,10 +73,7 @@ impl Spawned {
             errors.push(e);
         }
         for e in &errors {
-            eprintln!(
-                "slosh run: placement of {} ({at}) not applied: {e}",
-                self.name
-            );
+            tracing::warn!("placement of {} ({at}) not applied: {e}", self.name);
         }
         self.placed.push(Placed {
             at,
@@ -177,7 +174,7 @@ pub fn reap(children: &mut [Spawned], timeout: Duration) -> Vec<(String, u32, Op
     }
     for (i, c) in children.iter_mut().enumerate() {
         if codes[i].is_none() {
-            eprintln!("slosh run: {} did not stop, killing it", c.name);
+            tracing::warn!("{} did not stop, killing it", c.name);
             let _ = c.child.kill();
             codes[i] = Some(c.child.wait().ok().and_then(|s| s.code()));
         }

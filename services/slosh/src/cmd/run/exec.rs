@@ -47,7 +47,7 @@ impl Exec<'_> {
     }
 
     pub fn alarm(&mut self, cycle: u64, source: &str, text: String) {
-        eprintln!("slosh run: alarm at cycle {cycle} ({source}): {text}");
+        tracing::warn!("alarm at cycle {cycle} ({source}): {text}");
         self.alarms.push(AlarmRecord {
             cycle,
             source: source.into(),

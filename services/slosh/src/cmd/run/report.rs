@@ -205,7 +205,7 @@ pub fn report(
     if let Some(c) = &o.canary {
         c.lateness.write_hgrm(&out.join("canary.hgrm")).ok();
         for e in &c.errors {
-            eprintln!("slosh run: placement of the canary not applied: {e}");
+            tracing::warn!("placement of the canary not applied: {e}");
         }
     }
     let pick = |prefix: &str| -> BTreeMap<String, Summary> {

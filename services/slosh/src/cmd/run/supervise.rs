@@ -217,7 +217,7 @@ pub fn supervise(l: &Launch) -> Result<Outcome, CliError> {
         }
         if let Some(addr) = &a.live {
             v.extend(["--live".into(), addr.clone()]);
-            eprintln!("slosh run: live view on ws://{addr} (Foxglove: Open connection)");
+            tracing::info!("live view on ws://{addr} (Foxglove: Open connection)");
         }
         v.extend([
             "--git-rev".into(),
