@@ -7,6 +7,7 @@ pub mod gains;
 pub mod model;
 pub mod plan;
 pub mod plot;
+pub mod progress;
 pub mod replay;
 pub mod report;
 pub mod retarget;

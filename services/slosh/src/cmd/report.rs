@@ -9,7 +9,6 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use serde_json::{json, Value};
 
 use crate::cmd::plot::figures_of_logs;
@@ -126,18 +125,6 @@ fn slosh_json(args: &[&str]) -> Result<Value, CliError> {
         .map_err(|e| CliError::Failed(format!("slosh {}: no JSON ({e})", args.join(" "))))
 }
 
-fn progress(n: u64, quiet: bool) -> ProgressBar {
-    let bar = ProgressBar::new(n);
-    // Drawn only on a terminal (and not with --json).
-    if quiet {
-        bar.set_draw_target(ProgressDrawTarget::hidden());
-    }
-    if let Ok(style) = ProgressStyle::with_template("{bar:30} {pos}/{len} runs, {elapsed} {msg}") {
-        bar.set_style(style);
-    }
-    bar
-}
-
 /// Run `slosh report`.
 pub fn run(a: Args) -> Result<(), CliError> {
     let scenario = |name: &str| a.scenarios.join(format!("{name}.toml"));
@@ -153,7 +140,7 @@ pub fn run(a: Args) -> Result<(), CliError> {
     std::fs::create_dir_all(&logs)
         .map_err(|e| CliError::Input(format!("--out {}: {e}", a.out.display())))?;
     let total = 1 + TABLES.iter().map(|t| t.runs.len() as u64).sum::<u64>();
-    let bar = progress(total, a.json);
+    let bar = crate::cmd::progress::bar(total, "runs", a.json);
     let path = |p: &Path| p.display().to_string();
 
     // Section 4.1: the open-loop comparison and its figures.

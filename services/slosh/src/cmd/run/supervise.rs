@@ -419,6 +419,8 @@ pub fn supervise(l: &Launch) -> Result<Outcome, CliError> {
         })
         .map_err(|e| CliError::Failed(format!("START: {e}")))?;
 
+    // The move's progress (cycles the plant has run) on a terminal.
+    let bar = crate::cmd::progress::bar(cycles, "cycles", a.json || a.hold);
     // Supervise: sleep on the Status and request listeners until the plant
     // is done, Ctrl-C, a failure or the wall-clock limit.
     let mut limit = if a.hold {
@@ -491,6 +493,9 @@ pub fn supervise(l: &Launch) -> Result<Outcome, CliError> {
             {
                 plant_done = true;
             }
+            if s.pid == plant_pid && s.state == status_state::RUNNING {
+                bar.set_position(s.last_seq.min(cycles));
+            }
             x.on_status(s);
         }
         for c in &reqs {
@@ -538,6 +543,7 @@ pub fn supervise(l: &Launch) -> Result<Outcome, CliError> {
             break;
         }
     }
+    bar.finish_and_clear();
     drop(g);
     drop(g_req);
     stop_all(x.control, &mut x.control_seq);
