@@ -116,6 +116,38 @@ pub struct Plan {
     /// Peak true η̄ with u_r applied open loop to the nonlinear plant (2.19)
     /// from rest, over [0, t_f + 2 s] (m).
     pub max_eta_true: f64,
+    /// Where planning spent its time, stage by stage.
+    pub stages: Vec<PlanStage>,
+}
+
+/// One stage of planning: the SOCPs it solved and what they cost.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct PlanStage {
+    /// `search` (the minimum-T search, or the fixed-T solve), `eta_guard`
+    /// (re-plans while the true η̄ exceeds η̄max, with their open-loop
+    /// runs), `check` (the returned plan's open-loop run and dense check).
+    pub name: &'static str,
+    /// SOCPs solved.
+    pub solves: usize,
+    /// Wall time (ms).
+    pub ms: f64,
+    /// Of it: assembling the SOCPs (ms) ...
+    pub build_ms: f64,
+    /// ... and in clarabel, set-up and solve (ms); the rest is the stage's
+    /// own work (open-loop runs, checks, the T search's bookkeeping).
+    pub socp_ms: f64,
+}
+
+impl PlanStage {
+    pub(crate) fn of(name: &'static str, t0: Instant, sol: Option<&timeopt::ToSolution>) -> Self {
+        Self {
+            name,
+            solves: sol.map_or(0, |s| s.solves),
+            ms: t0.elapsed().as_secs_f64() * 1e3,
+            build_ms: sol.map_or(0.0, |s| s.build_ms),
+            socp_ms: sol.map_or(0.0, |s| s.socp_ms),
+        }
+    }
 }
 
 /// The limits of `s` the dense-check peaks break, one line each.
@@ -211,6 +243,7 @@ pub fn plan_scenario_with(s: &Scenario, opts: &timeopt::ToOptions) -> Result<Pla
     let goal = [s.goal.x, s.goal.y];
     let mut t_f_nominal = None;
     let mut eta_guard = 1.0;
+    let mut stages = Vec::new();
     let (traj, method, segments, solves) = match s.planner.method {
         PlanMethod::RestToRest => {
             let t_f = s.planner.t_f.ok_or(PlanError::Invalid {
@@ -240,9 +273,13 @@ pub fn plan_scenario_with(s: &Scenario, opts: &timeopt::ToOptions) -> Result<Pla
             let prob = timeopt::ToProblem::from_scenario(s, &model, opts.clone())?;
             match s.planner.t_f {
                 None => {
+                    let t_stage = Instant::now();
                     let mut sol = timeopt::min_time(&prob)?;
+                    stages.push(PlanStage::of("search", t_stage, Some(&sol)));
                     let mut solves = sol.solves;
                     t_f_nominal = Some(sol.t_f);
+                    let t_stage = Instant::now();
+                    let mut guard = PlanStage::of("eta_guard", t_stage, None);
                     if opts.guard_true_eta {
                         // The plan meets η̄max on the approximate model (2.38); the
                         // neglected d1 (O(ε³)) can push the true η̄ just over it.
@@ -259,19 +296,27 @@ pub fn plan_scenario_with(s: &Scenario, opts: &timeopt::ToOptions) -> Result<Pla
                             p2.eta_max = s.limits.eta_max * eta_guard;
                             sol = timeopt::min_time_warm(&p2, &sol.warm)?;
                             solves += sol.solves;
+                            guard.solves += sol.solves;
+                            guard.build_ms += sol.build_ms;
+                            guard.socp_ms += sol.socp_ms;
                         }
                     }
+                    guard.ms = t_stage.elapsed().as_secs_f64() * 1e3;
+                    stages.push(guard);
                     (sol.trajectory, "time-optimal", prob.segments, solves)
                 }
                 Some(t_f) => {
                     positive_time(t_f)?;
+                    let t_stage = Instant::now();
                     let sol = timeopt::min_peak_eta(&prob, t_f)?;
+                    stages.push(PlanStage::of("search", t_stage, Some(&sol)));
                     (sol.trajectory, "min-peak-eta", prob.segments, sol.solves)
                 }
             }
         }
     };
     let solve_ms = t0.elapsed().as_secs_f64() * 1e3;
+    let t_check = Instant::now();
     let run = sim::simulate_trajectory(&params, &traj, 2.0, 1e-4)?;
     let max_eta_true = run.iter().map(|r| r.eta).fold(0.0, f64::max);
     let pk = check::peaks(&*traj, 1e-3, &s.obstacles, inflate);
@@ -280,6 +325,7 @@ pub fn plan_scenario_with(s: &Scenario, opts: &timeopt::ToOptions) -> Result<Pla
         workspace_check(s, &*traj, 0.0, slosh_model::Reference::duration(&*traj));
     broken.extend(outside);
     let feasible = broken.is_empty();
+    stages.push(PlanStage::of("check", t_check, None));
     Ok(Plan {
         t_f: traj.t_f,
         trajectory: traj,
@@ -296,6 +342,7 @@ pub fn plan_scenario_with(s: &Scenario, opts: &timeopt::ToOptions) -> Result<Pla
         t_f_nominal,
         eta_guard,
         max_eta_true,
+        stages,
     })
 }
 

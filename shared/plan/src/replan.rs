@@ -277,7 +277,9 @@ fn replan_from(
         prob.guess_prefix = momentum_path(current, t_s, s2.limits.u_max, &r.obstacles, inflate);
         prob.guess_prefix_dt = MOMENTUM_DT;
     }
+    let t_search = std::time::Instant::now();
     let sol = timeopt::min_time(&prob)?;
+    let search = crate::PlanStage::of("search", t_search, Some(&sol));
     let mut traj = sol.trajectory;
     traj.t0 = t_s;
     let solve_ms = t_start.elapsed().as_secs_f64() * 1e3;
@@ -302,6 +304,7 @@ fn replan_from(
         eta_guard: 1.0,
         // The open-loop true-η̄ check starts from rest; a replan does not.
         max_eta_true: f64::NAN,
+        stages: vec![search],
     })
 }
 

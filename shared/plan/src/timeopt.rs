@@ -145,6 +145,10 @@ pub struct ToSolution {
     pub t_lower: f64,
     /// SOCPs solved.
     pub solves: usize,
+    /// Wall time assembling them, summed (ms).
+    pub build_ms: f64,
+    /// Wall time in clarabel (set-up and solve), summed (ms).
+    pub socp_ms: f64,
     /// Convexification iterations.
     pub scp_iters: usize,
     /// Interior constraint points added by the exchange.
@@ -304,6 +308,10 @@ struct Solver<'a> {
     /// Variable scales S_j for z⁽ʲ⁾, j = 0..4.
     sc: [f64; 5],
     solves: usize,
+    /// Wall time assembling the SOCPs, and in clarabel (set-up and solve),
+    /// summed (ms).
+    build_ms: f64,
+    socp_ms: f64,
 }
 
 /// A linear expression Σ c_i x_i.
@@ -361,6 +369,8 @@ impl<'a> Solver<'a> {
             vb,
             sc: [l, (l * a).sqrt(), a, a * m.omega1, a * w2],
             solves: 0,
+            build_ms: 0.0,
+            socp_ms: 0.0,
         })
     }
 
@@ -415,6 +425,7 @@ impl<'a> Solver<'a> {
         pts: &Points,
         planes: &[Vec<HalfPlane>],
     ) -> Result<NodeSol, PlanError> {
+        let t_build = std::time::Instant::now();
         let n = self.n;
         let h = t_f / n as f64;
         let nv = self.nvar();
@@ -586,10 +597,14 @@ impl<'a> Solver<'a> {
             max_iter: 200,
             ..DefaultSettings::default()
         };
+        let built = t_build.elapsed().as_secs_f64() * 1e3;
+        let t_solve = std::time::Instant::now();
         let mut solver = DefaultSolver::new(&pmat, &q, &amat, &b, &cones, settings)
             .map_err(|e| PlanError::Solver(format!("clarabel setup: {e:?}")))?;
         solver.solve();
         self.solves += 1;
+        self.build_ms += built;
+        self.socp_ms += t_solve.elapsed().as_secs_f64() * 1e3;
         {
             tracing::debug!(
                 "socp T = {t_f:.7}: {:?} t = {:.9} in {} iterations, {:.1} ms ({} rows, {} vars)",
@@ -991,6 +1006,8 @@ impl<'a> Solver<'a> {
             rho: sol.t,
             t_lower,
             solves: self.solves,
+            build_ms: self.build_ms,
+            socp_ms: self.socp_ms,
             scp_iters,
             interior_points: pts.len(),
         })

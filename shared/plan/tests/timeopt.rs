@@ -377,3 +377,23 @@ fn trajectory_sample_is_bounded_pod_and_round_trips() {
     bad.omega1 = -1.0;
     assert!(bad.validate().is_err());
 }
+
+/// `slosh plan --json`'s profile: the stages account for every SOCP, each
+/// stage's assembly and clarabel time fit in its wall time, and the stages
+/// before the check add up to the planning time.
+#[test]
+fn the_stages_account_for_every_solve_and_fit_in_the_planning_time() {
+    let p = &table41().1;
+    let names: Vec<&str> = p.stages.iter().map(|s| s.name).collect();
+    assert_eq!(names, ["search", "eta_guard", "check"]);
+    let solves: usize = p.stages.iter().map(|s| s.solves).sum();
+    assert_eq!(solves, p.socp_solves);
+    assert!(p.stages[0].solves > 0 && p.stages[2].solves == 0);
+    for s in &p.stages {
+        assert!(s.build_ms >= 0.0 && s.socp_ms >= 0.0, "{s:?}");
+        assert!(s.build_ms + s.socp_ms <= s.ms + 1e-6, "{s:?}");
+    }
+    assert!(p.stages[0].socp_ms > 0.0, "{:?}", p.stages[0]);
+    let planned: f64 = p.stages[..2].iter().map(|s| s.ms).sum();
+    assert!(planned <= p.solve_ms + 1e-6, "{planned} > {}", p.solve_ms);
+}

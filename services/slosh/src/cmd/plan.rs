@@ -34,6 +34,8 @@ struct Report<'a> {
     segments: usize,
     solve_ms: f64,
     socp_solves: usize,
+    /// Where planning spent its time: SOCPs solved, wall, build and solve ms per stage.
+    stages: &'a [slosh_plan::PlanStage],
     feasible: bool,
     max_eta_planned: f64,
     eta_max: f64,
@@ -94,6 +96,7 @@ pub fn run(a: Args) -> Result<(), CliError> {
         segments: plan.segments,
         solve_ms: plan.solve_ms,
         socp_solves: plan.socp_solves,
+        stages: &plan.stages,
         feasible: plan.feasible,
         max_eta_planned: plan.max_eta_planned,
         eta_max: s.limits.eta_max,
@@ -127,6 +130,13 @@ pub fn run(a: Args) -> Result<(), CliError> {
         "  solve            {:.1} ms ({} SOCPs)",
         r.solve_ms, r.socp_solves
     );
+    for st in r.stages {
+        let _ = writeln!(
+            o,
+            "    {:<12} {:>3} SOCPs {:>8.1} ms (build {:.1}, clarabel {:.1})",
+            st.name, st.solves, st.ms, st.build_ms, st.socp_ms
+        );
+    }
     let _ = writeln!(
         o,
         "  max eta planned  {:.4} mm (limit {:.4} mm)",
