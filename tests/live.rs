@@ -36,7 +36,7 @@ fn connect(port: u16) -> (Ws, String) {
             HeaderValue::from_static("foxglove.websocket.v1, foxglove.sdk.v1"),
         );
         if let Ok(tcp) = TcpStream::connect(("127.0.0.1", port)) {
-            tcp.set_read_timeout(Some(Duration::from_secs(5))).unwrap();
+            tcp.set_read_timeout(Some(Duration::from_secs(30))).unwrap();
             if let Ok((ws, resp)) = tungstenite::client(req, tcp) {
                 let proto = resp
                     .headers()
@@ -116,15 +116,19 @@ fn a_foxglove_client_watches_a_running_move() {
         {"id": 1, "channelId": slosh_id}, {"id": 2, "channelId": input_id}]});
     ws.send(Message::text(sub.to_string())).unwrap();
 
-    // Two seconds of messages: η̄ under its limit, |u| within the bound,
-    // times increasing at the decimated 50 Hz.
+    // Two seconds of messages from the first one (the loop starts after
+    // planning and start-up; the server is up before): η̄ under its limit,
+    // |u| within the bound, times increasing at the decimated 50 Hz.
     let (mut eta_t, mut n_u) = (Vec::new(), 0);
-    let t0 = Instant::now();
-    while t0.elapsed() < Duration::from_secs(2) {
+    let mut t0: Option<Instant> = None;
+    let started = Instant::now();
+    while t0.is_none_or(|t| t.elapsed() < Duration::from_secs(2)) {
+        assert!(started.elapsed() < Duration::from_secs(60), "no messages");
         let Message::Binary(b) = ws.read().unwrap() else {
             continue;
         };
         assert_eq!(b[0], 0x01, "messageData opcode");
+        t0.get_or_insert_with(Instant::now);
         let sub = u32::from_le_bytes(b[1..5].try_into().unwrap());
         let v: Value = serde_json::from_slice(&b[13..]).unwrap();
         match sub {
