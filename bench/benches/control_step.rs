@@ -64,6 +64,9 @@ fn main() {
         let mut cf_h = hist();
         let mut qp_h = hist();
         let mut qp_active_h = hist();
+        // LMPC cycles by the solver that answered (cone-free active set,
+        // conic interior point, clarabel).
+        let mut lmpc_path_h = [hist(), hist(), hist()];
         let mut ctl_h: Vec<(Law, Histogram<u64>)> = Law::ALL.iter().map(|l| (*l, hist())).collect();
         let mut s_neso = s.clone();
         s_neso.eso.kind = EsoKind::Nonlinear;
@@ -90,9 +93,21 @@ fn main() {
                     let _ = std::hint::black_box(neso.step(dt, q, cl.u_prev));
                     let _ = neso_h.record(t0.elapsed().as_nanos().max(1) as u64);
                     let rp = r.at(t);
+                    let before = cl.controller.solver_stats();
                     let t0 = Instant::now();
                     let u_nom = cl.controller.step(&est, &rp, dt);
-                    let _ = h.record(t0.elapsed().as_nanos().max(1) as u64);
+                    let el = t0.elapsed().as_nanos().max(1) as u64;
+                    let _ = h.record(el);
+                    if let (Some(b), Some(a)) = (before, cl.controller.solver_stats()) {
+                        let path = if a.clarabel_solves > b.clarabel_solves {
+                            2
+                        } else if a.conic_solves > b.conic_solves {
+                            1
+                        } else {
+                            0
+                        };
+                        let _ = lmpc_path_h[path].record(el);
+                    }
                     let t0 = Instant::now();
                     let o = cf.filter(u_nom, &est);
                     let _ = cf_h.record(t0.elapsed().as_nanos().max(1) as u64);
@@ -114,6 +129,9 @@ fn main() {
         row(name, "eso (nonlinear)", &neso_h);
         for (law, h) in &ctl_h {
             row(name, law.name(), h);
+        }
+        for (path, h) in ["cone-free", "conic", "clarabel"].iter().zip(&lmpc_path_h) {
+            row(name, &format!("lmpc ({path} cycles)"), h);
         }
         row(name, "cbf closed-form", &cf_h);
         row(name, "cbf qp (all)", &qp_h);

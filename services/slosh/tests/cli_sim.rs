@@ -41,9 +41,22 @@ fn lmpc_solver_failures_and_slack_are_reported() {
     let failures = v["lmpc_failures"].as_u64().expect("lmpc_failures");
     let slack = v["slack_cycles"].as_u64().expect("slack_cycles");
     assert!(failures <= steps && slack <= steps);
+    // sec44 drives the η̄ cones: the conic solver answers those cycles and
+    // clarabel (almost) none.
+    let v = sim("sec44", "lmpc");
+    let conic = v["lmpc_conic_solves"].as_u64().expect("lmpc_conic_solves");
+    let general = v["lmpc_clarabel_solves"].as_u64().expect("lmpc_clarabel_solves");
+    assert!(conic > 100, "conic solves {conic}");
+    assert!(general * 100 <= conic, "clarabel {general} of conic {conic}");
     // A law without an optimiser has nothing to report.
     let t = sim("sec43", "tsmc");
-    for k in ["lmpc_solves", "lmpc_failures", "slack_cycles"] {
+    for k in [
+        "lmpc_solves",
+        "lmpc_failures",
+        "slack_cycles",
+        "lmpc_conic_solves",
+        "lmpc_clarabel_solves",
+    ] {
         assert!(t[k].is_null(), "{k}: {}", t[k]);
     }
 }

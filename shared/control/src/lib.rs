@@ -23,6 +23,7 @@
 pub mod boxqp;
 pub mod cbf;
 mod common;
+pub mod coneqp;
 pub mod eso;
 pub mod flatref;
 pub mod gate;
@@ -97,6 +98,13 @@ pub struct SolverStats {
     pub failures: u64,
     /// Cycles whose η̄ constraint needed the slack (σ > 0).
     pub slack_cycles: u64,
+    /// Solves whose η̄ cones bound, answered by the structured
+    /// interior-point solver.
+    #[serde(default)]
+    pub conic_solves: u64,
+    /// Solves that went to the general solver (clarabel).
+    #[serde(default)]
+    pub clarabel_solves: u64,
 }
 
 impl SolverStats {
@@ -107,6 +115,8 @@ impl SolverStats {
                 solves: a.solves + b.solves,
                 failures: a.failures + b.failures,
                 slack_cycles: a.slack_cycles + b.slack_cycles,
+                conic_solves: a.conic_solves + b.conic_solves,
+                clarabel_solves: a.clarabel_solves + b.clarabel_solves,
             }),
             (a, b) => a.or(b),
         }

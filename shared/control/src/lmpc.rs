@@ -12,9 +12,10 @@
 //!
 //! Problem (3.29): min Σ_{j=1..N} e_jᵀ Q e_j + e_Nᵀ (X/h) e_N + Σ_{j=0..N−1} ũ_jᵀ R ũ_j
 //! (X: the CARE solution for Q, R, a terminal cost the thesis does not state)
-//! s.t. |u_r + ũ_j| ≤ u_hard per axis (the actuator bound every controller
-//! meets at the plant: a time-optimal plan already rides limits.u_max, so a
-//! box at u_max would leave no room for feedback), the η̄ hard constraint
+//! s.t. |u_r + ũ_j| ≤ u_max per axis ((3.29); `input_bound = "u-hard"`
+//! widens it to limits.u_hard, the actuator bound every controller meets at
+//! the plant: a time-optimal plan already rides limits.u_max, so the (3.29)
+//! box leaves the feedback no room above it), the η̄ hard constraint
 //! ‖(x1, y1)_j‖ ≤ η̄max / g for j = 1..N as second-order cones (exact on the
 //! linear prediction), and the Lyapunov contraction against SMC on the first
 //! move: V̇(u) = sᵀ(w + M_J u) ≤ V̇(u_smc) ⇔ sᵀ M_J u₀ ≤ sᵀ M_J u_smc, with s and
@@ -28,17 +29,22 @@
 //! counted in [`Lmpc::failures`].
 //!
 //! Per cycle only q (linear cost), one row of A and b change: the Hessian is
-//! constant. Two solvers, the same answer:
+//! constant. Three solvers, the same answer:
 //!
-//! * **fast** (default, [`crate::boxqp`]): the problem without its η̄ cones
-//!   (box + Lyapunov row) by a warm-started active-set method on the
+//! * **cone-free** (first, [`crate::boxqp`]): the problem without its η̄
+//!   cones (box + Lyapunov row) by a warm-started active-set method on the
 //!   constant Hessian; if its optimum satisfies every cone it is the optimum
 //!   of (3.29) itself (the cones only remove points, and σ = 0 is then
 //!   optimal) and is taken, a few µs per cycle;
-//! * **clarabel** (the reference, and the fallback whenever a cone would be
-//!   violated or the active set does not settle): built once, data
-//!   overwritten in place (`update_q`/`update_A`/`update_b`; presolve and
-//!   zero-dropping disabled). tests/lmpc_solvers.rs checks both agree.
+//! * **conic** (when a cone would be violated, [`crate::coneqp`]): a dense
+//!   interior-point method on box, row, slack and the cones that bind (those
+//!   that bound last cycle and the most violated one; a cone the answer
+//!   violates is added and the problem solved again). A cone it leaves out
+//!   is inactive at its answer, so that answer is the optimum of (3.29);
+//! * **clarabel** (the reference, and the fallback when neither answers):
+//!   built once, data overwritten in place (`update_q`/`update_A`/`update_b`;
+//!   presolve and zero-dropping disabled). tests/lmpc_solvers.rs checks the
+//!   three agree.
 
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
@@ -50,6 +56,7 @@ use slosh_model::{Input, Params, RefPoint, State};
 
 use crate::boxqp::BoxRowQp;
 use crate::common::FadeOffset;
+use crate::coneqp::ConeQp;
 use crate::mj::MjAt;
 use crate::smc::Smc;
 use crate::{ControlError, Controller, Estimate};
@@ -87,9 +94,19 @@ pub struct Lmpc {
     g: Vec<f64>,
     /// Sloshing positions' input map p_j = b_p + Γ_p U, row-major 2N × 2N.
     gp: Vec<f64>,
+    /// The interior-point solver for cycles whose η̄ cones bind, and which
+    /// cones it holds (a cone the cone-free optimum meets is left out until
+    /// a solution violates it).
+    conic: ConeQp,
+    cone_on: Vec<bool>,
+    /// The cones the last conic solution touched (the next cycle's first
+    /// guess of the binding set), and the cone the fast path violated most.
+    cone_bound: Vec<bool>,
+    worst_cone: usize,
     /// Which solver answers.
     pub solver: LmpcSolver,
     fast_solves: u64,
+    cone_solves: u64,
     /// The last solution: ũ₀..ũ_{N−1}, σ, and the objective.
     last: (Vec<f64>, f64, f64),
 }
@@ -97,7 +114,9 @@ pub struct Lmpc {
 /// The solver of the LMPC's QP.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum LmpcSolver {
-    /// Active set on the box + Lyapunov row, clarabel when a cone binds.
+    /// Active set on the box + Lyapunov row; when a cone binds, the
+    /// structured interior-point solver on the binding cones; clarabel when
+    /// neither answers (η̄ slack needed, or no convergence).
     Fast,
     /// clarabel for every solve (the reference).
     Clarabel,
@@ -110,6 +129,33 @@ type M14 = SMatrix<f64, 14, 14>;
 /// constraint is feasible (exact penalty) and σ > 0 only once the state is
 /// already beyond the limit, where a strictly hard constraint is infeasible.
 const SLACK_PENALTY: f64 = 1e7;
+
+/// A cone not held by the conic solver counts as violated above this
+/// fraction of r_max.
+const CONE_TOL: f64 = 1e-9;
+
+/// A held cone the conic solution is closer to than this fraction of r_max
+/// is taken as binding: the next cycle holds it from the start.
+const BOUND_MARGIN: f64 = 1e-3;
+
+/// Interior-point iterations before the cycle goes to clarabel.
+const CONIC_MAX_ITER: u32 = 30;
+
+/// What the cone-free fast path found.
+enum Fast {
+    Solved,
+    ConesViolated,
+    NoAnswer,
+}
+
+/// P over (ũ, σ): σ has no quadratic cost.
+fn with_slack(p: &[f64], nu: usize) -> Vec<f64> {
+    let mut out = vec![0.0; (nu + 1) * (nu + 1)];
+    for i in 0..nu {
+        out[i * (nu + 1)..i * (nu + 1) + nu].copy_from_slice(&p[i * nu..(i + 1) * nu]);
+    }
+    out
+}
 
 impl Lmpc {
     /// Build from the scenario's LMPC settings, the SMC gains of the Lyapunov
@@ -145,11 +191,14 @@ impl Lmpc {
                 format!("entries must be finite and > 0, got {:?}", c.r),
             ));
         }
-        let u_bound = limits.u_hard();
-        if !u_bound.is_finite() || u_bound <= 0.0 {
+        let u_bound = match c.input_bound {
+            slosh_scenario::LmpcInputBound::UMax => limits.u_max,
+            slosh_scenario::LmpcInputBound::UHard => [limits.u_hard(); 2],
+        };
+        if u_bound.iter().any(|b| !b.is_finite() || *b <= 0.0) {
             return Err(ControlError::config(
-                "limits.u_hard",
-                format!("must be finite and > 0, got {u_bound}"),
+                "controller.lmpc.input_bound",
+                format!("the bound must be finite and > 0, got {u_bound:?}"),
             ));
         }
         let h = c.step;
@@ -294,7 +343,7 @@ impl Lmpc {
         bvec[0] = 1e9;
         for j in 0..n {
             for k in 0..4 {
-                bvec[1 + 4 * j + k] = u_bound;
+                bvec[1 + 4 * j + k] = u_bound[k % 2];
             }
             bvec[soc0 + 3 * j] = if c.eta_constraint { r_max } else { 1e9 };
         }
@@ -322,7 +371,7 @@ impl Lmpc {
             params: *params,
             n,
             h,
-            u_max: [u_bound; 2],
+            u_max: u_bound,
             r_max,
             eta_constraint: c.eta_constraint,
             smc: Smc::new(smc, params)?,
@@ -341,12 +390,17 @@ impl Lmpc {
             slack_cycles: 0,
             iterations: 0,
             fast: BoxRowQp::new(nu, &p_dense),
+            conic: ConeQp::new(nu + 1, &with_slack(&p_dense, nu), 2 * nu + 2, n),
+            cone_on: vec![false; n],
+            cone_bound: vec![false; n],
+            worst_cone: 0,
             lo: vec![0.0; nu],
             hi: vec![0.0; nu],
             g: vec![0.0; nu],
             gp: row_major(&gp),
             solver: LmpcSolver::Fast,
             fast_solves: 0,
+            cone_solves: 0,
             last: (vec![0.0; nu + 1], 0.0, 0.0),
         })
     }
@@ -357,9 +411,15 @@ impl Lmpc {
         ([self.g[0], self.g[1], self.b[0]], self.fast.mu)
     }
 
-    /// Solves answered by the structured solver (the rest by clarabel).
+    /// Solves answered by the cone-free active-set path.
     pub fn fast_solves(&self) -> u64 {
         self.fast_solves
+    }
+
+    /// Solves answered by the structured interior-point solver (binding
+    /// cones); the rest of [`Lmpc::solves`] went to clarabel.
+    pub fn cone_solves(&self) -> u64 {
+        self.cone_solves
     }
 
     /// The last solve: (ũ₀..ũ_{N−1} then σ, objective ½zᵀPz + qᵀz, largest
@@ -369,7 +429,7 @@ impl Lmpc {
     }
 
     /// The fast path: the optimum without the cones, if it meets them.
-    fn solve_fast(&mut self) -> bool {
+    fn solve_fast(&mut self) -> Fast {
         let nu = 2 * self.n;
         let ok = self.fast.solve(
             &self.q[..nu],
@@ -380,35 +440,128 @@ impl Lmpc {
             4 * nu as u32 + 8,
         );
         if !ok {
-            return false;
+            return Fast::NoAnswer;
         }
-        let x = &self.fast.x;
-        let soc0 = 2 + 4 * self.n;
-        let mut worst = 0.0f64;
-        if self.eta_constraint {
-            for j in 0..self.n {
-                let mut p = [0.0; 2];
-                for (k, pk) in p.iter_mut().enumerate() {
-                    let row = 2 * j + k;
-                    let mut acc = self.b[soc0 + 3 * j + 1 + k];
-                    for (c, xc) in x.iter().enumerate() {
-                        acc += self.gp[row * nu + c] * xc;
-                    }
-                    *pk = acc;
-                }
-                let excess = p[0].hypot(p[1]) - self.r_max;
-                if excess > 0.0 {
-                    return false;
-                }
-                worst = worst.max(excess);
-            }
+        self.cone_on.iter_mut().for_each(|c| *c = false);
+        let worst = self.mark_violated_cones(true);
+        if self.cone_on.iter().any(|c| *c) {
+            return Fast::ConesViolated;
         }
         let obj = self.fast.objective(&self.q[..nu]);
-        self.last.0[..nu].copy_from_slice(x);
+        self.last.0[..nu].copy_from_slice(&self.fast.x);
         self.last.0[nu] = 0.0;
         self.last.1 = obj;
         self.last.2 = worst.max(0.0);
-        true
+        Fast::Solved
+    }
+
+    /// Marks the cones the solution (the fast path's, or the conic solver's)
+    /// violates; returns the largest excess ‖p_j‖ − r_max.
+    fn mark_violated_cones(&mut self, of_fast: bool) -> f64 {
+        if !self.eta_constraint {
+            return f64::NEG_INFINITY;
+        }
+        let (n, nu) = (self.n, 2 * self.n);
+        let (x, sigma) = if of_fast {
+            (&self.fast.x[..], 0.0)
+        } else {
+            (&self.conic.x[..nu], self.r_max * self.conic.x[nu].max(0.0))
+        };
+        let soc0 = 2 + 4 * n;
+        let mut worst = f64::NEG_INFINITY;
+        for j in 0..n {
+            let mut p = [0.0; 2];
+            for (k, pk) in p.iter_mut().enumerate() {
+                let row = 2 * j + k;
+                let mut acc = self.b[soc0 + 3 * j + 1 + k];
+                for (c, xc) in x.iter().enumerate() {
+                    acc += self.gp[row * nu + c] * xc;
+                }
+                *pk = acc;
+            }
+            let excess = (p[0] * p[0] + p[1] * p[1]).sqrt() - self.r_max - sigma;
+            // The conic solver's answer may touch a cone it holds from
+            // inside by its tolerance; one it does not hold must be met.
+            if excess > CONE_TOL * self.r_max {
+                self.cone_on[j] = true;
+            }
+            if excess > worst {
+                worst = excess;
+                self.worst_cone = j;
+            }
+        }
+        worst
+    }
+
+    /// The binding cones' problem by the structured interior-point solver:
+    /// box, Lyapunov row, σ ≥ 0 and the cones marked (with the slack, as in
+    /// clarabel's problem), re-solved with every cone the answer violates
+    /// added, until it meets them all.
+    fn solve_conic(&mut self) -> bool {
+        let (n, nu) = (self.n, 2 * self.n);
+        let soc0 = 2 + 4 * n;
+        // First guess: the cones that bound last cycle and the one violated
+        // most now (each cone held costs every iteration).
+        for j in 0..n {
+            self.cone_on[j] = self.cone_bound[j] || j == self.worst_cone;
+        }
+        for _round in 0..n {
+            let qp = &mut self.conic;
+            // σ in units of r_max (the cones are solved at radius 1).
+            qp.begin(&self.q[..nu], SLACK_PENALTY * self.r_max);
+            qp.row([nu, nu], [-1.0, 0.0], 0.0);
+            let (g, d) = ([self.g[0], self.g[1]], self.b[0]);
+            if g[0] != 0.0 || g[1] != 0.0 {
+                qp.row([0, 1], g, d);
+            } else if d < 0.0 {
+                return false;
+            }
+            for i in 0..nu {
+                qp.row([i, i], [1.0, 0.0], self.hi[i]);
+                qp.row([i, i], [-1.0, 0.0], -self.lo[i]);
+            }
+            for j in 0..n {
+                if self.cone_on[j] {
+                    let b = [self.b[soc0 + 3 * j + 1], self.b[soc0 + 3 * j + 2]];
+                    let r1 = &self.gp[2 * j * nu..(2 * j + 1) * nu];
+                    let r2 = &self.gp[(2 * j + 1) * nu..(2 * j + 2) * nu];
+                    qp.cone(self.r_max, Some(nu), b, r1, r2);
+                }
+            }
+            let solved = qp.solve(CONIC_MAX_ITER).is_ok();
+            self.iterations += self.conic.iterations as u64;
+            if !solved {
+                return false;
+            }
+            let before = self.cone_on.iter().filter(|c| **c).count();
+            let worst = self.mark_violated_cones(false);
+            if self.cone_on.iter().filter(|c| **c).count() == before {
+                let mut held = 0;
+                for j in 0..n {
+                    self.cone_bound[j] = self.cone_on[j] && {
+                        held += 1;
+                        self.conic.cone_margin(held - 1) < BOUND_MARGIN
+                    };
+                }
+                let x = &self.conic.x;
+                // An interior point meets the box and the row only to its
+                // tolerance: the largest violation of any constraint.
+                let mut viol = worst.max(self.g[0] * x[0] + self.g[1] * x[1] - self.b[0]);
+                for ((xi, hi), lo) in x.iter().zip(&self.hi).zip(&self.lo) {
+                    viol = viol.max(xi - hi).max(lo - xi);
+                }
+                let sigma = self.r_max * x[nu].max(0.0);
+                if sigma > 1e-9 * self.r_max {
+                    self.slack_cycles += 1;
+                }
+                self.last.0[..nu].copy_from_slice(&x[..nu]);
+                self.last.0[nu] = sigma;
+                self.last.1 = self.fast.objective_at(&self.q[..nu], &x[..nu]) + self.q[nu] * sigma;
+                self.last.2 = viol.max(0.0);
+                return true;
+            }
+        }
+        false
     }
 
     /// Solves that failed (the saturated SMC law was applied instead).
@@ -527,10 +680,19 @@ impl Lmpc {
         self.g[0] = smj.x;
         self.g[1] = smj.y;
         self.solves += 1;
-        if self.solver == LmpcSolver::Fast && self.solve_fast() {
-            self.fast_solves += 1;
-            self.iterations += self.fast.iterations as u64;
-            return Input::new(ur.x + self.fast.x[0], ur.y + self.fast.x[1]);
+        if self.solver == LmpcSolver::Fast {
+            match self.solve_fast() {
+                Fast::Solved => {
+                    self.fast_solves += 1;
+                    self.iterations += self.fast.iterations as u64;
+                    return Input::new(ur.x + self.fast.x[0], ur.y + self.fast.x[1]);
+                }
+                Fast::ConesViolated if self.solve_conic() => {
+                    self.cone_solves += 1;
+                    return Input::new(ur.x + self.conic.x[0], ur.y + self.conic.x[1]);
+                }
+                _ => {}
+            }
         }
         let sv = &mut self.solver_ipm;
         let ok = sv.update_q(&self.q).is_ok()
@@ -580,6 +742,8 @@ impl Controller for Lmpc {
             solves: self.solves,
             failures: self.failures,
             slack_cycles: self.slack_cycles,
+            conic_solves: self.cone_solves,
+            clarabel_solves: self.solves - self.fast_solves - self.cone_solves,
         })
     }
 }

@@ -1,8 +1,9 @@
-//! The LMPC's structured solver against clarabel on the problems of real
-//! closed-loop runs (sec43, sec44): the fast optimum is never worse than
-//! clarabel's by more than 1e-6 relative (and equal wherever clarabel is
-//! accurate), the fast solution is feasible to 1e-8, and the fast path
-//! answers nearly every cycle.
+//! The LMPC's structured solvers (cone-free active set, conic interior
+//! point) against clarabel on the problems of real closed-loop runs (sec43,
+//! sec44): their optimum is never worse than clarabel's by more than 1e-6
+//! relative (and equal wherever clarabel is accurate), their solution is
+//! feasible to 1e-8, the cone-free path answers nearly every cycle of sec43
+//! and the two together every cycle of sec44 that clarabel answers.
 
 use slosh_control::cbf::{CbfFilter, CbfForm};
 use slosh_control::lmpc::{Lmpc, LmpcSolver};
@@ -20,7 +21,7 @@ fn scenario(name: &str) -> Scenario {
     .unwrap()
 }
 
-fn compare(name: &str) -> (u64, u64) {
+fn compare(name: &str) -> Counts {
     let s = scenario(name);
     let p = Params::from_config(&s.model).unwrap();
     let plan = plan_scenario(&s).unwrap();
@@ -41,49 +42,86 @@ fn compare(name: &str) -> (u64, u64) {
     let n = ((r.duration() + 1.0) / dt) as u64;
     let mut worst_rel = 0.0f64;
     let mut clarabel_worse = 0u64;
+    let mut reference_failed = 0u64;
     for k in 0..n {
         let t = k as f64 * dt;
         let est = eso.step(dt, plant.measure(), u_prev);
         let rp = r.at(t);
         let u = fast.step(&est, &rp, dt);
+        let ref_failures = reference.failures();
         reference.step(&est, &rp, dt);
         let (xf, of, viol) = fast.last_solution();
-        let (xc, oc, _) = reference.last_solution();
-        // The fast optimum is never worse than clarabel's; where clarabel's
-        // is worse (its 1e-7 tolerances near a degenerate Lyapunov row) the
-        // fast one satisfies the KKT conditions to 1e-10, so it is counted.
-        let rel = (of - oc) / oc.abs().max(1.0);
-        worst_rel = worst_rel.max(rel.abs());
-        if rel < -1e-6 {
-            clarabel_worse += 1;
-        }
-        assert!(
-            rel <= 1e-6,
-            "{name} cycle {k}: objective fast {of} vs clarabel {oc} (x {:?} vs {:?})",
-            &xf[..2],
-            &xc[..2]
-        );
         assert!(
             viol <= 1e-8,
             "{name} cycle {k}: fast solution violates by {viol}"
         );
+        if reference.failures() > ref_failures {
+            // clarabel gave no answer (its last solution is stale): nothing
+            // to compare against.
+            reference_failed += 1;
+        } else {
+            let (xc, oc, _) = reference.last_solution();
+            // The fast optimum is never worse than clarabel's; where
+            // clarabel's is worse (its 1e-7 tolerances near a degenerate
+            // Lyapunov row) the fast one is feasible to 1e-8, so it is
+            // counted.
+            let rel = (of - oc) / oc.abs().max(1.0);
+            worst_rel = worst_rel.max(rel.abs());
+            if rel < -1e-6 {
+                clarabel_worse += 1;
+            }
+            assert!(
+                rel <= 1e-6,
+                "{name} cycle {k}: objective fast {of} vs clarabel {oc} (x {:?} vs {:?})",
+                &xf[..2],
+                &xc[..2]
+            );
+        }
         let o = cbf.filter(u, &est);
         plant.step(o.u, noise.sample(k));
         u_prev = slosh_control::sim::actuator(o.u, s.limits.u_hard());
     }
     assert_eq!(fast.failures(), 0);
     println!(
-        "{name}: {} solves, {} by the fast path, worst objective difference {worst_rel:.1e}, clarabel worse by > 1e-6 in {clarabel_worse}",
+        "{name}: {} solves, {} by the cone-free path, {} by the conic path, worst objective difference {worst_rel:.1e}, clarabel worse by > 1e-6 in {clarabel_worse}, clarabel failed in {reference_failed}, {} slack cycles",
         fast.solves(),
-        fast.fast_solves()
+        fast.fast_solves(),
+        fast.cone_solves(),
+        reference.slack_cycles()
     );
     assert!(clarabel_worse * 100 <= fast.solves(), "{clarabel_worse}");
-    (fast.solves(), fast.fast_solves())
+    Counts {
+        solves: fast.solves(),
+        cone_free: fast.fast_solves(),
+        conic: fast.cone_solves(),
+        slack: reference.slack_cycles(),
+    }
+}
+
+struct Counts {
+    solves: u64,
+    cone_free: u64,
+    conic: u64,
+    slack: u64,
 }
 
 #[test]
 fn fast_solver_equals_clarabel_on_sec43_and_sec44() {
-    let (n, f) = compare("sec43");
-    assert!(f * 10 >= n * 9, "the fast path answered only {f} of {n}");
-    compare("sec44");
+    let c = compare("sec43");
+    assert!(
+        c.cone_free * 10 >= c.solves * 9,
+        "the fast path answered only {} of {}",
+        c.cone_free,
+        c.solves
+    );
+    // sec44 drives the η̄ cones: every cycle clarabel answers without the
+    // slack is one the structured solvers should have answered.
+    let c = compare("sec44");
+    let by_clarabel = c.solves - c.cone_free - c.conic;
+    assert!(c.conic > 0, "no cycle of sec44 needed the conic path");
+    assert!(
+        by_clarabel <= c.slack + c.solves / 1000,
+        "clarabel answered {by_clarabel} cycles, {} of them needed the slack",
+        c.slack
+    );
 }

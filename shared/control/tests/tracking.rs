@@ -206,3 +206,41 @@ fn controllers_refuse_bad_gains() {
     assert_eq!("TSMC".parse::<Law>().unwrap(), Law::Tsmc);
     assert!("pid".parse::<Law>().is_err());
 }
+
+#[test]
+fn lmpc_input_box_is_3_29s_u_max_unless_widened() {
+    // sec43's time-optimal plan rides u_max: with (3.29)'s box the LMPC's
+    // commands never leave it (and it loses the goal, as the scenario file
+    // says); with the actuator bound it uses the room above u_max and ends
+    // on the goal.
+    let (s, plan) = sec43_quiet();
+    let r = &*plan.trajectory;
+    let peak = |res: &slosh_control::SimResult| {
+        res.rows
+            .iter()
+            .map(|row| row.u_nom.x.abs().max(row.u_nom.y.abs()))
+            .fold(0.0, f64::max)
+    };
+    let mut narrow = s.clone();
+    narrow.controller.lmpc.input_bound = slosh_scenario::LmpcInputBound::UMax;
+    let res = run(&narrow, r, Law::Lmpc, None, 1).unwrap();
+    let u_max = s.limits.u_max[0].max(s.limits.u_max[1]);
+    assert!(
+        peak(&res) <= u_max + 1e-9,
+        "peak |u| {} > u_max {u_max}",
+        peak(&res)
+    );
+    let wide = run(s, r, Law::Lmpc, None, 1).unwrap();
+    assert_eq!(
+        s.controller.lmpc.input_bound,
+        slosh_scenario::LmpcInputBound::UHard
+    );
+    assert!(peak(&wide) > u_max * 1.01, "peak |u| {}", peak(&wide));
+    assert!(peak(&wide) <= s.limits.u_hard() + 1e-9);
+    assert!(
+        wide.indices.final_error < res.indices.final_error,
+        "wide {} vs narrow {}",
+        wide.indices.final_error,
+        res.indices.final_error
+    );
+}

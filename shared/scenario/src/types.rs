@@ -453,6 +453,21 @@ pub struct Lmpc {
     pub step: f64,
     /// Enforce η̄ ≤ η̄ max as a hard constraint.
     pub eta_constraint: bool,
+    /// The box on every predicted input: `u-max` (3.29)'s |u| ≤ limits.u_max
+    /// per axis, or `u-hard` (limits.u_hard, the actuator's bound, which
+    /// leaves feedback room above a plan that rides u_max).
+    pub input_bound: LmpcInputBound,
+}
+
+/// The LMPC's input box.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum LmpcInputBound {
+    /// |u| ≤ limits.u_max per axis, as (3.29) states.
+    #[default]
+    UMax,
+    /// |u| ≤ limits.u_hard (the actuator bound every controller meets).
+    UHard,
 }
 
 impl Default for Lmpc {
@@ -463,6 +478,7 @@ impl Default for Lmpc {
             horizon: 8,
             step: 0.0125,
             eta_constraint: true,
+            input_bound: LmpcInputBound::UMax,
         }
     }
 }

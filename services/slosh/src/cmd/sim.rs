@@ -130,6 +130,10 @@ struct Report<'a> {
     lmpc_solves: Option<u64>,
     lmpc_failures: Option<u64>,
     slack_cycles: Option<u64>,
+    /// Of the solves: answered by the structured interior-point solver
+    /// (η̄ cones binding) and by clarabel (slack, or no convergence).
+    lmpc_conic_solves: Option<u64>,
+    lmpc_clarabel_solves: Option<u64>,
 }
 
 /// Peak resident set size of this process (VmHWM of /proc/self/status), kB.
@@ -225,6 +229,8 @@ fn run_gated(
         "lmpc_solves": res.solver.map(|s| s.solves),
         "lmpc_failures": res.solver.map(|s| s.failures),
         "slack_cycles": res.solver.map(|s| s.slack_cycles),
+        "lmpc_conic_solves": res.solver.map(|s| s.conic_solves),
+        "lmpc_clarabel_solves": res.solver.map(|s| s.clarabel_solves),
         "max_du_at_switch": res.max_du_at_switch,
         "steps": res.u.len(),
         "plan_ms": plan.solve_ms,
@@ -374,6 +380,8 @@ pub fn run(a: Args) -> Result<(), CliError> {
         lmpc_solves: res.solver.map(|s| s.solves),
         lmpc_failures: res.solver.map(|s| s.failures),
         slack_cycles: res.solver.map(|s| s.slack_cycles),
+        lmpc_conic_solves: res.solver.map(|s| s.conic_solves),
+        lmpc_clarabel_solves: res.solver.map(|s| s.clarabel_solves),
     };
     if a.json {
         let text = serde_json::to_string(&r).map_err(|e| CliError::Failed(e.to_string()))?;

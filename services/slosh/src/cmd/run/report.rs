@@ -133,6 +133,9 @@ pub struct RunReport {
     pub lmpc_solves: Option<u64>,
     pub lmpc_failures: Option<u64>,
     pub slack_cycles: Option<u64>,
+    /// Of the solves: by the structured interior-point solver, by clarabel.
+    pub lmpc_conic_solves: Option<u64>,
+    pub lmpc_clarabel_solves: Option<u64>,
     /// The flight recorder's file, records, bytes, samples kept and lost
     /// per topic (null without `--record`).
     pub recorder: Option<Value>,
@@ -328,6 +331,8 @@ pub fn report(
         lmpc_solves: solver.map(|s| s.solves),
         lmpc_failures: solver.map(|s| s.failures),
         slack_cycles: solver.map(|s| s.slack_cycles),
+        lmpc_conic_solves: solver.map(|s| s.conic_solves),
+        lmpc_clarabel_solves: solver.map(|s| s.clarabel_solves),
         recorder: recorder_report(out),
     };
     slosh_node::report::write(out, "run.json", &result)
