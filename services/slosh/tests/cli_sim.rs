@@ -45,9 +45,14 @@ fn lmpc_solver_failures_and_slack_are_reported() {
     // clarabel (almost) none.
     let v = sim("sec44", "lmpc");
     let conic = v["lmpc_conic_solves"].as_u64().expect("lmpc_conic_solves");
-    let general = v["lmpc_clarabel_solves"].as_u64().expect("lmpc_clarabel_solves");
+    let general = v["lmpc_clarabel_solves"]
+        .as_u64()
+        .expect("lmpc_clarabel_solves");
     assert!(conic > 100, "conic solves {conic}");
-    assert!(general * 100 <= conic, "clarabel {general} of conic {conic}");
+    assert!(
+        general * 100 <= conic,
+        "clarabel {general} of conic {conic}"
+    );
     // A law without an optimiser has nothing to report.
     let t = sim("sec43", "tsmc");
     for k in [

@@ -592,9 +592,13 @@ impl<'a> Solver<'a> {
             SupportedConeT::SecondOrderConeT(3),
             n_soc,
         ));
+        // Iterative refinement off: half of clarabel's time here went to the
+        // refinement's extra solves and products, and T* moves by < 1e-6 s
+        // without it (table41: 6.0140234 s either way).
         let settings = DefaultSettings {
             verbose: false,
             max_iter: 200,
+            iterative_refinement_enable: false,
             ..DefaultSettings::default()
         };
         let built = t_build.elapsed().as_secs_f64() * 1e3;
