@@ -126,6 +126,7 @@ mod tests {
             zeta1: 0.0,
             beta: 1.0,
             eta_gain: 1.0,
+            line: None,
         };
         let mut t =
             Trajectory::segments(&m, [0.0; 2], [goal, 0.0], &[0.0, 1.0], &[[[0.0; 5]; 2]]).unwrap();

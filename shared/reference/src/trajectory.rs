@@ -17,7 +17,7 @@ pub const MAX_R2R_ORDER: usize = 10;
 /// Capacity of the rest-to-rest coefficient array (r + 2 used).
 pub const MAX_R2R_COEFFS: usize = MAX_R2R_ORDER + 2;
 /// Layout version carried in every sample; bump when the layout changes.
-pub const TRAJECTORY_VERSION: u32 = 2;
+pub const TRAJECTORY_VERSION: u32 = 3;
 
 /// `kind`: N segments of the flat output, each a quartic in local time
 /// (snap held constant: the zero-order hold of (2.63)).
@@ -28,6 +28,12 @@ pub const KIND_R2R: u32 = 2;
 pub const PATH_STRAIGHT: u32 = 0;
 /// `path_kind`: z2 = f(z1) is the via-point cubic (2.60).
 pub const PATH_VIA: u32 = 1;
+/// `flat_map`: the per-axis cubic (2.32)-(2.33).
+pub const FLAT_PER_AXIS: u32 = 0;
+/// `flat_map`: the straight-line flat output (2.44)-(2.50) along `line_dir`.
+pub const FLAT_LINE: u32 = 1;
+/// Relative tolerance of "on the line" (to the move's length).
+pub const LINE_TOL: f64 = 1e-9;
 
 /// A planned motion, `#[repr(C)]` plain old data (only u32/f64 and arrays).
 ///
@@ -51,8 +57,9 @@ pub struct Trajectory {
     pub r2r_order: u32,
     /// [`PATH_STRAIGHT`] or [`PATH_VIA`] (KIND_R2R).
     pub path_kind: u32,
-    /// Reserved, zero (keeps the f64s 8-byte aligned without implicit padding).
-    pub reserved: u32,
+    /// [`FLAT_PER_AXIS`] or [`FLAT_LINE`] (also keeps the f64s 8-byte
+    /// aligned without implicit padding).
+    pub flat_map: u32,
     /// ω1 the plan was made with (rad/s).
     pub omega1: f64,
     /// ζ1 the plan was made with.
@@ -61,6 +68,8 @@ pub struct Trajectory {
     pub beta: f64,
     /// Height gain of (2.16), η̄ = eta_gain · r1.
     pub eta_gain: f64,
+    /// Unit direction of the move (FLAT_LINE), else zero.
+    pub line_dir: [f64; 2],
     /// Duration t_f (s).
     pub t_f: f64,
     /// Start time on the run's clock (s): 0 for the first plan, the switch
@@ -110,11 +119,12 @@ impl Trajectory {
             n_segments: 0,
             r2r_order: 0,
             path_kind: 0,
-            reserved: 0,
+            flat_map: FLAT_PER_AXIS,
             omega1: 0.0,
             zeta1: 0.0,
             beta: 0.0,
             eta_gain: 0.0,
+            line_dir: [0.0; 2],
             t_f: 0.0,
             t0: 0.0,
             start: [0.0; 2],
@@ -134,6 +144,7 @@ impl Trajectory {
             zeta1: self.zeta1,
             beta: self.beta,
             eta_gain: self.eta_gain,
+            line: (self.flat_map == FLAT_LINE).then_some(self.line_dir),
         }
     }
 
@@ -142,6 +153,10 @@ impl Trajectory {
         self.zeta1 = m.zeta1;
         self.beta = m.beta;
         self.eta_gain = m.eta_gain;
+        (self.flat_map, self.line_dir) = match m.line {
+            Some(d) => (FLAT_LINE, d),
+            None => (FLAT_PER_AXIS, [0.0; 2]),
+        };
     }
 
     /// A rest-to-rest trajectory (2.56) of order r on a straight line or,
@@ -237,6 +252,9 @@ impl Trajectory {
         if !self.start.iter().chain(&self.goal).all(|v| v.is_finite()) {
             return bad("start/goal not finite".into());
         }
+        if let Some(m) = self.line_mismatch() {
+            return bad(m);
+        }
         match self.kind {
             KIND_SEGMENTS => {
                 let n = self.n_segments as usize;
@@ -290,6 +308,37 @@ impl Trajectory {
             k => return bad(format!("unknown kind {k}")),
         }
         Ok(())
+    }
+
+    /// Why a FLAT_LINE trajectory is not one (None: it is, or is per axis):
+    /// a unit direction, and the goal, the via cubic and every segment's
+    /// start on the line through the start.
+    fn line_mismatch(&self) -> Option<String> {
+        let d = match self.flat_map {
+            FLAT_PER_AXIS => return None,
+            FLAT_LINE => self.line_dir,
+            k => return Some(format!("unknown flat_map {k}")),
+        };
+        if !(d[0].is_finite() && d[1].is_finite() && (d[0].hypot(d[1]) - 1.0).abs() <= 1e-9) {
+            return Some(format!("line_dir {d:?} is not a unit vector"));
+        }
+        let len = (self.goal[0] - self.start[0]).hypot(self.goal[1] - self.start[1]);
+        let off = |p: [f64; 2]| (p[1] - self.start[1]) * d[0] - (p[0] - self.start[0]) * d[1];
+        let tol = LINE_TOL * len.max(1e-3);
+        let far = |p: [f64; 2]| off(p).abs() > tol;
+        if far(self.goal) {
+            return Some("goal is off line_dir".into());
+        }
+        let n = (self.n_segments as usize).min(MAX_SEGMENTS);
+        let via_bends = self.kind == KIND_R2R
+            && self.path_kind == PATH_VIA
+            && self.path_c.iter().any(|c| c.abs() > tol);
+        if via_bends
+            || (self.kind == KIND_SEGMENTS && self.seg[..n].iter().any(|s| far([s[0][0], s[1][0]])))
+        {
+            return Some("the path leaves line_dir".into());
+        }
+        None
     }
 
     /// Flat output of both axes at time t (s, run clock), derivatives 0..4.

@@ -179,6 +179,8 @@ pub const LAYOUT_TAG: u64 = {
     );
     h = fnv_u64(h, size_of::<Trajectory>() as u64);
     h = fnv_u64(h, align_of::<Trajectory>() as u64);
+    // Its fields are not listed here: its own version names their meaning.
+    h = fnv_u64(h, slosh_reference::trajectory::TRAJECTORY_VERSION as u64);
     // The codes carried in the samples: two builds that disagree on one
     // must not connect.
     let codes = [
