@@ -265,6 +265,18 @@ pub enum PlanMethod {
     RestToRest,
 }
 
+/// Whether a move along a straight line uses the line's flat output.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum LineFlatOutput {
+    /// The straight-line flat output (2.44)-(2.50) when start, goal and the
+    /// via point are collinear and there are no obstacles; else per axis.
+    #[default]
+    Auto,
+    /// Always the per-axis cubic (2.32)-(2.33).
+    Off,
+}
+
 /// Planner settings.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -288,6 +300,8 @@ pub struct Planner {
     /// loop's time at the request (s): the planner's time to plan, with
     /// room. A plan not ready by then is refused and the old one goes on.
     pub replan_lead_s: f64,
+    /// `auto` (default) or `off`: see [`LineFlatOutput`].
+    pub line_flat_output: LineFlatOutput,
 }
 
 impl Default for Planner {
@@ -300,6 +314,7 @@ impl Default for Planner {
             margin: 0.05,
             allow_infeasible: false,
             replan_lead_s: 1.0,
+            line_flat_output: LineFlatOutput::Auto,
         }
     }
 }

@@ -2,7 +2,7 @@
 
 use std::path::PathBuf;
 
-use slosh_scenario::{Obstacle, PlanMethod, Scenario, ScenarioError};
+use slosh_scenario::{LineFlatOutput, Obstacle, PlanMethod, Scenario, ScenarioError};
 
 const BASE: &str = r#"
 start = { x = 0.0, y = 3.0 }
@@ -50,6 +50,9 @@ fn base_is_valid_and_has_thesis_defaults() {
     assert_eq!(s.model.zeta_override, Some(0.0042));
     assert_eq!(s.limits.eta_max, 0.0025);
     assert!((s.obstacle_inflation() - 0.1).abs() < 1e-15);
+    assert_eq!(s.planner.line_flat_output, LineFlatOutput::Auto);
+    let off = Scenario::from_toml(&with("[planner]\nline_flat_output = \"off\""), "t.toml");
+    assert_eq!(off.unwrap().planner.line_flat_output, LineFlatOutput::Off);
 }
 
 #[test]
@@ -84,6 +87,11 @@ fn parse_errors_name_the_field() {
     check(
         &with("[planner]\nmethod = \"fast\""),
         "planner.method",
+        "unknown variant",
+    );
+    check(
+        &with("[planner]\nline_flat_output = \"on\""),
+        "planner.line_flat_output",
         "unknown variant",
     );
     check(
