@@ -54,7 +54,7 @@ pub fn section41(s: &Scenario, window: f64) -> Result<Comparison, PlanError> {
         field: "model",
         reason: e.to_string(),
     })?;
-    let model = FlatModel::from_params(&params);
+    let model = FlatModel::from_params(&params).with_line(crate::line::direction(s));
     let start = [s.start.x, s.start.y];
     let goal = [s.goal.x, s.goal.y];
     let d = (goal[0] - start[0]).hypot(goal[1] - start[1]);

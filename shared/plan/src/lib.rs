@@ -6,6 +6,8 @@
 //! * [`timeopt`]: the time-optimal planner with obstacles (2.62)-(2.68) on
 //!   clarabel, and its fixed-T variant that minimises the peak η̄.
 //! * [`baseline`]: 2-1-2 profile and ZV/ZVD input shapers.
+//! * [`line`]: when a move along a straight line uses the line's flat
+//!   output (2.44)-(2.50) instead of the per-axis one.
 //! * [`trajectory`], [`flat`]: the fixed-capacity [`Trajectory`] every planner
 //!   returns and the flat map, from `slosh-reference`.
 //!
@@ -16,6 +18,7 @@ pub mod baseline;
 pub mod check;
 pub mod compare;
 pub mod geometry;
+pub mod line;
 pub mod r2r;
 pub mod replan;
 pub mod sim;
@@ -224,7 +227,8 @@ pub fn inflation(s: &Scenario) -> f64 {
 /// plan's. Time-optimal with `planner.t_f`: same constraints, T fixed, peak η̄
 /// minimised. Rest-to-rest: (2.58) on the straight line, or through `via`
 /// (2.60), over `planner.t_f`. `feasible` is the dense (1 ms) check of every
-/// limit on the returned reference.
+/// limit on the returned reference. A move along a straight line without
+/// obstacles uses the line's flat output (see [`line::direction`]).
 pub fn plan_scenario(s: &Scenario) -> Result<Plan, PlanError> {
     plan_scenario_with(s, &timeopt::ToOptions::default())
 }
@@ -236,7 +240,7 @@ pub fn plan_scenario_with(s: &Scenario, opts: &timeopt::ToOptions) -> Result<Pla
         field: "model",
         reason: e.to_string(),
     })?;
-    let model = FlatModel::from_params(&params);
+    let model = FlatModel::from_params(&params).with_line(line::direction(s));
     let inflate = inflation(s);
     check_endpoints(s, inflate)?;
     let start = [s.start.x, s.start.y];

@@ -251,13 +251,21 @@ fn replan_from(
         field: "model",
         reason: e.to_string(),
     })?;
-    let model = FlatModel::from_params(&params);
     let (zx, zy) = current.flat_at(t_s);
     let from = [zx[0], zy[0]];
     let s2 = retargeted_scenario(s, from, r);
     let inflate = inflation(&s2);
     crate::check_endpoints(&s2, inflate)?;
     let moving = t_s < current.duration();
+    // Its own mode: the line's flat output only on a line (new goal, obstacles)
+    // that the moving start runs along. Not from a per-axis plan in motion:
+    // the maps differ by O(β|p|³) in x1, which would step the reference.
+    let line = crate::line::direction(&s2).filter(|&d| {
+        !moving
+            || (current.model().line.is_some()
+                && (1..4).all(|j| crate::line::along([zx[j], zy[j]], d)))
+    });
+    let model = FlatModel::from_params(&params).with_line(line);
     let mut prob = ToProblem::from_scenario(&s2, &model, ToOptions::default())?;
     if moving {
         let before = current.flat_at(t_s - dt);

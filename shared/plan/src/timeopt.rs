@@ -8,7 +8,8 @@
 //!   [`ToOptions::rest_input`] also u = 0 at both ends, i.e. z⁽⁴⁾ = 0 on the
 //!   first and last segment (a rest input needs zero snap there).
 //! * η̄ ≤ η̄max through v = −z̈/ω²: |(v_x, v_y)| ≤ r(1 + βr²/12), r = η̄max/eta_gain
-//!   (see [`FlatModel::v_bound`]), a second-order cone.
+//!   (see [`FlatModel::v_bound`]), a second-order cone; on a line (2.44)-(2.50)
+//!   r(1 + βr²/6), and every snap along the line.
 //! * |q̇0,i| ≤ v_max,i and |u_i| ≤ u_max,i per axis.
 //! * All of these hold for every t, not only at nodes: within a segment u
 //!   is a quadratic in time, q̇0 a cubic and v a planar quadratic curve. The
@@ -475,6 +476,17 @@ impl<'a> Solver<'a> {
             }
             if self.p.options.rest_input {
                 eq.row(&vec![(self.sv(n - 1, a), 1.0)], 0.0, 1.0);
+            }
+        }
+        // On a line (2.44)-(2.50) every snap is along d (so is the start,
+        // hence the whole path); with d, not α_x = tan θ1: vertical lines work.
+        if let Some(d) = m.line {
+            for k in 0..n {
+                eq.row(
+                    &vec![(self.sv(k, 0), -d[1]), (self.sv(k, 1), d[0])],
+                    0.0,
+                    1.0,
+                );
             }
         }
         let min_time = self.mode == Mode::MinTime;
@@ -980,7 +992,7 @@ impl<'a> Solver<'a> {
                 sol.s[self.n - 1][a] = 0.0;
             }
         }
-        let seg: Vec<[FlatDerivs; 2]> = (0..self.n)
+        let mut seg: Vec<[FlatDerivs; 2]> = (0..self.n)
             .map(|k| {
                 let f = |a: usize| {
                     let x = sol.xi[k][a];
@@ -992,6 +1004,9 @@ impl<'a> Solver<'a> {
         let breaks: Vec<f64> = (0..=self.n)
             .map(|k| t_f * k as f64 / self.n as f64)
             .collect();
+        if let Some(d) = m.line {
+            crate::line::onto(&mut seg, self.p.start, d);
+        }
         let trajectory = Trajectory::segments(&m, self.p.start, self.p.goal, &breaks, &seg)?;
         let warm = WarmStart {
             positions: sol.positions(&m),

@@ -12,7 +12,7 @@ use slosh_model::{Params, Reference};
 use slosh_plan::r2r::r2r_coefficients;
 use slosh_plan::sim::simulate_trajectory;
 use slosh_plan::timeopt::{self, ToOptions, ToProblem, ToSolution};
-use slosh_plan::{inflation, plan_scenario, FlatModel, Plan, PlanError, Trajectory};
+use slosh_plan::{inflation, plan_scenario, Plan, PlanError, Trajectory};
 use slosh_scenario::{Obstacle, Point, Scenario};
 
 fn table41() -> &'static (Scenario, Plan) {
@@ -28,7 +28,8 @@ fn table41_nominal() -> &'static ToSolution {
     static P: OnceLock<ToSolution> = OnceLock::new();
     P.get_or_init(|| {
         let s = &table41().0;
-        let m = FlatModel::from_params(&Params::from_config(&s.model).unwrap());
+        // The same flat map as the plan (the line's: table41 moves on one).
+        let m = table41().1.trajectory.model();
         let prob = ToProblem::from_scenario(s, &m, ToOptions::default()).unwrap();
         timeopt::min_time(&prob).expect("solves")
     })
@@ -138,8 +139,7 @@ fn table41_time_is_optimal_to_1e_4_s_and_within_independent_bounds() {
     );
     // Independent lower bound: z is a double integrator with |z̈| ≤ ω² v_bound
     // (the η̄ cone), so T ≥ 2 √(D / (ω² v_bound)).
-    let prm = Params::from_config(&s.model).unwrap();
-    let m = FlatModel::from_params(&prm);
+    let m = nom.trajectory.model();
     let d = (s.goal.x - s.start.x).hypot(s.goal.y - s.start.y);
     let a = m.omega1.powi(2) * m.v_bound(s.limits.eta_max);
     let t_lb = 2.0 * (d / a).sqrt();

@@ -30,6 +30,9 @@ struct Report<'a> {
     violations: Vec<Violation>,
     scenario: &'a str,
     method: &'a str,
+    /// Unit direction of the move when the straight-line flat output
+    /// (2.44)-(2.50) was used, null when per axis.
+    line: Option<[f64; 2]>,
     t_f: f64,
     segments: usize,
     solve_ms: f64,
@@ -92,6 +95,7 @@ pub fn run(a: Args) -> Result<(), CliError> {
         violations: broken.clone(),
         scenario: &s.name,
         method: plan.method,
+        line: plan.trajectory.model().line,
         t_f: plan.t_f,
         segments: plan.segments,
         solve_ms: plan.solve_ms,
@@ -116,6 +120,18 @@ pub fn run(a: Args) -> Result<(), CliError> {
     let mut o = std::io::stdout().lock();
     let _ = writeln!(o, "scenario {} ({})", r.scenario, a.scenario.display());
     let _ = writeln!(o, "  method           {}", r.method);
+    match r.line {
+        Some(d) => {
+            let _ = writeln!(
+                o,
+                "  flat output      straight line (2.44)-(2.50), direction ({:.6}, {:.6})",
+                d[0], d[1]
+            );
+        }
+        None => {
+            let _ = writeln!(o, "  flat output      per axis (2.32)-(2.33)");
+        }
+    }
     let _ = writeln!(o, "  t_f              {:.6} s", r.t_f);
     if let Some(t) = r.t_f_nominal {
         let _ = writeln!(
