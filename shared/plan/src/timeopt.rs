@@ -67,6 +67,9 @@ pub struct ToOptions {
     /// and, while the true η̄ exceeds η̄max, re-plan with η̄max scaled down by
     /// the excess (see [`crate::plan_scenario`]).
     pub guard_true_eta: bool,
+    /// clarabel's iterative refinement (off: the same T* to < 1e-6 s in
+    /// well under the time; on: the earlier setting, for the benchmark).
+    pub refine: bool,
 }
 
 impl Default for ToOptions {
@@ -78,6 +81,7 @@ impl Default for ToOptions {
             max_scp_iters: 40,
             max_exchange_rounds: 12,
             guard_true_eta: true,
+            refine: false,
         }
     }
 }
@@ -604,13 +608,13 @@ impl<'a> Solver<'a> {
             SupportedConeT::SecondOrderConeT(3),
             n_soc,
         ));
-        // Iterative refinement off: half of clarabel's time here went to the
-        // refinement's extra solves and products, and T* moves by < 1e-6 s
-        // without it (table41: 6.0140234 s either way).
+        // Iterative refinement off by default: half of clarabel's time here
+        // went to the refinement's extra solves and products, and T* moves
+        // by < 1e-6 s without it (table41: 6.0140234 s either way).
         let settings = DefaultSettings {
             verbose: false,
             max_iter: 200,
-            iterative_refinement_enable: false,
+            iterative_refinement_enable: self.p.options.refine,
             ..DefaultSettings::default()
         };
         let built = t_build.elapsed().as_secs_f64() * 1e3;
