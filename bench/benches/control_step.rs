@@ -12,15 +12,12 @@ use std::time::Instant;
 
 use hdrhistogram::Histogram;
 use slosh_bench::scenario_path;
+use slosh_bench::step_hist;
 use slosh_control::sim::ClosedLoop;
 use slosh_control::{CbfFilter, CbfForm, Law};
 use slosh_model::{Params, Reference};
 use slosh_plan::plan_scenario;
 use slosh_scenario::{EsoKind, Scenario};
-
-fn hist() -> Histogram<u64> {
-    Histogram::<u64>::new_with_bounds(1, 10_000_000_000, 3).expect("valid bounds")
-}
 
 fn row(scn: &str, stage: &str, h: &Histogram<u64>) {
     let us = |q: f64| h.value_at_quantile(q) as f64 / 1e3;
@@ -43,10 +40,7 @@ fn row(scn: &str, stage: &str, h: &Histogram<u64>) {
 }
 
 fn main() {
-    let reps: usize = std::env::var("REPS")
-        .ok()
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(3);
+    let reps = slosh_bench::reps(3);
     println!("per-cycle step times (us), {reps} run(s) per law and scenario, 1 kHz loop");
     println!(
         "{:<6} {:<22} {:>9} {:>10} {:>10} {:>10} {:>10}",
@@ -59,15 +53,16 @@ fn main() {
         let r = &*plan.trajectory;
         let dt = 1.0 / s.loop_.rate_hz;
         let n = slosh_control::sim::run_steps(&s, r.duration());
-        let mut eso_h = hist();
-        let mut neso_h = hist();
-        let mut cf_h = hist();
-        let mut qp_h = hist();
-        let mut qp_active_h = hist();
+        let mut eso_h = step_hist();
+        let mut neso_h = step_hist();
+        let mut cf_h = step_hist();
+        let mut qp_h = step_hist();
+        let mut qp_active_h = step_hist();
         // LMPC cycles by the solver that answered (cone-free active set,
         // conic interior point, clarabel).
-        let mut lmpc_path_h = [hist(), hist(), hist()];
-        let mut ctl_h: Vec<(Law, Histogram<u64>)> = Law::ALL.iter().map(|l| (*l, hist())).collect();
+        let mut lmpc_path_h = [step_hist(), step_hist(), step_hist()];
+        let mut ctl_h: Vec<(Law, Histogram<u64>)> =
+            Law::ALL.iter().map(|l| (*l, step_hist())).collect();
         let mut s_neso = s.clone();
         s_neso.eso.kind = EsoKind::Nonlinear;
         for (law, h) in ctl_h.iter_mut() {

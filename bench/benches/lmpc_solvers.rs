@@ -18,15 +18,8 @@ use slosh_model::{Params, Reference};
 use slosh_plan::plan_scenario;
 use slosh_scenario::Scenario;
 
-fn hist() -> Histogram<u64> {
-    Histogram::<u64>::new_with_bounds(1, 10_000_000_000, 3).expect("valid bounds")
-}
-
 fn main() {
-    let reps: usize = std::env::var("REPS")
-        .ok()
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(3);
+    let reps = slosh_bench::reps(3);
     println!("LMPC per-cycle solve (us), {reps} run(s) per scenario, both solvers every cycle");
     println!(
         "{:<6} {:<22} {:>8} {:>9} {:>9} {:>9} {:>9}",
@@ -39,8 +32,8 @@ fn main() {
         let r = &*plan.trajectory;
         let dt = 1.0 / s.loop_.rate_hz;
         let c = &s.controller;
-        let mut h_new = hist();
-        let mut h_old = hist();
+        let mut h_new = slosh_bench::step_hist();
+        let mut h_old = slosh_bench::step_hist();
         for rep in 0..reps {
             let mut new = Lmpc::new(&c.lmpc, &c.smc, &s.limits, &p).expect("lmpc");
             let mut old = Lmpc::new(&c.lmpc, &c.smc, &s.limits, &p).expect("lmpc");

@@ -36,10 +36,7 @@ fn problem(name: &str, nodes_only: bool, refine: bool) -> ToProblem {
 }
 
 fn main() {
-    let reps: usize = std::env::var("REPS")
-        .ok()
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(10);
+    let reps = slosh_bench::reps(10);
     println!("time-optimal solve, N = 200, {reps} repetitions each, alternated (ms)");
     println!(
         "{:<22} {:>9} {:>9} {:>9} {:>9} {:>7} {:>11} {:>6}",

@@ -12,6 +12,19 @@ pub fn scenario_path(name: &str) -> PathBuf {
         .join(name)
 }
 
+/// Repetitions from the `REPS` environment variable, else `default`.
+pub fn reps(default: usize) -> usize {
+    std::env::var("REPS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(default)
+}
+
+/// A histogram of per-cycle times in ns (1 ns to 10 s, 3 digits).
+pub fn step_hist() -> hdrhistogram::Histogram<u64> {
+    hdrhistogram::Histogram::<u64>::new_with_bounds(1, 10_000_000_000, 3).expect("valid bounds")
+}
+
 /// Median and 90th percentile (ms) of wall times given in ms.
 pub fn median_p90(samples_ms: &[f64]) -> (f64, f64) {
     let mut h = hdrhistogram::Histogram::<u64>::new_with_bounds(1, 3_600_000_000, 3)
