@@ -2,19 +2,13 @@
 
 mod common;
 
+use common::{assert_round_trip, lcg};
+
 use slosh_model::{Input, Reference, State};
 use slosh_plan::flat::nonlinear_residual;
 use slosh_plan::r2r::r2r_coefficients;
 use slosh_plan::sim::simulate_trajectory;
 use slosh_plan::{FlatModel, Trajectory};
-
-/// Deterministic pseudo-random numbers in [-1, 1] (no test depends on a seed library).
-fn lcg(state: &mut u64) -> f64 {
-    *state = state
-        .wrapping_mul(6364136223846793005)
-        .wrapping_add(1442695040888963407);
-    ((*state >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
-}
 
 #[test]
 fn cubic_inversion_is_the_inverse_everywhere() {
@@ -64,19 +58,7 @@ fn flat_map_round_trips_state_to_z_to_state() {
         x[6] = 2.0 * lcg(&mut s);
         x[7] = 2.0 * lcg(&mut s);
         let u = Input::new(lcg(&mut s), lcg(&mut s));
-        let (zx, zy) = m.flat_from_state(&x, &u);
-        let r = m.ref_point(0.0, &zx, &zy);
-        for i in 0..4 {
-            assert!(
-                (r.q[i] - x[i]).abs() <= 1e-12 * (1.0 + x[i].abs()),
-                "q[{i}]"
-            );
-            assert!(
-                (r.dq[i] - x[4 + i]).abs() <= 1e-12 * (1.0 + x[4 + i].abs()),
-                "dq[{i}]"
-            );
-        }
-        assert!((r.u - u).norm() <= 1e-12 * (1.0 + u.norm()));
+        let r = assert_round_trip(&m, &x, &u);
         // ẍ1 from the flat map must satisfy (2.38) in v: v̈ + 2ζω v̇ + ω² v = −u.
         for a in 0..2 {
             let (x1, dx1, ddx1) = (x[a], x[4 + a], r.ddq[a]);

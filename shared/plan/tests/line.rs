@@ -3,20 +3,14 @@
 
 mod common;
 
+use common::{assert_round_trip, lcg};
+
 use slosh_model::{Input, Reference, State};
 use slosh_plan::flat::nonlinear_residual;
 use slosh_plan::r2r::r2r_coefficients;
 use slosh_plan::replan::{replan, Retarget};
 use slosh_plan::{plan_scenario, FlatModel, Plan, Trajectory};
 use slosh_scenario::{LineFlatOutput, Obstacle, PlanMethod, Point};
-
-/// Deterministic pseudo-random numbers in [-1, 1].
-fn lcg(state: &mut u64) -> f64 {
-    *state = state
-        .wrapping_mul(6364136223846793005)
-        .wrapping_add(1442695040888963407);
-    ((*state >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
-}
 
 const DIAGONAL: [f64; 2] = [0.8, 0.6];
 const VERTICAL: [f64; 2] = [0.0, 1.0];
@@ -34,23 +28,6 @@ fn on_line(d: [f64; 2], s: &mut u64) -> (State, Input) {
     x[6] = 2.0 * lcg(s);
     x[7] = 2.0 * lcg(s);
     (x, Input::new(a * d[0], a * d[1]))
-}
-
-fn assert_round_trip(m: &FlatModel, x: &State, u: &Input) -> slosh_model::RefPoint {
-    let (zx, zy) = m.flat_from_state(x, u);
-    let r = m.ref_point(0.0, &zx, &zy);
-    for i in 0..4 {
-        assert!(
-            (r.q[i] - x[i]).abs() <= 1e-12 * (1.0 + x[i].abs()),
-            "q[{i}]"
-        );
-        assert!(
-            (r.dq[i] - x[4 + i]).abs() <= 1e-12 * (1.0 + x[4 + i].abs()),
-            "dq[{i}]"
-        );
-    }
-    assert!((r.u - u).norm() <= 1e-12 * (1.0 + u.norm()));
-    r
 }
 
 #[test]

@@ -87,3 +87,33 @@ pub fn simulate_approx(m: &FlatModel, tr: &Trajectory, dt: f64) -> Vec<(f64, [f6
     }
     out
 }
+
+/// Deterministic pseudo-random numbers in [-1, 1] (no test depends on a seed library).
+pub fn lcg(state: &mut u64) -> f64 {
+    *state = state
+        .wrapping_mul(6364136223846793005)
+        .wrapping_add(1442695040888963407);
+    ((*state >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
+}
+
+/// State → flat output → state (and input) within 1e-12; the reference point.
+pub fn assert_round_trip(
+    m: &FlatModel,
+    x: &slosh_model::State,
+    u: &slosh_model::Input,
+) -> slosh_model::RefPoint {
+    let (zx, zy) = m.flat_from_state(x, u);
+    let r = m.ref_point(0.0, &zx, &zy);
+    for i in 0..4 {
+        assert!(
+            (r.q[i] - x[i]).abs() <= 1e-12 * (1.0 + x[i].abs()),
+            "q[{i}]"
+        );
+        assert!(
+            (r.dq[i] - x[4 + i]).abs() <= 1e-12 * (1.0 + x[4 + i].abs()),
+            "dq[{i}]"
+        );
+    }
+    assert!((r.u - u).norm() <= 1e-12 * (1.0 + u.norm()));
+    r
+}
