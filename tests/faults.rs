@@ -425,6 +425,44 @@ fn silent_controller_falls_back_and_is_restarted() {
     assert!(f(&r["max_eta"]) <= f(&r["eta_max"]));
 }
 
+/// One lost SMC command (SMC chatters ±1 m/s² from cycle to cycle): the
+/// fallback drives that cycle, SMC resumes from the averaged input without
+/// a bias, and the move ends on the goal with the CBF never braking. In
+/// lockstep it is deterministic; before the averaged resume it ended 71 mm
+/// off (the realtime swap test's 85-354 mm after a single missed cycle).
+#[test]
+fn one_lost_smc_command_leaves_the_move_on_target() {
+    let _serial = serial();
+    let run = run_name("lost1");
+    let out = scratch("lost1");
+    let out_s = out.display().to_string();
+    let r = slosh_run_json(
+        &[
+            &sec43(),
+            "--mode",
+            "lockstep",
+            "--controller",
+            "smc",
+            "--run",
+            &run,
+            "--out",
+            &out_s,
+            "--inject",
+            "silent@3000+1",
+            "--json",
+        ],
+        Duration::from_secs(120),
+    );
+    assert_eq!(
+        r["vetoes_by_reason"]["missing"], 1,
+        "{}",
+        r["vetoes_by_reason"]
+    );
+    assert_eq!(r["fallback_cycles"], 1);
+    assert_eq!(r["vetoes_by_reason"]["cbf_modified"], 0);
+    assert_move_as_good_as_without_faults(&r);
+}
+
 fn kill_mid_run(process: &str, tag: &str) -> Value {
     let run = run_name(tag);
     let out = scratch(tag);

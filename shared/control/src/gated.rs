@@ -46,6 +46,15 @@ pub enum LoopEvent {
         /// Plan time of the kill (s).
         at: f64,
     },
+    /// The active controller's commands of `cycles` cycles from plan time
+    /// `at` are lost (a dropped sample, a preempted process; `--inject
+    /// silent@K+N`): it keeps stepping, the gate's fallback drives meanwhile.
+    Silent {
+        /// Plan time of the first lost command (s).
+        at: f64,
+        /// Commands lost.
+        cycles: u64,
+    },
 }
 
 /// Cycles between a kill and the start of the replacement's warm-up (the
@@ -122,8 +131,16 @@ pub fn run(
     let mut current = (1u32, law);
     let mut sorted: Vec<LoopEvent> = events.to_vec();
     sorted.sort_by(|a, b| at(a).total_cmp(&at(b)));
-    for (id, ev) in (2u32..).zip(sorted.iter()) {
+    // (controller id, first cycle, end cycle) of lost commands.
+    let mut lost: Vec<(u32, u64, u64)> = Vec::new();
+    let mut next_id = 2u32;
+    for ev in &sorted {
         let (new_law, k_switch, kill_at) = match *ev {
+            LoopEvent::Silent { at, cycles } => {
+                let k = cycle_of(at, rate);
+                lost.push((current.0, k, k + cycles));
+                continue;
+            }
             LoopEvent::Swap { law, at } => (law, cycle_of(at, rate), None),
             LoopEvent::Kill { at } => {
                 let k = cycle_of(at, rate);
@@ -134,6 +151,8 @@ pub fn run(
                 )
             }
         };
+        let id = next_id;
+        next_id += 1;
         let from = warmup_start(k_switch, warmup);
         if let Some(s) = slots.iter_mut().find(|s| s.stage.id() == current.0) {
             // The old one runs until the switch (or dies at the kill).
@@ -159,7 +178,9 @@ pub fn run(
         let r = reference.at(t);
         cmds.clear();
         for s in slots.iter_mut().filter(|s| s.from <= k && k < s.until) {
-            if let Some(o) = s.stage.step(&est, &r, dt, applied) {
+            let id = s.stage.id();
+            let silent = lost.iter().any(|&(l, a, b)| l == id && a <= k && k < b);
+            if let Some(o) = s.stage.step(&est, &r, dt, applied).filter(|_| !silent) {
                 cmds.push(CommandIn {
                     controller_id: s.stage.id(),
                     seq: k,
@@ -202,6 +223,6 @@ pub fn run(
 
 fn at(e: &LoopEvent) -> f64 {
     match e {
-        LoopEvent::Swap { at, .. } | LoopEvent::Kill { at } => *at,
+        LoopEvent::Swap { at, .. } | LoopEvent::Kill { at } | LoopEvent::Silent { at, .. } => *at,
     }
 }

@@ -134,3 +134,32 @@ fn random_swap_and_kill_sequences_end_on_target_reproducibly() {
         assert_eq!(run().u, r.u, "{what}: not reproducible");
     }
 }
+
+/// One to three lost commands of the active controller, at times spread
+/// over sec43's move, for each law (SMC chatters ±1 m/s² from cycle to
+/// cycle): the fallback drives for exactly those cycles, the law resumes
+/// without a bias, and the move ends within 20 mm of the goal with η̄ ≤
+/// η̄ max and the CBF never braking. Before the resume was averaged one
+/// lost SMC command at 3 s ended 71 mm off (24 cycles braked by the CBF).
+#[test]
+fn a_few_lost_commands_leave_the_move_on_target() {
+    let s = scenario("sec43");
+    let plan = plan_scenario(&s).unwrap();
+    for law in [Law::Smc, Law::Tsmc, Law::Lqr] {
+        for (at, cycles) in [(1.5, 1), (3.0, 1), (4.5, 3), (6.0, 2), (7.2, 1)] {
+            let ev = [LoopEvent::Silent { at, cycles }];
+            let cbf = Some(CbfForm::ClosedForm);
+            let r = gated::run(&s, &*plan.trajectory, law, cbf, 1, &ev).unwrap();
+            let what = format!("{law}, {cycles} lost at {at} s");
+            assert_eq!(r.vetoes.missing, cycles, "{what}");
+            assert_eq!(r.fallback_cycles, cycles, "{what}");
+            assert_eq!(r.vetoes.cbf_modified, 0, "{what}: {:?}", r.vetoes);
+            assert!(
+                r.indices.final_error <= 0.02,
+                "{what}: final error {}",
+                r.indices.final_error
+            );
+            assert!(r.indices.max_eta <= r.indices.eta_max, "{what}");
+        }
+    }
+}

@@ -25,6 +25,11 @@ struct Shadow {
     started: u64,
 }
 
+/// A gap in the active controller's commands (cycles) after which it
+/// resumes from its first command, not its average (a restart: the old
+/// average is another process's).
+pub const RESUME_AVERAGED_GAP: u64 = 20;
+
 /// Swaps the gate can hold scheduled at fixed cycles.
 pub const SCHEDULE: usize = 8;
 
@@ -69,6 +74,12 @@ pub struct Gate {
     /// A controller answering again after the fallback drove is blended in
     /// from the averaged applied input, the offset fading like a swap's.
     resume: FadeOffset,
+    /// The active controller's commands averaged like `u_avg`, and the
+    /// last cycle one was used: after a short gap the resume offset is
+    /// average to average (a chattering law's last sample is one extreme
+    /// of its chatter, and one missed cycle then biased SMC by ~1 m/s²).
+    cmd_avg: Input,
+    cmd_cycle: Option<u64>,
     /// Vetoes per reason.
     pub vetoes: VetoCounts,
     /// Cycles in which the fallback law drove the plant.
@@ -106,6 +117,8 @@ impl Gate {
             was_fallback: false,
             u_avg: Input::zeros(),
             resume: FadeOffset::default(),
+            cmd_avg: Input::zeros(),
+            cmd_cycle: None,
             vetoes: VetoCounts::default(),
             fallback_cycles: 0,
             max_abs_u: 0.0,
@@ -419,7 +432,7 @@ impl Gate {
         self.watch_controller(k, veto);
         match (veto, active_cmd) {
             (None, Some(c)) if !self.filtering => {
-                let c = self.resumed(c);
+                let c = self.resumed(k, c);
                 let h = self.cbf.h(&est);
                 let mut swap = swap;
                 if let Some(ev) = swap.as_mut().filter(|e| e.outcome == SwapOutcome::Switched) {
@@ -433,7 +446,7 @@ impl Gate {
                 self.finish(k, fb, h, v, true, swap, propagated)
             }
             (None, Some(c)) => {
-                let c = self.resumed(c);
+                let c = self.resumed(k, c);
                 let o = self.cbf.filter(c.u, &est);
                 let veto = o.modified.then_some(Veto::CbfModified);
                 let mut swap = swap;
@@ -488,6 +501,7 @@ impl Gate {
         self.shadow = None;
         if outcome == SwapOutcome::Switched {
             self.active = sh.id;
+            self.cmd_cycle = None;
             self.controller_silent = 0;
             self.controller_alarm = false;
             self.alarms.push(Alarm {
@@ -504,12 +518,25 @@ impl Gate {
     }
 
     /// The active command as applied: right after the fallback drove, it
-    /// starts from the averaged applied input (no step back to the law).
-    fn resumed(&mut self, mut c: CommandIn) -> CommandIn {
-        if self.was_fallback {
-            self.resume.start(self.u_avg - c.u);
+    /// starts from the averaged applied input (no step back to the law),
+    /// saturated at the actuator bound: the offset must not turn a valid
+    /// command into one the CBF refuses (its braking law then drove for
+    /// the whole fade).
+    fn resumed(&mut self, k: u64, mut c: CommandIn) -> CommandIn {
+        let w = 1.0 - (-self.cfg.dt / crate::stage::OFFSET_TAU).exp();
+        let recent = self
+            .cmd_cycle
+            .is_some_and(|l| k.saturating_sub(l) <= RESUME_AVERAGED_GAP);
+        if !recent {
+            self.cmd_avg = c.u;
         }
-        c.u = self.resume.apply(c.u, self.cfg.dt);
+        if self.was_fallback {
+            self.resume.start(self.u_avg - self.cmd_avg);
+        }
+        self.cmd_avg += (c.u - self.cmd_avg) * w;
+        self.cmd_cycle = Some(k);
+        let b = self.cbf.u_hard();
+        c.u = self.resume.apply(c.u, self.cfg.dt).map(|v| v.clamp(-b, b));
         c
     }
 
