@@ -5,7 +5,9 @@
 //! 1. `q_k = plant.measure()`: the plant state x_k at t_k gives q = x[0..4].
 //! 2. `est_k = eso.step(dt, q_k, u_{k−1})` (u_{−1} = 0; `eso.reset(q_0)` before k = 0).
 //! 3. `r_k = reference.at(t_k)`.
-//! 4. `u_nom = controller.step(&est_k, &r_k, dt)`.
+//! 4. `u_nom = controller.step(&est_k, &r_k, dt)`, saturated at ±limits.u_hard()
+//!    as the stack's controller stage does ([`crate::stage`]): a law asking
+//!    for more than the actuator gives is not refused by the filter.
 //! 5. With a filter: `u_k = cbf.filter(u_nom, &est_k).u`; without: `u_k = u_nom`.
 //! 6. `d_k = noise.sample(k)` (lumped D of (2.19), held per band period).
 //! 7. `plant.step(u_k, d_k)`: the actuator saturates u_k to ±limits.u_hard()
@@ -310,7 +312,8 @@ impl ClosedLoop {
         let q = self.plant.measure();
         let est = self.eso.step(self.dt, q, self.u_prev);
         let r = reference.at(t);
-        let u_nom = self.controller.step(&est, &r, self.dt);
+        let u_nom =
+            crate::stage::saturate(self.controller.step(&est, &r, self.dt), self.plant.u_bound);
         let (u, h, modified, refused) = match self.cbf.as_mut() {
             Some(f) => {
                 let o = f.filter(u_nom, &est);

@@ -134,7 +134,7 @@ impl ControllerStage {
 
 /// Clip each finite component to ±bound; NaN stays NaN (the gate vetoes it).
 #[inline]
-fn saturate(u: Input, bound: f64) -> Input {
+pub(crate) fn saturate(u: Input, bound: f64) -> Input {
     u.map(|v| {
         if v.is_finite() {
             v.clamp(-bound, bound)

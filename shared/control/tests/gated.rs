@@ -31,6 +31,24 @@ fn without_events_the_gated_loop_is_the_plain_loop() {
     }
 }
 
+/// A law asking for more than the actuator bound (LQR on table41, whose
+/// plan rides η̄ max: the CBF holds the container back and LQR's command
+/// grows to ~200 m/s²) is saturated at ±u_hard in the plain loop exactly as
+/// the stack's controller stage does, so both loops agree. Before, the plain
+/// loop's filter refused the command and braked, and the container stopped
+/// 2.8 m short (the stack: 0.14 m).
+#[test]
+fn a_law_beyond_the_actuator_bound_is_saturated_alike_in_both_loops() {
+    let s = scenario("table41");
+    let plan = plan_scenario(&s).unwrap();
+    let cbf = Some(CbfForm::ClosedForm);
+    let a = sim::run(&s, &*plan.trajectory, Law::Lqr, cbf, 1).unwrap();
+    let b = gated::run(&s, &*plan.trajectory, Law::Lqr, cbf, 1, &[]).unwrap();
+    assert!(a.rows.iter().all(|r| r.u_nom.amax() <= s.limits.u_hard()));
+    assert_eq!(a.x_final, b.x_final);
+    assert!(a.indices.final_error < 0.5, "{}", a.indices.final_error);
+}
+
 #[test]
 fn a_swap_happens_at_exactly_its_cycle_bumplessly() {
     let s = scenario("sec43");
