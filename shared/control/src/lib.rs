@@ -23,6 +23,7 @@
 pub mod boxqp;
 pub mod cbf;
 mod common;
+pub mod conenewton;
 pub mod coneqp;
 pub mod eso;
 pub mod flatref;

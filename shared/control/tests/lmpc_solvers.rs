@@ -1,5 +1,5 @@
-//! The LMPC's structured solvers (cone-free active set, conic interior
-//! point) against clarabel on the problems of real closed-loop runs (sec43,
+//! The LMPC's structured solvers (cone-free active set, Newton on the last
+//! binding set, conic interior point) against clarabel on the problems of real closed-loop runs (sec43,
 //! sec44): their optimum is never worse than clarabel's by more than 1e-6
 //! relative (and equal wherever clarabel is accurate), their solution is
 //! feasible to 1e-8, the cone-free path answers nearly every cycle of sec43
@@ -83,10 +83,11 @@ fn compare(name: &str) -> Counts {
     }
     assert_eq!(fast.failures(), 0);
     println!(
-        "{name}: {} solves, {} by the cone-free path, {} by the conic path, worst objective difference {worst_rel:.1e}, clarabel worse by > 1e-6 in {clarabel_worse}, clarabel failed in {reference_failed}, {} slack cycles",
+        "{name}: {} solves, {} by the cone-free path, {} by the conic path ({} of them by Newton on the binding set), worst objective difference {worst_rel:.1e}, clarabel worse by > 1e-6 in {clarabel_worse}, clarabel failed in {reference_failed}, {} slack cycles",
         fast.solves(),
         fast.fast_solves(),
         fast.cone_solves(),
+        fast.newton_solves(),
         reference.slack_cycles()
     );
     assert!(clarabel_worse * 100 <= fast.solves(), "{clarabel_worse}");
@@ -94,6 +95,7 @@ fn compare(name: &str) -> Counts {
         solves: fast.solves(),
         cone_free: fast.fast_solves(),
         conic: fast.cone_solves(),
+        newton: fast.newton_solves(),
         slack: reference.slack_cycles(),
     }
 }
@@ -102,6 +104,7 @@ struct Counts {
     solves: u64,
     cone_free: u64,
     conic: u64,
+    newton: u64,
     slack: u64,
 }
 
@@ -119,6 +122,14 @@ fn fast_solver_equals_clarabel_on_sec43_and_sec44() {
     let c = compare("sec44");
     let by_clarabel = c.solves - c.cone_free - c.conic;
     assert!(c.conic > 0, "no cycle of sec44 needed the conic path");
+    // The binding set mostly carries over from cycle to cycle: Newton on
+    // it answers most conic cycles (the interior point the rest).
+    assert!(
+        c.newton * 10 >= c.conic * 8,
+        "Newton answered {} of {} conic cycles",
+        c.newton,
+        c.conic
+    );
     assert!(
         by_clarabel <= c.slack + c.solves / 1000,
         "clarabel answered {by_clarabel} cycles, {} of them needed the slack",
