@@ -159,10 +159,21 @@ fn a_foxglove_client_watches_a_running_move() {
         eta_t.windows(2).all(|w| w[1] > w[0]),
         "times not increasing"
     );
-    let dt = (eta_t[eta_t.len() - 1] - eta_t[0]) / (eta_t.len() - 1) as f64;
+    // Every 20th cycle: each gap a whole number of 20-cycle steps. Logging
+    // never blocks the loop, so a client that falls behind may lose one
+    // (CI once saw 1 of 100 lost); nearly all gaps are exactly one step.
+    let steps: Vec<f64> = eta_t.windows(2).map(|w| (w[1] - w[0]) / 0.02).collect();
     assert!(
-        (dt - 0.02).abs() < 1e-9,
-        "one message per 20 cycles, got {dt} s"
+        steps
+            .iter()
+            .all(|s| (s - s.round()).abs() < 1e-6 && s.round() >= 1.0),
+        "not on the 20-cycle grid: {steps:?}"
+    );
+    let single = steps.iter().filter(|s| s.round() == 1.0).count();
+    assert!(
+        single * 10 >= steps.len() * 9,
+        "{single} of {} gaps are one 20-cycle step",
+        steps.len()
     );
     ws.close(None).ok();
     drop(ws);
