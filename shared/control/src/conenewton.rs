@@ -103,15 +103,14 @@ impl ConeNewton {
     }
 
     /// Newton with the bounds `hold`, the row held if `row` and the cones
-    /// `held` (indices into `data.b`) as equalities, from `x0`; true if it
-    /// converged (the multipliers' signs are not checked).
+    /// `held` (indices into `data.b`) as equalities, from `x_start`; true if
+    /// it converged (the multipliers' signs are not checked).
     fn solve(
         &mut self,
         data: &Data,
         hold: &[Hold],
         row: bool,
         held: &[usize],
-        x0: &[f64],
         max_iter: u32,
     ) -> bool {
         let n = self.n;
@@ -125,7 +124,7 @@ impl ConeNewton {
             self.x[i] = match hold[i] {
                 Hold::Free => {
                     self.free.push(i);
-                    x0[i]
+                    self.x_start[i]
                 }
                 Hold::Lo => data.lo[i],
                 Hold::Hi => data.hi[i],
@@ -143,13 +142,7 @@ impl ConeNewton {
         while self.iterations < max_iter {
             self.iterations += 1;
             // K = P_FF + Σ λ_j (G_jᵀG_j)_FF; ∇f = Px + q.
-            for i in 0..n {
-                let mut s = data.q[i];
-                for j in 0..n {
-                    s += self.p[i * n + j] * self.x[j];
-                }
-                self.grad[i] = s;
-            }
+            self.objective_gradient(data.q);
             for a in 0..m {
                 let i = self.free[a];
                 for b in 0..=a {
@@ -198,24 +191,26 @@ impl ConeNewton {
                 ye.copy_from_slice(ae);
                 chol_solve(&self.k, n, m, ye);
             }
-            let mut s = [[0.0; MAX_HELD + 1]; MAX_HELD + 1];
-            let mut t = [0.0; MAX_HELD + 1];
+            // S = A K⁻¹ Aᵀ (lower triangle, stride LD), factored like K.
+            const LD: usize = MAX_HELD + 1;
+            let mut s = [0.0; LD * LD];
+            let mut nu = [0.0; LD];
             for e in 0..ne {
                 let ae = &self.a[e * n..e * n + m];
                 for f in 0..=e {
                     let yf = &self.y[f * n..f * n + m];
-                    s[e][f] = ae.iter().zip(yf).map(|(u, v)| u * v).sum();
-                    s[f][e] = s[e][f];
+                    s[e * LD + f] = ae.iter().zip(yf).map(|(u, v)| u * v).sum();
                 }
-                t[e] = cval[e]
+                nu[e] = cval[e]
                     - ae.iter()
                         .zip(&self.rhs[..m])
                         .map(|(u, v)| u * v)
                         .sum::<f64>();
             }
-            let Some(nu) = solve_small(&mut s, &mut t, ne) else {
+            if !cholesky(&mut s, LD, ne) {
                 return false;
-            };
+            }
+            chol_solve(&s, LD, ne, &mut nu);
             let mut step = 0.0f64;
             let mut scale = 1.0f64;
             for a in 0..m {
@@ -267,9 +262,7 @@ impl ConeNewton {
             if change > 0 {
                 self.x_start.copy_from_slice(&self.x);
             }
-            let start = std::mem::take(&mut self.x_start);
-            let ok = self.solve(data, hold, *row, held, &start, max_iter);
-            self.x_start = start;
+            let ok = self.solve(data, hold, *row, held, max_iter);
             total += self.iterations;
             if !ok {
                 self.iterations = total;
@@ -312,6 +305,19 @@ impl ConeNewton {
         false
     }
 
+    /// grad ← Px + q at the current x.
+    fn objective_gradient(&mut self, q: &[f64]) {
+        let n = self.n;
+        for i in 0..n {
+            let row = &self.p[i * n..(i + 1) * n];
+            let mut s = q[i];
+            for (a, b) in row.iter().zip(&self.x) {
+                s += a * b;
+            }
+            self.grad[i] = s;
+        }
+    }
+
     /// None if the solution is the whole problem's optimum, else the change
     /// of the binding set to try next.
     fn check(
@@ -339,11 +345,9 @@ impl ConeNewton {
         }
         // ∇L without the bound multipliers; a held bound's multiplier is its
         // negative (upper) or itself (lower) and must be ≥ 0.
+        self.objective_gradient(data.q);
         for i in 0..n {
-            let mut s = data.q[i];
-            for j in 0..n {
-                s += self.p[i * n + j] * self.x[j];
-            }
+            let mut s = self.grad[i];
             for (c, &cj) in held.iter().enumerate() {
                 let pj = cone_point(data, cj, &self.x, n);
                 let (r1, r2) = cone_rows(data, cj, n);
@@ -412,6 +416,13 @@ enum Change {
     Add(Constraint),
 }
 
+impl Data<'_> {
+    /// p_j = b_j + G_j x, the sloshing position cone j bounds.
+    pub fn point(&self, j: usize, x: &[f64]) -> [f64; 2] {
+        cone_point(self, j, x, x.len())
+    }
+}
+
 fn cone_rows<'a>(data: &'a Data, j: usize, n: usize) -> (&'a [f64], &'a [f64]) {
     (
         &data.gp[2 * j * n..(2 * j + 1) * n],
@@ -423,45 +434,6 @@ fn cone_point(data: &Data, j: usize, x: &[f64], n: usize) -> [f64; 2] {
     let (r1, r2) = cone_rows(data, j, n);
     let dot = |r: &[f64]| r.iter().zip(x).map(|(a, b)| a * b).sum::<f64>();
     [data.b[j][0] + dot(r1), data.b[j][1] + dot(r2)]
-}
-
-/// Solve the symmetric positive definite k × k system S ν = t (Cholesky).
-fn solve_small(
-    s: &mut [[f64; MAX_HELD + 1]; MAX_HELD + 1],
-    t: &mut [f64; MAX_HELD + 1],
-    k: usize,
-) -> Option<[f64; MAX_HELD + 1]> {
-    for i in 0..k {
-        for j in 0..=i {
-            let mut v = s[i][j];
-            for l in 0..j {
-                v -= s[i][l] * s[j][l];
-            }
-            if i == j {
-                if !(v > 0.0 && v.is_finite()) {
-                    return None;
-                }
-                s[i][i] = v.sqrt();
-            } else {
-                s[i][j] = v / s[j][j];
-            }
-        }
-    }
-    for i in 0..k {
-        let mut v = t[i];
-        for l in 0..i {
-            v -= s[i][l] * t[l];
-        }
-        t[i] = v / s[i][i];
-    }
-    for i in (0..k).rev() {
-        let mut v = t[i];
-        for l in i + 1..k {
-            v -= s[l][i] * t[l];
-        }
-        t[i] = v / s[i][i];
-    }
-    Some(*t)
 }
 
 #[cfg(test)]

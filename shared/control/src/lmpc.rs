@@ -163,6 +163,20 @@ const CONIC_MAX_ITER: u32 = 30;
 const NEWTON_MAX_ITER: u32 = 12;
 const NEWTON_MAX_CHANGES: u32 = 3;
 
+/// Which bound each variable of `x` sits on, within `rel` of the box's width.
+fn set_holds(hold: &mut [Hold], x: &[f64], lo: &[f64], hi: &[f64], rel: f64) {
+    for (i, h) in hold.iter_mut().enumerate() {
+        let tol = rel * (hi[i] - lo[i]).abs().max(1e-9);
+        *h = if x[i] >= hi[i] - tol {
+            Hold::Hi
+        } else if x[i] <= lo[i] + tol {
+            Hold::Lo
+        } else {
+            Hold::Free
+        };
+    }
+}
+
 /// What the cone-free fast path found.
 enum Fast {
     Solved,
@@ -539,18 +553,10 @@ impl Lmpc {
         }
         let ok = self.solve_ipm_conic();
         if ok {
-            // The next cycle's guess: what this answer holds.
+            // The next cycle's guess: what this answer holds (an interior
+            // point is near its bounds only to its tolerance).
+            set_holds(&mut self.hold, &self.conic.x, &self.lo, &self.hi, 1e-6);
             let x = &self.conic.x;
-            for (i, h) in self.hold.iter_mut().enumerate() {
-                let tol = 1e-6 * (self.hi[i] - self.lo[i]).abs().max(1e-9);
-                *h = if x[i] >= self.hi[i] - tol {
-                    Hold::Hi
-                } else if x[i] <= self.lo[i] + tol {
-                    Hold::Lo
-                } else {
-                    Hold::Free
-                };
-            }
             let r = self.g[0] * x[0] + self.g[1] * x[1] - self.b[0];
             self.hold_row = r >= -1e-6 * (1.0 + self.b[0].abs());
         }
@@ -565,16 +571,8 @@ impl Lmpc {
         let soc0 = 2 + 4 * n;
         if !self.cone_bound.iter().any(|c| *c) {
             self.cone_bound[self.worst_cone] = true;
-            for i in 0..nu {
-                let x = self.fast.x[i];
-                self.hold[i] = if x >= self.hi[i] {
-                    Hold::Hi
-                } else if x <= self.lo[i] {
-                    Hold::Lo
-                } else {
-                    Hold::Free
-                };
-            }
+            // The active set puts its variables exactly on their bounds.
+            set_holds(&mut self.hold, &self.fast.x, &self.lo, &self.hi, 0.0);
             self.hold_row = self.fast.mu > 0.0;
         }
         self.held.clear();
@@ -625,10 +623,8 @@ impl Lmpc {
         let x = &self.newton.x;
         let mut viol = self.box_row_violation(x);
         for &j in &self.held {
-            let rows = &self.gp[2 * j * nu..(2 * j + 2) * nu];
-            let p0 = self.cone_b[j][0] + rows[..nu].iter().zip(x).map(|(a, b)| a * b).sum::<f64>();
-            let p1 = self.cone_b[j][1] + rows[nu..].iter().zip(x).map(|(a, b)| a * b).sum::<f64>();
-            viol = viol.max(p0.hypot(p1) - self.r_max);
+            let p = data.point(j, x);
+            viol = viol.max(p[0].hypot(p[1]) - self.r_max);
         }
         self.last.0[..nu].copy_from_slice(x);
         self.last.0[nu] = 0.0;

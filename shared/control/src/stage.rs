@@ -54,6 +54,13 @@ pub enum Phase {
 /// Averaging time of the shadow's offset estimate (s).
 pub const OFFSET_TAU: f64 = 0.01;
 
+/// Weight of the newest sample in an average over [`OFFSET_TAU`] at
+/// period `dt` (the shadow's and the gate's averages alike).
+#[inline]
+pub fn offset_weight(dt: f64) -> f64 {
+    1.0 - (-dt / OFFSET_TAU).exp()
+}
+
 /// One controller id with its law.
 pub struct ControllerStage {
     law: Box<dyn Controller + Send>,
@@ -113,7 +120,7 @@ impl ControllerStage {
             let a = applied?;
             if a.active != self.id {
                 // Average what the plant applied against what this law says.
-                let w = 1.0 - (-dt / OFFSET_TAU).exp();
+                let w = offset_weight(dt);
                 let (ua, ul) = self.avg.get_or_insert((a.u, u_law));
                 if u_law.iter().all(|v| v.is_finite()) {
                     *ua += (a.u - *ua) * w;

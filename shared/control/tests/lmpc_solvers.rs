@@ -60,7 +60,7 @@ fn compare(name: &str) -> Counts {
             // to compare against.
             reference_failed += 1;
         } else {
-            let (xc, oc, _) = reference.last_solution();
+            let (xc, oc, vc) = reference.last_solution();
             // The fast optimum is never worse than clarabel's; where
             // clarabel's is worse (its 1e-7 tolerances near a degenerate
             // Lyapunov row) the fast one is feasible to 1e-8, so it is
@@ -72,9 +72,10 @@ fn compare(name: &str) -> Counts {
             }
             assert!(
                 rel <= 1e-6,
-                "{name} cycle {k}: objective fast {of} vs clarabel {oc} (x {:?} vs {:?})",
+                "{name} cycle {k}: objective fast {of} vs clarabel {oc} (x {:?} vs {:?}; violation fast {viol:e} clarabel {vc:e}, clarabel sigma {:e})",
                 &xf[..2],
-                &xc[..2]
+                &xc[..2],
+                xc[xc.len() - 1]
             );
         }
         let o = cbf.filter(u, &est);

@@ -80,6 +80,8 @@ pub struct Gate {
     /// of its chatter, and one missed cycle then biased SMC by ~1 m/s²).
     cmd_avg: Input,
     cmd_cycle: Option<u64>,
+    /// Weight of the newest sample in both averages (fixed period).
+    avg_w: f64,
     /// Vetoes per reason.
     pub vetoes: VetoCounts,
     /// Cycles in which the fallback law drove the plant.
@@ -95,6 +97,7 @@ pub struct Gate {
 impl Gate {
     /// A gate with `active` as the controller in charge.
     pub fn new(cfg: GateConfig, cbf: CbfFilter, params: &Params, active: u32) -> Self {
+        let avg_w = crate::stage::offset_weight(cfg.dt);
         Self {
             cfg,
             cbf,
@@ -119,6 +122,7 @@ impl Gate {
             resume: FadeOffset::default(),
             cmd_avg: Input::zeros(),
             cmd_cycle: None,
+            avg_w,
             vetoes: VetoCounts::default(),
             fallback_cycles: 0,
             max_abs_u: 0.0,
@@ -523,7 +527,6 @@ impl Gate {
     /// command into one the CBF refuses (its braking law then drove for
     /// the whole fade).
     fn resumed(&mut self, k: u64, mut c: CommandIn) -> CommandIn {
-        let w = 1.0 - (-self.cfg.dt / crate::stage::OFFSET_TAU).exp();
         let recent = self
             .cmd_cycle
             .is_some_and(|l| k.saturating_sub(l) <= RESUME_AVERAGED_GAP);
@@ -533,10 +536,9 @@ impl Gate {
         if self.was_fallback {
             self.resume.start(self.u_avg - self.cmd_avg);
         }
-        self.cmd_avg += (c.u - self.cmd_avg) * w;
+        self.cmd_avg += (c.u - self.cmd_avg) * self.avg_w;
         self.cmd_cycle = Some(k);
-        let b = self.cbf.u_hard();
-        c.u = self.resume.apply(c.u, self.cfg.dt).map(|v| v.clamp(-b, b));
+        c.u = crate::stage::saturate(self.resume.apply(c.u, self.cfg.dt), self.cbf.u_hard());
         c
     }
 
@@ -583,8 +585,7 @@ impl Gate {
             self.fallback_cycles += 1;
         }
         self.was_fallback = fallback;
-        let w = 1.0 - (-self.cfg.dt / crate::stage::OFFSET_TAU).exp();
-        self.u_avg += (u - self.u_avg) * w;
+        self.u_avg += (u - self.u_avg) * self.avg_w;
         if let Some(ev) = swap {
             self.swaps.push(ev);
         }
