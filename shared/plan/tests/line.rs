@@ -292,3 +292,26 @@ fn a_replan_keeps_the_line_only_while_the_move_stays_on_it() {
     .unwrap();
     assert_dir(line_of(&p), [-1.0, 0.0]);
 }
+
+#[test]
+fn a_line_move_depends_only_on_its_length_and_its_limits_along_the_line() {
+    // Planned on the line the problem has one axis, σ along d, whose
+    // limits are the tighter of u_max,i / |d_i| (and v alike). table41's
+    // diagonal (0.8, 0.6) has 0.625 m/s² and 3.75 m/s along it: the same
+    // move along x with those limits (and tight ones on y, which it never
+    // uses) has the same optimum.
+    let diag = common::scenario("table41.toml");
+    let mut along_x = diag.clone();
+    along_x.goal = Point { x: 5.0, y: 0.0 };
+    along_x.limits.u_max = [0.625, 0.01];
+    along_x.limits.v_max = [3.75, 0.01];
+    let (a, b) = (
+        plan_scenario(&diag).unwrap(),
+        plan_scenario(&along_x).unwrap(),
+    );
+    assert_dir(line_of(&b), [1.0, 0.0]);
+    let (ta, tb) = (a.t_f_nominal.unwrap(), b.t_f_nominal.unwrap());
+    assert!((ta - tb).abs() < 1e-6, "{ta} vs {tb}");
+    assert!(b.feasible, "{:?}", b.infeasible_because);
+    assert!(b.peaks.u[1] < 1e-9, "y never moves: {}", b.peaks.u[1]);
+}
