@@ -248,6 +248,9 @@ pub fn plan_scenario_with(s: &Scenario, opts: &timeopt::ToOptions) -> Result<Pla
     let mut t_f_nominal = None;
     let mut eta_guard = 1.0;
     let mut stages = Vec::new();
+    // The true-η̄ guard's last open-loop run is of the returned plan: the
+    // check below reuses its peak instead of running it again.
+    let mut true_peak: Option<f64> = None;
     let (traj, method, segments, solves) = match s.planner.method {
         PlanMethod::RestToRest => {
             let t_f = s.planner.t_f.ok_or(PlanError::Invalid {
@@ -292,9 +295,11 @@ pub fn plan_scenario_with(s: &Scenario, opts: &timeopt::ToOptions) -> Result<Pla
                             let run =
                                 sim::simulate_trajectory(&params, &sol.trajectory, 2.0, 1e-4)?;
                             let peak = run.iter().map(|r| r.eta).fold(0.0, f64::max);
+                            true_peak = Some(peak);
                             if peak <= lim {
                                 break;
                             }
+                            true_peak = None;
                             eta_guard *= lim / peak * (1.0 - GUARD_MARGIN);
                             let mut p2 = prob.clone();
                             p2.eta_max = s.limits.eta_max * eta_guard;
@@ -321,8 +326,13 @@ pub fn plan_scenario_with(s: &Scenario, opts: &timeopt::ToOptions) -> Result<Pla
     };
     let solve_ms = t0.elapsed().as_secs_f64() * 1e3;
     let t_check = Instant::now();
-    let run = sim::simulate_trajectory(&params, &traj, 2.0, 1e-4)?;
-    let max_eta_true = run.iter().map(|r| r.eta).fold(0.0, f64::max);
+    let max_eta_true = match true_peak {
+        Some(p) => p,
+        None => sim::simulate_trajectory(&params, &traj, 2.0, 1e-4)?
+            .iter()
+            .map(|r| r.eta)
+            .fold(0.0, f64::max),
+    };
     let pk = check::peaks(&*traj, 1e-3, &s.obstacles, inflate);
     let mut broken = broken_limits(&pk, s);
     let (workspace_margin, outside) =

@@ -18,9 +18,12 @@
 //!   constraints are imposed at the nodes (both one-sided values of u) and
 //!   at the interior extrema of the previous solution, and the set of
 //!   interior points grows until no interior extremum violates (an exchange
-//!   method for the semi-infinite problem). An interior excess below half
-//!   the margin is tolerated: with ρ ≤ 1 − margin (and hard limits scaled by
-//!   1 − margin at fixed T) every limit still holds strictly for every t.
+//!   method for the semi-infinite problem). An extremum in a segment's outer
+//!   quarter brings three more points between it and that end (there the
+//!   next extremum moves halfway to the node each round). An interior excess
+//!   below 0.9 of the margin is tolerated: with ρ ≤ 1 − margin (and hard
+//!   limits scaled by 1 − margin at fixed T) every limit still holds
+//!   strictly for every t.
 //! * Obstacles grown by container radius + margin: each chord between two
 //!   nodes must lie in the separating half-plane of the previous iterate's
 //!   chord (sequential convexification), shifted by |u|max h²/8 so that the
@@ -830,7 +833,7 @@ impl<'a> Solver<'a> {
                     if tau > 0.0 && tau < h {
                         let val = u0 + u1 * tau + u2 * tau * tau;
                         if val.abs() > ub * (1.0 + tol) && !u_hit {
-                            out.u.push((k, tau / h));
+                            refined_point(&mut out.u, k, tau / h);
                             u_hit = true;
                         }
                     }
@@ -845,7 +848,7 @@ impl<'a> Solver<'a> {
                         + (z3 + c1 * sa) * tau * tau / 2.0
                         + sa * tau * tau * tau / 6.0;
                     if val.abs() > vb * (1.0 + tol) && !v_hit {
-                        out.vel.push((k, tau / h));
+                        refined_point(&mut out.vel, k, tau / h);
                         v_hit = true;
                     }
                 }
@@ -868,7 +871,7 @@ impl<'a> Solver<'a> {
                 }
             }
             if let Some((tau, _)) = worst {
-                out.eta.push((k, tau / h));
+                refined_point(&mut out.eta, k, tau / h);
             }
         }
         out
@@ -1045,9 +1048,9 @@ impl<'a> Solver<'a> {
                 {
                     break;
                 }
-                // Interior excess below half the margin on ρ still leaves every
-                // limit strictly met: ρ (1 + tol) ≤ (1 − m)(1 + m/2) < 1.
-                let v = self.violations(&sol, 0.5 * margin);
+                // Interior excess below 0.9 of the margin on ρ still leaves every
+                // limit strictly met: ρ (1 + tol) ≤ (1 − m)(1 + 0.9 m) < 1.
+                let v = self.violations(&sol, 0.9 * margin);
                 {
                     tracing::debug!(
                         "exchange: {} u, {} velocity, {} eta points violate",
@@ -1252,6 +1255,20 @@ impl<'a> Solver<'a> {
         let (tb, _, sol) =
             below.ok_or_else(|| PlanError::Solver("T search did not converge".into()))?;
         Ok((tb, sol, above.map_or(0.0, |a| a.0), slope))
+    }
+}
+
+/// An interior point f = τ/h of segment k; in the outer quarter also the
+/// points 1/2, 3/4 and 7/8 of the way to the nearer end: an extremum there
+/// tends to the node, halving its distance each exchange round.
+fn refined_point(out: &mut Vec<(usize, f64)>, k: usize, f: f64) {
+    out.push((k, f));
+    for w in [0.5, 0.75, 0.875] {
+        if f > 0.75 {
+            out.push((k, f + w * (1.0 - f)));
+        } else if f < 0.25 {
+            out.push((k, f * (1.0 - w)));
+        }
     }
 }
 
