@@ -292,9 +292,7 @@ pub fn plan_scenario_with(s: &Scenario, opts: &timeopt::ToOptions) -> Result<Pla
                         // neglected d1 (O(ε³)) can push the true η̄ just over it.
                         let lim = s.limits.eta_max * (1.0 - GUARD_MARGIN);
                         for _ in 0..6 {
-                            let run =
-                                sim::simulate_trajectory(&params, &sol.trajectory, 2.0, 1e-4)?;
-                            let peak = run.iter().map(|r| r.eta).fold(0.0, f64::max);
+                            let peak = sim::peak_eta(&params, &sol.trajectory, 2.0)?;
                             true_peak = Some(peak);
                             if peak <= lim {
                                 break;
@@ -303,6 +301,7 @@ pub fn plan_scenario_with(s: &Scenario, opts: &timeopt::ToOptions) -> Result<Pla
                             eta_guard *= lim / peak * (1.0 - GUARD_MARGIN);
                             let mut p2 = prob.clone();
                             p2.eta_max = s.limits.eta_max * eta_guard;
+                            p2.options.certify = false;
                             sol = timeopt::min_time_warm(&p2, &sol.warm)?;
                             solves += sol.solves;
                             guard.solves += sol.solves;
@@ -328,10 +327,7 @@ pub fn plan_scenario_with(s: &Scenario, opts: &timeopt::ToOptions) -> Result<Pla
     let t_check = Instant::now();
     let max_eta_true = match true_peak {
         Some(p) => p,
-        None => sim::simulate_trajectory(&params, &traj, 2.0, 1e-4)?
-            .iter()
-            .map(|r| r.eta)
-            .fold(0.0, f64::max),
+        None => sim::peak_eta(&params, &traj, 2.0)?,
     };
     let pk = check::peaks(&*traj, 1e-3, &s.obstacles, inflate);
     let mut broken = broken_limits(&pk, s);

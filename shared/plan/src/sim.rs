@@ -125,3 +125,32 @@ pub fn simulate_trajectory(
         dt,
     )
 }
+
+/// The largest true η̄ of a planned trajectory's open-loop run over
+/// [0, t_f + `after`]: sampled every 1 ms, the largest sample refined by the
+/// parabola through it and its neighbours. η̄ is smooth at its peak, so the
+/// refinement's error is O((ω dt)⁴), ~1e-11 relative at ω = 19 rad/s, where
+/// a 1 ms sample alone may miss the peak by (ω dt)²/8 ≈ 5e-5 (the guard's
+/// margin is 1e-5), and a 0.1 ms run costs ~3× more.
+pub fn peak_eta(params: &Params, tr: &crate::Trajectory, after: f64) -> Result<f64, PlanError> {
+    let run = simulate_trajectory(params, tr, after, 1e-3)?;
+    let (i, top) = run
+        .iter()
+        .enumerate()
+        .fold((0, f64::NEG_INFINITY), |b, (i, s)| {
+            if s.eta > b.1 {
+                (i, s.eta)
+            } else {
+                b
+            }
+        });
+    if i == 0 || i + 1 >= run.len() {
+        return Ok(top.max(0.0));
+    }
+    let (a, b, c) = (run[i - 1].eta, top, run[i + 1].eta);
+    let curv = a - 2.0 * b + c;
+    if curv >= 0.0 {
+        return Ok(top);
+    }
+    Ok(top.max(b - (a - c) * (a - c) / (8.0 * curv)))
+}

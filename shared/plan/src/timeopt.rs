@@ -78,6 +78,10 @@ pub struct ToOptions {
     /// clarabel's iterative refinement (off: the same T* to < 1e-6 s in
     /// well under the time; on: the earlier setting, for the benchmark).
     pub refine: bool,
+    /// Minimum time: certify the optimum by one more solve just below T*
+    /// when the search has no infeasible T within 1e-4 s (off: the true-η̄
+    /// guard's re-plans, whose T is a safety margin, not an optimum).
+    pub certify: bool,
 }
 
 impl Default for ToOptions {
@@ -90,6 +94,7 @@ impl Default for ToOptions {
             max_exchange_rounds: 12,
             guard_true_eta: true,
             refine: false,
+            certify: true,
         }
     }
 }
@@ -154,7 +159,8 @@ pub struct ToSolution {
     /// Epigraph value at T: the common limit scale (min time) or the peak
     /// |v| / v_bound (fixed T).
     pub rho: f64,
-    /// Largest T seen with ρ > 1 − margin (min time), a lower bracket.
+    /// Largest T seen with ρ > 1 − margin (min time), a lower bracket:
+    /// within 1e-4 s of `t_f` with [`ToOptions::certify`].
     pub t_lower: f64,
     /// SOCPs solved.
     pub solves: usize,
@@ -1101,7 +1107,7 @@ impl<'a> Solver<'a> {
         }
         let mut sol = last.ok_or_else(|| PlanError::Solver("no iterate".into()))?;
         let t_f = fixed_t.unwrap_or(t_cur);
-        if fixed_t.is_none() && t_f - t_lower > 1e-4 {
+        if fixed_t.is_none() && self.p.options.certify && t_f - t_lower > 1e-4 {
             // Certify: just below t_f no trajectory meets the limits.
             let tc = t_f - 5e-5;
             let below = self.build_and_solve(tc, &pts, &planes)?;

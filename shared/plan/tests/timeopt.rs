@@ -397,3 +397,22 @@ fn the_stages_account_for_every_solve_and_fit_in_the_planning_time() {
     let planned: f64 = p.stages[..2].iter().map(|s| s.ms).sum();
     assert!(planned <= p.solve_ms + 1e-6, "{planned} > {}", p.solve_ms);
 }
+
+#[test]
+fn the_refined_1_ms_peak_is_the_10_us_sampled_peak() {
+    // The guard and the check take the true η̄ peak from a 1 ms open-loop
+    // run refined by a parabola (sim::peak_eta); a 10 µs run is the reference.
+    for name in ["table41.toml", "sec41.toml", "sec43.toml"] {
+        let s = common::scenario(name);
+        let p = plan_scenario(&s).unwrap();
+        let params = Params::from_config(&s.model).unwrap();
+        let fine = simulate_trajectory(&params, &p.trajectory, 2.0, 1e-5)
+            .unwrap()
+            .iter()
+            .map(|r| r.eta)
+            .fold(0.0, f64::max);
+        let peak = slosh_plan::sim::peak_eta(&params, &p.trajectory, 2.0).unwrap();
+        assert!((peak / fine - 1.0).abs() < 1e-9, "{name}: {peak} vs {fine}");
+        assert_eq!(p.max_eta_true, peak, "{name}: the plan reports this peak");
+    }
+}
