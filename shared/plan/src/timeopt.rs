@@ -950,8 +950,11 @@ impl<'a> Solver<'a> {
     /// path of length `len`, plus a sloshing period.
     fn first_t_guess(&self, len: f64) -> f64 {
         let m = self.p.model;
-        let a_eff = (m.omega1 * m.omega1 * self.vb).min(self.p.u_max[0].min(self.p.u_max[1]));
-        let vmin = self.p.v_max[0].min(self.p.v_max[1]);
+        // The decision axes' limits (on a line, those along it).
+        let (u, v) = (&self.u_lim[..self.na], &self.v_lim[..self.na]);
+        let a_eff =
+            (m.omega1 * m.omega1 * self.vb).min(u.iter().copied().fold(f64::INFINITY, f64::min));
+        let vmin = v.iter().copied().fold(f64::INFINITY, f64::min);
         let t_move = if (len * a_eff).sqrt() <= vmin {
             2.0 * (len / a_eff).sqrt()
         } else {
@@ -1038,8 +1041,10 @@ impl<'a> Solver<'a> {
                 sol = match fixed_t {
                     Some(t) => self.build_and_solve(t, &pts, &planes)?,
                     None => {
-                        let (t, s, lo, sl) =
-                            self.search_t(t_cur, slope, lo_now, target_hi, &pts, &planes)?;
+                        let exchange = !loose && self.p.options.between_nodes;
+                        let (t, s, lo, sl) = self.search_t(
+                            t_cur, slope, lo_now, target_hi, &mut pts, &planes, exchange,
+                        )?;
                         t_cur = t;
                         // A lower bracket stays one when constraints are added.
                         t_lower = if lo < t { t_lower.max(lo) } else { t_lower };
@@ -1068,7 +1073,9 @@ impl<'a> Solver<'a> {
                 if v.len() == 0 {
                     break;
                 }
-                let v = v.without(&pts);
+                // Add every extremum above a quarter of the margin, not only
+                // those that violate: the next round then finds fewer.
+                let v = self.violations(&sol, 0.25 * margin).without(&pts);
                 pts.u.extend(v.u);
                 pts.vel.extend(v.vel);
                 pts.eta.extend(v.eta);
@@ -1171,16 +1178,23 @@ impl<'a> Solver<'a> {
     }
 
     /// Smallest T with ρ(T) ≤ hi (aiming into [lo, hi]); returns (T, solution,
-    /// largest T seen with ρ > hi, d log ρ / d log T).
+    /// largest T seen with ρ > hi, d log ρ / d log T). With `exchange`, a
+    /// solve within 0.1 % of ρ = 1 adds its interior extrema to `pts` when
+    /// one violates (as the exchange after the search does, but before the
+    /// last secant steps): that solve and the feasible ones before it no
+    /// longer count as feasible, an infeasible T stays infeasible.
+    #[allow(clippy::too_many_arguments)]
     fn search_t(
         &mut self,
         t0: f64,
         slope0: f64,
         lo: f64,
         hi: f64,
-        pts: &Points,
+        pts: &mut Points,
         planes: &[Vec<HalfPlane>],
+        exchange: bool,
     ) -> Result<(f64, NodeSol, f64, f64), PlanError> {
+        let margin = self.p.options.rho_margin;
         let aim = (lo * hi).sqrt();
         let mut below: Option<(f64, f64, NodeSol)> = None; // feasible: (T, ρ, sol)
         let mut above: Option<(f64, f64)> = None; // infeasible: (T, ρ)
@@ -1194,6 +1208,18 @@ impl<'a> Solver<'a> {
             if !(r.is_finite() && r > 0.0) {
                 return Err(PlanError::Solver(format!("epigraph value {r} at T = {t}")));
             }
+            let mut grew = false;
+            if exchange && r.ln().abs() < 1e-3 && self.violations(&sol, 0.9 * margin).len() > 0 {
+                let v = self.violations(&sol, 0.25 * margin).without(pts);
+                tracing::debug!("exchange in the search: {} points", v.len());
+                grew = v.len() > 0;
+                pts.u.extend(v.u);
+                pts.vel.extend(v.vel);
+                pts.eta.extend(v.eta);
+                if grew {
+                    below = None;
+                }
+            }
             let mut flat = false;
             if let Some((tp, rp)) = prev {
                 let s = (r.ln() - rp.ln()) / (t.ln() - tp.ln());
@@ -1203,7 +1229,10 @@ impl<'a> Solver<'a> {
                 flat = s.abs() < 0.05;
             }
             prev = Some((t, r));
-            if r <= hi {
+            if r <= hi && grew {
+                // ρ(T) ≥ r with the new points: neither side known; the
+                // secant step below re-solves near this T.
+            } else if r <= hi {
                 if below.as_ref().is_none_or(|b| t < b.0) {
                     below = Some((t, r, sol));
                 }
