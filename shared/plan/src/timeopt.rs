@@ -304,6 +304,13 @@ impl Points {
         self.u.len() + self.vel.len() + self.eta.len()
     }
 
+    /// Take these points in too.
+    fn add(&mut self, v: Points) {
+        self.u.extend(v.u);
+        self.vel.extend(v.vel);
+        self.eta.extend(v.eta);
+    }
+
     /// These points minus those already in `have` (same segment, τ/h within 1e-9).
     fn without(self, have: &Points) -> Points {
         let f = |new: Vec<(usize, f64)>, old: &[(usize, f64)]| -> Vec<(usize, f64)> {
@@ -1076,9 +1083,7 @@ impl<'a> Solver<'a> {
                 // Add every extremum above a quarter of the margin, not only
                 // those that violate: the next round then finds fewer.
                 let v = self.violations(&sol, 0.25 * margin).without(&pts);
-                pts.u.extend(v.u);
-                pts.vel.extend(v.vel);
-                pts.eta.extend(v.eta);
+                pts.add(v);
             }
             let pos = sol.positions(&m);
             let moved = last.as_ref().map_or(f64::INFINITY, |l| {
@@ -1213,9 +1218,7 @@ impl<'a> Solver<'a> {
                 let v = self.violations(&sol, 0.25 * margin).without(pts);
                 tracing::debug!("exchange in the search: {} points", v.len());
                 grew = v.len() > 0;
-                pts.u.extend(v.u);
-                pts.vel.extend(v.vel);
-                pts.eta.extend(v.eta);
+                pts.add(v);
                 if grew {
                     below = None;
                 }
