@@ -167,6 +167,7 @@ impl Stage {
                     flags: 0,
                     active_controller: if d.fallback { 0 } else { d.active },
                     chain: f.c.chain,
+                    basis: slosh_node::convert::basis_of(&d, &[cmd], Some(k)),
                 };
                 f.a.chain.a_recv = recv_ns;
                 f.a.chain.a_pub = slosh_node::clock::now_ns();

@@ -9,8 +9,8 @@ use slosh_wire::{Chain, Command, Measurement};
 
 use crate::decide::Fx;
 
-/// Commands at most per cycle (active, shadow, strangers).
-pub const SLOTS: usize = 8;
+/// Commands at most per cycle (all go into the Actuation's basis).
+pub const SLOTS: usize = slosh_wire::BASIS_COMMANDS;
 
 /// The cycle being collected.
 pub struct Pending {

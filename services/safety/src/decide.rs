@@ -63,7 +63,7 @@ impl Fx<'_> {
         let mut chain = p.chain;
         chain.a_recv = now;
         chain.a_pub = now_ns();
-        let act = actuation_of(p.k, self.dt, &d, &p.cmds[..p.n], chain);
+        let act = actuation_of(p.k, self.dt, &d, &p.cmds[..p.n], self.fed_seq, chain);
         self.act_pub
             .send(act)
             .map_err(|e| ProcError::Failed(format!("actuation {}: {e}", p.k)))?;

@@ -4,7 +4,7 @@
 use slosh_control::gate::{CommandIn, Decision, Veto};
 use slosh_model::Q4;
 use slosh_wire::actuation_flags::{MODIFIED, REFUSED, SILENT, VETO};
-use slosh_wire::{Actuation, Chain, Command, Estimate};
+use slosh_wire::{Actuation, Basis, Chain, Command, Estimate, BASIS_COMMANDS, NO_ESTIMATE};
 
 /// The stages' estimate of a wire estimate.
 pub fn estimate_of(e: &Estimate) -> slosh_control::Estimate {
@@ -41,7 +41,14 @@ pub fn flags_of(d: &Decision) -> u32 {
 }
 
 /// Actuation{k} of the gate's decision on `cmds` (stamps in `chain`).
-pub fn actuation_of(k: u64, dt: f64, d: &Decision, cmds: &[CommandIn], chain: Chain) -> Actuation {
+pub fn actuation_of(
+    k: u64,
+    dt: f64,
+    d: &Decision,
+    cmds: &[CommandIn],
+    fed: Option<u64>,
+    chain: Chain,
+) -> Actuation {
     let u_nominal = cmds
         .iter()
         .find(|c| c.controller_id == d.active)
@@ -55,5 +62,21 @@ pub fn actuation_of(k: u64, dt: f64, d: &Decision, cmds: &[CommandIn], chain: Ch
         flags: flags_of(d),
         active_controller: if d.fallback { 0 } else { d.active },
         chain,
+        basis: basis_of(d, cmds, fed),
     }
+}
+
+/// The inputs of a decision: `cmds` collected, the newest estimate `fed`.
+pub fn basis_of(d: &Decision, cmds: &[CommandIn], fed: Option<u64>) -> Basis {
+    let mut b = Basis {
+        estimate: fed.unwrap_or(NO_ESTIMATE),
+        shadow: d.shadow.unwrap_or(0),
+        ..Basis::default()
+    };
+    for c in cmds.iter().take(BASIS_COMMANDS) {
+        b.ids[b.n as usize] = c.controller_id;
+        b.seqs[b.n as usize] = c.seq;
+        b.n += 1;
+    }
+    b
 }

@@ -9,7 +9,7 @@ use slosh_wire::{
 /// First bytes of every log.
 pub const MAGIC: &[u8; 8] = b"SLOSHLOG";
 /// Version of the frame and record layout; a reader refuses others.
-pub const FORMAT_VERSION: u32 = 2;
+pub const FORMAT_VERSION: u32 = 3;
 
 /// Where a log came from.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -81,6 +81,13 @@ fn records(n: u64) -> Vec<Record> {
                 flags: (k % 3) as u32,
                 active_controller: 1,
                 chain,
+                basis: slosh_wire::Basis {
+                    estimate: k,
+                    n: 1,
+                    ids: [1, 0, 0, 0, 0, 0, 0, 0],
+                    seqs: [k, 0, 0, 0, 0, 0, 0, 0],
+                    ..Default::default()
+                },
             }),
         });
         if k % 100 == 0 {

@@ -139,6 +139,57 @@ pub struct Actuation {
     pub active_controller: u32,
     /// Stamps up to `a_pub`.
     pub chain: Chain,
+    /// The inputs the decision was made on.
+    pub basis: Basis,
+}
+
+/// Commands at most in one decision's [`Basis`] (active, shadow, strangers).
+pub const BASIS_COMMANDS: usize = 8;
+
+/// [`Basis::estimate`] before any estimate was fed.
+pub const NO_ESTIMATE: u64 = u64::MAX;
+
+/// What the safety filter decided cycle k on, so that `slosh replay` feeds
+/// its gate exactly that: a publish stamp before the decision does not
+/// prove a sample had arrived (a process preempted between stamping and
+/// sending publishes an older stamp later).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend, serde::Serialize, serde::Deserialize)]
+#[repr(C)]
+#[type_name("slosh::Basis")]
+pub struct Basis {
+    /// Seq of the newest estimate fed to the gate by then ([`NO_ESTIMATE`]).
+    pub estimate: u64,
+    /// The shadow whose command this cycle judged (0: no swap under way).
+    pub shadow: u32,
+    /// How many of `ids` and `seqs` are used.
+    pub n: u32,
+    /// Controller id of each command collected for the cycle.
+    pub ids: [u32; BASIS_COMMANDS],
+    /// The seq each of those commands carried.
+    pub seqs: [u64; BASIS_COMMANDS],
+}
+
+impl Default for Basis {
+    fn default() -> Self {
+        Self {
+            estimate: NO_ESTIMATE,
+            shadow: 0,
+            n: 0,
+            ids: [0; BASIS_COMMANDS],
+            seqs: [0; BASIS_COMMANDS],
+        }
+    }
+}
+
+impl Basis {
+    /// The commands: (controller id, seq).
+    pub fn commands(&self) -> impl Iterator<Item = (u32, u64)> + '_ {
+        let n = (self.n as usize).min(BASIS_COMMANDS);
+        self.ids[..n]
+            .iter()
+            .copied()
+            .zip(self.seqs[..n].iter().copied())
+    }
 }
 
 /// Bits of [`Actuation::flags`].

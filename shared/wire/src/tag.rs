@@ -117,7 +117,18 @@ pub const LAYOUT_TAG: u64 = {
             h: f64,
             flags: u32,
             active_controller: u32,
-            chain: Chain
+            chain: Chain,
+            basis: Basis
+        }
+    );
+    h = layout!(
+        h,
+        Basis {
+            estimate: u64,
+            shadow: u32,
+            n: u32,
+            ids: [u32; BASIS_COMMANDS],
+            seqs: [u64; BASIS_COMMANDS]
         }
     );
     h = layout!(
@@ -252,7 +263,11 @@ mod tests {
         assert_eq!(size_of::<Measurement>(), 8 + 8 + 32 + 16 + 8 + 56);
         assert_eq!(size_of::<Estimate>(), 8 + 8 + 3 * 32 + 56);
         assert_eq!(size_of::<Command>(), 8 + 8 + 4 + 4 + 16 + 16 + 8 + 56);
-        assert_eq!(size_of::<Actuation>(), 8 + 8 + 16 + 16 + 8 + 4 + 4 + 56);
+        assert_eq!(size_of::<Basis>(), 8 + 4 + 4 + 8 * 4 + 8 * 8);
+        assert_eq!(
+            size_of::<Actuation>(),
+            8 + 8 + 16 + 16 + 8 + 4 + 4 + 56 + size_of::<Basis>()
+        );
         assert_eq!(size_of::<Status>(), 8 + 8 + 4 * 4 + 8 + 8 + 4 + 4 + 8 + 8);
         assert_eq!(size_of::<Control>(), 8 + 8 + 4 + 4 + 8 + 8 + 8);
         assert_eq!(

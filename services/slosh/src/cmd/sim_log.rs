@@ -9,7 +9,9 @@ use slosh_control::sim::{actuator, SimResult};
 use slosh_control::Law;
 use slosh_record::{write_log, Header, PlanRecord, Record, Sample, Writer, FORMAT_VERSION};
 use slosh_reference::{first_cycle_at, Schedule, Trajectory};
-use slosh_wire::{actuation_flags, Actuation, Chain, Command, Estimate, Measurement, NO_ACTUATION};
+use slosh_wire::{
+    actuation_flags, Actuation, Basis, Chain, Command, Estimate, Measurement, NO_ACTUATION,
+};
 
 use crate::CliError;
 
@@ -121,6 +123,15 @@ pub fn write(
                     },
                     active_controller: 1,
                     chain,
+                    // The in-process loop feeds every cycle its estimate
+                    // and its one command.
+                    basis: Basis {
+                        estimate: k,
+                        n: 1,
+                        ids: [1, 0, 0, 0, 0, 0, 0, 0],
+                        seqs: [k, 0, 0, 0, 0, 0, 0, 0],
+                        ..Basis::default()
+                    },
                 }),
             )?;
             let a = actuator(r.u, run.u_hard);

@@ -395,6 +395,15 @@ impl Gate {
                 }
             }
         }
+        let judged = self.shadow();
+        let d = self.decide_on(k, now_ns, cmds);
+        Decision {
+            shadow: judged,
+            ..d
+        }
+    }
+
+    fn decide_on(&mut self, k: u64, now_ns: u64, cmds: &[CommandIn]) -> Decision {
         if core::mem::take(&mut self.bad_estimate) {
             self.vetoes.add(Veto::BadEstimate);
         }
@@ -599,6 +608,7 @@ impl Gate {
             active: self.active,
             swap,
             propagated,
+            shadow: None,
         }
     }
 }

@@ -192,6 +192,8 @@ pub struct Decision {
     pub swap: Option<SwapEvent>,
     /// The estimate used was propagated by the gate (observer silent).
     pub propagated: bool,
+    /// The shadow whose command this cycle judged (a swap under way).
+    pub shadow: Option<u32>,
 }
 
 /// Fixed-capacity log (keeps the first `LOG` entries, counts the rest).

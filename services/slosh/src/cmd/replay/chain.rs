@@ -9,11 +9,11 @@
 //!   Actuation it read as u_{k−1} (`Command::applied_seq`). With another law, one
 //!   controller steps on every estimate.
 //! * The gate decides every recorded cycle at the instant the recorded
-//!   filter did (`a_recv`), on the commands and the newest estimate that
-//!   had been published by then (their stamps; one ahead of k is not
-//!   fed, as the filter does not), with the live swap
-//!   requests it had read; a shadow without one warms up from its first
-//!   command (a swap scheduled before the run).
+//!   filter did (`a_recv`) on what it decided on (the Actuation's `basis`):
+//!   the commands it had collected, the newest estimate it had been fed,
+//!   the shadow whose warm-up was under way. Arrival is a fact of the run,
+//!   not of the stamps: a process preempted between stamping and sending
+//!   delivers an older stamp after the decision.
 //!
 //! The measurements stay the recorded ones: with another law this shows
 //! what it would have commanded on the same data, not where the container
@@ -28,7 +28,7 @@ use slosh_control::{CbfForm, Law};
 use slosh_model::{Input, Reference, Q4};
 use slosh_node::convert::{actuation_of, command_in, estimate_of};
 use slosh_reference::{Schedule, Trajectory};
-use slosh_wire::{Actuation, Command, Estimate, NO_ACTUATION};
+use slosh_wire::{Actuation, Command, Estimate, BASIS_COMMANDS, NO_ACTUATION, NO_ESTIMATE};
 
 use super::log::Log;
 use crate::CliError;
@@ -71,11 +71,6 @@ pub fn replay(
 
 fn dt(log: &Log) -> f64 {
     1.0 / log.scenario.loop_.rate_hz
-}
-
-/// The log's samples carry the processes' clock stamps (not a sim log).
-fn clocked(log: &Log) -> bool {
-    log.header.mode != "sim"
 }
 
 /// The id the safety filter applied first.
@@ -230,60 +225,52 @@ fn gate(
 ) -> Result<BTreeMap<u64, Actuation>, CliError> {
     let dt = dt(log);
     let mut gate = make_gate(&log.scenario, cbf, log.realtime).map_err(input)?;
-    let mut by_cycle: BTreeMap<u64, Vec<&Command>> = BTreeMap::new();
-    for c in commands {
-        by_cycle.entry(c.seq).or_default().push(c);
-    }
+    let by_key: BTreeMap<(u32, u64), &Command> = commands
+        .iter()
+        .map(|c| ((c.controller_id, c.seq), c))
+        .collect();
     let active = first_active(log);
-    if swaps {
-        // A shadow no live request named was scheduled before the run.
-        let mut firsts: Vec<(u32, u64)> = Vec::new();
-        for c in commands.iter().filter(|c| c.controller_id != active) {
-            let live = log.swaps.iter().any(|s| s.arg as u32 == c.controller_id);
-            if !live && !firsts.iter().any(|f| f.0 == c.controller_id) {
-                firsts.push((c.controller_id, c.seq));
-            }
-        }
-        for (id, k) in firsts {
-            gate.schedule_swap(id, k);
-        }
-    }
-    let mut live = log.swaps.iter().filter(|_| swaps).peekable();
     let mut fed: Option<u64> = None;
     let mut out = BTreeMap::new();
+    let mut cmds: Vec<CommandIn> = Vec::with_capacity(BASIS_COMMANDS);
     for (&k, rec) in &log.actuations {
         let now = rec.chain.a_recv;
-        while let Some(s) = live.next_if(|s| s.stamp_ns <= now) {
-            gate.request_swap(s.arg as u32, k);
-        }
-        // The newest estimate published by `now`: the filter feeds it only
-        // if it is not ahead of cycle k (a filter behind the observer
-        // decides k on its propagation of an older one). A sim log has no
-        // clock: estimate k.
-        let newest = if clocked(log) {
-            est.range(..=k + 8)
-                .rev()
-                .take(16)
-                .find(|(_, e)| e.chain.e_pub <= now)
-        } else {
-            est.get_key_value(&k)
-        };
-        if let Some((&seq, e)) = newest {
-            if seq <= k && fed.is_none_or(|f| seq > f) {
-                gate.on_estimate(seq, estimate_of(e));
-                fed = Some(seq);
+        let b = &rec.basis;
+        if swaps {
+            // The swap under way is an input (a request read, a scheduled
+            // warm-up begun, a shadow's death): as the filter had it.
+            match (b.shadow, gate.shadow()) {
+                (0, Some(_)) => {
+                    gate.abort_swap(k);
+                }
+                (id, s) if id != 0 && s != Some(id) => gate.request_swap(id, k),
+                _ => {}
             }
         }
-        let cmds: Vec<CommandIn> = by_cycle
-            .get(&k)
-            .into_iter()
-            .flatten()
-            .filter(|c| c.chain.c_pub <= now)
-            .map(|c| command_in(c))
-            .collect();
+        if b.estimate != NO_ESTIMATE && fed.is_none_or(|f| b.estimate > f) {
+            if let Some(e) = est.get(&b.estimate) {
+                gate.on_estimate(b.estimate, estimate_of(e));
+            }
+            fed = Some(b.estimate);
+        }
+        // The commands the filter had collected; with another law, the one
+        // controller's wherever the recorded controller in charge's was.
+        cmds.clear();
+        for (id, seq) in b.commands() {
+            let key = match swaps {
+                true => Some((id, seq)),
+                false => (id != b.shadow).then_some((active, seq)),
+            };
+            if let Some(c) = key.and_then(|key| by_key.get(&key)) {
+                let c = command_in(c);
+                if swaps || !cmds.iter().any(|d| d.seq == c.seq) {
+                    cmds.push(c);
+                }
+            }
+        }
         gate.set_reference(schedule.at(k as f64 * dt));
         let d = gate.decide(k, now, &cmds);
-        out.insert(k, actuation_of(k, dt, &d, &cmds, rec.chain));
+        out.insert(k, actuation_of(k, dt, &d, &cmds, fed, rec.chain));
     }
     Ok(out)
 }

@@ -9,7 +9,7 @@ use slosh_control::{CbfForm, Law};
 use slosh_record::{End, Header, PlanRecord, Reader, Record, Sample};
 use slosh_reference::{Schedule, Trajectory};
 use slosh_scenario::Scenario;
-use slosh_wire::{control_kind, Actuation, Command, Control, Estimate, Measurement};
+use slosh_wire::{Actuation, Command, Estimate, Measurement};
 
 use crate::CliError;
 
@@ -37,8 +37,6 @@ pub struct Log {
     pub actuations: BTreeMap<u64, Actuation>,
     /// The plans, first one first.
     pub plans: Vec<PlanRecord>,
-    /// Live swap requests (Control SWAP), in order.
-    pub swaps: Vec<Control>,
     /// Everything else (status, control, replans), kept for a replay log.
     pub rest: Vec<Record>,
 }
@@ -71,7 +69,6 @@ impl Log {
             commands: Vec::new(),
             actuations: BTreeMap::new(),
             plans: Vec::new(),
-            swaps: Vec::new(),
             rest: Vec::new(),
         };
         for r in reader.by_ref() {
@@ -87,13 +84,6 @@ impl Log {
                     log.actuations.insert(a.seq, a);
                 }
                 Sample::Plan(p) => log.plans.push(p),
-                Sample::Control(c) if c.kind == control_kind::SWAP => {
-                    log.swaps.push(c);
-                    log.rest.push(Record {
-                        recv_ns: r.recv_ns,
-                        sample: Sample::Control(c),
-                    });
-                }
                 sample => log.rest.push(Record {
                     recv_ns: r.recv_ns,
                     sample,
