@@ -57,6 +57,16 @@ pub fn hog(
 
 /// End a child process: kill it if it still runs, then reap it.
 pub fn reap(child: &mut std::process::Child) {
+    reap_by(child, std::time::Instant::now());
+}
+
+/// End a child process that was told to stop: let it exit by `deadline`,
+/// then kill it. A stage killed while it releases its iceoryx2 ports leaves
+/// their service files in /tmp/iceoryx2/services.
+pub fn reap_by(child: &mut std::process::Child, deadline: std::time::Instant) {
+    while matches!(child.try_wait(), Ok(None)) && std::time::Instant::now() < deadline {
+        std::thread::sleep(std::time::Duration::from_millis(2));
+    }
     if matches!(child.try_wait(), Ok(None)) {
         let _ = child.kill();
     }

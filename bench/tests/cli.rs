@@ -1,31 +1,54 @@
 //! slosh-bench's commands end to end, briefly (the figures themselves are
 //! measured by hand, docs/results.md; nothing here is timed).
 
-use std::process::Command;
+use std::process::{Command, Stdio};
 
 use serde_json::Value;
 
 fn bench(args: &[&str]) -> Value {
-    let out = Command::new(env!("CARGO_BIN_EXE_slosh-bench"))
+    bench_pid(args).0
+}
+
+/// The JSON and the process id (its iceoryx2 services are named by it).
+fn bench_pid(args: &[&str]) -> (Value, u32) {
+    let child = Command::new(env!("CARGO_BIN_EXE_slosh-bench"))
         .current_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))
         .args(args)
-        .output()
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
         .expect("slosh-bench runs");
+    let pid = child.id();
+    let out = child.wait_with_output().expect("slosh-bench ends");
     assert!(
         out.status.success(),
         "slosh-bench {args:?} failed: {}",
         String::from_utf8_lossy(&out.stderr)
     );
-    serde_json::from_slice(&out.stdout).expect("one JSON object")
+    (
+        serde_json::from_slice(&out.stdout).expect("one JSON object"),
+        pid,
+    )
 }
 
 #[test]
 fn the_loop_carries_the_same_move_over_every_transport() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().to_str().unwrap();
-    let v = bench(&[
+    let (v, pid) = bench_pid(&[
         "loop", "--secs", "1.5", "--block", "0.5", "--fifo", "0", "--json", "--out", out,
     ]);
+    // Every stage exited and released its iceoryx2 services (a stage killed
+    // while releasing them left its hop's service files behind).
+    let prefix = format!("slosh_bench{pid}_");
+    let left: Vec<String> = std::fs::read_dir("/tmp/iceoryx2/services")
+        .into_iter()
+        .flatten()
+        .flatten()
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .filter(|n| n.starts_with(&prefix))
+        .collect();
+    assert!(left.is_empty(), "services left behind: {left:?}");
     let t = &v["transports"];
     let reference = t["in_process"]["x_final"].as_array().unwrap().clone();
     assert_eq!(reference.len(), 8);

@@ -133,7 +133,11 @@ struct Children(Vec<Child>);
 
 impl Drop for Children {
     fn drop(&mut self) {
-        self.0.iter_mut().for_each(crate::place::reap);
+        // After STOP has come round, each stage is exiting on its own.
+        let deadline = std::time::Instant::now() + std::time::Duration::from_secs(2);
+        self.0
+            .iter_mut()
+            .for_each(|c| crate::place::reap_by(c, deadline));
     }
 }
 
