@@ -1047,6 +1047,16 @@ impl<'a> Solver<'a> {
             loop {
                 sol = match fixed_t {
                     Some(t) => self.build_and_solve(t, &pts, &planes)?,
+                    None if loose => {
+                        // One solve per convexification while the path moves:
+                        // its shape is what the next half-planes need, and
+                        // the secant step in log-log sets the next T.
+                        let s = self.build_and_solve(t_cur, &pts, &planes)?;
+                        let aim = (lo_now * target_hi).sqrt();
+                        let step = ((aim.ln() - s.t.ln()) / slope).exp();
+                        t_cur *= step.clamp(0.25, 4.0);
+                        s
+                    }
                     None => {
                         let exchange = !loose && self.p.options.between_nodes;
                         let (t, s, lo, sl) = self.search_t(
@@ -1107,9 +1117,12 @@ impl<'a> Solver<'a> {
             if moved < 2e-2 {
                 loose = false;
             }
-            if planes.is_empty()
-                || (!was_loose && (prev_t - obj).abs() <= 1e-7 * obj.abs() && moved < 1e-5)
-            {
+            // Converged when the objective stays: every iterate keeps out of
+            // the obstacles (it meets its own half-planes), and once T is
+            // optimal the path can wander among equally fast ones for many
+            // more solves (a wall across a replan's path: 11 solves of
+            // moves of 0.01-4 mm at the same T).
+            if planes.is_empty() || (!was_loose && (prev_t - obj).abs() <= 1e-7 * obj.abs()) {
                 break;
             }
             prev_t = obj;
