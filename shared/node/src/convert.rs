@@ -4,7 +4,7 @@
 use slosh_control::gate::{CommandIn, Decision, Veto};
 use slosh_model::Q4;
 use slosh_wire::actuation_flags::{MODIFIED, REFUSED, SILENT, VETO};
-use slosh_wire::{Actuation, Basis, Chain, Command, Estimate, BASIS_COMMANDS, NO_ESTIMATE};
+use slosh_wire::{Actuation, Basis, Chain, Command, Estimate, NO_ESTIMATE};
 
 /// The stages' estimate of a wire estimate.
 pub fn estimate_of(e: &Estimate) -> slosh_control::Estimate {
@@ -73,10 +73,8 @@ pub fn basis_of(d: &Decision, cmds: &[CommandIn], fed: Option<u64>) -> Basis {
         shadow: d.shadow.unwrap_or(0),
         ..Basis::default()
     };
-    for c in cmds.iter().take(BASIS_COMMANDS) {
-        b.ids[b.n as usize] = c.controller_id;
-        b.seqs[b.n as usize] = c.seq;
-        b.n += 1;
+    for c in cmds {
+        b.push(c.controller_id, c.seq);
     }
     b
 }

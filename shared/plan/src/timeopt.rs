@@ -1053,8 +1053,7 @@ impl<'a> Solver<'a> {
                         // the secant step in log-log sets the next T.
                         let s = self.build_and_solve(t_cur, &pts, &planes)?;
                         let aim = (lo_now * target_hi).sqrt();
-                        let step = ((aim.ln() - s.t.ln()) / slope).exp();
-                        t_cur *= step.clamp(0.25, 4.0);
+                        t_cur = secant_t(t_cur, s.t, aim, slope).clamp(0.25 * t_cur, 4.0 * t_cur);
                         s
                     }
                     None => {
@@ -1270,7 +1269,7 @@ impl<'a> Solver<'a> {
                 }
             }
             // Secant step in log-log towards ρ = aim.
-            let mut tn = t * ((aim.ln() - r.ln()) / slope).exp();
+            let mut tn = secant_t(t, r, aim, slope);
             if let (Some((tb, rb, _)), Some((ta, ra))) = (&below, above) {
                 // Bracketed: regula falsi in log-log, Illinois-style pull when one side repeats.
                 let (la, lb) = (ta.ln(), tb.ln());
@@ -1307,6 +1306,12 @@ impl<'a> Solver<'a> {
             below.ok_or_else(|| PlanError::Solver("T search did not converge".into()))?;
         Ok((tb, sol, above.map_or(0.0, |a| a.0), slope))
     }
+}
+
+/// The T where ρ would be `aim`, from ρ(`t`) = `r` and d log ρ / d log T =
+/// `slope` (a secant step in log-log).
+fn secant_t(t: f64, r: f64, aim: f64, slope: f64) -> f64 {
+    t * ((aim.ln() - r.ln()) / slope).exp()
 }
 
 /// An interior point f = τ/h of segment k; in the outer quarter also the

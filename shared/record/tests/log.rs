@@ -81,13 +81,7 @@ fn records(n: u64) -> Vec<Record> {
                 flags: (k % 3) as u32,
                 active_controller: 1,
                 chain,
-                basis: slosh_wire::Basis {
-                    estimate: k,
-                    n: 1,
-                    ids: [1, 0, 0, 0, 0, 0, 0, 0],
-                    seqs: [k, 0, 0, 0, 0, 0, 0, 0],
-                    ..Default::default()
-                },
+                basis: slosh_wire::Basis::single(k, 1, k),
             }),
         });
         if k % 100 == 0 {

@@ -182,6 +182,26 @@ impl Default for Basis {
 }
 
 impl Basis {
+    /// A decision on estimate `estimate` and one command, (`id`, `seq`).
+    pub fn single(estimate: u64, id: u32, seq: u64) -> Self {
+        let mut b = Self {
+            estimate,
+            ..Self::default()
+        };
+        b.push(id, seq);
+        b
+    }
+
+    /// One more command collected (beyond [`BASIS_COMMANDS`]: not kept).
+    pub fn push(&mut self, id: u32, seq: u64) {
+        let n = self.n as usize;
+        if n < BASIS_COMMANDS {
+            self.ids[n] = id;
+            self.seqs[n] = seq;
+            self.n += 1;
+        }
+    }
+
     /// The commands: (controller id, seq).
     pub fn commands(&self) -> impl Iterator<Item = (u32, u64)> + '_ {
         let n = (self.n as usize).min(BASIS_COMMANDS);

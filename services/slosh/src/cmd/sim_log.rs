@@ -125,13 +125,7 @@ pub fn write(
                     chain,
                     // The in-process loop feeds every cycle its estimate
                     // and its one command.
-                    basis: Basis {
-                        estimate: k,
-                        n: 1,
-                        ids: [1, 0, 0, 0, 0, 0, 0, 0],
-                        seqs: [k, 0, 0, 0, 0, 0, 0, 0],
-                        ..Basis::default()
-                    },
+                    basis: Basis::single(k, 1, k),
                 }),
             )?;
             let a = actuator(r.u, run.u_hard);

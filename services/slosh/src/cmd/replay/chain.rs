@@ -257,9 +257,10 @@ fn gate(
         // controller's wherever the recorded controller in charge's was.
         cmds.clear();
         for (id, seq) in b.commands() {
-            let key = match swaps {
-                true => Some((id, seq)),
-                false => (id != b.shadow).then_some((active, seq)),
+            let key = if swaps {
+                Some((id, seq))
+            } else {
+                (id != b.shadow).then_some((active, seq))
             };
             if let Some(c) = key.and_then(|key| by_key.get(&key)) {
                 let c = command_in(c);
