@@ -305,7 +305,7 @@ fn a_launch_profile_places_the_processes_and_a_process_that_does_not_lock_says_w
     let profile = out.join("profile.toml");
     std::fs::write(
         &profile,
-        "fifo = 0\nmlockall = false\nrecorder = true\n[placement]\nplant = 0\neso = 0\ncontroller = 0\nsafety = 0\nplanner = 0\n",
+        "fifo = 0\nmlockall = false\nrecorder = true\n[placement]\nplant = 0\neso = 0\ncontroller = 0\nsafety = 0\nplanner = 0\n[bridge]\nkind = \"sim\"\n",
     )
     .unwrap();
     let profile_s = profile.display().to_string();
@@ -327,6 +327,12 @@ fn a_launch_profile_places_the_processes_and_a_process_that_does_not_lock_says_w
         Duration::from_secs(90),
     );
     assert_memory_reported(&r, Some(slosh_node::clock::NO_LOCK_ENV));
+    // `[bridge] kind = "sim"`: the simulation ran, was disabled at the end
+    // and latched no fault.
+    assert_eq!(
+        r["bridge"],
+        serde_json::json!({"kind": "sim", "phase": "disabled", "fault": null, "liquid": "simulated"})
+    );
     // `recorder = true`: the flight log in the run's directory, every
     // measurement of the 500 cycles in it.
     assert_eq!(
@@ -560,6 +566,7 @@ fn bad_options_exit_2_with_one_line() {
     let bad_cpu_s = write("bad-cpu.toml", "[placement]\nplant = 99\n");
     let bad_fifo_s = write("bad-fifo.toml", "fifo = 120\n");
     let bad_key_s = write("bad-key.toml", "nice = 5\n");
+    let bad_bridge_s = write("bad-bridge.toml", "[bridge]\nkind = \"ethercat\"\n");
     // A log whose directory would have to be inside a regular file.
     let under_a_file_s = dir.join("gains.toml/x.slog").display().to_string();
     for (i, (args, needle)) in [
@@ -577,7 +584,7 @@ fn bad_options_exit_2_with_one_line() {
         ),
         (
             vec!["--record", &under_a_file_s],
-            "not a file in a directory that can be made",
+            "gains.toml: not a directory",
         ),
         (vec!["--run", "bad/name"], "--run"),
         (vec!["--inject", "boom@10"], "--inject"),
@@ -594,6 +601,10 @@ fn bad_options_exit_2_with_one_line() {
             "fifo: must be 0 (off) or 1..=99",
         ),
         (vec!["--profile", &bad_key_s], "bad-key.toml: nice"),
+        (
+            vec!["--profile", &bad_bridge_s],
+            "bad-bridge.toml: bridge.kind: \"ethercat\": the EtherCAT CiA 402 bridge is not in this build yet",
+        ),
     ]
     .into_iter()
     .enumerate()

@@ -365,7 +365,7 @@ pub fn run(a: LoopArgs) -> Result<Value, String> {
             if a.hog { "hog" } else { "idle" }
         ))
     });
-    std::fs::create_dir_all(&out).map_err(|e| format!("--out {}: {e}", out.display()))?;
+    slosh_outfile::prepare_dir(&out).map_err(|e| format!("--out {e}"))?;
     let name = format!("bench{}", std::process::id());
     // Socket files in a fresh private directory (no predictable /tmp path).
     let sockets = tempfile::Builder::new()
@@ -442,7 +442,7 @@ pub fn run(a: LoopArgs) -> Result<Value, String> {
         let key = lane.transport.key();
         lane.all
             .write_hgrm(&out.join(format!("{key}.hgrm")))
-            .map_err(|e| format!("{}: {e}", out.display()))?;
+            .map_err(|e| e.to_string())?;
         transports.insert(
             key.into(),
             json!({
@@ -495,10 +495,12 @@ pub fn run(a: LoopArgs) -> Result<Value, String> {
             .map(|l| (l.transport.key(), l.all.histogram()))
             .collect::<Vec<_>>(),
     )?;
-    std::fs::write(
-        out.join("loop.json"),
-        serde_json::to_string_pretty(&result).unwrap_or_default(),
+    slosh_outfile::write(
+        &out.join("loop.json"),
+        serde_json::to_string_pretty(&result)
+            .unwrap_or_default()
+            .as_bytes(),
     )
-    .map_err(|e| format!("{}: {e}", out.display()))?;
+    .map_err(|e| e.to_string())?;
     Ok(result)
 }

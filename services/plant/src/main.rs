@@ -10,7 +10,7 @@
 //!   Actuation{k} is needed before period k+1 starts, else it is a deadline
 //!   miss and the previous input is held. After `faults.safety_timeout_cycles`
 //!   misses in a row (the safety filter is silent) the bridge runs its own
-//!   safe stop ([`bridge::SafeStop`], a ZV-shaped deceleration to rest
+//!   safe stop ([`slosh_bridge::SafeStop`], a ZV-shaped deceleration to rest
 //!   tuned to ω1, ζ1, within u_max, then a slow hold) and stays in it; the
 //!   launcher's `stop` policy sends SAFE_STOP for the same. If the plant itself
 //!   wakes more than a period late (the machine lost the CPU), the schedule
@@ -18,14 +18,13 @@
 //! * lockstep: the next period starts as soon as Actuation{k} arrived; same
 //!   scenario and seed give the same trajectory as `slosh sim`.
 
-mod bridge;
 mod stats;
 mod wait;
 
 use std::time::Duration;
 
-use bridge::{Latched, ServoBridge, SimBridge};
 use clap::Parser;
+use slosh_bridge::{Bridge, BridgeKind, Latched, SimBridge};
 use slosh_control::sim::run_steps;
 use slosh_control::stages::{end_of, make_plant, params_of, PlantStage};
 use slosh_model::{Input, Reference};
@@ -66,6 +65,9 @@ struct Args {
     /// log is loss-free however slow the recorder's core is.
     #[arg(long)]
     paced_by_recorder: bool,
+    /// What drives the axes (the launch profile's `[bridge] kind`).
+    #[arg(long, default_value = "sim", value_parser = clap::builder::ValueParser::new(str::parse::<BridgeKind>))]
+    bridge: BridgeKind,
 }
 
 /// Cycles a lockstep plant may run ahead of the recorder (a quarter of its
@@ -115,6 +117,13 @@ fn wait_for_recorder(
     }
 }
 
+fn bridge_error(e: slosh_bridge::BridgeError) -> ProcError {
+    match e {
+        slosh_bridge::BridgeError::Config(m) => ProcError::Input(m),
+        slosh_bridge::BridgeError::Device(m) => ProcError::Failed(m),
+    }
+}
+
 fn run(args: Args) -> Result<(), ProcError> {
     let Start { scenario, run, out } = args.common.start()?;
     let realtime = args.mode == Mode::Realtime;
@@ -140,7 +149,12 @@ fn run(args: Args) -> Result<(), ProcError> {
         mut indices,
     } = make_plant(&scenario, seed, plans.schedule()).map_err(bad)?;
     let params = params_of(&scenario).map_err(bad)?;
-    let mut bridge = SimBridge::new(plant, noise);
+    let mut bridge = Bridge::new(match args.bridge {
+        BridgeKind::Sim => Box::new(SimBridge::new(plant, noise)),
+    });
+    // Off the real-time path, before READY: a device that is not there or
+    // not the expected one stops the run before it starts.
+    bridge.prepare().map_err(bridge_error)?;
     let sleep_mode = match args.spin_us {
         0 => SleepMode::Sleep,
         us => SleepMode::SleepSpin { spin_ns: us * 1000 },
@@ -148,6 +162,7 @@ fn run(args: Args) -> Result<(), ProcError> {
 
     let locked = ready_realtime(&member);
     let start = wait_start(&member)?;
+    bridge.enable().map_err(bridge_error)?;
     let mut n = if start.arg == 0 { u64::MAX } else { start.arg };
     // The run ends loop.settle_s after the last plan's end (a replan moves it).
     let follow_plan = start.arg != 0 && start.arg_f64 == control_kind::START_FOLLOW_PLAN;
@@ -268,6 +283,9 @@ fn run(args: Args) -> Result<(), ProcError> {
                 (u_prev, u32::MAX)
             }
         };
+        // A fault the bridge latched (a drive fault, lost process data, a
+        // soft limit) brakes like a silent safety filter.
+        safe_request |= bridge.fault().is_some();
         if safe_request && safe.enter(k, bridge.container_velocity()) {
             member.status(status_state::SAFE_STOP, cycles, k);
         }
@@ -297,6 +315,7 @@ fn run(args: Args) -> Result<(), ProcError> {
     }
     let loop_allocations = slosh_node::alloc::allocations() - alloc0;
     drop(waiting);
+    bridge.disable();
 
     let x_final = bridge.state();
     indices.set_final(&x_final);
@@ -328,6 +347,7 @@ fn run(args: Args) -> Result<(), ProcError> {
         indices: indices.summary(),
         x_final: x_final.as_slice().to_vec(),
         plans: (&plans).into(),
+        bridge: bridge.status(),
     };
     report::write(&out, report::file::PLANT, &result)?;
     if args.record {

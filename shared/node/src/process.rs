@@ -233,29 +233,20 @@ pub fn wait_start(member: &Member) -> Result<Control, ProcError> {
 }
 
 /// Where a process writes its statistics: `--out`, else `runs/<run>`;
-/// created if missing.
+/// created owner-only if missing, refused if someone else could write to it.
 pub fn out_dir(out: &Option<PathBuf>, run: &str) -> Result<PathBuf, ProcError> {
     let dir = out.clone().unwrap_or_else(|| Path::new("runs").join(run));
-    std::fs::create_dir_all(&dir)
-        .map_err(|e| ProcError::Input(format!("{}: {e}", dir.display())))?;
+    slosh_outfile::prepare_dir(&dir).map_err(|e| ProcError::Input(e.to_string()))?;
     Ok(dir)
 }
 
-/// Write `value` as pretty JSON to `<dir>/<name>` (creating `dir`).
+/// Write `value` as pretty JSON to `<dir>/<name>`, whole or not at all (the
+/// launcher never reads half a file), never through a link.
 pub fn write_json(dir: &Path, name: &str, value: &serde_json::Value) -> Result<(), ProcError> {
-    std::fs::create_dir_all(dir)
-        .map_err(|e| ProcError::Failed(format!("{}: {e}", dir.display())))?;
     let p = dir.join(name);
     let text = serde_json::to_string_pretty(value)
         .map_err(|e| ProcError::Failed(format!("{}: {e}", p.display())))?;
-    // Written whole or not at all: the launcher never reads half a file.
-    let tmp = dir.join(format!(".{name}.tmp"));
-    let fail = |e: std::io::Error| ProcError::Failed(format!("{}: {e}", p.display()));
-    std::fs::write(&tmp, text).map_err(fail)?;
-    std::fs::rename(&tmp, &p).map_err(|e| {
-        let _ = std::fs::remove_file(&tmp);
-        fail(e)
-    })
+    slosh_outfile::write(&p, text.as_bytes()).map_err(|e| ProcError::Failed(e.to_string()))
 }
 
 /// A stage's RUNNING heartbeat: a status every tenth of a second of cycles

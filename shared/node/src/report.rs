@@ -183,6 +183,8 @@ pub struct PlantReport {
     /// Replans taken.
     #[serde(default)]
     pub plans: PlanStats,
+    /// Which bridge drove the axes and how it ended.
+    pub bridge: slosh_bridge::BridgeStatus,
 }
 
 /// The extended state observer.

@@ -138,9 +138,9 @@ impl Latency {
         s
     }
 
-    /// Write [`Latency::hgrm`] to `path`.
-    pub fn write_hgrm(&self, path: &Path) -> std::io::Result<()> {
-        std::fs::write(path, self.hgrm())
+    /// Write [`Latency::hgrm`] to `path` (whole, never through a link).
+    pub fn write_hgrm(&self, path: &Path) -> Result<(), slosh_outfile::OutError> {
+        slosh_outfile::write(path, self.hgrm().as_bytes())
     }
 }
 

@@ -295,7 +295,7 @@ fn write_set<'a>(
     figs: impl Iterator<Item = (&'a (&'a str, &'a str), (FigureFn, bool))>,
 ) -> Result<Vec<PathBuf>, PlotError> {
     series.iter().try_for_each(Series::check)?;
-    std::fs::create_dir_all(dir).map_err(|e| PlotError::write(dir, e))?;
+    slosh_outfile::prepare_dir(dir).map_err(|e| PlotError::write(dir, e.reason))?;
     let mut written = Vec::new();
     for ((name, title), (f, has_data)) in figs {
         if has_data {

@@ -70,7 +70,7 @@ pub(crate) fn write_figure(out: &Path, fig: &impl Draw) -> Result<Vec<PathBuf>, 
     let png_path = with_ext(out, "png");
     let svg_path = with_ext(out, "svg");
     if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).map_err(|e| PlotError::write(dir, e))?;
+        slosh_outfile::prepare_dir(dir).map_err(|e| PlotError::write(dir, e.reason))?;
     }
     let (w, h) = SIZE;
     let mut rgb = vec![255u8; 3 * (w * h) as usize];
@@ -104,15 +104,7 @@ fn with_ext(out: &Path, ext: &str) -> PathBuf {
     PathBuf::from(s)
 }
 
-/// Write `<path>.partial`, then rename it to `path`: a reader never sees
-/// half a file, and a failed write leaves nothing behind.
+/// Write `path` whole or not at all, never through a link.
 pub(crate) fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), PlotError> {
-    let partial = with_ext(path, "partial");
-    let res = std::fs::write(&partial, bytes)
-        .map_err(|e| PlotError::write(&partial, e))
-        .and_then(|_| std::fs::rename(&partial, path).map_err(|e| PlotError::write(path, e)));
-    if res.is_err() {
-        let _ = std::fs::remove_file(&partial);
-    }
-    res
+    slosh_outfile::write(path, bytes).map_err(|e| PlotError::write(path, e.reason))
 }

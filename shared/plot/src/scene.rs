@@ -77,5 +77,6 @@ pub(crate) fn reason(e: slosh_record::RecordError) -> String {
     match e {
         slosh_record::RecordError::Io { source, .. } => source.to_string(),
         slosh_record::RecordError::Format { reason, .. } => reason,
+        slosh_record::RecordError::Out(e) => e.reason,
     }
 }

@@ -5,6 +5,8 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
+use slosh_outfile::Partial;
+
 use crate::frame::{End, Reader, RecordError};
 use crate::sample::Sample;
 
@@ -265,54 +267,49 @@ pub struct Exported {
     pub records: u64,
 }
 
-/// Write every record of `reader` to `dir/<topic>.csv`. Files are written
-/// as `.partial` and renamed when complete: a failed export leaves none.
+/// Write every record of `reader` to `dir/<topic>.csv` (`dir` created
+/// owner-only, or checked). Files are written beside their targets and
+/// renamed when all are complete: a failed export leaves none.
 pub fn export_csv(reader: Reader, dir: &Path) -> Result<Exported, RecordError> {
     let io = |path: &Path| {
         let path = path.to_path_buf();
         move |e: std::io::Error| RecordError::Io { path, source: e }
     };
-    std::fs::create_dir_all(dir).map_err(io(dir))?;
-    let mut writers: BTreeMap<&'static str, (csv::Writer<std::fs::File>, PathBuf, u64)> =
+    slosh_outfile::prepare_dir(dir)?;
+    let mut writers: BTreeMap<&'static str, (csv::Writer<std::fs::File>, Partial, u64)> =
         BTreeMap::new();
     let mut reader = reader;
-    let result = (|| {
-        for r in reader.by_ref() {
-            let topic = r.sample.topic();
-            if !writers.contains_key(topic) {
-                let path = dir.join(format!("{topic}.csv.partial"));
-                let mut w = csv::Writer::from_path(&path)
-                    .map_err(|e| io(&path)(std::io::Error::other(e)))?;
-                w.write_record(columns(topic))
-                    .map_err(|e| io(&path)(std::io::Error::other(e)))?;
-                writers.insert(topic, (w, path, 0));
-            }
-            if let Some((w, path, n)) = writers.get_mut(topic) {
-                w.write_record(cells(r.recv_ns, &r.sample))
-                    .map_err(|e| io(path)(std::io::Error::other(e)))?;
-                *n += 1;
-            }
+    // On an error every partial file is dropped, and so removed.
+    for r in reader.by_ref() {
+        let topic = r.sample.topic();
+        if !writers.contains_key(topic) {
+            let partial = Partial::create(&dir.join(format!("{topic}.csv")))?;
+            let file = partial.file().try_clone().map_err(io(partial.path()))?;
+            let mut w = csv::Writer::from_writer(file);
+            w.write_record(columns(topic))
+                .map_err(|e| io(partial.path())(std::io::Error::other(e)))?;
+            writers.insert(topic, (w, partial, 0));
         }
-        let mut files = Vec::new();
-        for (_, (mut w, path, n)) in std::mem::take(&mut writers) {
-            w.flush().map_err(io(&path))?;
-            let done = path.with_extension("");
-            std::fs::rename(&path, &done).map_err(io(&done))?;
-            files.push((done, n));
-        }
-        Ok(files)
-    })();
-    match result {
-        Ok(files) => Ok(Exported {
-            files,
-            end: reader.end().cloned().unwrap_or(End::Complete),
-            records: reader.records(),
-        }),
-        Err(e) => {
-            for (_, (_, path, _)) in writers {
-                let _ = std::fs::remove_file(path);
-            }
-            Err(e)
+        if let Some((w, partial, n)) = writers.get_mut(topic) {
+            w.write_record(cells(r.recv_ns, &r.sample))
+                .map_err(|e| io(partial.path())(std::io::Error::other(e)))?;
+            *n += 1;
         }
     }
+    let mut whole = Vec::new();
+    for (_, (mut w, partial, n)) in writers {
+        w.flush().map_err(io(partial.path()))?;
+        whole.push((partial, n));
+    }
+    let mut files = Vec::new();
+    for (partial, n) in whole {
+        let done = partial.path().to_path_buf();
+        partial.commit()?;
+        files.push((done, n));
+    }
+    Ok(Exported {
+        files,
+        end: reader.end().cloned().unwrap_or(End::Complete),
+        records: reader.records(),
+    })
 }

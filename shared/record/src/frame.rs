@@ -34,6 +34,9 @@ pub enum RecordError {
         /// Why.
         reason: String,
     },
+    /// The output path is unsafe or unusable.
+    #[error(transparent)]
+    Out(#[from] slosh_outfile::OutError),
 }
 
 fn config() -> bincode::config::Configuration {
@@ -59,13 +62,17 @@ pub struct Writer {
 }
 
 impl Writer {
-    /// Create (or replace) the log at `path` and write its header.
+    /// Create (or replace) the log at `path` and write its header. The log
+    /// is visible there while it grows (a crash keeps it up to its last
+    /// chunk); whatever was at `path`, a link included, is replaced, never
+    /// written through.
     pub fn create(path: &Path, header: &Header) -> Result<Self, RecordError> {
-        let io = |source| RecordError::Io {
-            path: path.to_path_buf(),
-            source,
-        };
-        let file = File::create(path).map_err(io)?;
+        let file = slosh_outfile::create_fresh(path).map_err(RecordError::from)?;
+        Self::start(file, path, header)
+    }
+
+    /// Write the header to `file`, the log called `path`.
+    fn start(file: File, path: &Path, header: &Header) -> Result<Self, RecordError> {
         let mut w = Self {
             file,
             path: path.to_path_buf(),
@@ -129,29 +136,28 @@ impl Writer {
     }
 }
 
-/// Write a whole log at `path`: as `path.partial`, filled by `fill`,
-/// synced, then renamed; on any error the partial file is removed, so a
-/// failed write leaves nothing behind. Returns (records, bytes).
+/// Write a whole log at `path`: into a new temporary file beside it,
+/// filled by `fill`, synced, then renamed over `path`; on any error the
+/// temporary file is removed, so a failed write leaves nothing behind.
+/// Returns (records, bytes).
 pub fn write_log(
     path: &Path,
     header: &Header,
     fill: impl FnOnce(&mut Writer) -> Result<(), RecordError>,
 ) -> Result<(u64, u64), RecordError> {
-    let partial = PathBuf::from(format!("{}.partial", path.display()));
-    let result = (|| {
-        let mut w = Writer::create(&partial, header)?;
-        fill(&mut w)?;
-        let done = w.finish()?;
-        std::fs::rename(&partial, path).map_err(|source| RecordError::Io {
+    let partial = slosh_outfile::Partial::create(path).map_err(RecordError::from)?;
+    let file = partial
+        .file()
+        .try_clone()
+        .map_err(|source| RecordError::Io {
             path: path.to_path_buf(),
             source,
         })?;
-        Ok(done)
-    })();
-    if result.is_err() {
-        let _ = std::fs::remove_file(&partial);
-    }
-    result
+    let mut w = Writer::start(file, path, header)?;
+    fill(&mut w)?;
+    let done = w.finish()?;
+    partial.commit().map_err(RecordError::from)?;
+    Ok(done)
 }
 
 /// How reading a log ended.

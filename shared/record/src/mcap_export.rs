@@ -4,7 +4,7 @@
 //! as the topic's CSV ([`crate::CSV_FILES`]): one definition for both.
 
 use std::collections::BTreeMap;
-use std::io::BufWriter;
+use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
 use serde_json::{json, Map, Value};
@@ -57,10 +57,10 @@ fn message(topic: &str, cells: &[String]) -> Value {
     Value::Object(m)
 }
 
-/// Write every record of `reader` to the MCAP file `path` (as
-/// `path.partial`, renamed when complete).
+/// Write every record of `reader` to the MCAP file `path` (into a new
+/// file beside it, renamed over `path` when complete).
 pub fn export_mcap(reader: Reader, path: &Path) -> Result<Exported, RecordError> {
-    let partial = PathBuf::from(format!("{}.partial", path.display()));
+    let partial = slosh_outfile::Partial::create(path)?;
     let fail = |reason: String| RecordError::Format {
         path: path.to_path_buf(),
         reason,
@@ -71,9 +71,9 @@ pub fn export_mcap(reader: Reader, path: &Path) -> Result<Exported, RecordError>
     };
     let mut reader = reader;
     let header = reader.header().clone();
-    let result = (|| {
-        let file = std::fs::File::create(&partial).map_err(io)?;
-        let mut w = mcap::Writer::new(BufWriter::new(file)).map_err(|e| fail(e.to_string()))?;
+    let result: Result<Vec<(PathBuf, u64)>, RecordError> = (|| {
+        let mut w =
+            mcap::Writer::new(BufWriter::new(partial.file())).map_err(|e| fail(e.to_string()))?;
         let mut meta = BTreeMap::new();
         meta.insert("run".to_string(), header.run.clone());
         meta.insert("mode".to_string(), header.mode.clone());
@@ -120,22 +120,18 @@ pub fn export_mcap(reader: Reader, path: &Path) -> Result<Exported, RecordError>
             *n += 1;
         }
         w.finish().map_err(|e| fail(e.to_string()))?;
-        drop(w);
-        std::fs::rename(&partial, path).map_err(io)?;
+        w.into_inner().flush().map_err(io)?;
         Ok(channels
             .iter()
             .map(|(t, (_, _, n))| (PathBuf::from(format!("/{t}")), *n))
             .collect())
     })();
-    match result {
-        Ok(files) => Ok(Exported {
-            files,
-            end: reader.end().cloned().unwrap_or(End::Complete),
-            records: reader.records(),
-        }),
-        Err(e) => {
-            let _ = std::fs::remove_file(&partial);
-            Err(e)
-        }
-    }
+    // On an error the partial file is dropped, and so removed.
+    let files = result?;
+    partial.commit()?;
+    Ok(Exported {
+        files,
+        end: reader.end().cloned().unwrap_or(End::Complete),
+        records: reader.records(),
+    })
 }

@@ -1,6 +1,9 @@
 //! `export_mcap`: one message per recorded sample on one channel per topic,
 //! JSON messages that match their JSON schemas, read back by the mcap
-//! crate's reader and by Python's `mcap` package (.ci/run installs it).
+//! crate's reader and by Python's `mcap` package (found or installed by
+//! common/python.rs).
+
+mod common;
 
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -100,14 +103,14 @@ fn every_sample_is_one_message_that_matches_its_schema() {
 
     // The independent reader: Python's mcap package.
     let script = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/read_mcap.py");
-    let o = std::process::Command::new("python3")
+    let o = std::process::Command::new(common::python::python_with_mcap())
         .arg(script)
         .arg(&out)
         .output()
         .expect("python3");
     assert!(
         o.status.success(),
-        "python mcap reader: {} (pip install mcap)",
+        "python mcap reader: {}",
         String::from_utf8_lossy(&o.stderr)
     );
     let py: BTreeMap<String, usize> = serde_json::from_slice(&o.stdout).unwrap();

@@ -124,8 +124,7 @@ pub fn run(a: Args) -> Result<(), CliError> {
             .iter()
             .map(|(n, p)| (n.as_str(), p.as_slice()))
             .collect();
-        std::fs::create_dir_all(&a.out)
-            .map_err(|e| CliError::Failed(format!("{}: {e}", a.out.display())))?;
+        slosh_outfile::prepare_dir(&a.out).map_err(|e| CliError::Input(format!("--out {e}")))?;
         files.extend(
             hgrm_percentiles(&a.out.join("latency"), "Latency by percentile", &curves)
                 .map_err(plot_error)?,

@@ -197,10 +197,6 @@ fn write_replay_log(
     header: Header,
     r: &Replayed,
 ) -> Result<(), CliError> {
-    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir)
-            .map_err(|e| CliError::Input(format!("--out: {}: {e}", dir.display())))?;
-    }
     let mut commands: BTreeMap<u64, Vec<&Command>> = BTreeMap::new();
     for c in &r.commands {
         commands.entry(c.seq).or_default().push(c);

@@ -137,8 +137,9 @@ pub fn run(a: Args) -> Result<(), CliError> {
         }
     }
     let logs = a.out.join("logs");
-    std::fs::create_dir_all(&logs)
-        .map_err(|e| CliError::Input(format!("--out {}: {e}", a.out.display())))?;
+    slosh_outfile::prepare_dir(&a.out)
+        .and_then(|()| slosh_outfile::prepare_dir(&logs))
+        .map_err(|e| CliError::Input(format!("--out {e}")))?;
     let total = 1 + TABLES.iter().map(|t| t.runs.len() as u64).sum::<u64>();
     let bar = crate::cmd::progress::bar(total, "runs", a.json);
     let path = |p: &Path| p.display().to_string();
@@ -210,7 +211,7 @@ pub fn run(a: Args) -> Result<(), CliError> {
     });
     let write = |name: &str, text: &str| {
         let p = a.out.join(name);
-        std::fs::write(&p, text).map_err(|e| CliError::Failed(format!("{}: {e}", p.display())))
+        slosh_outfile::write(&p, text.as_bytes()).map_err(|e| CliError::Failed(e.to_string()))
     };
     let text = serde_json::to_string_pretty(&report).unwrap_or_default();
     write("report.json", &text)?;

@@ -70,10 +70,12 @@ pub fn run(mut a: Args) -> Result<(), CliError> {
         // Its directory is made like --out's; a path that cannot hold a
         // file is refused before anything starts.
         let dir = f.parent().filter(|d| !d.as_os_str().is_empty());
-        let made = dir.map_or(Ok(()), std::fs::create_dir_all);
-        if f.is_dir() || made.is_err() {
+        if let Some(d) = dir {
+            slosh_outfile::prepare_dir(d).map_err(|e| CliError::Input(format!("--record {e}")))?;
+        }
+        if f.is_dir() {
             return Err(CliError::Input(format!(
-                "--record {}: not a file in a directory that can be made",
+                "--record {}: a directory, not a file",
                 f.display()
             )));
         }
@@ -124,8 +126,8 @@ pub fn run(mut a: Args) -> Result<(), CliError> {
         .unwrap_or_else(|| Path::new("runs").join(run.as_str()));
     // Owner-only from here on: runs/<run> and everything in it.
     slosh_node::process::owner_only();
-    std::fs::create_dir_all(&out)
-        .map_err(|e| CliError::Input(format!("{}: {e}", out.display())))?;
+    let flag = if a.out.is_some() { "--out " } else { "" };
+    slosh_outfile::prepare_dir(&out).map_err(|e| CliError::Input(format!("{flag}{e}")))?;
     if a.record.is_none() && (a.record_in_out || a.plot.is_some()) {
         a.record = Some(out.join("flight.slog"));
     }

@@ -324,8 +324,7 @@ pub fn run(a: Args) -> Result<(), CliError> {
         .clone()
         .or_else(|| a.plot.as_ref().map(|d| d.join(format!("{}.slog", s.name))));
     if let Some(dir) = &a.plot {
-        std::fs::create_dir_all(dir)
-            .map_err(|e| CliError::Input(format!("--plot {}: {e}", dir.display())))?;
+        slosh_outfile::prepare_dir(dir).map_err(|e| CliError::Input(format!("--plot {e}")))?;
     }
     if let Some(file) = &record {
         let run = crate::cmd::sim_log::SimRun {

@@ -60,7 +60,7 @@ pub struct Args {
     /// Directory for the statistics (default runs/<run>).
     #[arg(long)]
     pub out: Option<PathBuf>,
-    /// Launch profile TOML (placement, fifo, mlockall, spin_us; see
+    /// Launch profile TOML (placement, fifo, mlockall, spin_us, bridge; see
     /// deploy/profiles/): instead of --affinity, --fifo, --no-mlock, --spin-us.
     #[arg(long, conflicts_with_all = ["affinity", "fifo", "no_mlock", "spin_us"])]
     pub profile: Option<PathBuf>,
@@ -87,6 +87,10 @@ pub struct Args {
     /// A profile's `recorder = true`: record to <out>/flight.slog.
     #[arg(skip)]
     pub record_in_out: bool,
+    /// A profile's `[bridge] kind`: what drives the axes (the simulation
+    /// unless a profile says otherwise).
+    #[arg(skip)]
+    pub bridge: slosh_bridge::BridgeKind,
     /// Serve the live view from the recorder process: Foxglove WebSocket on
     /// ADDR (default 127.0.0.1:8765; 0.0.0.0:8765 for the rig's network),
     /// 50 Hz: container path and errors, η̄ and its limit, u, vetoes, latency.

@@ -1,8 +1,8 @@
 //! Launch profiles (`slosh run --profile FILE`): how the stack is laid out
 //! on a machine, kept apart from the scenario (what is moved): which CPU
 //! each process runs on, the chain's SCHED_FIFO priority, whether the
-//! real-time processes lock their memory, the plant's final spin, and
-//! whether the flight recorder runs.
+//! real-time processes lock their memory, the plant's final spin, whether
+//! the flight recorder runs, and what drives the axes (`[bridge]`).
 //! `deploy/profiles/` holds one for a 2-core rig computer and one for 4
 //! cores with an isolated core. The loop rate is the scenario's.
 
@@ -10,6 +10,7 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 use serde::Deserialize;
+use slosh_bridge::BridgeKind;
 
 use super::args::{parse_affinity, Args};
 use crate::CliError;
@@ -30,12 +31,25 @@ pub struct Profile {
     /// Start the flight recorder: the log goes to `<out>/flight.slog`
     /// unless `--record FILE` names another.
     pub recorder: Option<bool>,
+    /// What drives the axes.
+    pub bridge: Option<BridgeSection>,
+    /// `bridge.kind`, checked by `load`.
+    #[serde(skip)]
+    pub bridge_kind: BridgeKind,
+}
+
+/// `[bridge]`: the plant's servo bridge.
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BridgeSection {
+    /// `sim` (the nonlinear model).
+    pub kind: Option<String>,
 }
 
 impl Profile {
     /// Read and check a profile; errors as `path: field: reason`.
     pub fn load(path: &Path) -> Result<Self, CliError> {
-        let p: Profile =
+        let mut p: Profile =
             slosh_scenario::load_toml(path).map_err(|e| CliError::Input(e.to_string()))?;
         let bad = |field: &str, reason: String| {
             CliError::Input(format!("{}: {field}: {reason}", path.display()))
@@ -52,6 +66,9 @@ impl Profile {
                     format!("must be below the 1000 µs period, got {s}"),
                 ));
             }
+        }
+        if let Some(kind) = p.bridge.as_ref().and_then(|b| b.kind.as_deref()) {
+            p.bridge_kind = kind.parse().map_err(|why| bad("bridge.kind", why))?;
         }
         if let Some(pl) = &p.placement {
             parse_affinity(&affinity_of(pl)).map_err(|e| {
@@ -83,6 +100,7 @@ impl Profile {
         if let Some(r) = self.recorder {
             a.record_in_out = r;
         }
+        a.bridge = self.bridge_kind;
     }
 }
 

@@ -125,6 +125,8 @@ pub struct RunReport {
     pub safe_stop_from: Option<u64>,
     pub v_final: [f64; 2],
     pub x_final: Vec<f64>,
+    /// Which bridge drove the axes and how it ended.
+    pub bridge: slosh_bridge::BridgeStatus,
     pub health: Value,
     /// Whether every real-time process locked its memory, or why not.
     pub memory: BTreeMap<String, MemoryLock>,
@@ -326,6 +328,7 @@ pub fn report(
         safe_stop_from: plant.safe_stop_from,
         v_final: plant.v_final,
         x_final: plant.x_final.clone(),
+        bridge: plant.bridge,
         health: o.health.clone(),
         memory: memory_of(out, &plant, safety.as_ref(), &controllers),
         lmpc_solves: solver.map(|s| s.solves),

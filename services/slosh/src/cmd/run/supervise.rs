@@ -154,6 +154,8 @@ pub fn supervise(l: &Launch) -> Result<Outcome, CliError> {
         seed,
         "--spin-us".into(),
         a.spin_us.to_string(),
+        "--bridge".into(),
+        a.bridge.name().into(),
     ]);
     if a.plant_rows {
         plant_args.push("--record".into());

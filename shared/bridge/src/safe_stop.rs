@@ -1,67 +1,8 @@
-//! The servo bridge: what the plant process talks to. The simulated
-//! nonlinear model is the default backend; a real drive implements the same
-//! trait later.
-//!
-//! A real drive in acceleration mode gets u_k directly. In velocity mode it
-//! gets the integrated velocity set-point v_set(t_{k+1}) = v_set(t_k) + u_k·dt
-//! (per axis), sent at the start of the period, so the drive's own velocity
-//! loop reproduces the commanded acceleration over [t_k, t_{k+1}].
+//! The bridge's own safe stop, run when the safety filter falls silent
+//! (or, on a drive, at a soft limit): a ZV-shaped deceleration to rest,
+//! then a slow velocity hold.
 
-use slosh_control::{PlantSim, WhiteNoise};
-use slosh_model::{Input, State, Q4};
-
-/// The plant side of one cycle.
-pub trait ServoBridge {
-    /// Sample q = [x1, y1, x0, y0] at the start of the current period t_k.
-    fn measure(&mut self) -> Q4;
-    /// Apply u_k over [t_k, t_{k+1}] (k = the period just measured).
-    fn apply(&mut self, k: u64, u: Input);
-    /// The full state x_k if the backend knows it (the simulation does; a
-    /// real rig reports what its sensors give).
-    fn state(&self) -> State;
-    /// Container velocity [ẋ0, ẏ0] (m/s), for the bridge's own safe stop.
-    fn container_velocity(&self) -> [f64; 2];
-}
-
-/// The nonlinear model (2.19) integrated with the same RK4 sub-steps and the
-/// same seeded disturbance as `slosh sim`, so lockstep reproduces it.
-pub struct SimBridge {
-    plant: PlantSim,
-    noise: WhiteNoise,
-}
-
-impl SimBridge {
-    /// From the plant and disturbance stages of `sim::ClosedLoop`.
-    pub fn new(plant: PlantSim, noise: WhiteNoise) -> Self {
-        Self { plant, noise }
-    }
-}
-
-impl ServoBridge for SimBridge {
-    #[inline]
-    fn measure(&mut self) -> Q4 {
-        self.plant.measure()
-    }
-
-    #[inline]
-    fn apply(&mut self, k: u64, u: Input) {
-        // Same order as sim::ClosedLoop::cycle: d_k from the seeded noise,
-        // then the RK4 sub-steps through the actuator saturation.
-        let d = self.noise.sample(k);
-        self.plant.step(u, d);
-    }
-
-    #[inline]
-    fn state(&self) -> State {
-        self.plant.state()
-    }
-
-    #[inline]
-    fn container_velocity(&self) -> [f64; 2] {
-        let x = self.plant.state();
-        [x[6], x[7]]
-    }
-}
+use slosh_model::Input;
 
 /// The bridge's own safe stop when the safety filter is silent: a
 /// ZV-shaped constant deceleration to rest, per axis, then a slow velocity

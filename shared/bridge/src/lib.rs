@@ -1,0 +1,259 @@
+//! The servo bridge: the plant side of the loop, as a library seam (the
+//! model is ros2_control's hardware interface). The plant process drives
+//! one [`Bridge`] through its lifecycle:
+//!
+//! 1. [`Bridge::prepare`], off the real-time path: open and check the
+//!    device, configure it (a drive: identity, PDO mapping, operation mode);
+//! 2. [`Bridge::enable`]: power the axis, holding zero velocity;
+//! 3. each cycle [`Bridge::measure`] q_k at the start of the period, then
+//!    [`Bridge::apply`] u_k over [t_k, t_{k+1}];
+//! 4. [`Bridge::disable`] at the end, on every exit path (also when the
+//!    bridge is dropped after an error).
+//!
+//! A fault (a drive fault with its code, lost process data, a soft limit) is
+//! latched by the implementation and never reset by it; the plant reads it
+//! each cycle and brakes with its own [`safe_stop`].
+//!
+//! A drive in velocity mode gets the integrated set-point
+//! v_set(t_{k+1}) = v_set(t_k) + u_k·dt per axis, sent at the start of the
+//! period, so its own velocity loop reproduces the commanded acceleration
+//! over [t_k, t_{k+1}].
+
+pub mod safe_stop;
+mod sim;
+
+use serde::{Deserialize, Serialize};
+use slosh_model::{Input, State, Q4};
+
+pub use safe_stop::{Latched, SafeStop, HOLD_TAU};
+pub use sim::SimBridge;
+
+/// Which implementation drives the axis (`[bridge] kind` of a launch
+/// profile).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum BridgeKind {
+    /// The nonlinear model (2.19), simulated in the plant process.
+    #[default]
+    Sim,
+}
+
+impl BridgeKind {
+    /// Its name in profiles, flags and reports.
+    pub fn name(self) -> &'static str {
+        match self {
+            BridgeKind::Sim => "sim",
+        }
+    }
+}
+
+impl std::str::FromStr for BridgeKind {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "sim" => Ok(BridgeKind::Sim),
+            "ethercat" => Err(
+                "\"ethercat\": the EtherCAT CiA 402 bridge is not in this build yet; use \"sim\""
+                    .into(),
+            ),
+            other => Err(format!("\"{other}\": not a bridge (sim)")),
+        }
+    }
+}
+
+/// Where the liquid's coordinates [x1, y1] of q come from: a drive's
+/// encoders measure the container only.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LiquidSource {
+    /// The simulated plant's own state.
+    Simulated,
+}
+
+/// Where a bridge is in its lifecycle.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Phase {
+    /// Made, nothing opened.
+    Created,
+    /// Opened and configured, the axis not powered.
+    Prepared,
+    /// Powered, following the inputs.
+    Enabled,
+    /// Powered down after running.
+    Disabled,
+}
+
+/// What a latched fault is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FaultKind {
+    /// The drive reported a fault (its error code in [`Fault::code`]).
+    Drive,
+    /// Process data lost for too many cycles in a row.
+    ProcessData,
+    /// The container left its soft travel limits.
+    TravelLimit,
+}
+
+/// A fault the bridge latched: it stays until the operator resets the
+/// device, never reset by the bridge.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Fault {
+    /// What.
+    pub kind: FaultKind,
+    /// The device's code (0 where it has none).
+    pub code: u32,
+    /// Cycle it was latched at.
+    pub cycle: u64,
+}
+
+/// A bridge that cannot be prepared or enabled.
+#[derive(Debug, thiserror::Error)]
+pub enum BridgeError {
+    /// The configuration cannot work (exit 2).
+    #[error("{0}")]
+    Config(String),
+    /// The device refused or is not the expected one (exit 1).
+    #[error("{0}")]
+    Device(String),
+}
+
+/// One implementation: a simulation or a drive. Called only through
+/// [`Bridge`], which keeps the lifecycle's order.
+pub trait ServoBridge: Send {
+    /// Which implementation this is.
+    fn kind(&self) -> BridgeKind;
+    /// Where q's liquid coordinates come from.
+    fn liquid(&self) -> LiquidSource;
+    /// Open and configure, off the real-time path.
+    fn prepare(&mut self) -> Result<(), BridgeError>;
+    /// Power the axis, holding zero velocity.
+    fn enable(&mut self) -> Result<(), BridgeError>;
+    /// Sample q = [x1, y1, x0, y0] at the start of the current period t_k.
+    fn measure(&mut self) -> Q4;
+    /// Apply u_k over [t_k, t_{k+1}] (k = the period just measured).
+    fn apply(&mut self, k: u64, u: Input);
+    /// The full state x_k as far as the bridge knows it (the simulation
+    /// knows it; a drive reports its encoders and the liquid's source).
+    fn state(&self) -> State;
+    /// Container velocity [ẋ0, ẏ0] (m/s), for the safe stop.
+    fn container_velocity(&self) -> [f64; 2];
+    /// The latched fault, if any.
+    fn fault(&self) -> Option<Fault>;
+    /// Power the axis down.
+    fn disable(&mut self);
+}
+
+/// A bridge's state for the run's report.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct BridgeStatus {
+    /// Which implementation ran.
+    pub kind: BridgeKind,
+    /// Where it ended in its lifecycle.
+    pub phase: Phase,
+    /// Its latched fault.
+    pub fault: Option<Fault>,
+    /// Where the liquid's coordinates came from.
+    pub liquid: LiquidSource,
+}
+
+/// An implementation behind its lifecycle: prepare, enable, cycle,
+/// disable, each in order; disabled when dropped.
+pub struct Bridge {
+    inner: Box<dyn ServoBridge>,
+    phase: Phase,
+}
+
+impl Bridge {
+    /// Wrap an implementation, not yet prepared.
+    pub fn new(inner: Box<dyn ServoBridge>) -> Self {
+        Self {
+            inner,
+            phase: Phase::Created,
+        }
+    }
+
+    fn step(&mut self, from: Phase, to: Phase, what: &str) -> Result<(), BridgeError> {
+        if self.phase != from {
+            return Err(BridgeError::Config(format!(
+                "{} bridge: {what} when {:?}, not {from:?}",
+                self.inner.kind().name(),
+                self.phase
+            )));
+        }
+        self.phase = to;
+        Ok(())
+    }
+
+    /// Open and configure (from Created).
+    pub fn prepare(&mut self) -> Result<(), BridgeError> {
+        self.inner.prepare()?;
+        self.step(Phase::Created, Phase::Prepared, "prepare")
+    }
+
+    /// Power the axis (from Prepared).
+    pub fn enable(&mut self) -> Result<(), BridgeError> {
+        if self.phase == Phase::Prepared {
+            self.inner.enable()?;
+        }
+        self.step(Phase::Prepared, Phase::Enabled, "enable")
+    }
+
+    /// q_k.
+    #[inline]
+    pub fn measure(&mut self) -> Q4 {
+        self.inner.measure()
+    }
+
+    /// Apply u_k; ignored unless enabled (a disabled axis holds still).
+    #[inline]
+    pub fn apply(&mut self, k: u64, u: Input) {
+        if self.phase == Phase::Enabled {
+            self.inner.apply(k, u);
+        }
+    }
+
+    /// x_k as far as known.
+    #[inline]
+    pub fn state(&self) -> State {
+        self.inner.state()
+    }
+
+    /// [ẋ0, ẏ0].
+    #[inline]
+    pub fn container_velocity(&self) -> [f64; 2] {
+        self.inner.container_velocity()
+    }
+
+    /// The latched fault.
+    #[inline]
+    pub fn fault(&self) -> Option<Fault> {
+        self.inner.fault()
+    }
+
+    /// Power down (once, from Enabled; otherwise nothing to do).
+    pub fn disable(&mut self) {
+        if self.phase == Phase::Enabled {
+            self.inner.disable();
+            self.phase = Phase::Disabled;
+        }
+    }
+
+    /// For the report.
+    pub fn status(&self) -> BridgeStatus {
+        BridgeStatus {
+            kind: self.inner.kind(),
+            phase: self.phase,
+            fault: self.inner.fault(),
+            liquid: self.inner.liquid(),
+        }
+    }
+}
+
+impl Drop for Bridge {
+    fn drop(&mut self) {
+        self.disable();
+    }
+}

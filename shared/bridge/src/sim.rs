@@ -1,0 +1,69 @@
+//! The simulated axis: the nonlinear model (2.19) integrated with the same
+//! RK4 sub-steps and the same seeded disturbance as `slosh sim`, so
+//! lockstep reproduces it.
+
+use slosh_control::{PlantSim, WhiteNoise};
+use slosh_model::{Input, State, Q4};
+
+use crate::{BridgeError, BridgeKind, Fault, LiquidSource, ServoBridge};
+
+/// The simulation behind the bridge interface.
+pub struct SimBridge {
+    plant: PlantSim,
+    noise: WhiteNoise,
+}
+
+impl SimBridge {
+    /// From the plant and disturbance stages of `sim::ClosedLoop`.
+    pub fn new(plant: PlantSim, noise: WhiteNoise) -> Self {
+        Self { plant, noise }
+    }
+}
+
+impl ServoBridge for SimBridge {
+    fn kind(&self) -> BridgeKind {
+        BridgeKind::Sim
+    }
+
+    fn liquid(&self) -> LiquidSource {
+        LiquidSource::Simulated
+    }
+
+    fn prepare(&mut self) -> Result<(), BridgeError> {
+        Ok(())
+    }
+
+    fn enable(&mut self) -> Result<(), BridgeError> {
+        Ok(())
+    }
+
+    #[inline]
+    fn measure(&mut self) -> Q4 {
+        self.plant.measure()
+    }
+
+    #[inline]
+    fn apply(&mut self, k: u64, u: Input) {
+        // Same order as sim::ClosedLoop::cycle: d_k from the seeded noise,
+        // then the RK4 sub-steps through the actuator saturation.
+        let d = self.noise.sample(k);
+        self.plant.step(u, d);
+    }
+
+    #[inline]
+    fn state(&self) -> State {
+        self.plant.state()
+    }
+
+    #[inline]
+    fn container_velocity(&self) -> [f64; 2] {
+        let x = self.plant.state();
+        [x[6], x[7]]
+    }
+
+    fn fault(&self) -> Option<Fault> {
+        None
+    }
+
+    fn disable(&mut self) {}
+}
