@@ -367,6 +367,8 @@ mod tests {
     #[test]
     fn a_report_reads_back_as_written_even_with_nan() {
         let dir = std::env::temp_dir().join(format!("slosh-report-{}", std::process::id()));
+        // A report goes into a directory the process prepared (out_dir).
+        slosh_outfile::prepare_dir(&dir).unwrap();
         let r = ControllerReport {
             header: Header::this("controller"),
             memory: MemoryLock::from_outcome(&Err("mlockall: EPERM".into())),

@@ -114,8 +114,11 @@ pub struct Plan {
     /// approximate model, before the true-η̄ guard (equal to `t_f` when the
     /// guard did not act).
     pub t_f_nominal: Option<f64>,
-    /// η̄max actually planned with divided by the scenario's (1: unguarded).
+    /// η̄max actually planned with divided by the plan's limit (1: unguarded).
     pub eta_guard: f64,
+    /// Minimum time only: the η̄ bound the plan was made for (m),
+    /// `limits.eta_max·(1 − planner.eta_margin)·eta_guard`.
+    pub eta_planned_for: Option<f64>,
     /// Peak true η̄ with u_r applied open loop to the nonlinear plant (2.19)
     /// from rest, over [0, t_f + 2 s] (m).
     pub max_eta_true: f64,
@@ -247,6 +250,7 @@ pub fn plan_scenario_with(s: &Scenario, opts: &timeopt::ToOptions) -> Result<Pla
     let goal = [s.goal.x, s.goal.y];
     let mut t_f_nominal = None;
     let mut eta_guard = 1.0;
+    let mut eta_planned_for = None;
     let mut stages = Vec::new();
     // The true-η̄ guard's last open-loop run is of the returned plan: the
     // check below reuses its peak instead of running it again.
@@ -290,7 +294,7 @@ pub fn plan_scenario_with(s: &Scenario, opts: &timeopt::ToOptions) -> Result<Pla
                     if opts.guard_true_eta {
                         // The plan meets η̄max on the approximate model (2.38); the
                         // neglected d1 (O(ε³)) can push the true η̄ just over it.
-                        let lim = s.limits.eta_max * (1.0 - GUARD_MARGIN);
+                        let lim = prob.eta_max * (1.0 - GUARD_MARGIN);
                         for _ in 0..6 {
                             let peak = sim::peak_eta(&params, &sol.trajectory, 2.0)?;
                             true_peak = Some(peak);
@@ -300,7 +304,7 @@ pub fn plan_scenario_with(s: &Scenario, opts: &timeopt::ToOptions) -> Result<Pla
                             true_peak = None;
                             eta_guard *= lim / peak * (1.0 - GUARD_MARGIN);
                             let mut p2 = prob.clone();
-                            p2.eta_max = s.limits.eta_max * eta_guard;
+                            p2.eta_max = prob.eta_max * eta_guard;
                             p2.options.certify = false;
                             sol = timeopt::min_time_warm(&p2, &sol.warm)?;
                             solves += sol.solves;
@@ -309,6 +313,7 @@ pub fn plan_scenario_with(s: &Scenario, opts: &timeopt::ToOptions) -> Result<Pla
                             guard.socp_ms += sol.socp_ms;
                         }
                     }
+                    eta_planned_for = Some(prob.eta_max * eta_guard);
                     guard.ms = t_stage.elapsed().as_secs_f64() * 1e3;
                     stages.push(guard);
                     (sol.trajectory, "time-optimal", prob.segments, solves)
@@ -351,6 +356,7 @@ pub fn plan_scenario_with(s: &Scenario, opts: &timeopt::ToOptions) -> Result<Pla
         socp_solves: solves,
         t_f_nominal,
         eta_guard,
+        eta_planned_for,
         max_eta_true,
         stages,
     })

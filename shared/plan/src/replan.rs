@@ -310,6 +310,7 @@ fn replan_from(
         socp_solves: sol.solves,
         t_f_nominal: Some(sol.t_f),
         eta_guard: 1.0,
+        eta_planned_for: Some(prob.eta_max),
         // The open-loop true-η̄ check starts from rest; a replan does not.
         max_eta_true: f64::NAN,
         stages: vec![search],

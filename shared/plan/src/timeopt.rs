@@ -216,7 +216,8 @@ impl ToProblem {
             segments: n,
             u_max: s.limits.u_max,
             v_max: s.limits.v_max,
-            eta_max: em,
+            // The closed loop's room (planner.eta_margin).
+            eta_max: em * (1.0 - s.planner.eta_margin),
             obstacles: s
                 .obstacles
                 .iter()

@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """An independent reader of `slosh export --mcap` (Python's mcap package):
 prints {"topic": count, ...} and checks every message against its schema's
-properties. Used by tests/mcap.rs; exits 1 with a reason on a bad file."""
+properties. Used by tests/suite/mcap.rs; exits 1 with a reason on a bad file."""
 import json
 import sys
 

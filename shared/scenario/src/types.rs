@@ -292,6 +292,11 @@ pub struct Planner {
     pub r: usize,
     /// Safety margin added to the container radius when inflating obstacles (m).
     pub margin: f64,
+    /// Share of `limits.eta_max` a minimum-time plan leaves to the closed
+    /// loop: the plan rides η̄max·(1 − eta_margin), so the tracking error's
+    /// own sloshing does not meet the safety filter at every cycle (0 plans
+    /// the thesis' stated problem, at η̄max itself).
+    pub eta_margin: f64,
     /// Accept a plan that breaks a limit (an experiment that relies on the
     /// closed loop, e.g. the CBF, to keep it): no exit 3 for the plan, and
     /// `slosh run` runs it.
@@ -312,6 +317,7 @@ impl Default for Planner {
             t_f: None,
             r: 3,
             margin: 0.05,
+            eta_margin: 0.1,
             allow_infeasible: false,
             replan_lead_s: 1.0,
             line_flat_output: LineFlatOutput::Auto,

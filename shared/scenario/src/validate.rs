@@ -278,6 +278,15 @@ pub(crate) fn validate_rest(s: &Scenario, _p: &slosh_model::Params) -> Result<()
         return Err(bad("planner.r", format!("must be >= 1, got {}", pl.r)));
     }
     non_negative("planner.margin", pl.margin)?;
+    if !(0.0..0.9).contains(&pl.eta_margin) {
+        return Err(bad(
+            "planner.eta_margin",
+            format!(
+                "must be in [0, 0.9) (a share of limits.eta_max), got {}",
+                pl.eta_margin
+            ),
+        ));
+    }
     positive("planner.replan_lead_s", pl.replan_lead_s)?;
 
     // Obstacles must be well-formed before anything is tested against them.

@@ -314,6 +314,13 @@ fn planner_settings() {
     check(&with("[planner]\nt_f = 0.0"), "planner.t_f", "> 0");
     check(&with("[planner]\nr = 0"), "planner.r", ">= 1");
     check(&with("[planner]\nmargin = -0.01"), "planner.margin", ">= 0");
+    for bad in ["-0.1", "0.9", "nan"] {
+        check(
+            &with(&format!("[planner]\neta_margin = {bad}")),
+            "planner.eta_margin",
+            "must be in [0, 0.9)",
+        );
+    }
     check(
         &with("[planner]\nmethod = \"rest-to-rest\""),
         "planner.t_f",

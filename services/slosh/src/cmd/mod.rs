@@ -12,6 +12,7 @@ pub mod replay;
 pub mod report;
 pub mod retarget;
 pub mod run;
+pub mod seconds;
 pub mod sim;
 pub mod sim_log;
 pub mod simulate_input;

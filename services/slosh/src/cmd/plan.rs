@@ -47,8 +47,11 @@ struct Report<'a> {
     max_abs_v: [f64; 2],
     /// Optimum T of the stated problem on the approximate model (time-optimal only).
     t_f_nominal: Option<f64>,
-    /// η̄max planned with / scenario η̄max (< 1 when the true-η̄ guard acted).
+    /// η̄max planned with / the plan's limit (< 1 when the true-η̄ guard acted).
     eta_guard: f64,
+    /// Minimum time: the η̄ bound planned for (m), eta_max less
+    /// planner.eta_margin (the closed loop's room), times eta_guard.
+    eta_planned_for: Option<f64>,
     /// Peak true η̄, u_r open loop through the nonlinear plant over [0, t_f + 2 s].
     max_eta_true: f64,
     /// eta_max − max_eta_true (m).
@@ -109,6 +112,7 @@ pub fn run(a: Args) -> Result<(), CliError> {
         max_abs_v: plan.peaks.v,
         t_f_nominal: plan.t_f_nominal,
         eta_guard: plan.eta_guard,
+        eta_planned_for: plan.eta_planned_for,
         max_eta_true: plan.max_eta_true,
         true_eta_margin: s.limits.eta_max - plan.max_eta_true,
     };
@@ -159,6 +163,14 @@ pub fn run(a: Args) -> Result<(), CliError> {
         r.max_eta_planned * 1e3,
         r.eta_max * 1e3
     );
+    if let Some(e) = r.eta_planned_for {
+        let _ = writeln!(
+            o,
+            "  planned for      eta <= {:.4} mm (planner.eta_margin {} leaves the closed loop room)",
+            e * 1e3,
+            s.planner.eta_margin
+        );
+    }
     let _ = writeln!(
         o,
         "  max eta true     {:.4} mm (nonlinear plant, open loop; margin {:.4} mm)",

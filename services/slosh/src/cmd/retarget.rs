@@ -16,6 +16,7 @@ use slosh_scenario::Obstacle;
 use slosh_wire::{replan_kind, ReplanMsg, RunName, Stack, MAX_REPLAN_OBSTACLES};
 
 use super::run::RunLock;
+use super::seconds;
 use crate::CliError;
 
 /// Arguments of `slosh retarget`.
@@ -46,12 +47,9 @@ pub struct Args {
 /// Run `slosh retarget`.
 pub fn run(a: Args) -> Result<(), CliError> {
     let run = RunName::new(&a.run).map_err(|e| CliError::Input(format!("--run: {e}")))?;
-    for (flag, v) in [("--timeout", Some(a.timeout)), ("--lead", a.lead)] {
-        if let Some(v) = v.filter(|v| !(v.is_finite() && *v > 0.0)) {
-            return Err(CliError::Input(format!(
-                "{flag}: must be a positive number of seconds, got {v}"
-            )));
-        }
+    seconds::check("--timeout", a.timeout, seconds::MAX_TIMEOUT_S)?;
+    if let Some(lead) = a.lead {
+        seconds::check("--lead", lead, seconds::MAX_LEAD_S)?;
     }
     if a.obstacles.len() > MAX_REPLAN_OBSTACLES {
         return Err(CliError::Input(format!(

@@ -17,6 +17,7 @@ use slosh_node::clock::now_ns;
 use slosh_wire::{control_kind, status_state, Control, ProcessKind, RunName, Stack, Status};
 
 use super::run::{rundir, swap_gains_path, RunLock};
+use super::seconds;
 use crate::CliError;
 
 /// Arguments of `slosh swap`.
@@ -42,11 +43,9 @@ pub struct Args {
 /// Run `slosh swap`.
 pub fn run(a: Args) -> Result<(), CliError> {
     let run = RunName::new(&a.run).map_err(|e| CliError::Input(format!("--run: {e}")))?;
-    if !(a.timeout.is_finite() && a.timeout > 0.0) {
-        return Err(CliError::Input(format!(
-            "--timeout: must be a positive number of seconds, got {}",
-            a.timeout
-        )));
+    seconds::check("--timeout", a.timeout, seconds::MAX_TIMEOUT_S)?;
+    if let Some(g) = &a.gains {
+        check_swap_gains(g, a.to)?;
     }
     // No launcher holds the lock: none runs this name.
     if !RunLock::is_held(&run) {
@@ -55,12 +54,6 @@ pub fn run(a: Args) -> Result<(), CliError> {
             run.as_str(),
             run.as_str()
         )));
-    }
-    if let Some(g) = &a.gains {
-        let text = std::fs::read_to_string(g)
-            .map_err(|e| CliError::Input(format!("--gains {}: {e}", g.display())))?;
-        let _: slosh_scenario::Controllers = toml::from_str(&text)
-            .map_err(|e| CliError::Input(format!("--gains {}: {e}", g.display())))?;
     }
     let wire = |e: slosh_wire::WireError| CliError::Failed(e.to_string());
     let stack = Stack::join(&run, &format!("swap-{}", std::process::id())).map_err(wire)?;
@@ -186,4 +179,24 @@ pub fn run(a: Args) -> Result<(), CliError> {
         None => Ok(()),
         Some(why) => Err(CliError::Violated(why.into())),
     }
+}
+
+/// Build the new law with the file's gains, as `slosh run --gains` does, so
+/// a value the shadow would refuse (negative, NaN) is refused here with the
+/// field. The running scenario is not known to this tool: the law is built
+/// on Table 4.1's model, which only LQR/LMPC's Riccati step reads.
+fn check_swap_gains(path: &std::path::Path, law: Law) -> Result<(), CliError> {
+    let c = slosh_scenario::Controllers::load(path)
+        .map_err(|e| CliError::Input(format!("--gains {e}")))?;
+    let mut s = slosh_scenario::Scenario::from_toml(
+        "start = { x = 0.0, y = 0.0 }\ngoal = { x = 1.0, y = 0.0 }\n",
+        "(Table 4.1 defaults)",
+    )
+    .map_err(|e| CliError::Failed(e.to_string()))?;
+    s.controller = c;
+    let params =
+        slosh_model::Params::from_config(&s.model).map_err(|e| CliError::Failed(e.to_string()))?;
+    slosh_control::make_controller(law, &s, &params)
+        .map(drop)
+        .map_err(|e| CliError::Input(format!("--gains {}: {e}", path.display())))
 }

@@ -1,7 +1,7 @@
 //! Replanning from a moving state (src/replan.rs): sec43 retargeted at 3 s
 //! and 6 s, and with a rectangle added across the old path.
 
-mod common;
+use crate::common;
 
 use slosh_model::Reference;
 use slosh_plan::replan::{plan_retargets, replan, switch_time, Retarget};

@@ -1,7 +1,7 @@
 //! `.hgrm` files read back to the percentiles they were written from, and
 //! latency plots from histograms and from files.
 
-mod common;
+use crate::common;
 
 use common::{png_size, svg_text};
 use slosh_plot::{hgrm_percentiles, latency_percentiles, parse_hgrm, read_hgrm};

@@ -4,7 +4,7 @@
 
 #![allow(clippy::needless_range_loop)]
 
-mod common;
+use crate::common;
 
 use std::sync::OnceLock;
 
@@ -415,4 +415,27 @@ fn the_refined_1_ms_peak_is_the_10_us_sampled_peak() {
         assert!((peak / fine - 1.0).abs() < 1e-9, "{name}: {peak} vs {fine}");
         assert_eq!(p.max_eta_true, peak, "{name}: the plan reports this peak");
     }
+}
+
+#[test]
+fn the_closed_loop_margin_plans_below_eta_max_and_reports_its_bound() {
+    let thesis = &table41().1;
+    let s = common::shipped("table41.toml");
+    let p = plan_scenario(&s).unwrap();
+    let bound = p
+        .eta_planned_for
+        .expect("a minimum-time plan reports its bound");
+    let want = s.limits.eta_max * (1.0 - s.planner.eta_margin) * p.eta_guard;
+    assert!((bound - want).abs() < 1e-15, "{bound} vs {want}");
+    assert!(
+        p.max_eta_planned <= bound * (1.0 + 1e-9),
+        "{}",
+        p.max_eta_planned
+    );
+    assert!(p.max_eta_true <= bound * 1.01, "{}", p.max_eta_true);
+    assert_eq!(
+        thesis.eta_planned_for,
+        Some(s.limits.eta_max * thesis.eta_guard)
+    );
+    assert!(p.t_f > thesis.t_f, "{} vs {}", p.t_f, thesis.t_f);
 }

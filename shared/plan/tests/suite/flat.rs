@@ -1,6 +1,6 @@
 //! The flat map (2.39)-(2.43), (2.51)-(2.52) and the cubic inversion.
 
-mod common;
+use crate::common;
 
 use common::{assert_round_trip, lcg};
 

@@ -7,8 +7,17 @@ use slosh_plan::trajectory::KIND_SEGMENTS;
 use slosh_plan::{FlatModel, Trajectory};
 use slosh_scenario::Scenario;
 
-/// A scenario shipped in deploy/scenarios.
+/// A scenario shipped in deploy/scenarios, planned as the thesis states
+/// its problem: at η̄max itself, without the closed loop's room
+/// (`planner.eta_margin = 0`; the margin has its own test).
 pub fn scenario(name: &str) -> Scenario {
+    let mut s = shipped(name);
+    s.planner.eta_margin = 0.0;
+    s
+}
+
+/// A scenario shipped in deploy/scenarios, as shipped.
+pub fn shipped(name: &str) -> Scenario {
     let p = format!(
         "{}/../../deploy/scenarios/{name}",
         env!("CARGO_MANIFEST_DIR")

@@ -1,7 +1,7 @@
 //! Every figure from recorded runs: PNG and SVG, overlaid series in the
 //! legend, nothing half-written left behind.
 
-mod common;
+use crate::common;
 
 use common::*;
 use slosh_plot::{all_figures, open_loop_figures, PlotError, Scene, Series, FIGURES};

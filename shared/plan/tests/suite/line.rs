@@ -1,7 +1,7 @@
 //! The straight-line flat output (2.44)-(2.50): the map, and the plans that
 //! use it (src/line.rs).
 
-mod common;
+use crate::common;
 
 use common::{assert_round_trip, lcg};
 

@@ -1,7 +1,7 @@
 //! Reading runs: a log and its CSV export give the same series; replans
 //! take over the reference; missing inputs are named.
 
-mod common;
+use crate::common;
 
 use common::*;
 use slosh_model::Reference;

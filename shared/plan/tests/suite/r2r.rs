@@ -1,6 +1,6 @@
 //! Rest-to-rest polynomials (2.56)-(2.58) and the via-point path (2.59)-(2.61).
 
-mod common;
+use crate::common;
 
 use slosh_model::Reference;
 use slosh_plan::r2r::{r2r_coefficients, r2r_eval, via_cubic, via_eval};

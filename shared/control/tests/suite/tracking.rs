@@ -244,3 +244,43 @@ fn lmpc_input_box_is_3_29s_u_max_unless_widened() {
         res.indices.final_error
     );
 }
+
+/// Table 4.1's minimum-time plan under the default safety filter (the
+/// closed form): with the closed loop's room (`planner.eta_margin`, 10 %)
+/// every law arrives within 5 mm and keeps η̄ ≤ η̄max. Planned at η̄max
+/// itself (margin 0) the filter holds every law back and they end 23-136 mm
+/// off; that is the comparison this test keeps honest.
+#[test]
+fn every_controller_arrives_on_table41_under_the_default_filter() {
+    let s = scenario("table41.toml");
+    assert_eq!(s.planner.eta_margin, 0.1, "the shipped default");
+    let plan = plan_scenario(&s).unwrap();
+    let mut at_the_limit = s.clone();
+    at_the_limit.planner.eta_margin = 0.0;
+    let tight = plan_scenario(&at_the_limit).unwrap();
+    let cbf = Some(slosh_control::CbfForm::ClosedForm);
+    let mut worst_tight: f64 = 0.0;
+    for law in Law::ALL {
+        let i = run(&s, &*plan.trajectory, law, cbf, 1).unwrap().indices;
+        assert!(
+            i.final_error < 5e-3,
+            "{law}: final error {} m",
+            i.final_error
+        );
+        assert!(
+            i.max_eta <= s.limits.eta_max,
+            "{law}: max eta {}",
+            i.max_eta
+        );
+        let t = run(&at_the_limit, &*tight.trajectory, law, cbf, 1).unwrap();
+        worst_tight = worst_tight.max(t.indices.final_error);
+    }
+    assert!(worst_tight > 0.02, "at the limit: worst {worst_tight} m");
+    // The room costs a little time.
+    assert!(
+        plan.t_f > tight.t_f && plan.t_f < 1.06 * tight.t_f,
+        "{} vs {}",
+        plan.t_f,
+        tight.t_f
+    );
+}

@@ -205,3 +205,51 @@ fn bad_arguments_exit_2() {
     ]);
     assert_eq!(out.status.code(), Some(2));
 }
+
+#[test]
+fn control_plane_times_and_swap_gains_are_bounded_and_checked_before_anything() {
+    // None of these reaches the run (there is none): each is refused by
+    // its own check first, exit 2 with one line naming the flag.
+    let run = ["--run", "no-such-run"];
+    for (args, parts) in [
+        (
+            vec!["swap", "--to", "lqr", "--timeout", "1e300"],
+            vec!["--timeout: must be a number of seconds in (0, 3600], got 1e300"],
+        ),
+        (
+            vec!["retarget", "--goal", "1,1", "--timeout", "inf"],
+            vec!["--timeout", "got inf"],
+        ),
+        (
+            vec!["retarget", "--goal", "1,1", "--lead", "3600"],
+            vec!["--lead: must be a number of seconds in (0, 60], got 3600"],
+        ),
+        (
+            vec!["retarget", "--goal", "1,1", "--lead", "1e300"],
+            vec!["--lead", "got 1e300"],
+        ),
+    ] {
+        let mut all = args.clone();
+        all.extend(run);
+        let e = one_line_error(&slosh(&all), &parts);
+        assert!(e.len() < 120, "{e}");
+    }
+    let dir = tempfile::tempdir().unwrap();
+    for (law, text, field) in [
+        ("tsmc", "[tsmc]\nk1 = -1.0\n", "k1"),
+        ("smc", "[smc]\nlambda = [1.1, nan, 0.2, 0.2]\n", "lambda"),
+    ] {
+        let g = dir.path().join(format!("{law}.toml"));
+        std::fs::write(&g, text).unwrap();
+        let out = slosh(&[
+            "swap",
+            "--to",
+            law,
+            "--gains",
+            g.to_str().unwrap(),
+            "--run",
+            "no-such-run",
+        ]);
+        one_line_error(&out, &["--gains", &format!("{law}.toml"), field]);
+    }
+}

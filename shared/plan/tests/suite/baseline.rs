@@ -1,6 +1,6 @@
 //! Baselines (2-1-2, ZV, ZVD) and the Section 4.1 comparison.
 
-mod common;
+use crate::common;
 
 use slosh_plan::baseline::{shaper_impulses, Baseline, Profile212, Shaper};
 use slosh_plan::compare::section41;

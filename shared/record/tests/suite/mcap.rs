@@ -3,7 +3,7 @@
 //! crate's reader and by Python's `mcap` package (found or installed by
 //! common/python.rs).
 
-mod common;
+use crate::common;
 
 use std::collections::BTreeMap;
 use std::path::Path;
