@@ -197,3 +197,23 @@ pub fn create_fresh(path: &Path) -> Result<File, OutError> {
         .open(path)
         .map_err(|e| OutError::io(path, e))
 }
+
+/// Refuse an output path that names the input file (itself, or a link to
+/// it): writing it would replace what is being read.
+pub fn not_the_input(out: &Path, input: &Path) -> Result<(), OutError> {
+    let (Ok(o), Ok(i)) = (std::fs::metadata(out), std::fs::metadata(input)) else {
+        // Either is missing: nothing to overwrite (a missing input fails
+        // where it is read).
+        return Ok(());
+    };
+    if o.dev() == i.dev() && o.ino() == i.ino() {
+        return Err(OutError::new(
+            out,
+            format!(
+                "is the input {}: refusing to write over it",
+                input.display()
+            ),
+        ));
+    }
+    Ok(())
+}

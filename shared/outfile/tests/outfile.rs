@@ -127,3 +127,24 @@ fn a_new_file_follows_the_umask_not_tempfiles_0600() {
     };
     assert_eq!(std::fs::metadata(&f).unwrap().mode() & 0o777, 0o666 & !mask);
 }
+
+#[test]
+fn the_input_itself_or_a_link_to_it_is_refused_as_output() {
+    let t = tempfile::tempdir().unwrap();
+    let log = t.path().join("run.slog");
+    std::fs::write(&log, "log").unwrap();
+    let e = slosh_outfile::not_the_input(&log, &log)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("is the input"), "{e}");
+    let link = t.path().join("alias.slog");
+    symlink(&log, &link).unwrap();
+    assert!(slosh_outfile::not_the_input(&link, &log).is_err());
+    let hard = t.path().join("hard.slog");
+    std::fs::hard_link(&log, &hard).unwrap();
+    assert!(slosh_outfile::not_the_input(&hard, &log).is_err());
+    // Another file, or one not there yet, is fine.
+    slosh_outfile::not_the_input(&t.path().join("new.slog"), &log).unwrap();
+    std::fs::write(t.path().join("other"), "x").unwrap();
+    slosh_outfile::not_the_input(&t.path().join("other"), &log).unwrap();
+}

@@ -49,6 +49,10 @@ pub fn run(a: Args) -> Result<(), CliError> {
             "export: give --csv DIR and/or --mcap FILE".into(),
         ));
     }
+    if let Some(file) = &a.mcap {
+        slosh_outfile::not_the_input(file, &a.log)
+            .map_err(|e| CliError::Input(format!("--mcap {e}")))?;
+    }
     let header = open(&a)?.header().clone();
     let failed = |e: slosh_record::RecordError| CliError::Failed(e.to_string());
     let mut outputs = Vec::new();

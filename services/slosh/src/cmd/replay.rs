@@ -225,6 +225,10 @@ fn write_replay_log(
 
 /// Run `slosh replay`.
 pub fn run(a: Args) -> Result<(), CliError> {
+    if let Some(out) = &a.out {
+        slosh_outfile::not_the_input(out, &a.log)
+            .map_err(|e| CliError::Input(format!("--out {e}")))?;
+    }
     let log = Log::read(&a.log)?;
     let schedule = log.schedule(&a.log)?;
     if log.measurements.is_empty() {

@@ -253,3 +253,34 @@ fn control_plane_times_and_swap_gains_are_bounded_and_checked_before_anything() 
         one_line_error(&out, &["--gains", &format!("{law}.toml"), field]);
     }
 }
+
+#[test]
+fn replay_and_export_refuse_to_write_over_their_input() {
+    let dir = tempfile::tempdir().unwrap();
+    let log = dir.path().join("sim.slog");
+    let sec43 = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../deploy/scenarios/sec43.toml");
+    let o = slosh(&[
+        "sim",
+        sec43.to_str().unwrap(),
+        "--controller",
+        "tsmc",
+        "--record",
+        log.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let before = std::fs::read(&log).unwrap();
+    let l = log.to_str().unwrap();
+    one_line_error(
+        &slosh(&["replay", l, "--out", l]),
+        &["--out", "is the input"],
+    );
+    one_line_error(
+        &slosh(&["export", l, "--mcap", l]),
+        &["--mcap", "is the input"],
+    );
+    assert_eq!(
+        std::fs::read(&log).unwrap(),
+        before,
+        "the recording changed"
+    );
+}
