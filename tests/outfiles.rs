@@ -117,3 +117,26 @@ fn links_planted_at_every_output_file_are_replaced_not_followed() {
     assert!(records > 1000, "{records} records");
     let _ = std::fs::remove_dir_all(&cwd);
 }
+
+#[test]
+fn a_percentile_file_that_cannot_be_written_is_a_warning_and_the_run_completes() {
+    let _serial = serial();
+    let cwd = scratch("out-blocked");
+    let out = cwd.join("blocked");
+    std::fs::create_dir(&out).unwrap();
+    std::fs::set_permissions(&out, std::fs::Permissions::from_mode(0o700)).unwrap();
+    // A directory where the observer's percentile file goes: no rename
+    // can replace it.
+    std::fs::create_dir(out.join("eso_compute.hgrm")).unwrap();
+    let out_s = out.display().to_string();
+    let o = lockstep(&cwd, &run_name("outblocked"), &["--out", &out_s]);
+    let json = finished(&o, &[]).expect("the run's JSON");
+    assert!(json["cycles"].as_u64().unwrap() > 1000, "{json}");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.lines()
+            .any(|l| l.contains("percentile file not written") && l.contains("eso_compute.hgrm")),
+        "no warning naming the file: {err}"
+    );
+    let _ = std::fs::remove_dir_all(&cwd);
+}

@@ -249,9 +249,7 @@ fn run(args: Args) -> Result<(), ProcError> {
             plans: (&plans).into(),
         },
     )?;
-    compute
-        .write_hgrm(&out.join(format!("controller-{}_compute.hgrm", args.id)))
-        .ok();
+    compute.save_hgrm(&out.join(format!("controller-{}_compute.hgrm", args.id)));
     member.status(status_state::EXITED, cycles, last_seq.unwrap_or(0));
     Ok(())
 }

@@ -178,7 +178,7 @@ fn run(args: Args) -> Result<(), ProcError> {
     drop(g_meas);
     drop(g_ctl);
     let loop_allocations = slosh_node::alloc::allocations() - alloc0;
-    compute.write_hgrm(&out.join("eso_compute.hgrm")).ok();
+    compute.save_hgrm(&out.join("eso_compute.hgrm"));
     report::write(
         &out,
         report::file::ESO,

@@ -198,7 +198,7 @@ fn run(args: Args) -> Result<(), ProcError> {
     let loop_allocations = slosh_node::alloc::allocations() - alloc0;
     let result = fx.report(form, args.active, &locked, loop_allocations);
     report::write(&out, report::file::SAFETY, &result)?;
-    fx.compute.write_hgrm(&out.join("safety_compute.hgrm")).ok();
+    fx.compute.save_hgrm(&out.join("safety_compute.hgrm"));
     member.status(
         status_state::EXITED,
         fx.n.cycles,

@@ -142,6 +142,15 @@ impl Latency {
     pub fn write_hgrm(&self, path: &Path) -> Result<(), slosh_outfile::OutError> {
         slosh_outfile::write(path, self.hgrm().as_bytes())
     }
+
+    /// [`Latency::write_hgrm`] for a by-product percentile file: a failure
+    /// is a warning on stderr (the run's figures are in its JSON), never
+    /// silent.
+    pub fn save_hgrm(&self, path: &Path) {
+        if let Err(e) = self.write_hgrm(path) {
+            tracing::warn!("percentile file not written: {e}");
+        }
+    }
 }
 
 /// Percentiles of a latency histogram, µs.

@@ -208,7 +208,7 @@ pub fn report(
     let stack = stack + deadline_misses.saturating_sub(plant.miss_deadlines_ns.len() as u64);
     let canary_summary = o.canary.as_ref().map(|c| c.lateness.summary());
     if let Some(c) = &o.canary {
-        c.lateness.write_hgrm(&out.join("canary.hgrm")).ok();
+        c.lateness.save_hgrm(&out.join("canary.hgrm"));
         for e in &c.errors {
             tracing::warn!("placement of the canary not applied: {e}");
         }
