@@ -16,7 +16,7 @@ use slosh_control::Law;
 use slosh_node::clock::now_ns;
 use slosh_wire::{control_kind, status_state, Control, ProcessKind, RunName, Stack, Status};
 
-use super::run::{rundir, swap_gains_path, RunLock};
+use super::run::{check_gains, rundir, swap_gains_path, RunLock};
 use super::seconds;
 use crate::CliError;
 
@@ -45,7 +45,7 @@ pub fn run(a: Args) -> Result<(), CliError> {
     let run = RunName::new(&a.run).map_err(|e| CliError::Input(format!("--run: {e}")))?;
     seconds::check("--timeout", a.timeout, seconds::MAX_TIMEOUT_S)?;
     if let Some(g) = &a.gains {
-        check_swap_gains(g, a.to)?;
+        check_swap_gains(g)?;
     }
     // No launcher holds the lock: none runs this name.
     if !RunLock::is_held(&run) {
@@ -181,22 +181,19 @@ pub fn run(a: Args) -> Result<(), CliError> {
     }
 }
 
-/// Build the new law with the file's gains, as `slosh run --gains` does, so
-/// a value the shadow would refuse (negative, NaN) is refused here with the
-/// field. The running scenario is not known to this tool: the law is built
-/// on Table 4.1's model, which only LQR/LMPC's Riccati step reads.
-fn check_swap_gains(path: &std::path::Path, law: Law) -> Result<(), CliError> {
-    let c = slosh_scenario::Controllers::load(path)
-        .map_err(|e| CliError::Input(format!("--gains {e}")))?;
-    let mut s = slosh_scenario::Scenario::from_toml(
+/// The file's gains checked as `slosh run --gains` checks them
+/// ([`check_gains`]), so a value the shadow would refuse (negative, NaN) is
+/// refused here with the field. The running scenario is not known to this
+/// tool: the laws are built on Table 4.1's model, which only LQR/LMPC's
+/// Riccati step reads.
+fn check_swap_gains(path: &std::path::Path) -> Result<(), CliError> {
+    let table41 = slosh_scenario::Scenario::from_toml(
         "start = { x = 0.0, y = 0.0 }\ngoal = { x = 1.0, y = 0.0 }\n",
         "(Table 4.1 defaults)",
     )
     .map_err(|e| CliError::Failed(e.to_string()))?;
-    s.controller = c;
-    let params =
-        slosh_model::Params::from_config(&s.model).map_err(|e| CliError::Failed(e.to_string()))?;
-    slosh_control::make_controller(law, &s, &params)
-        .map(drop)
-        .map_err(|e| CliError::Input(format!("--gains {}: {e}", path.display())))
+    check_gains(path, &table41).map_err(|e| match e {
+        CliError::Input(m) => CliError::Input(format!("--gains {m}")),
+        other => other,
+    })
 }
