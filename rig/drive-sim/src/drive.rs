@@ -126,6 +126,16 @@ impl Drive {
         }
     }
 
+    /// The CiA 402 power state.
+    pub fn power_state(&self) -> Power {
+        self.power
+    }
+
+    /// The largest sloshing height η̄ of the liquid so far (m).
+    pub fn eta_peak(&self) -> f64 {
+        self.eta_peak
+    }
+
     /// The model's state (the liquid and the container).
     pub fn state(&self) -> State {
         self.x

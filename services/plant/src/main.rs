@@ -24,7 +24,8 @@ mod wait;
 use std::time::Duration;
 
 use clap::Parser;
-use slosh_bridge::{Bridge, BridgeKind, Latched, SimBridge};
+use slosh_bridge::ethercat::{EthercatBridge, Link, Setup};
+use slosh_bridge::{Bridge, BridgeKind, BridgeSection, Latched, ServoBridge, SimBridge};
 use slosh_control::sim::run_steps;
 use slosh_control::stages::{end_of, make_plant, params_of, PlantStage};
 use slosh_model::{Input, Reference};
@@ -68,6 +69,9 @@ struct Args {
     /// What drives the axes (the launch profile's `[bridge] kind`).
     #[arg(long, default_value = "sim", value_parser = clap::builder::ValueParser::new(str::parse::<BridgeKind>))]
     bridge: BridgeKind,
+    /// The launch profile whose `[bridge.ethercat]` configures the drive.
+    #[arg(long)]
+    bridge_profile: Option<std::path::PathBuf>,
 }
 
 /// Cycles a lockstep plant may run ahead of the recorder (a quarter of its
@@ -124,6 +128,54 @@ fn bridge_error(e: slosh_bridge::BridgeError) -> ProcError {
     }
 }
 
+/// The EtherCAT bridge of the profile, its liquid model from the scenario;
+/// the exchange thread placed as the profile says.
+fn ethercat_bridge(
+    args: &Args,
+    scenario: &slosh_scenario::Scenario,
+    params: &slosh_model::Params,
+    plans: &PlanFeed,
+) -> Result<EthercatBridge, ProcError> {
+    let path = args.bridge_profile.as_deref().ok_or_else(|| {
+        ProcError::Input("--bridge ethercat needs --bridge-profile (the launch profile)".into())
+    })?;
+    let choice = BridgeSection::from_profile(path).map_err(ProcError::Input)?;
+    let cfg = choice.ethercat.ok_or_else(|| {
+        ProcError::Input(format!(
+            "{}: bridge.kind is not \"ethercat\"",
+            path.display()
+        ))
+    })?;
+    // The rig drives x only: a plan that moves y cannot run on it.
+    let schedule = plans.schedule();
+    let t_f = schedule.duration();
+    let y0 = scenario.start.y;
+    let moves_y = (0..=200).any(|i| (schedule.at(t_f * i as f64 / 200.0).q[3] - y0).abs() > 1e-9);
+    let setup = Setup {
+        params: *params,
+        start: [scenario.start.x, scenario.start.y],
+        dt: 1.0 / scenario.loop_.rate_hz,
+        substeps: scenario.loop_.plant_substeps,
+        u_bound: scenario.limits.u_hard(),
+        moves_y,
+    };
+    let (cpu, fifo) = (cfg.exchange_cpu, cfg.exchange_fifo);
+    let on_thread = Box::new(move || {
+        if let Some(c) = cpu {
+            slosh_node::clock::set_affinity(0, c)?;
+        }
+        if fifo > 0 {
+            slosh_node::clock::set_fifo(0, fifo)?;
+        }
+        Ok(())
+    });
+    Ok(EthercatBridge::new(
+        cfg,
+        setup,
+        Link::Interface { on_thread },
+    ))
+}
+
 fn run(args: Args) -> Result<(), ProcError> {
     let Start { scenario, run, out } = args.common.start()?;
     let realtime = args.mode == Mode::Realtime;
@@ -151,6 +203,9 @@ fn run(args: Args) -> Result<(), ProcError> {
     let params = params_of(&scenario).map_err(bad)?;
     let mut bridge = Bridge::new(match args.bridge {
         BridgeKind::Sim => Box::new(SimBridge::new(plant, noise)),
+        BridgeKind::Ethercat => {
+            Box::new(ethercat_bridge(&args, &scenario, &params, &plans)?) as Box<dyn ServoBridge>
+        }
     });
     // Off the real-time path, before READY: a device that is not there or
     // not the expected one stops the run before it starts.

@@ -19,6 +19,8 @@
 //! period, so its own velocity loop reproduces the commanded acceleration
 //! over [t_k, t_{k+1}].
 
+pub mod ethercat;
+pub mod liquid;
 pub mod safe_stop;
 mod sim;
 
@@ -36,6 +38,8 @@ pub enum BridgeKind {
     /// The nonlinear model (2.19), simulated in the plant process.
     #[default]
     Sim,
+    /// One CiA 402 drive over EtherCAT in cyclic synchronous velocity.
+    Ethercat,
 }
 
 impl BridgeKind {
@@ -43,6 +47,7 @@ impl BridgeKind {
     pub fn name(self) -> &'static str {
         match self {
             BridgeKind::Sim => "sim",
+            BridgeKind::Ethercat => "ethercat",
         }
     }
 }
@@ -53,11 +58,8 @@ impl std::str::FromStr for BridgeKind {
     fn from_str(s: &str) -> Result<Self, String> {
         match s {
             "sim" => Ok(BridgeKind::Sim),
-            "ethercat" => Err(
-                "\"ethercat\": the EtherCAT CiA 402 bridge is not in this build yet; use \"sim\""
-                    .into(),
-            ),
-            other => Err(format!("\"{other}\": not a bridge (sim)")),
+            "ethercat" => Ok(BridgeKind::Ethercat),
+            other => Err(format!("\"{other}\": not a bridge (sim, ethercat)")),
         }
     }
 }
@@ -69,6 +71,9 @@ impl std::str::FromStr for BridgeKind {
 pub enum LiquidSource {
     /// The simulated plant's own state.
     Simulated,
+    /// Predicted by the nonlinear model (2.19) from the applied input, the
+    /// container's states from the encoders ([`liquid::VirtualLiquid`]).
+    Model,
 }
 
 /// Where a bridge is in its lifecycle.
@@ -95,6 +100,9 @@ pub enum FaultKind {
     ProcessData,
     /// The container left its soft travel limits.
     TravelLimit,
+    /// The encoder fell behind the integrated set-point by more than the
+    /// following-error limit.
+    Following,
 }
 
 /// A fault the bridge latched: it stays until the operator resets the
@@ -255,5 +263,73 @@ impl Bridge {
 impl Drop for Bridge {
     fn drop(&mut self) {
         self.disable();
+    }
+}
+
+/// `[bridge]` of a launch profile: what drives the axes and, for a drive,
+/// its settings. Read by the launcher (checked before anything starts) and
+/// by the plant process (from the same file).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BridgeSection {
+    /// `sim` (the nonlinear model) or `ethercat` (one CiA 402 drive).
+    pub kind: Option<String>,
+    /// `[bridge.ethercat]`: needed when kind = "ethercat".
+    pub ethercat: Option<ethercat::EthercatConfig>,
+}
+
+/// A checked `[bridge]`: the kind, and the drive's settings where it has one.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BridgeChoice {
+    /// Which implementation.
+    pub kind: BridgeKind,
+    /// Its settings (Some exactly when kind is `Ethercat`).
+    pub ethercat: Option<ethercat::EthercatConfig>,
+}
+
+impl BridgeSection {
+    /// Check it; the error is `(field, reason)`.
+    pub fn check(&self) -> Result<BridgeChoice, (String, String)> {
+        let kind = match self.kind.as_deref() {
+            None => BridgeKind::Sim,
+            Some(k) => k.parse().map_err(|why| ("bridge.kind".to_string(), why))?,
+        };
+        match (kind, &self.ethercat) {
+            (BridgeKind::Ethercat, None) => Err((
+                "bridge.ethercat".into(),
+                "kind = \"ethercat\" needs a [bridge.ethercat] table (interface, pulses_per_rev, travel_per_rev, soft_limits)".into(),
+            )),
+            (BridgeKind::Ethercat, Some(c)) => {
+                c.check()?;
+                Ok(BridgeChoice {
+                    kind,
+                    ethercat: Some(c.clone()),
+                })
+            }
+            (BridgeKind::Sim, Some(_)) => Err((
+                "bridge.ethercat".into(),
+                "given, but kind is \"sim\"; set kind = \"ethercat\" or remove the table".into(),
+            )),
+            (BridgeKind::Sim, None) => Ok(BridgeChoice {
+                kind,
+                ethercat: None,
+            }),
+        }
+    }
+
+    /// The `[bridge]` table of a profile file (its other tables are the
+    /// launcher's), checked; errors as `path: field: reason`.
+    pub fn from_profile(path: &std::path::Path) -> Result<BridgeChoice, String> {
+        #[derive(Deserialize)]
+        struct OnlyBridge {
+            bridge: Option<BridgeSection>,
+        }
+        let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+        let p: OnlyBridge =
+            toml::from_str(&text).map_err(|e| format!("{}: {}", path.display(), e.message()))?;
+        p.bridge
+            .unwrap_or_default()
+            .check()
+            .map_err(|(f, why)| format!("{}: {f}: {why}", path.display()))
     }
 }

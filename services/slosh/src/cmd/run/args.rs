@@ -91,6 +91,9 @@ pub struct Args {
     /// unless a profile says otherwise).
     #[arg(skip)]
     pub bridge: slosh_bridge::BridgeKind,
+    /// The profile the plant reads `[bridge.ethercat]` from.
+    #[arg(skip)]
+    pub bridge_profile: Option<PathBuf>,
     /// Serve the live view from the recorder process: Foxglove WebSocket on
     /// ADDR (default 127.0.0.1:8765; 0.0.0.0:8765 for the rig's network),
     /// 50 Hz: container path and errors, η̄ and its limit, u, vetoes, latency.

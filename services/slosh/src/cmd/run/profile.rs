@@ -10,7 +10,7 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 use serde::Deserialize;
-use slosh_bridge::BridgeKind;
+use slosh_bridge::{BridgeKind, BridgeSection};
 
 use super::args::{parse_affinity, Args};
 use crate::CliError;
@@ -36,14 +36,9 @@ pub struct Profile {
     /// `bridge.kind`, checked by `load`.
     #[serde(skip)]
     pub bridge_kind: BridgeKind,
-}
-
-/// `[bridge]`: the plant's servo bridge.
-#[derive(Debug, Clone, Default, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct BridgeSection {
-    /// `sim` (the nonlinear model).
-    pub kind: Option<String>,
+    /// The file, for the plant (it reads `[bridge]` from it).
+    #[serde(skip)]
+    pub path: std::path::PathBuf,
 }
 
 impl Profile {
@@ -67,9 +62,10 @@ impl Profile {
                 ));
             }
         }
-        if let Some(kind) = p.bridge.as_ref().and_then(|b| b.kind.as_deref()) {
-            p.bridge_kind = kind.parse().map_err(|why| bad("bridge.kind", why))?;
+        if let Some(b) = &p.bridge {
+            p.bridge_kind = b.check().map_err(|(field, why)| bad(&field, why))?.kind;
         }
+        p.path = path.to_path_buf();
         if let Some(pl) = &p.placement {
             parse_affinity(&affinity_of(pl)).map_err(|e| {
                 let why = e.to_string();
@@ -101,6 +97,9 @@ impl Profile {
             a.record_in_out = r;
         }
         a.bridge = self.bridge_kind;
+        if self.bridge_kind == BridgeKind::Ethercat {
+            a.bridge_profile = Some(self.path.clone());
+        }
     }
 }
 

@@ -157,6 +157,9 @@ pub fn supervise(l: &Launch) -> Result<Outcome, CliError> {
         "--bridge".into(),
         a.bridge.name().into(),
     ]);
+    if let Some(p) = &a.bridge_profile {
+        plant_args.extend(["--bridge-profile".into(), p.display().to_string()]);
+    }
     if a.plant_rows {
         plant_args.push("--record".into());
     }

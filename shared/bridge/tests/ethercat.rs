@@ -1,0 +1,340 @@
+//! The EtherCAT bridge against the simulated R88D-KN04H-ECT on ethercrab's
+//! in-process link: start-up, the power sequence, a move in counts, and the
+//! faults it latches.
+
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use slosh_bridge::ethercat::{EthercatBridge, EthercatConfig, Link, Setup};
+use slosh_bridge::{Bridge, FaultKind};
+use slosh_drive_sim::link::{Clock, InProcess};
+use slosh_drive_sim::{od, DriveSim, Event, Identity, Inject, Mechanics, Power};
+use slosh_model::params::ModelConfig;
+use slosh_model::{Input, Params};
+
+const DT: f64 = 1e-3;
+
+/// The Section 4.2 container: R = 60 mm, filled to 160 mm.
+fn params() -> Params {
+    Params::from_config(&ModelConfig {
+        radius: 0.06,
+        fill_height: 0.16,
+        zeta_override: None,
+        ..ModelConfig::default()
+    })
+    .unwrap()
+}
+
+fn config(direction: i32) -> EthercatConfig {
+    toml::from_str(&format!(
+        r#"
+        interface = "in-process"
+        pulses_per_rev = 1048576
+        travel_per_rev = 0.1
+        direction = {direction}
+        soft_limits = [-0.05, 0.85]
+        lost_cycles = 5
+        # Seven tests share two cores with their drives: a loaded machine.
+        exchange_timeout_us = 5000
+        "#
+    ))
+    .unwrap()
+}
+
+struct Rig {
+    bridge: Bridge,
+    sim: Arc<Mutex<DriveSim>>,
+    clock: Clock,
+}
+
+fn rig(id: Identity, cfg: EthercatConfig, tweak: impl FnOnce(&mut DriveSim)) -> Rig {
+    let mech = Mechanics {
+        counts_per_m: cfg.pulses_per_rev / cfg.travel_per_rev,
+        direction: cfg.direction as f64,
+        ..Mechanics::default()
+    };
+    let mut sim = DriveSim::new(id, mech, params());
+    tweak(&mut sim);
+    let sim = Arc::new(Mutex::new(sim));
+    let clock = Clock::start();
+    let (s, c) = (sim.clone(), clock);
+    let link = Link::InProcess(Box::new(move |tx, rx| {
+        Box::new(InProcess::start(tx, rx, s, c))
+    }));
+    let setup = Setup {
+        params: params(),
+        start: [0.0, 0.0],
+        dt: DT,
+        substeps: 4,
+        u_bound: 10.0,
+        moves_y: false,
+    };
+    Rig {
+        bridge: Bridge::new(Box::new(EthercatBridge::new(cfg, setup, link))),
+        sim,
+        clock,
+    }
+}
+
+/// Run `n` cycles at 1 kHz on absolute deadlines with input `u(k)`;
+/// `each(k, rig)` runs before the cycle.
+fn cycles(r: &mut Rig, n: u64, u: impl Fn(u64) -> f64, mut each: impl FnMut(u64, &mut Rig)) {
+    let t0 = Instant::now();
+    for k in 0..n {
+        each(k, r);
+        r.bridge.measure();
+        r.bridge.apply(k, Input::new(u(k), 0.0));
+        let next = t0 + Duration::from_micros(1000 * (k + 1));
+        if let Some(d) = next.checked_duration_since(Instant::now()) {
+            std::thread::sleep(d);
+        }
+    }
+}
+
+/// 0 → 0.8 m in 1 s: +3.2 m/s² for 0.5 s, then −3.2 m/s².
+fn bang_bang(k: u64) -> f64 {
+    match k {
+        0..500 => 3.2,
+        500..1000 => -3.2,
+        _ => 0.0,
+    }
+}
+
+fn controlwords(events: &[Event]) -> Vec<u16> {
+    events
+        .iter()
+        .filter_map(|e| match e {
+            Event::Controlword { value } => Some(*value),
+            _ => None,
+        })
+        .collect()
+}
+
+#[test]
+fn start_up_assigns_the_pdos_in_pre_op_and_powers_the_drive_06_07_0f() {
+    let mut r = rig(Identity::R88D_KN04H_ECT, config(1), |_| {});
+    r.bridge.prepare().expect("prepare");
+    r.bridge.enable().expect("enable");
+    cycles(&mut r, 20, |_| 0.0, |_, _| {});
+    r.bridge.disable();
+    let sim = r.sim.lock().unwrap();
+    let ev = &sim.device.events;
+    let safe_op = ev
+        .iter()
+        .position(|e| matches!(e, Event::Al { to: 4, code: 0, .. }))
+        .expect("SAFE-OP reached");
+    let writes: Vec<(u16, u8, u32)> = ev[..safe_op]
+        .iter()
+        .filter_map(|e| match e {
+            Event::SdoWrite {
+                index,
+                sub,
+                value,
+                abort: 0,
+            } => Some((*index, *sub, *value)),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(
+        writes,
+        [
+            (0x1C12, 0, 0),
+            (0x1C12, 1, 0x1702),
+            (0x1C12, 0, 1),
+            (0x1C13, 0, 0),
+            (0x1C13, 1, 0x1B04),
+            (0x1C13, 0, 1),
+            (0x6060, 0, 9),
+        ],
+        "PRE-OP writes of a revision 2 drive"
+    );
+    // Powered one step at a time, then down 0x07 → 0x06 → 0x00.
+    assert_eq!(
+        controlwords(ev),
+        [0x00, 0x06, 0x07, 0x0F, 0x07, 0x06, 0x00],
+        "{ev:?}"
+    );
+    let powers: Vec<Power> = ev
+        .iter()
+        .filter_map(|e| match e {
+            Event::Power { state } => Some(*state),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(
+        &powers[..3],
+        [
+            Power::ReadyToSwitchOn,
+            Power::SwitchedOn,
+            Power::OperationEnabled
+        ]
+    );
+    assert_eq!(sim.al_state(), 1, "back in INIT after disable");
+}
+
+#[test]
+fn a_move_of_0_8_m_is_0_8_m_of_counts_in_the_configured_direction() {
+    for direction in [1, -1] {
+        let cfg = config(direction);
+        let cpm = cfg.pulses_per_rev / cfg.travel_per_rev;
+        let mut r = rig(Identity::R88D_KN04H_ECT, cfg, |_| {});
+        r.bridge.prepare().expect("prepare");
+        r.bridge.enable().expect("enable");
+        let c0 = r.sim.lock().unwrap().device.drive.position_counts();
+        cycles(&mut r, 1200, bang_bang, |_, _| {});
+        let q = r.bridge.measure();
+        r.bridge.disable();
+        let sim = r.sim.lock().unwrap();
+        let x_true = sim.device.drive.state()[2];
+        let counts = (sim.device.drive.position_counts() - c0) as f64;
+        assert!(r.bridge.fault().is_none(), "{:?}", r.bridge.fault());
+        // Open loop on wall-clock pacing: within 5 mm of 0.8 m.
+        assert!(
+            (x_true - 0.8).abs() < 5e-3,
+            "direction {direction}: container at {x_true} m"
+        );
+        assert!(
+            (counts - direction as f64 * x_true * cpm).abs() < 2.0,
+            "direction {direction}: {counts} counts for {x_true} m"
+        );
+        assert!(
+            (q[2] - x_true).abs() < 1e-5,
+            "bridge reads {} m, the drive is at {x_true}",
+            q[2]
+        );
+        // The liquid the model predicts sloshes, as the real one does.
+        let eta_true = sim.device.drive.eta_peak();
+        assert!(eta_true > 1e-3, "peak η̄ {eta_true}");
+    }
+}
+
+#[test]
+fn a_drive_fault_mid_move_is_latched_with_its_code_and_never_reset() {
+    let mut r = rig(Identity::R88D_KN04H_ECT, config(1), |_| {});
+    r.bridge.prepare().expect("prepare");
+    r.bridge.enable().expect("enable");
+    let mut latched_at = None;
+    cycles(&mut r, 1500, bang_bang, |k, r| {
+        if k == 300 {
+            let now = r.clock.now();
+            r.sim
+                .lock()
+                .unwrap()
+                .inject(Inject::DriveFault(0x7305), now);
+        }
+        if latched_at.is_none() && r.bridge.fault().is_some() {
+            latched_at = Some(k);
+        }
+    });
+    let f = r.bridge.fault().expect("latched");
+    assert_eq!((f.kind, f.code), (FaultKind::Drive, 0x7305));
+    assert!(
+        latched_at.unwrap() <= 302,
+        "latched at cycle {latched_at:?}"
+    );
+    r.bridge.disable();
+    let sim = r.sim.lock().unwrap();
+    let v = sim.device.drive.state()[6];
+    assert!(v.abs() < 1e-9, "the axis is at rest: {v} m/s");
+    assert!(
+        controlwords(&sim.device.events)
+            .iter()
+            .all(|cw| cw & 0x80 == 0),
+        "no fault reset was sent"
+    );
+    assert_eq!(sim.device.drive.power_state(), Power::Fault);
+}
+
+#[test]
+fn dropped_frames_latch_lost_process_data_within_the_configured_cycles() {
+    let mut r = rig(Identity::R88D_KN04H_ECT, config(1), |_| {});
+    r.bridge.prepare().expect("prepare");
+    r.bridge.enable().expect("enable");
+    let mut from = None;
+    let mut latched = None;
+    cycles(
+        &mut r,
+        400,
+        |_| 0.0,
+        |k, r| {
+            if k == 100 {
+                let now = r.clock.now();
+                r.sim
+                    .lock()
+                    .unwrap()
+                    .inject(Inject::DropUntil(now + 0.05), now);
+                from = Some(k);
+            }
+            if latched.is_none() && r.bridge.fault().is_some() {
+                latched = Some(k);
+            }
+        },
+    );
+    let f = r.bridge.fault().expect("latched");
+    assert_eq!(f.kind, FaultKind::ProcessData);
+    // 5 lost exchanges, the sixth cycle sees it.
+    let after = latched.unwrap() - from.unwrap();
+    assert!(
+        (5..=7).contains(&after),
+        "latched {after} cycles after the loss began"
+    );
+}
+
+#[test]
+fn a_device_that_is_not_the_drive_is_refused_naming_both_identities() {
+    let other = Identity {
+        vendor: 0x2,
+        product: 0x1234_5678,
+        ..Identity::R88D_KN04H_ECT
+    };
+    let mut r = rig(other, config(1), |_| {});
+    let e = r.bridge.prepare().unwrap_err().to_string();
+    assert!(e.contains("vendor 0x2 product 0x12345678"), "{e}");
+    assert!(e.contains("expected vendor 0x83 product 0x7"), "{e}");
+}
+
+#[test]
+fn a_refused_sdo_write_names_the_object_and_the_abort_code() {
+    // The SII says revision 2, the dictionary has no 0x1702.
+    let old = Identity {
+        revision: 0x0001_0000,
+        ..Identity::R88D_KN04H_ECT
+    };
+    let mut r = rig(Identity::R88D_KN04H_ECT, config(1), |s| {
+        s.device.od = od::Dictionary::drive(old)
+    });
+    let e = r.bridge.prepare().unwrap_err().to_string();
+    assert!(e.contains("SDO write 0x1c12:01 = 0x1702"), "{e}");
+    assert!(
+        e.contains("ValueRange") || e.contains("0x06090030") || e.contains("range"),
+        "{e}"
+    );
+}
+
+#[test]
+fn revision_1_gets_the_variable_mapping_and_moves() {
+    let old = Identity {
+        revision: 0x0001_0000,
+        ..Identity::R88D_KN04H_ECT
+    };
+    let mut r = rig(old, config(1), |_| {});
+    r.bridge.prepare().expect("prepare");
+    r.bridge.enable().expect("enable");
+    cycles(&mut r, 1200, bang_bang, |_, _| {});
+    r.bridge.disable();
+    let sim = r.sim.lock().unwrap();
+    let wrote_1600 = sim.device.events.iter().any(|e| {
+        matches!(
+            e,
+            Event::SdoWrite {
+                index: 0x1600,
+                sub: 3,
+                value: 0x60FF_0020,
+                abort: 0
+            }
+        )
+    });
+    assert!(wrote_1600, "{:?}", sim.device.events);
+    let x = sim.device.drive.state()[2];
+    assert!((x - 0.8).abs() < 5e-3, "container at {x} m");
+}
