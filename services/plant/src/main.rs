@@ -160,7 +160,7 @@ fn ethercat_bridge(
         moves_y,
     };
     let (cpu, fifo) = (cfg.exchange_cpu, cfg.exchange_fifo);
-    let on_thread = Box::new(move || {
+    let on_thread = std::sync::Arc::new(move || {
         if let Some(c) = cpu {
             slosh_node::clock::set_affinity(0, c)?;
         }

@@ -7,12 +7,14 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Transport {
-    /// ethercrab's blocking io_uring loop (falls back to `async` where the
-    /// kernel refuses io_uring).
+    /// The bridge's own raw-socket threads ([`super::link::RawLink`]):
+    /// answers that come after their exchange gave up are dropped.
     #[default]
+    Raw,
+    /// ethercrab's io_uring loop: fewer wake-ups, but a late answer ends
+    /// it (ethercrab 0.7.1), and with it the run's process data. Only where
+    /// no answer ever comes after `exchange_timeout_us`.
     IoUring,
-    /// ethercrab's async-io loop.
-    Async,
 }
 
 /// The expected device.
@@ -66,7 +68,7 @@ pub struct EthercatConfig {
     /// How long one exchange may take (µs).
     #[serde(default = "timeout_default")]
     pub exchange_timeout_us: u64,
-    /// Frames through io_uring or async-io.
+    /// Frames through the bridge's raw socket threads or ethercrab's io_uring.
     #[serde(default)]
     pub transport: Transport,
     /// CPU of the exchange thread (absent: the plant's).

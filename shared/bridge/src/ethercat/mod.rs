@@ -24,9 +24,11 @@
 
 pub mod cia402;
 pub mod config;
+pub mod link;
 pub mod pdo;
 
 use std::any::Any;
+use std::sync::Arc;
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
@@ -80,10 +82,10 @@ pub type LinkStart = Box<dyn FnOnce(PduTx<'static>, PduRx<'static>) -> Box<dyn A
 /// How frames reach the drive.
 pub enum Link {
     /// The profile's interface and transport; `on_thread` runs first on
-    /// the exchange thread (its placement: CPU, SCHED_FIFO).
+    /// each exchange thread (its placement: CPU, SCHED_FIFO).
     Interface {
-        /// Placement of the exchange thread.
-        on_thread: Box<dyn FnOnce() -> Result<(), String> + Send>,
+        /// Placement of the exchange threads.
+        on_thread: Arc<dyn Fn() -> Result<(), String> + Send + Sync>,
     },
     /// A transport in this process (the simulated drive in tests).
     InProcess(LinkStart),
@@ -102,6 +104,8 @@ pub struct DriveReport {
     pub statusword: u16,
     /// The counts last read.
     pub position_counts: i32,
+    /// Answers that came after their exchange gave up (raw transport).
+    pub late_answers: u64,
 }
 
 enum Phase {
@@ -130,6 +134,7 @@ pub struct EthercatBridge {
     cycle: u64,
     fault: Option<Fault>,
     report: DriveReport,
+    link_stats: Option<Arc<link::LinkStats>>,
 }
 
 impl EthercatBridge {
@@ -160,12 +165,17 @@ impl EthercatBridge {
             cycle: 0,
             fault: None,
             report: DriveReport::default(),
+            link_stats: None,
         }
     }
 
     /// Exchange counts and the last statusword.
     pub fn report(&self) -> DriveReport {
-        self.report
+        let late = self.link_stats.as_ref();
+        DriveReport {
+            late_answers: late.map_or(0, |s| s.late.load(std::sync::atomic::Ordering::Relaxed)),
+            ..self.report
+        }
     }
 
     fn device(&self, what: String) -> BridgeError {
@@ -181,9 +191,14 @@ impl EthercatBridge {
             .map_err(|()| self.device("PDU storage already in use".into()))?;
         match self.link.take() {
             Some(Link::InProcess(start)) => self.guard = Some(start(tx, rx)),
+            Some(Link::Interface { on_thread }) if self.cfg.transport == Transport::Raw => {
+                let raw = link::RawLink::start(&self.cfg.interface, tx, rx, on_thread)
+                    .map_err(|e| self.device(e))?;
+                self.link_stats = Some(raw.stats.clone());
+                self.guard = Some(Box::new(raw));
+            }
             Some(Link::Interface { on_thread }) => {
                 let iface = self.cfg.interface.clone();
-                let transport = self.cfg.transport;
                 let (ok_tx, ok_rx) = std::sync::mpsc::channel::<Result<(), String>>();
                 let handle = std::thread::Builder::new()
                     .name("ethercat".into())
@@ -193,7 +208,11 @@ impl EthercatBridge {
                             return;
                         }
                         let _ = ok_tx.send(Ok(()));
-                        run_transport(&iface, transport, tx, rx);
+                        if let Err(e) = ethercrab::std::tx_rx_task_io_uring(&iface, tx, rx) {
+                            eprintln!(
+                                "slosh-plant: ethercat {iface}: io_uring transport ended: {e}"
+                            );
+                        }
                     })
                     .map_err(|e| self.device(format!("exchange thread: {e}")))?;
                 match ok_rx.recv() {
@@ -435,29 +454,6 @@ where
     };
     let ok = r.working_counter == 3 && r.subdevice_states.first() == Some(&want_state);
     (ok, if ok { off.read(&sd.inputs_raw()) } else { None })
-}
-
-fn run_transport(iface: &str, transport: Transport, tx: PduTx<'static>, rx: PduRx<'static>) {
-    match transport {
-        Transport::IoUring => {
-            if ethercrab::std::tx_rx_task_io_uring(iface, tx, rx).is_err() {
-                // io_uring refused (seccomp, old kernel): the async loop is
-                // not restartable from here, so the bridge reports lost
-                // process data; choose `transport = "async"` there.
-                tracing_warn(&format!("ethercat {iface}: io_uring transport failed"));
-            }
-        }
-        Transport::Async => match ethercrab::std::tx_rx_task(iface, tx, rx) {
-            Ok(task) => {
-                let _ = block_on(task);
-            }
-            Err(e) => tracing_warn(&format!("ethercat {iface}: {e}")),
-        },
-    }
-}
-
-fn tracing_warn(m: &str) {
-    eprintln!("slosh-plant: {m}");
 }
 
 impl ServoBridge for EthercatBridge {
