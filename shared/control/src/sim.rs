@@ -341,6 +341,76 @@ impl ClosedLoop {
     }
 }
 
+/// Where one phase of a multi-phase run is judged.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct PhaseEnd {
+    /// The phase's goal (m).
+    pub goal: [f64; 2],
+    /// Start of its move on the run's clock (s).
+    pub t0: f64,
+    /// When its plan arrives (s).
+    pub t_end: f64,
+    /// When it is judged (s): the end of its dwell, or for the last phase
+    /// its arrival plus `loop.settle_s`.
+    pub t_eval: f64,
+}
+
+/// How a phase of a run ended.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct PhaseError {
+    /// The phase's goal (m).
+    pub goal: [f64; 2],
+    /// When its plan arrives (s).
+    pub t_end: f64,
+    /// When the error is taken (s): the first cycle at or after
+    /// [`PhaseEnd::t_eval`], or the run's end.
+    pub t_eval: f64,
+    /// |container position − goal| at `t_eval` (m).
+    pub error: f64,
+    /// Largest true η̄ over [t0, t_eval] (m).
+    pub max_eta: f64,
+    /// Largest true η̄ over [t_end, t_eval] (m): the sloshing the move left.
+    pub residual_eta: f64,
+}
+
+/// Judge each phase of a finished run on its true plant states.
+pub fn phase_errors(res: &SimResult, phases: &[PhaseEnd]) -> Vec<PhaseError> {
+    let dt = match res.rows.as_slice() {
+        [a, b, ..] => b.t - a.t,
+        _ => 0.0,
+    };
+    phases
+        .iter()
+        .map(|p| {
+            // The state at the first cycle at or after t_eval (x_final
+            // is the state one period after the last row).
+            let k = res.rows.partition_point(|r| r.t < p.t_eval - 1e-9);
+            let (t_eval, x) = match res.rows.get(k) {
+                Some(r) => (r.t, r.x),
+                None => (res.rows.last().map_or(0.0, |r| r.t + dt), res.x_final),
+            };
+            let mut max_eta = 0.0f64;
+            let mut residual_eta = 0.0f64;
+            for r in res.rows[..k].iter().filter(|r| r.t >= p.t0) {
+                if r.eta.is_nan() || r.eta > max_eta {
+                    max_eta = r.eta;
+                }
+                if r.t >= p.t_end && (r.eta.is_nan() || r.eta > residual_eta) {
+                    residual_eta = r.eta;
+                }
+            }
+            PhaseError {
+                goal: p.goal,
+                t_end: p.t_end,
+                t_eval,
+                error: (x[2] - p.goal[0]).hypot(x[3] - p.goal[1]),
+                max_eta,
+                residual_eta,
+            }
+        })
+        .collect()
+}
+
 /// Cycles a run takes: (t_f + loop.settle_s) at the loop rate.
 pub fn run_steps(scenario: &Scenario, t_f: f64) -> usize {
     ((t_f + scenario.loop_.settle_s) * scenario.loop_.rate_hz)

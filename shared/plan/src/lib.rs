@@ -11,7 +11,7 @@
 //! * [`trajectory`], [`flat`]: the fixed-capacity [`Trajectory`] every planner
 //!   returns and the flat map, from `slosh-reference`.
 //!
-//! Entry point: [`plan_scenario`].
+//! Entry points: [`plan_scenario`] (one move), [`moves::plan_phases`] (every phase).
 #![warn(missing_docs)]
 
 pub mod baseline;
@@ -19,6 +19,7 @@ pub mod check;
 pub mod compare;
 pub mod geometry;
 pub mod line;
+pub mod moves;
 pub mod r2r;
 pub mod replan;
 pub mod sim;
@@ -238,6 +239,15 @@ pub fn plan_scenario(s: &Scenario) -> Result<Plan, PlanError> {
 
 /// [`plan_scenario`] with explicit time-optimal solver options.
 pub fn plan_scenario_with(s: &Scenario, opts: &timeopt::ToOptions) -> Result<Plan, PlanError> {
+    if !s.moves.is_empty() {
+        return Err(PlanError::Invalid {
+            field: "moves",
+            reason: format!(
+                "{} moves are planned one per phase (slosh sim, compare and plan follow them); this plans a single move",
+                s.moves.len()
+            ),
+        });
+    }
     let t0 = Instant::now();
     let params = Params::from_config(&s.model).map_err(|e| PlanError::Invalid {
         field: "model",

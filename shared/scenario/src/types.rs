@@ -28,8 +28,17 @@ pub struct Scenario {
     pub limits: Limits,
     /// Container start position (m).
     pub start: Point,
-    /// Container goal position (m).
+    /// Container goal position (m). With `moves`, where the run ends: it
+    /// may be left out (it is then the last move's goal) or must be that.
+    #[serde(default)]
     pub goal: Point,
+    /// Optional multi-phase task: the moves after `start`, in order. Each
+    /// phase is planned as its own move (the scenario's planner) from the
+    /// previous goal to its goal, the phases one after the other with the
+    /// container at rest at each goal for its dwell. Empty: the single
+    /// move start -> goal.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub moves: Vec<Move>,
     /// Optional intermediate point of the via-point path (2.59)-(2.61).
     #[serde(default)]
     pub via: Option<Point>,
@@ -57,6 +66,45 @@ pub struct Scenario {
     /// Fault handling of the multi-process stack.
     #[serde(default)]
     pub faults: Faults,
+}
+
+/// Most moves a scenario may list: the plans a run holds at once
+/// (`slosh_reference::SCHEDULE_CAPACITY`).
+pub const MAX_MOVES: usize = 4;
+
+/// One phase of a multi-phase task: a move to `goal`, then a rest there.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Move {
+    /// Where the phase ends, the container at rest (m).
+    pub goal: Point,
+    /// Time at rest at `goal` before the next move starts (s). The last
+    /// move is followed by `loop.settle_s` instead, so its dwell is 0.
+    #[serde(default)]
+    pub dwell_s: f64,
+}
+
+impl Scenario {
+    /// The single-move scenario of each phase, with the dwell after it:
+    /// `start` the previous goal, `goal` the move's, no moves. Without
+    /// moves, the scenario itself with no dwell.
+    pub fn phases(&self) -> Vec<(Scenario, f64)> {
+        if self.moves.is_empty() {
+            return vec![(self.clone(), 0.0)];
+        }
+        let mut from = self.start;
+        self.moves
+            .iter()
+            .map(|m| {
+                let mut p = self.clone();
+                p.moves.clear();
+                p.start = from;
+                p.goal = m.goal;
+                from = m.goal;
+                (p, m.dwell_s)
+            })
+            .collect()
+    }
 }
 
 fn default_name() -> String {

@@ -3,7 +3,7 @@
 
 use std::path::Path;
 
-use crate::types::{Obstacle, PlanMethod, Point, Scenario, SilencePolicy};
+use crate::types::{Obstacle, PlanMethod, Point, Scenario, SilencePolicy, MAX_MOVES};
 
 /// A scenario that cannot be used, with the file, the field and the reason.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -27,8 +27,22 @@ impl Scenario {
     /// Parse and validate scenario text; `file` names it in errors.
     pub fn from_toml(text: &str, file: &str) -> Result<Self, ScenarioError> {
         let de = toml::Deserializer::parse(text).map_err(|e| syntax_error(file, text, &e))?;
-        let s: Scenario =
+        let mut s: Scenario =
             serde_path_to_error::deserialize(de).map_err(|e| field_error(file, text, e))?;
+        // `goal` may be left out only when the moves say where the run ends.
+        let goal_given = toml::from_str::<toml::Table>(text).is_ok_and(|t| t.contains_key("goal"));
+        if !goal_given {
+            match s.moves.last() {
+                Some(m) => s.goal = m.goal,
+                None => {
+                    return Err(ScenarioError {
+                        file: file.into(),
+                        field: "goal".into(),
+                        reason: "required field is missing".into(),
+                    })
+                }
+            }
+        }
         s.validate().map_err(|(field, reason)| ScenarioError {
             file: file.into(),
             field,
@@ -324,27 +338,38 @@ pub(crate) fn validate_rest(s: &Scenario, _p: &slosh_model::Params) -> Result<()
         }
     }
 
-    // Task: start, goal, via; none of them inside an inflated obstacle.
+    // Task: start, goal, via, the moves; none of them inside an inflated obstacle.
     point("start", s.start)?;
-    point("goal", s.goal)?;
-    if (s.goal.x - s.start.x).hypot(s.goal.y - s.start.y) < 1e-9 {
-        return Err(bad(
-            "goal",
-            format!(
-                "must differ from start ({}, {}), got ({}, {})",
-                s.start.x, s.start.y, s.goal.x, s.goal.y
-            ),
-        ));
+    let mut points = vec![("start".to_string(), s.start)];
+    if s.moves.is_empty() {
+        point("goal", s.goal)?;
+        if (s.goal.x - s.start.x).hypot(s.goal.y - s.start.y) < 1e-9 {
+            return Err(bad(
+                "goal",
+                format!(
+                    "must differ from start ({}, {}), got ({}, {})",
+                    s.start.x, s.start.y, s.goal.x, s.goal.y
+                ),
+            ));
+        }
+        points.push(("goal".into(), s.goal));
+    } else {
+        validate_moves(s, &mut points)?;
     }
-    let mut points = vec![("start", s.start), ("goal", s.goal)];
     if let Some(v) = s.via {
+        if !s.moves.is_empty() {
+            return Err(bad(
+                "via",
+                "not with moves (a via point belongs to the single move start -> goal)",
+            ));
+        }
         point("via", v)?;
         for (name, p) in [("start", s.start), ("goal", s.goal)] {
             if (v.x - p.x).hypot(v.y - p.y) < 1e-9 {
                 return Err(bad("via", format!("must differ from {name}")));
             }
         }
-        points.push(("via", v));
+        points.push(("via".into(), v));
     }
     let inflate = s.obstacle_inflation();
     for (name, p) in points {
@@ -352,7 +377,7 @@ pub(crate) fn validate_rest(s: &Scenario, _p: &slosh_model::Params) -> Result<()
             let m = w.margin(p, s.model.radius);
             if m < 0.0 {
                 return Err(bad(
-                    name,
+                    name.as_str(),
                     format!(
                         "({}, {}) puts the container (radius {} m) {:.3} m outside limits.workspace",
                         p.x, p.y, s.model.radius, -m
@@ -364,7 +389,7 @@ pub(crate) fn validate_rest(s: &Scenario, _p: &slosh_model::Params) -> Result<()
             let c = o.clearance(p, inflate);
             if c <= 0.0 {
                 return Err(bad(
-                    name,
+                    name.as_str(),
                     format!(
                         "({}, {}) is inside obstacles[{i}] grown by {inflate} m (container radius {} + planner.margin {}), {:.3} m deep",
                         p.x, p.y, s.model.radius, s.planner.margin, -c
@@ -479,6 +504,61 @@ pub(crate) fn validate_rest(s: &Scenario, _p: &slosh_model::Params) -> Result<()
                 format!("swap-to must name one of tsmc, smc, lqr, lmpc, got {law:?}"),
             ));
         }
+    }
+    Ok(())
+}
+
+/// The moves: at most [`MAX_MOVES`], each goal finite and away from the
+/// previous one, dwells finite and >= 0 (the last one 0), and `goal` the
+/// last move's; each move's goal is added to `points` (checked against
+/// the workspace and the obstacles with start).
+fn validate_moves(s: &Scenario, points: &mut Vec<(String, Point)>) -> Result<(), Bad> {
+    if s.moves.len() > MAX_MOVES {
+        return Err(bad(
+            "moves",
+            format!(
+                "at most {MAX_MOVES} moves (the plans a run holds at once), got {}",
+                s.moves.len()
+            ),
+        ));
+    }
+    let mut prev = ("start".to_string(), s.start);
+    let last = s.moves.len() - 1;
+    for (i, m) in s.moves.iter().enumerate() {
+        let f = format!("moves[{i}]");
+        point(&format!("{f}.goal"), m.goal)?;
+        let dwell = format!("{f}.dwell_s");
+        non_negative(&dwell, m.dwell_s)?;
+        if i == last && m.dwell_s > 0.0 {
+            return Err(bad(
+                dwell,
+                format!(
+                    "must be 0 for the last move (loop.settle_s follows it), got {}",
+                    m.dwell_s
+                ),
+            ));
+        }
+        if (m.goal.x - prev.1.x).hypot(m.goal.y - prev.1.y) < 1e-9 {
+            return Err(bad(
+                format!("{f}.goal"),
+                format!(
+                    "must differ from {} ({}, {}), the phase's start",
+                    prev.0, prev.1.x, prev.1.y
+                ),
+            ));
+        }
+        prev = (format!("{f}.goal"), m.goal);
+        points.push(prev.clone());
+    }
+    let end = s.moves[last].goal;
+    if s.goal != end {
+        return Err(bad(
+            "goal",
+            format!(
+                "with moves, leave it out or give the last move's goal ({}, {}), where the run ends; got ({}, {})",
+                end.x, end.y, s.goal.x, s.goal.y
+            ),
+        ));
     }
     Ok(())
 }

@@ -1,11 +1,13 @@
 //! `slosh compare SCENARIO [--json]`: the Section 4.1 open-loop comparison of
 //! 2-1-2, ZV, ZVD, rest-to-rest and time-optimal references over the same
-//! distance and time, through the nonlinear plant (DP54).
+//! distance and time, through the nonlinear plant (DP54). With the
+//! scenario's moves (Section 4.2), per phase, each method's run going on
+//! from one phase into the next.
 
 use std::path::PathBuf;
 
 use serde_json::{json, Map, Value};
-use slosh_plan::compare::{section41, Row};
+use slosh_plan::compare::{section41, Comparison, Row};
 use slosh_plot::{open_loop_figures, Scene, Series};
 use slosh_scenario::Scenario;
 
@@ -51,6 +53,80 @@ fn label_of(key: &str) -> &'static str {
     }
 }
 
+/// Each phase of a scenario's moves: per method the peak η̄ of the move and
+/// the residual after it, up to the next move (the last: `window`).
+fn phases_json(c: &Comparison) -> Value {
+    let phases: Vec<Value> = c
+        .phases
+        .iter()
+        .map(|p| {
+            let mut methods = Map::new();
+            for &(key, during, after) in &p.eta {
+                methods.insert(
+                    key.into(),
+                    json!({"max_eta_mm": during * 1e3, "residual_eta_mm": after * 1e3}),
+                );
+            }
+            json!({
+                "from": p.from,
+                "goal": p.goal,
+                "t0": p.t0,
+                "t_f": p.t_f,
+                "t_eval": p.t_eval,
+                "distance": p.distance,
+                "a_212": p.a_212,
+                "v_212": p.v_212,
+                "to_limits_relaxed": p.to_limits_relaxed,
+                "methods": Value::Object(methods),
+            })
+        })
+        .collect();
+    Value::Array(phases)
+}
+
+fn print_phases(s: &Scenario, c: &Comparison) {
+    println!(
+        "scenario {}: {} moves, open loop through the nonlinear plant (DP54), one run per method over all of them",
+        s.name,
+        c.phases.len()
+    );
+    for (i, p) in c.phases.iter().enumerate() {
+        println!(
+            "phase {}: ({}, {}) -> ({}, {}), {:.3} m in T = {:.4} s from t = {:.4} s; 2-1-2 at {:.3} m/s2, cruise {:.3} m/s",
+            i + 1,
+            p.from[0],
+            p.from[1],
+            p.goal[0],
+            p.goal[1],
+            p.distance,
+            p.t_f,
+            p.t0,
+            p.a_212,
+            p.v_212
+        );
+        println!(
+            "  {:<6} {:>14} {:>18}",
+            "method", "max eta (mm)", "residual eta (mm)"
+        );
+        for &(key, during, after) in &p.eta {
+            println!("  {key:<6} {:>14.4} {:>18.5}", during * 1e3, after * 1e3);
+        }
+        println!(
+            "  residual = max eta after the arrival at {:.4} s up to {:.4} s{}",
+            p.t0 + p.t_f,
+            p.t_eval,
+            if i + 1 < c.phases.len() {
+                " (the next move's start: it carries the rest)"
+            } else {
+                ""
+            }
+        );
+    }
+    if c.to_limits_relaxed {
+        println!("TO without u/v limits in some phase (they admit no motion in T)");
+    }
+}
+
 /// Run `slosh compare`.
 pub fn run(a: Args) -> Result<(), CliError> {
     if !(a.window.is_finite() && a.window > 0.0) {
@@ -90,7 +166,14 @@ pub fn run(a: Args) -> Result<(), CliError> {
                 }),
             );
         }
+        if !s.moves.is_empty() {
+            m.insert("phases".into(), phases_json(&c));
+        }
         println!("{}", Value::Object(m));
+        return Ok(());
+    }
+    if !s.moves.is_empty() {
+        print_phases(&s, &c);
         return Ok(());
     }
     println!(

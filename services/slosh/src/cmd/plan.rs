@@ -5,6 +5,7 @@ use std::path::{Path, PathBuf};
 
 use serde::Serialize;
 use slosh_model::Reference;
+use slosh_plan::moves;
 use slosh_plan::{plan_scenario, Plan, PlanError};
 use slosh_scenario::Scenario;
 
@@ -69,9 +70,13 @@ pub fn plan_error(file: &Path, e: PlanError) -> CliError {
 
 /// Write the 1 ms reference as CSV atomically (temp file in the same directory, then rename).
 pub fn write_csv(path: &Path, plan: &Plan) -> Result<(), CliError> {
+    write_reference_csv(path, &*plan.trajectory)
+}
+
+/// [`write_csv`] of any reference (a schedule of a scenario's moves).
+fn write_reference_csv(path: &Path, tr: &dyn Reference) -> Result<(), CliError> {
     let header = ["t", "x0", "y0", "dx0", "dy0", "ux", "uy", "x1", "y1", "eta"];
     crate::csv_out::write_atomic(path, &header, |w| {
-        let tr = &*plan.trajectory;
         let n = (tr.duration() / 1e-3).round() as usize;
         for i in 0..=n {
             let t = i as f64 * 1e-3;
@@ -85,17 +90,78 @@ pub fn write_csv(path: &Path, plan: &Plan) -> Result<(), CliError> {
     })
 }
 
-/// Run `slosh plan`.
-pub fn run(a: Args) -> Result<(), CliError> {
-    let s = Scenario::load(&a.scenario).map_err(|e| CliError::Input(e.to_string()))?;
-    let plan = plan_scenario(&s).map_err(|e| plan_error(&a.scenario, e))?;
+/// `slosh plan` of a scenario with moves: every phase's plan, in turn.
+fn run_phases(a: &Args, s: &Scenario) -> Result<(), CliError> {
+    let phases = moves::plan_phases(s).map_err(|e| plan_error(&a.scenario, e))?;
     if let Some(out) = &a.out {
-        write_csv(out, &plan)?;
+        let sch = moves::schedule(&phases).map_err(|e| plan_error(&a.scenario, e))?;
+        write_reference_csv(out, &sch)?;
     }
-    let broken: Vec<Violation> = plan_violation(&s, &plan).into_iter().collect();
-    let r = Report {
+    let mut broken: Vec<Violation> = Vec::new();
+    let mut reports = Vec::new();
+    for (i, p) in phases.iter().enumerate() {
+        let v: Vec<Violation> = plan_violation(s, &p.plan).into_iter().collect();
+        broken.extend(v.iter().map(|x| Violation {
+            text: format!("phase {}: {}", i + 1, x.text),
+            ..x.clone()
+        }));
+        reports.push((p, report_of(s, &p.plan, v)));
+    }
+    if a.json {
+        let phases: Vec<serde_json::Value> = reports
+            .iter()
+            .map(|(p, r)| {
+                let mut v = serde_json::to_value(r).unwrap_or_default();
+                if let Some(o) = v.as_object_mut() {
+                    o.insert("from".into(), serde_json::json!(p.from));
+                    o.insert("goal".into(), serde_json::json!(p.goal));
+                    o.insert("t0".into(), serde_json::json!(p.t0));
+                    o.insert("dwell_s".into(), serde_json::json!(p.dwell_s));
+                }
+                v
+            })
+            .collect();
+        let v = serde_json::json!({
+            "schema": 1,
+            "violations": broken,
+            "scenario": s.name,
+            "phases": phases,
+        });
+        println!("{v}");
+        return verdict(&broken);
+    }
+    let mut o = std::io::stdout().lock();
+    let _ = writeln!(
+        o,
+        "scenario {} ({}): {} moves, one plan each",
+        s.name,
+        a.scenario.display(),
+        phases.len()
+    );
+    for (i, (p, r)) in reports.iter().enumerate() {
+        let _ = writeln!(
+            o,
+            "phase {}: ({}, {}) -> ({}, {}) from t = {:.4} s, then {} s at rest",
+            i + 1,
+            p.from[0],
+            p.from[1],
+            p.goal[0],
+            p.goal[1],
+            p.t0,
+            p.dwell_s
+        );
+        print_report(&mut o, s, r);
+    }
+    if let Some(out) = &a.out {
+        let _ = writeln!(o, "  wrote            {}", out.display());
+    }
+    verdict(&broken)
+}
+
+fn report_of<'a>(s: &'a Scenario, plan: &'a Plan, broken: Vec<Violation>) -> Report<'a> {
+    Report {
         schema: 1,
-        violations: broken.clone(),
+        violations: broken,
         scenario: &s.name,
         method: plan.method,
         line: plan.trajectory.model().line,
@@ -115,7 +181,21 @@ pub fn run(a: Args) -> Result<(), CliError> {
         eta_planned_for: plan.eta_planned_for,
         max_eta_true: plan.max_eta_true,
         true_eta_margin: s.limits.eta_max - plan.max_eta_true,
-    };
+    }
+}
+
+/// Run `slosh plan`.
+pub fn run(a: Args) -> Result<(), CliError> {
+    let s = Scenario::load(&a.scenario).map_err(|e| CliError::Input(e.to_string()))?;
+    if !s.moves.is_empty() {
+        return run_phases(&a, &s);
+    }
+    let plan = plan_scenario(&s).map_err(|e| plan_error(&a.scenario, e))?;
+    if let Some(out) = &a.out {
+        write_csv(out, &plan)?;
+    }
+    let broken: Vec<Violation> = plan_violation(&s, &plan).into_iter().collect();
+    let r = report_of(&s, &plan, broken.clone());
     if a.json {
         let text = serde_json::to_string(&r).map_err(|e| CliError::Failed(e.to_string()))?;
         println!("{text}");
@@ -123,6 +203,15 @@ pub fn run(a: Args) -> Result<(), CliError> {
     }
     let mut o = std::io::stdout().lock();
     let _ = writeln!(o, "scenario {} ({})", r.scenario, a.scenario.display());
+    print_report(&mut o, &s, &r);
+    if let Some(out) = &a.out {
+        let _ = writeln!(o, "  wrote            {}", out.display());
+    }
+    verdict(&broken)
+}
+
+/// The summary of one plan, after its heading line.
+fn print_report(o: &mut impl Write, s: &Scenario, r: &Report) {
     let _ = writeln!(o, "  method           {}", r.method);
     match r.line {
         Some(d) => {
@@ -196,8 +285,4 @@ pub fn run(a: Args) -> Result<(), CliError> {
         }
     }
     let _ = writeln!(o, "  feasible         {}", r.feasible);
-    if let Some(out) = &a.out {
-        let _ = writeln!(o, "  wrote            {}", out.display());
-    }
-    verdict(&broken)
 }

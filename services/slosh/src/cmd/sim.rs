@@ -7,14 +7,15 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use crate::cmd::verdict::{
-    plan_violation, replan_violations, verdict, violations, RunEnd, Violation,
+    phase_violations, plan_violation, replan_violations, verdict, violations, RunEnd, Violation,
 };
 use serde::Serialize;
 use slosh_control::cbf::parse_filter;
 use slosh_control::gated::{self, LoopEvent};
-use slosh_control::sim::{self, SimResult};
+use slosh_control::sim::{self, PhaseEnd, PhaseError, SimResult};
 use slosh_control::{AxisIndices, CbfForm, Law};
 use slosh_model::Reference;
+use slosh_plan::moves::{self, Phase};
 use slosh_plan::plan_scenario;
 use slosh_plan::replan::{plan_retargets, ReplanOutcome, Retarget};
 use slosh_plan::Trajectory;
@@ -106,10 +107,16 @@ struct Report<'a> {
     controller: &'a str,
     cbf: Option<&'a str>,
     seed: u64,
+    /// The (first) plan's transfer time; with moves, the first move's.
     t_f: f64,
-    /// Arrival of the last plan (t_f without replans).
+    /// Arrival of the last plan (t_f without replans or moves).
     t_end: f64,
     replans: &'a [ReplanOutcome],
+    /// With the scenario's moves: each phase's goal, arrival, and the
+    /// container's error at the end of its dwell (the last: arrival +
+    /// loop.settle_s), with its peak and residual sloshing.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    phase_errors: Option<Vec<PhaseError>>,
     indices: Indices4,
     max_eta: f64,
     eta_max: f64,
@@ -178,6 +185,7 @@ fn run_gated(
     seed: u64,
     schedule: &Schedule<Box<Trajectory>>,
     replans: &[ReplanOutcome],
+    phases: Option<&[Phase]>,
 ) -> Result<(), CliError> {
     crate::cmd::run::supervise::schedule(&a.swap, s)?;
     let mut events: Vec<LoopEvent> = a
@@ -204,7 +212,12 @@ fn run_gated(
         .map(|w| serde_json::json!({"cycle": w.cycle, "from_id": w.from, "to_id": w.to, "du": w.du, "outcome": w.outcome}))
         .collect();
     let mut broken = violations(s, &end_of(&i));
-    broken.extend(plan_violation(s, plan));
+    match phases {
+        // The gated loop keeps no per-cycle states: each phase's plan is
+        // judged, its end is not (the last one's is the final error).
+        Some(ph) => broken.extend(phase_violations(s, ph, &[])),
+        None => broken.extend(plan_violation(s, plan)),
+    }
     broken.extend(replan_violations(replans));
     let v = serde_json::json!({
         "schema": 1,
@@ -266,6 +279,41 @@ fn run_gated(
     verdict(&broken)
 }
 
+/// Where each phase is judged: its goal, arrival and the end of its dwell
+/// (the last: its arrival plus loop.settle_s).
+fn phase_ends(phases: &[Phase]) -> Vec<PhaseEnd> {
+    phases
+        .iter()
+        .map(|p| PhaseEnd {
+            goal: p.goal,
+            t0: p.t0,
+            t_end: p.t_end(),
+            t_eval: p.t_eval,
+        })
+        .collect()
+}
+
+fn print_phases(o: &mut impl Write, pe: &[PhaseError]) {
+    let _ = writeln!(
+        o,
+        "  phase  goal (m)           arrival (s)  judged (s)  error (mm)  max eta (mm)  residual eta (mm)"
+    );
+    for (n, p) in pe.iter().enumerate() {
+        let _ = writeln!(
+            o,
+            "  {:<5}  ({:>7.4}, {:>7.4})  {:>11.4}  {:>10.4}  {:>10.4}  {:>12.4}  {:>17.4}",
+            n + 1,
+            p.goal[0],
+            p.goal[1],
+            p.t_end,
+            p.t_eval,
+            p.error * 1e3,
+            p.max_eta * 1e3,
+            p.residual_eta * 1e3
+        );
+    }
+}
+
 fn print_replans(replans: &[ReplanOutcome]) {
     for o in replans {
         match (o.accepted, o.t_s, o.t_end) {
@@ -300,9 +348,29 @@ fn end_of(i: &slosh_control::IndicesSummary) -> RunEnd {
 /// Run `slosh sim`.
 pub fn run(a: Args) -> Result<(), CliError> {
     let s = Scenario::load(&a.scenario).map_err(|e| CliError::Input(e.to_string()))?;
-    let plan = plan_scenario(&s).map_err(|e| plan_error(&a.scenario, e))?;
     let seed = a.seed.unwrap_or(s.disturbance.seed);
-    let (schedule, replans) = schedule_of(&s, &plan, &a.retarget);
+    // With moves: one plan per phase, all of them in the schedule.
+    let phases = if s.moves.is_empty() {
+        None
+    } else {
+        if !a.retarget.is_empty() {
+            return Err(CliError::Input(
+                "--retarget: not with a scenario's moves yet (each move is a plan already)".into(),
+            ));
+        }
+        Some(moves::plan_phases(&s).map_err(|e| plan_error(&a.scenario, e))?)
+    };
+    let (plan, schedule, replans) = match &phases {
+        None => {
+            let plan = plan_scenario(&s).map_err(|e| plan_error(&a.scenario, e))?;
+            let (schedule, replans) = schedule_of(&s, &plan, &a.retarget);
+            (plan, schedule, replans)
+        }
+        Some(ph) => {
+            let schedule = moves::schedule(ph).map_err(|e| plan_error(&a.scenario, e))?;
+            (ph[0].plan.clone(), schedule, Vec::new())
+        }
+    };
     if !a.swap.is_empty() || !a.kill.is_empty() {
         if a.record.is_some() || a.plot.is_some() {
             return Err(CliError::Input(
@@ -310,7 +378,7 @@ pub fn run(a: Args) -> Result<(), CliError> {
                     .into(),
             ));
         }
-        return run_gated(&a, &s, &plan, seed, &schedule, &replans);
+        return run_gated(&a, &s, &plan, seed, &schedule, &replans, phases.as_deref());
     }
     let t0 = Instant::now();
     let res = sim::run(&s, &schedule, a.controller, a.cbf, seed)
@@ -344,8 +412,14 @@ pub fn run(a: Args) -> Result<(), CliError> {
     let min_h = a
         .cbf
         .map(|_| res.rows.iter().map(|r| r.h).fold(f64::INFINITY, f64::min));
+    let phase_errors = phases
+        .as_deref()
+        .map(|ph| sim::phase_errors(&res, &phase_ends(ph)));
     let mut broken = violations(&s, &end_of(&i));
-    broken.extend(plan_violation(&s, &plan));
+    match (&phases, &phase_errors) {
+        (Some(ph), Some(pe)) => broken.extend(phase_violations(&s, ph, pe)),
+        _ => broken.extend(plan_violation(&s, &plan)),
+    }
     broken.extend(replan_violations(&replans));
     let r = Report {
         schema: 1,
@@ -357,6 +431,7 @@ pub fn run(a: Args) -> Result<(), CliError> {
         t_f: plan.t_f,
         t_end: schedule.duration(),
         replans: &replans,
+        phase_errors,
         indices: Indices4 {
             x1: i.x1,
             y1: i.y1,
@@ -398,6 +473,9 @@ pub fn run(a: Args) -> Result<(), CliError> {
         seed
     );
     print_replans(&replans);
+    if let Some(pe) = &r.phase_errors {
+        print_phases(&mut o, pe);
+    }
     let _ = writeln!(o, "  output   ISE          ITSE         IAE          ITAE");
     for (n, x) in [("x1", &i.x1), ("y1", &i.y1), ("x0", &i.x0), ("y0", &i.y0)] {
         let _ = writeln!(

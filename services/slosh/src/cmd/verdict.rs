@@ -9,8 +9,8 @@ use crate::CliError;
 /// One broken limit.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Violation {
-    /// `eta`, `final_error`, `safe_stop`, `deadline_misses`, `plan`,
-    /// `replan`, `swap_refused` or `replay_differs`.
+    /// `eta`, `final_error`, `phase_error`, `safe_stop`, `deadline_misses`,
+    /// `plan`, `replan`, `swap_refused` or `replay_differs`.
     pub kind: &'static str,
     /// One line for people.
     pub text: String,
@@ -84,6 +84,44 @@ pub fn plan_violation(s: &Scenario, p: &slosh_plan::Plan) -> Option<Violation> {
     })
 }
 
+/// A run of a scenario's moves: each phase's plan as [`plan_violation`]
+/// judges one, and each phase but the last (the final error judges that)
+/// ending further from its goal than loop.goal_tolerance_m.
+pub fn phase_violations(
+    s: &Scenario,
+    phases: &[slosh_plan::moves::Phase],
+    ends: &[slosh_control::sim::PhaseError],
+) -> Vec<Violation> {
+    let mut v: Vec<Violation> = phases
+        .iter()
+        .enumerate()
+        .filter_map(|(i, p)| {
+            plan_violation(s, &p.plan).map(|x| Violation {
+                text: format!("phase {}: {}", i + 1, x.text),
+                ..x
+            })
+        })
+        .collect();
+    let judged = ends.len().min(phases.len()).saturating_sub(1);
+    for (i, e) in ends[..judged].iter().enumerate() {
+        if e.error.is_nan() || e.error > s.loop_.goal_tolerance_m {
+            v.push(Violation {
+                kind: "phase_error",
+                text: format!(
+                    "phase {} ends {:.1} mm from its goal ({}, {}) at {:.3} s > loop.goal_tolerance_m {:.1} mm",
+                    i + 1,
+                    e.error * 1e3,
+                    e.goal[0],
+                    e.goal[1],
+                    e.t_eval,
+                    s.loop_.goal_tolerance_m * 1e3
+                ),
+            });
+        }
+    }
+    v
+}
+
 /// Each replan request that was not taken (the old plan went on).
 pub fn replan_violations(outcomes: &[slosh_plan::replan::ReplanOutcome]) -> Vec<Violation> {
     outcomes
@@ -123,6 +161,38 @@ mod tests {
             "/../../deploy/scenarios/sec43.toml"
         ))
         .unwrap()
+    }
+
+    #[test]
+    fn a_phase_ending_off_its_goal_or_planned_over_a_limit_is_named() {
+        let mut s = Scenario::load(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../../deploy/scenarios/sec42.toml"
+        ))
+        .unwrap();
+        let ph = slosh_plan::moves::plan_phases(&s).unwrap();
+        let end = |error: f64| slosh_control::sim::PhaseError {
+            goal: [0.8, 0.0],
+            t_end: 1.0,
+            t_eval: 1.5,
+            error,
+            max_eta: 0.0,
+            residual_eta: 0.0,
+        };
+        // The last phase is the final error's to judge.
+        assert!(phase_violations(&s, &ph, &[end(1e-3), end(1.0)]).is_empty());
+        for bad in [0.03, f64::NAN] {
+            let v = phase_violations(&s, &ph, &[end(bad), end(0.0)]);
+            let kinds: Vec<_> = v.iter().map(|x| x.kind).collect();
+            assert_eq!(kinds, ["phase_error"]);
+            assert!(v[0].text.starts_with("phase 1 ends "), "{}", v[0].text);
+        }
+        // Both moves planned over a lower eta_max: each phase's plan is named.
+        s.limits.eta_max = 0.03;
+        let ph = slosh_plan::moves::plan_phases(&s).unwrap();
+        let v = phase_violations(&s, &ph, &[]);
+        let texts: Vec<_> = v.iter().map(|x| (x.kind, &x.text[..8])).collect();
+        assert_eq!(texts, [("plan", "phase 1:"), ("plan", "phase 2:")]);
     }
 
     #[test]

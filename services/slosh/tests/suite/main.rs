@@ -7,6 +7,7 @@ mod cli_doctor;
 mod cli_errors;
 mod cli_exit_codes;
 mod cli_model;
+mod cli_moves;
 mod cli_plot;
 mod cli_retarget;
 mod cli_sim;

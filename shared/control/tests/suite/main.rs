@@ -8,5 +8,6 @@ mod gate;
 mod gated;
 mod lmpc_solvers;
 mod lqr;
+mod moves;
 mod sim;
 mod tracking;

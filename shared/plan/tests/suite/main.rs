@@ -6,6 +6,7 @@ mod baseline;
 mod common;
 mod flat;
 mod line;
+mod moves;
 mod r2r;
 mod replan;
 mod timeopt;
