@@ -567,6 +567,11 @@ fn bad_options_exit_2_with_one_line() {
     let bad_fifo_s = write("bad-fifo.toml", "fifo = 120\n");
     let bad_key_s = write("bad-key.toml", "nice = 5\n");
     let bad_bridge_s = write("bad-bridge.toml", "[bridge]\nkind = \"ethercat\"\n");
+    let bad_counts_s = write(
+        "bad-counts.toml",
+        "[bridge]\nkind = \"ethercat\"\n[bridge.ethercat]\ninterface = \"eth9\"\n\
+         pulses_per_rev = 0\ntravel_per_rev = 0.1\nsoft_limits = [0.0, 1.0]\n",
+    );
     // A log whose directory would have to be inside a regular file.
     let under_a_file_s = dir.join("gains.toml/x.slog").display().to_string();
     for (i, (args, needle)) in [
@@ -603,7 +608,11 @@ fn bad_options_exit_2_with_one_line() {
         (vec!["--profile", &bad_key_s], "bad-key.toml: nice"),
         (
             vec!["--profile", &bad_bridge_s],
-            "bad-bridge.toml: bridge.kind: \"ethercat\": the EtherCAT CiA 402 bridge is not in this build yet",
+            "bad-bridge.toml: bridge.ethercat: kind = \"ethercat\" needs a [bridge.ethercat] table",
+        ),
+        (
+            vec!["--profile", &bad_counts_s],
+            "bad-counts.toml: bridge.ethercat.pulses_per_rev: must be in (0, 1e9], got 0",
         ),
     ]
     .into_iter()

@@ -65,6 +65,61 @@ pub enum Inject {
     BadWkcUntil(f64),
 }
 
+/// One planned fault.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Planned {
+    /// A drive fault with this code at T.
+    DriveFault { at: f64, code: u16 },
+    /// Frames dropped over [T, T + D).
+    LinkLoss { at: f64, len: f64 },
+    /// Working counters unchanged over [T, T + D).
+    BadWkc { at: f64, len: f64 },
+}
+
+/// Parse drive-fault@T[:CODE], link-loss@T+D or bad-wkc@T+D (seconds
+/// after the drive enters OP; CODE in hex).
+pub fn parse_planned(s: &str) -> Result<Planned, String> {
+    let bad = |why: &str| format!("{s:?}: {why}");
+    let (what, when) = s.split_once('@').ok_or_else(|| bad("expected WHAT@T"))?;
+    let num = |v: &str, field: &str| -> Result<f64, String> {
+        v.parse::<f64>()
+            .ok()
+            .filter(|x| x.is_finite() && *x >= 0.0 && *x <= 3600.0)
+            .ok_or_else(|| bad(&format!("{field} must be seconds in [0, 3600], got {v:?}")))
+    };
+    match what {
+        "drive-fault" => {
+            let (t, code) = match when.split_once(':') {
+                Some((t, c)) => {
+                    let c = c.trim_start_matches("0x");
+                    let code = u16::from_str_radix(c, 16)
+                        .map_err(|_| bad(&format!("CODE must be hex (u16), got {c:?}")))?;
+                    (t, code)
+                }
+                None => (when, 0x7305),
+            };
+            Ok(Planned::DriveFault {
+                at: num(t, "T")?,
+                code,
+            })
+        }
+        "link-loss" | "bad-wkc" => {
+            let (t, d) = when
+                .split_once('+')
+                .ok_or_else(|| bad("expected WHAT@T+D"))?;
+            let (at, len) = (num(t, "T")?, num(d, "D")?);
+            Ok(if what == "link-loss" {
+                Planned::LinkLoss { at, len }
+            } else {
+                Planned::BadWkc { at, len }
+            })
+        }
+        other => Err(bad(&format!(
+            "{other:?} is not a fault (drive-fault, link-loss, bad-wkc)"
+        ))),
+    }
+}
+
 /// The drive's error code after a lost EtherCAT link while powered (the
 /// CiA 301 emergency code "life guard or heartbeat error").
 pub const CODE_COMM_LOST: u16 = 0x8130;

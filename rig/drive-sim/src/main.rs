@@ -11,7 +11,9 @@ use std::time::Duration;
 use clap::Parser;
 use serde::Serialize;
 use slosh_drive_sim::link::{serve_interface, Clock};
-use slosh_drive_sim::{DriveSim, Event, Identity, Inject, Mechanics, Power};
+use slosh_drive_sim::{
+    parse_planned, DriveSim, Event, Identity, Inject, Mechanics, Planned, Power,
+};
 
 /// A simulated Omron R88D-KN04H-ECT on a network interface.
 #[derive(Parser)]
@@ -45,56 +47,6 @@ struct Args {
     log: Option<PathBuf>,
 }
 
-/// One planned fault.
-#[derive(Debug, Clone, Copy)]
-enum Planned {
-    DriveFault { at: f64, code: u16 },
-    LinkLoss { at: f64, len: f64 },
-    BadWkc { at: f64, len: f64 },
-}
-
-fn parse_inject(s: &str) -> Result<Planned, String> {
-    let bad = |why: &str| format!("--inject {s:?}: {why}");
-    let (what, when) = s.split_once('@').ok_or_else(|| bad("expected WHAT@T"))?;
-    let num = |v: &str, field: &str| -> Result<f64, String> {
-        v.parse::<f64>()
-            .ok()
-            .filter(|x| x.is_finite() && *x >= 0.0 && *x <= 3600.0)
-            .ok_or_else(|| bad(&format!("{field} must be seconds in [0, 3600], got {v:?}")))
-    };
-    match what {
-        "drive-fault" => {
-            let (t, code) = match when.split_once(':') {
-                Some((t, c)) => {
-                    let c = c.trim_start_matches("0x");
-                    let code = u16::from_str_radix(c, 16)
-                        .map_err(|_| bad(&format!("CODE must be hex (u16), got {c:?}")))?;
-                    (t, code)
-                }
-                None => (when, 0x7305),
-            };
-            Ok(Planned::DriveFault {
-                at: num(t, "T")?,
-                code,
-            })
-        }
-        "link-loss" | "bad-wkc" => {
-            let (t, d) = when
-                .split_once('+')
-                .ok_or_else(|| bad("expected WHAT@T+D"))?;
-            let (at, len) = (num(t, "T")?, num(d, "D")?);
-            Ok(if what == "link-loss" {
-                Planned::LinkLoss { at, len }
-            } else {
-                Planned::BadWkc { at, len }
-            })
-        }
-        other => Err(bad(&format!(
-            "{other:?} is not a fault (drive-fault, link-loss, bad-wkc)"
-        ))),
-    }
-}
-
 #[derive(Serialize)]
 struct Log<'a> {
     events: &'a [Event],
@@ -126,7 +78,7 @@ fn run(args: Args) -> Result<(), String> {
     let planned = args
         .inject
         .iter()
-        .map(|s| parse_inject(s))
+        .map(|s| parse_planned(s).map_err(|e| format!("--inject {e}")))
         .collect::<Result<Vec<_>, _>>()?;
     if args.direction != 1 && args.direction != -1 {
         return Err(format!(

@@ -142,8 +142,7 @@ fn the_status_carries_the_latched_fault_and_the_kind() {
 #[test]
 fn profile_names_parse_with_reasons() {
     assert_eq!("sim".parse::<BridgeKind>(), Ok(BridgeKind::Sim));
-    let e = "ethercat".parse::<BridgeKind>().unwrap_err();
-    assert!(e.contains("not in this build"), "{e}");
+    assert_eq!("ethercat".parse::<BridgeKind>(), Ok(BridgeKind::Ethercat));
     let e = "can".parse::<BridgeKind>().unwrap_err();
-    assert!(e.contains("\"can\": not a bridge"), "{e}");
+    assert!(e.contains("\"can\": not a bridge (sim, ethercat)"), "{e}");
 }

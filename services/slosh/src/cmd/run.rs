@@ -23,6 +23,7 @@ mod report;
 pub mod rundir;
 pub mod supervise;
 pub mod supervisor;
+mod virtual_rig;
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -98,6 +99,14 @@ pub fn run(mut a: Args) -> Result<(), CliError> {
     }
     let placement = parse_affinity(&a.affinity)?;
     let scenario = Scenario::load(&a.scenario).map_err(|e| CliError::Input(e.to_string()))?;
+    if !scenario.moves.is_empty() {
+        // The planner process publishes one plan; the phases would need it
+        // to publish each (the schedule holds them) and is not done yet.
+        return Err(CliError::Input(format!(
+            "{}: moves: slosh run follows a single move yet; slosh sim follows the moves",
+            a.scenario.display()
+        )));
+    }
     let scheduled = supervise::schedule(&a.swap, &scenario)?;
     for i in a.inject.iter().chain(&a.inject_swap) {
         slosh_scenario::Inject::parse(i).map_err(|e| CliError::Input(format!("--inject: {e}")))?;
@@ -152,6 +161,28 @@ pub fn run(mut a: Args) -> Result<(), CliError> {
             }
         }
     }
+    for i in &a.inject_drive {
+        slosh_drive_sim::parse_planned(i)
+            .map_err(|e| CliError::Input(format!("--inject-drive {e}")))?;
+    }
+    if !a.inject_drive.is_empty() && a.virtual_rig.is_none() {
+        return Err(CliError::Input(
+            "--inject-drive: only on a virtual rig (a profile with [virtual_rig])".into(),
+        ));
+    }
+    // Dropped after the run (also on an error or Ctrl-C): the drive stops,
+    // the link and the namespace go.
+    let _rig = match &a.virtual_rig {
+        Some((rig, ec)) => Some(virtual_rig::VirtualRig::up(
+            rig,
+            ec,
+            &a.scenario,
+            &bins,
+            &out,
+            &a.inject_drive,
+        )?),
+        None => None,
+    };
     let fifo = (a.fifo > 0).then_some(a.fifo);
     if let Some(&c) = placement.cpu.get("launcher") {
         if let Err(e) = set_affinity(0, c) {

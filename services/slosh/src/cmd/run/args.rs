@@ -94,6 +94,17 @@ pub struct Args {
     /// The profile the plant reads `[bridge.ethercat]` from.
     #[arg(skip)]
     pub bridge_profile: Option<PathBuf>,
+    /// A profile's `[virtual_rig]`, with the bridge's settings.
+    #[arg(skip)]
+    pub virtual_rig: Option<(
+        super::virtual_rig::VirtualRigSection,
+        slosh_bridge::ethercat::EthercatConfig,
+    )>,
+    /// Faults of the simulated drive on a virtual rig, in s after it enters
+    /// OP: drive-fault@T[:CODE] (hex error code, default 7305),
+    /// link-loss@T+D, bad-wkc@T+D.
+    #[arg(long = "inject-drive", value_name = "FAULT")]
+    pub inject_drive: Vec<String>,
     /// Serve the live view from the recorder process: Foxglove WebSocket on
     /// ADDR (default 127.0.0.1:8765; 0.0.0.0:8765 for the rig's network),
     /// 50 Hz: container path and errors, η̄ and its limit, u, vetoes, latency.

@@ -12,6 +12,8 @@ use std::path::Path;
 use serde::Deserialize;
 use slosh_bridge::{BridgeKind, BridgeSection};
 
+use super::virtual_rig::VirtualRigSection;
+
 use super::args::{parse_affinity, Args};
 use crate::CliError;
 
@@ -33,12 +35,17 @@ pub struct Profile {
     pub recorder: Option<bool>,
     /// What drives the axes.
     pub bridge: Option<BridgeSection>,
+    /// A virtual rig: the simulated drive on a veth pair in a namespace.
+    pub virtual_rig: Option<VirtualRigSection>,
     /// `bridge.kind`, checked by `load`.
     #[serde(skip)]
     pub bridge_kind: BridgeKind,
     /// The file, for the plant (it reads `[bridge]` from it).
     #[serde(skip)]
     pub path: std::path::PathBuf,
+    /// `[bridge.ethercat]`, checked by `load`.
+    #[serde(skip)]
+    pub ethercat: Option<slosh_bridge::ethercat::EthercatConfig>,
 }
 
 impl Profile {
@@ -63,7 +70,18 @@ impl Profile {
             }
         }
         if let Some(b) = &p.bridge {
-            p.bridge_kind = b.check().map_err(|(field, why)| bad(&field, why))?.kind;
+            let choice = b.check().map_err(|(field, why)| bad(&field, why))?;
+            p.bridge_kind = choice.kind;
+            p.ethercat = choice.ethercat;
+        }
+        if let Some(v) = &p.virtual_rig {
+            v.check().map_err(|(field, why)| bad(&field, why))?;
+            if p.ethercat.is_none() {
+                return Err(bad(
+                    "virtual_rig",
+                    "needs [bridge] kind = \"ethercat\" and its [bridge.ethercat] (the bridge's end of the link)".into(),
+                ));
+            }
         }
         p.path = path.to_path_buf();
         if let Some(pl) = &p.placement {
@@ -100,6 +118,7 @@ impl Profile {
         if self.bridge_kind == BridgeKind::Ethercat {
             a.bridge_profile = Some(self.path.clone());
         }
+        a.virtual_rig = self.virtual_rig.clone().zip(self.ethercat.clone());
     }
 }
 
