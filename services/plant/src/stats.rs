@@ -20,6 +20,8 @@ pub struct Hops {
     safety: Latency,
     pub plant: Latency,
     pub wake_late: Latency,
+    /// The bridge's measure: on a drive, the EtherCAT exchange's round trip.
+    pub exchange: Latency,
 }
 
 impl Hops {
@@ -35,6 +37,7 @@ impl Hops {
             safety: Latency::new(),
             plant: Latency::new(),
             wake_late: Latency::new(),
+            exchange: Latency::new(),
         }
     }
 
@@ -50,7 +53,7 @@ impl Hops {
         self.safety_to_plant.record_span(c.a_pub, recv);
     }
 
-    pub fn all(&self) -> [(&'static str, &Latency); 10] {
+    pub fn all(&self) -> [(&'static str, &Latency); 11] {
         [
             ("e2e", &self.e2e),
             ("hop_plant_to_eso", &self.plant_to_eso),
@@ -62,6 +65,7 @@ impl Hops {
             ("compute_safety", &self.safety),
             ("compute_plant", &self.plant),
             ("plant_wake_late", &self.wake_late),
+            ("bridge_exchange", &self.exchange),
         ]
     }
 }

@@ -9,7 +9,7 @@ use crate::CliError;
 /// One broken limit.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Violation {
-    /// `eta`, `final_error`, `phase_error`, `safe_stop`, `deadline_misses`,
+    /// `eta`, `final_error`, `phase_error`, `safe_stop`, `bridge_fault`, `deadline_misses`,
     /// `plan`, `replan`, `swap_refused` or `replay_differs`.
     pub kind: &'static str,
     /// One line for people.
@@ -75,6 +75,22 @@ pub fn violations(s: &Scenario, o: &RunEnd) -> Vec<Violation> {
     v
 }
 
+/// The servo bridge latched a fault (a drive fault with its code, lost
+/// process data, a soft limit, the following error): the move did not
+/// finish as planned, whatever the error at the end.
+pub fn bridge_fault(f: &slosh_bridge::Fault) -> Violation {
+    let what = match f.kind {
+        slosh_bridge::FaultKind::Drive => format!("a drive fault (error code {:#06x})", f.code),
+        slosh_bridge::FaultKind::ProcessData => "lost process data".to_string(),
+        slosh_bridge::FaultKind::TravelLimit => "the container at a soft travel limit".to_string(),
+        slosh_bridge::FaultKind::Following => "the following error over its limit".to_string(),
+    };
+    Violation {
+        kind: "bridge_fault",
+        text: format!("the servo bridge latched {what} at cycle {}", f.cycle),
+    }
+}
+
 /// The plan broke a limit and the scenario does not accept that
 /// (`planner.allow_infeasible`); `slosh sim` and `slosh plan` go on and say so.
 pub fn plan_violation(s: &Scenario, p: &slosh_plan::Plan) -> Option<Violation> {
@@ -102,7 +118,21 @@ pub fn phase_violations(
             })
         })
         .collect();
-    let judged = ends.len().min(phases.len()).saturating_sub(1);
+    let judged = ends.len().min(phases.len());
+    v.extend(phase_end_violations(s, &ends[..judged], judged));
+    v
+}
+
+/// Each of the first `reached` phases of a run of moves, but never the
+/// last (the final error judges that), ending further from its goal than
+/// loop.goal_tolerance_m.
+pub fn phase_end_violations(
+    s: &Scenario,
+    ends: &[slosh_control::sim::PhaseError],
+    reached: usize,
+) -> Vec<Violation> {
+    let mut v = Vec::new();
+    let judged = reached.min(ends.len().saturating_sub(1));
     for (i, e) in ends[..judged].iter().enumerate() {
         if e.error.is_nan() || e.error > s.loop_.goal_tolerance_m {
             v.push(Violation {

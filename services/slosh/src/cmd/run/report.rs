@@ -19,7 +19,9 @@ use slosh_wire::RunName;
 
 use super::canary;
 use super::{Args, Mode, Outcome};
-use crate::cmd::verdict::{replan_refused, verdict, violations, RunEnd, Violation};
+use crate::cmd::verdict::{
+    phase_end_violations, replan_refused, verdict, violations, RunEnd, Violation,
+};
 use crate::CliError;
 use slosh_scenario::Scenario;
 
@@ -93,6 +95,9 @@ pub struct RunReport {
     pub hops_us: BTreeMap<String, Summary>,
     pub compute_us: BTreeMap<String, Summary>,
     pub plant_wake_late_us: Summary,
+    /// The bridge's measure: on a drive, the EtherCAT exchange (inside
+    /// compute_plant; the simulation's is a copy).
+    pub bridge_exchange_us: Summary,
     pub canary_us: Option<Summary>,
     pub canary_rephased_periods: Option<u64>,
     pub plant_rephased_periods: u64,
@@ -104,6 +109,12 @@ pub struct RunReport {
     pub max_eta: f64,
     pub eta_max: f64,
     pub final_error: f64,
+    /// With the scenario's moves, as `slosh sim` reports them: each
+    /// phase's goal, arrival, and the container's error at the end of its
+    /// dwell (the last: arrival + loop.settle_s), with its peak and
+    /// residual sloshing, on the plant's true state.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub phase_errors: Option<Vec<slosh_control::sim::PhaseError>>,
     pub indices: AxisTable,
     pub t_f: f64,
     pub placement: Value,
@@ -247,6 +258,17 @@ pub fn report(
     // The goal is judged only if the run lasted the whole move.
     let ran_s = plant.cycles as f64 * o.period_ns as f64 * 1e-9;
     let whole_move = ran_s + 1e-9 >= plant.t_f;
+    // A run stopped early judges the phases that ended before it did.
+    let phases_reached = plant.phase_errors.as_ref().map_or(0, |pe| {
+        let dt = o.period_ns as f64 * 1e-9;
+        match whole_move {
+            true => pe.len(),
+            false => pe
+                .iter()
+                .take_while(|e| e.t_eval + 0.5 * dt < ran_s)
+                .count(),
+        }
+    });
     let verdict_on = RunEnd {
         max_eta: ind.max_eta,
         final_error: whole_move.then_some(ind.final_error),
@@ -257,6 +279,9 @@ pub fn report(
         schema: 1,
         violations: {
             let mut v = violations(scenario, &verdict_on);
+            if let Some(pe) = &plant.phase_errors {
+                v.extend(phase_end_violations(scenario, pe, phases_reached));
+            }
             // Scheduled ones only: a refused live request is the
             // requester's exit 3 (as a refused `slosh swap` is).
             v.extend(
@@ -264,6 +289,13 @@ pub fn report(
                     .iter()
                     .filter(|r| !r.accepted && r.request == 0)
                     .map(|r| replan_refused(r.goal, r.requested_at, &r.reason)),
+            );
+            v.extend(
+                plant
+                    .bridge
+                    .fault
+                    .as_ref()
+                    .map(crate::cmd::verdict::bridge_fault),
             );
             v
         },
@@ -289,6 +321,7 @@ pub fn report(
         hops_us,
         compute_us,
         plant_wake_late_us: get("plant_wake_late"),
+        bridge_exchange_us: get("bridge_exchange"),
         canary_us: canary_summary,
         canary_rephased_periods: o.canary.as_ref().map(|c| c.rephased),
         plant_rephased_periods: plant.rephased_periods,
@@ -300,6 +333,7 @@ pub fn report(
         max_eta: ind.max_eta,
         eta_max: ind.eta_max,
         final_error: ind.final_error,
+        phase_errors: plant.phase_errors.clone(),
         indices: AxisTable {
             x1: ind.x1,
             y1: ind.y1,
@@ -434,6 +468,24 @@ fn print_human(r: &Value, hist: &Value, canary: Option<&Summary>, probe: Option<
         f(&r["eta_max"]) * 1e3,
         f(&r["final_error"]) * 1e3
     );
+    for (n, p) in r["phase_errors"]
+        .as_array()
+        .into_iter()
+        .flatten()
+        .enumerate()
+    {
+        println!(
+            "phase {}: goal ({}, {}) arrival {:.3} s, judged {:.3} s: error {:.4} mm, max eta {:.2} mm, residual eta {:.2} mm",
+            n + 1,
+            f(&p["goal"][0]),
+            f(&p["goal"][1]),
+            f(&p["t_end"]),
+            f(&p["t_eval"]),
+            f(&p["error"]) * 1e3,
+            f(&p["max_eta"]) * 1e3,
+            f(&p["residual_eta"]) * 1e3
+        );
+    }
     for p in r["replans"].as_array().into_iter().flatten() {
         let goal = format!("({}, {})", f(&p["goal"][0]), f(&p["goal"][1]));
         if p["accepted"] == true {
@@ -464,8 +516,10 @@ fn print_human(r: &Value, hist: &Value, canary: Option<&Summary>, probe: Option<
         ("compute controller", "compute_controller"),
         ("compute safety", "compute_safety"),
         ("plant wake lateness", "plant_wake_late"),
+        ("bridge exchange", "bridge_exchange"),
     ] {
-        let s = summary_of(&hist[key]);
+        let Some(h) = hist.get(key) else { continue };
+        let s = summary_of(h);
         if s.count > 0 {
             println!("{}", table_row(label, &s));
         }

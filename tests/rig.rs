@@ -1,0 +1,346 @@
+//! The whole stack drives the simulated R88D-KN04H-ECT over EtherCAT on a
+//! virtual rig (`[virtual_rig]`: a veth pair into a network namespace the
+//! launcher makes), and the drive's own log says what the container did.
+//! Needs root (namespaces, raw sockets): CI runs as root; without it these
+//! tests fail and say so.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::time::Duration;
+
+use serde_json::Value;
+use slosh_integration::*;
+
+/// The Section 4.2 container (R = 60 mm, h = 160 mm), one 1 s move of
+/// 0.8 m (the stack follows one move; sec42's two phases run in `slosh sim`).
+const SCENARIO: &str = r#"
+name = "rig08"
+start = { x = 0.0, y = 0.0 }
+goal = { x = 0.8, y = 0.0 }
+[model]
+radius = 0.06
+fill_height = 0.16
+zeta_override = 0.00429
+[limits]
+u_max = [8.1, 8.1]
+v_max = [2.0, 2.0]
+eta_max = 0.05
+[planner]
+method = "rest-to-rest"
+t_f = 1.0
+r = 3
+[disturbance]
+sigma = 0.0
+mismatch = false
+"#;
+
+const COUNTS_PER_M: f64 = 1_048_576.0 / 0.1;
+const DIRECTION: f64 = -1.0;
+/// The simulated encoder's count at x = 0 (slosh_drive_sim::Mechanics).
+const OFFSET: f64 = 123_456.0;
+
+fn need_root() {
+    // SAFETY: geteuid has no preconditions.
+    let uid = unsafe { libc::geteuid() };
+    assert_eq!(
+        uid, 0,
+        "the virtual rig needs root to make a network namespace and open raw sockets (CI runs as root)"
+    );
+}
+
+/// Names unique to this test process: its own namespace and interfaces.
+struct Names {
+    ns: String,
+    host: String,
+    drive: String,
+}
+
+fn names(tag: &str) -> Names {
+    let id = std::process::id() % 100_000;
+    Names {
+        ns: format!("slt{id}{tag}"),
+        host: format!("slt{id}{tag}h"),
+        drive: format!("slt{id}{tag}d"),
+    }
+}
+
+fn write_files(dir: &Path, n: &Names) -> (PathBuf, PathBuf) {
+    let scenario = dir.join("rig08.toml");
+    std::fs::write(&scenario, SCENARIO).unwrap();
+    let profile = dir.join("virtual-rig.toml");
+    std::fs::write(
+        &profile,
+        format!(
+            r#"
+fifo = 50
+mlockall = true
+[placement]
+plant = 1
+eso = 1
+controller = 1
+safety = 1
+canary = 1
+planner = 0
+launcher = 0
+[bridge]
+kind = "ethercat"
+[bridge.ethercat]
+interface = "{host}"
+pulses_per_rev = 1048576
+travel_per_rev = 0.1
+direction = -1
+soft_limits = [-0.05, 0.85]
+exchange_cpu = 1
+exchange_fifo = 50
+[virtual_rig]
+namespace = "{ns}"
+drive_interface = "{drive}"
+drive_cpu = 0
+drive_fifo = 40
+"#,
+            host = n.host,
+            ns = n.ns,
+            drive = n.drive
+        ),
+    )
+    .unwrap();
+    (scenario, profile)
+}
+
+/// Whatever a run left, removed even when the test fails.
+struct Cleanup<'a>(&'a Names);
+
+impl Drop for Cleanup<'_> {
+    fn drop(&mut self) {
+        let _ = Command::new("ip")
+            .args(["link", "del", &self.0.host])
+            .output();
+        let _ = Command::new("ip")
+            .args(["netns", "del", &self.0.ns])
+            .output();
+    }
+}
+
+fn leftovers(n: &Names) -> Vec<String> {
+    let mut v = Vec::new();
+    if Path::new("/sys/class/net").join(&n.host).exists() {
+        v.push(format!("link {}", n.host));
+    }
+    if Path::new("/run/netns").join(&n.ns).exists() {
+        v.push(format!("namespace {}", n.ns));
+    }
+    v
+}
+
+/// `slosh run` on the virtual rig: its exit code, JSON and the drive's log.
+fn run_rig(tag: &str, extra: &[&str]) -> (Option<i32>, Value, Value, Names) {
+    need_root();
+    let n = names(tag);
+    let dir = scratch(&format!("rig-{tag}"));
+    let (scenario, profile) = write_files(&dir, &n);
+    let out = dir.join("out");
+    let run = run_name(&format!("rig{tag}"));
+    let (s, p, o) = (
+        scenario.display().to_string(),
+        profile.display().to_string(),
+        out.display().to_string(),
+    );
+    let mut args = vec![
+        s.as_str(),
+        "--profile",
+        &p,
+        "--controller",
+        "lqr",
+        "--json",
+        "--run",
+        &run,
+        "--out",
+        &o,
+    ];
+    args.extend(extra);
+    let child = spawn_slosh_run(&args);
+    let o = wait_output(
+        child,
+        Duration::from_secs(120),
+        "slosh run on the virtual rig",
+    );
+    let json: Value = serde_json::from_slice(&o.stdout).unwrap_or_else(|_| {
+        panic!(
+            "no JSON (exit {:?}): {}",
+            o.status.code(),
+            String::from_utf8_lossy(&o.stderr)
+        )
+    });
+    let drive: Value = serde_json::from_str(
+        &std::fs::read_to_string(out.join("drive.json")).expect("the drive wrote its log"),
+    )
+    .unwrap();
+    assert!(
+        shm_files(&run).is_empty(),
+        "shared memory left: {:?}",
+        shm_files(&run)
+    );
+    (o.status.code(), json, drive, n)
+}
+
+fn f(v: &Value) -> f64 {
+    v.as_f64().unwrap_or(f64::NAN)
+}
+
+fn controlwords(drive: &Value) -> Vec<u64> {
+    drive["events"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|e| e["event"] == "controlword")
+        .map(|e| e["value"].as_u64().unwrap())
+        .collect()
+}
+
+#[test]
+fn the_stack_moves_the_container_0_8_m_over_ethercat_on_a_virtual_rig() {
+    let _g = serial();
+    let (code, r, drive, n) = run_rig("ok", &[]);
+    let _clean = Cleanup(&n);
+    assert_eq!(code, Some(0), "{r}");
+    assert_eq!(r["bridge"]["kind"], "ethercat");
+    assert!(r["bridge"]["fault"].is_null(), "{}", r["bridge"]);
+    assert_eq!(r["bridge"]["liquid"], "model");
+    // What the drive did, from its own log: the container's true position
+    // and sloshing, and the encoder in counts with the configured direction.
+    let x = f(&drive["x0"]);
+    assert!((x - 0.8).abs() < 2e-3, "the container ended at {x} m");
+    let eta = f(&drive["eta_peak"]);
+    assert!(eta > 0.01 && eta <= 0.05, "true peak sloshing {eta} m");
+    let counts = f(&drive["position_counts"]) - OFFSET;
+    assert!(
+        (counts - DIRECTION * 0.8 * COUNTS_PER_M).abs() < 2e-3 * COUNTS_PER_M,
+        "{counts} counts for 0.8 m"
+    );
+    // The model-based liquid estimate followed the true liquid.
+    assert!(
+        (f(&r["max_eta"]) - eta).abs() < 2e-3,
+        "estimated {} vs true {eta}",
+        r["max_eta"]
+    );
+    // PRE-OP: the revision 2 PDOs and mode 9, before SAFE-OP.
+    let ev = drive["events"].as_array().unwrap();
+    let safe_op = ev
+        .iter()
+        .position(|e| e["event"] == "al" && e["to"] == 4)
+        .expect("SAFE-OP");
+    let writes: Vec<(u64, u64, u64)> = ev[..safe_op]
+        .iter()
+        .filter(|e| e["event"] == "sdo_write" && e["abort"] == 0)
+        .map(|e| {
+            (
+                e["index"].as_u64().unwrap(),
+                e["sub"].as_u64().unwrap(),
+                e["value"].as_u64().unwrap(),
+            )
+        })
+        .collect();
+    assert_eq!(
+        writes,
+        [
+            (0x1C12, 0, 0),
+            (0x1C12, 1, 0x1702),
+            (0x1C12, 0, 1),
+            (0x1C13, 0, 0),
+            (0x1C13, 1, 0x1B04),
+            (0x1C13, 0, 1),
+            (0x6060, 0, 9)
+        ]
+    );
+    assert_eq!(
+        controlwords(&drive),
+        [0x00, 0x06, 0x07, 0x0F, 0x07, 0x06, 0x00]
+    );
+    assert_eq!(drive["al_state"], 1, "the drive is back in INIT");
+    assert!(leftovers(&n).is_empty(), "left behind: {:?}", leftovers(&n));
+}
+
+#[test]
+fn a_drive_fault_mid_move_is_latched_with_its_code_exit_3_and_the_axis_at_rest() {
+    let _g = serial();
+    let (code, r, drive, n) = run_rig("df", &["--inject-drive", "drive-fault@0.5:7305"]);
+    let _clean = Cleanup(&n);
+    assert_eq!(code, Some(3), "{r}");
+    assert_eq!(r["bridge"]["fault"]["kind"], "drive");
+    assert_eq!(r["bridge"]["fault"]["code"], 0x7305);
+    let kinds: Vec<&str> = r["violations"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v["kind"].as_str().unwrap())
+        .collect();
+    assert!(kinds.contains(&"bridge_fault"), "{kinds:?}");
+    assert_eq!(drive["power"], "fault", "never reset");
+    assert!(
+        controlwords(&drive).iter().all(|cw| cw & 0x80 == 0),
+        "no fault reset sent: {:?}",
+        controlwords(&drive)
+    );
+    let v = f(&drive["v0"]);
+    assert!(v.abs() < 1e-6, "the axis is at rest: {v} m/s");
+    let x = f(&drive["x0"]);
+    assert!(x > 0.05 && x < 0.8, "stopped mid-move at {x} m");
+    assert!(leftovers(&n).is_empty(), "left behind: {:?}", leftovers(&n));
+}
+
+#[test]
+fn fifty_ms_of_dropped_frames_latch_lost_process_data_exit_3() {
+    let _g = serial();
+    let (code, r, drive, n) = run_rig("ll", &["--inject-drive", "link-loss@0.5+0.05"]);
+    let _clean = Cleanup(&n);
+    assert_eq!(code, Some(3), "{r}");
+    assert_eq!(
+        r["bridge"]["fault"]["kind"], "process_data",
+        "{}",
+        r["bridge"]
+    );
+    assert!(
+        f(&drive["dropped"]) >= 20.0,
+        "frames dropped: {}",
+        drive["dropped"]
+    );
+    // 50 ms is inside the drive's 100 ms watchdog: the link comes back and
+    // the plant's safe stop brakes through CSV, then holds with u = -v/1 s
+    // (as faults.rs judges a safe stop: below 0.02 m/s).
+    let v = f(&drive["v0"]);
+    assert!(v.abs() < 0.005, "the axis is at rest: {v} m/s");
+    // The loss begins at full speed (1.76 m/s): 50 ms coasting, then the
+    // safe stop's deceleration is budgeted by eta_max, so the axis stops
+    // ~0.4 m later, past the 0.8 m goal (0.87 m seen): soft limits must
+    // leave that room (deploy/README.md).
+    let x = f(&drive["x0"]);
+    assert!(x > 0.5 && x < 0.95, "stopped at {x} m");
+    assert!(leftovers(&n).is_empty(), "left behind: {:?}", leftovers(&n));
+}
+
+#[test]
+fn a_missing_interface_is_named_before_the_loop() {
+    need_root();
+    let dir = scratch("rig-noif");
+    std::fs::write(dir.join("s.toml"), SCENARIO).unwrap();
+    let profile = dir.join("p.toml");
+    std::fs::write(
+        &profile,
+        "[bridge]\nkind = \"ethercat\"\n[bridge.ethercat]\ninterface = \"slnoif0\"\n\
+         pulses_per_rev = 1048576\ntravel_per_rev = 0.1\nsoft_limits = [-0.05, 0.85]\n",
+    )
+    .unwrap();
+    let s = dir.join("s.toml").display().to_string();
+    let p = profile.display().to_string();
+    let out = dir.join("out").display().to_string();
+    let run = run_name("rignoif");
+    let o = wait_output(
+        spawn_slosh_run(&[&s, "--profile", &p, "--run", &run, "--out", &out]),
+        Duration::from_secs(60),
+        "slosh run without the interface",
+    );
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_ne!(o.status.code(), Some(0));
+    assert!(err.contains("slnoif0: no such interface"), "{err}");
+    assert!(shm_files(&run).is_empty());
+}
