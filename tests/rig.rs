@@ -134,10 +134,21 @@ fn leftovers(n: &Names) -> Vec<String> {
 
 /// `slosh run` on the virtual rig: its exit code, JSON and the drive's log.
 fn run_rig(tag: &str, extra: &[&str]) -> (Option<i32>, Value, Value, Names) {
+    run_rig_with(tag, extra, SCENARIO, |_| {})
+}
+
+/// Same, on `scenario_text`; `during(launcher pid)` runs while it runs.
+fn run_rig_with(
+    tag: &str,
+    extra: &[&str],
+    scenario_text: &str,
+    during: impl FnOnce(u32),
+) -> (Option<i32>, Value, Value, Names) {
     need_root();
     let n = names(tag);
     let dir = scratch(&format!("rig-{tag}"));
     let (scenario, profile) = write_files(&dir, &n);
+    std::fs::write(&scenario, scenario_text).unwrap();
     let out = dir.join("out");
     let run = run_name(&format!("rig{tag}"));
     let (s, p, o) = (
@@ -159,6 +170,7 @@ fn run_rig(tag: &str, extra: &[&str]) -> (Option<i32>, Value, Value, Names) {
     ];
     args.extend(extra);
     let child = spawn_slosh_run(&args);
+    during(child.id());
     let o = wait_output(
         child,
         Duration::from_secs(120),
@@ -343,4 +355,48 @@ fn a_missing_interface_is_named_before_the_loop() {
     assert_ne!(o.status.code(), Some(0));
     assert!(err.contains("slnoif0: no such interface"), "{err}");
     assert!(shm_files(&run).is_empty());
+}
+
+#[test]
+fn a_silent_safety_filter_stops_the_axis_through_the_zv_safe_stop() {
+    let _g = serial();
+    // A slow move (6 s for 0.8 m) so that the kill lands mid-move.
+    let slow = SCENARIO.replace("t_f = 1.0", "t_f = 6.0");
+    let (code, r, drive, n) = run_rig_with("ss", &[], &slow, |launcher| {
+        let t0 = std::time::Instant::now();
+        let safety = loop {
+            let v = children_of(launcher)
+                .into_iter()
+                .find(|p| exe_name(*p).as_deref() == Some("slosh-safety"));
+            if let Some(v) = v {
+                // Everyone is READY and moving 2 s after it exists.
+                if t0.elapsed() > Duration::from_secs(2) {
+                    break v;
+                }
+            }
+            assert!(
+                t0.elapsed() < Duration::from_secs(60),
+                "slosh-safety never started"
+            );
+            std::thread::sleep(Duration::from_millis(50));
+        };
+        std::thread::sleep(Duration::from_secs(1));
+        // SAFETY: plain kill(2) of our own grandchild.
+        let rc = unsafe { libc::kill(safety as i32, libc::SIGKILL) };
+        assert_eq!(rc, 0, "kill slosh-safety {safety}");
+    });
+    let _clean = Cleanup(&n);
+    assert_eq!(code, Some(3), "{r}");
+    assert!(
+        r["safe_stop_from"].is_u64(),
+        "plant safe stop: {}",
+        r["safe_stop_from"]
+    );
+    let v = f(&drive["v0"]);
+    assert!(v.abs() < 0.005, "the axis is at rest: {v} m/s");
+    let x = f(&drive["x0"]);
+    assert!(x > 0.0 && x < 0.8, "stopped mid-move at {x} m");
+    let eta = f(&drive["eta_peak"]);
+    assert!(eta <= 0.05, "true peak sloshing {eta} m within eta_max");
+    assert!(leftovers(&n).is_empty(), "left behind: {:?}", leftovers(&n));
 }
