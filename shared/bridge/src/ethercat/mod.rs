@@ -29,7 +29,9 @@ pub mod pdo;
 
 use std::any::Any;
 use std::sync::Arc;
+use std::task::Waker;
 use std::thread::JoinHandle;
+use std::thread::ThreadId;
 use std::time::{Duration, Instant};
 
 use ethercrab::error::{Error as EcError, MailboxError};
@@ -135,6 +137,8 @@ pub struct EthercatBridge {
     fault: Option<Fault>,
     report: DriveReport,
     link_stats: Option<Arc<link::LinkStats>>,
+    /// The exchanging thread's waker, made once (not per cycle).
+    waker: Option<(ThreadId, Waker)>,
 }
 
 impl EthercatBridge {
@@ -166,6 +170,7 @@ impl EthercatBridge {
             fault: None,
             report: DriveReport::default(),
             link_stats: None,
+            waker: None,
         }
     }
 
@@ -363,9 +368,16 @@ impl EthercatBridge {
             .clamp(i32::MIN as f64, i32::MAX as f64) as i32;
         let control = self.control;
         let deadline = Duration::from_micros(self.cfg.exchange_timeout_us);
+        let me = std::thread::current().id();
+        if self.waker.as_ref().map(|w| w.0) != Some(me) {
+            let w = Waker::from(Arc::new(Unpark(std::thread::current())));
+            self.waker = Some((me, w));
+        }
+        let (_, waker) = self.waker.as_ref()?;
+        let cmd = (control, v_counts);
         let (ok, inputs) = match &self.phase {
-            Phase::Op(g) => exchange_on(g, md, &off, (control, v_counts), deadline, true),
-            Phase::SafeOp(g) => exchange_on(g, md, &off, (control, v_counts), deadline, false),
+            Phase::Op(g) => exchange_on(g, md, &off, cmd, deadline, (true, waker)),
+            Phase::SafeOp(g) => exchange_on(g, md, &off, cmd, deadline, (false, waker)),
             Phase::Down => (false, None),
         };
         if ok {
@@ -429,7 +441,7 @@ fn exchange_on<S>(
     off: &Offsets,
     (control, v_counts): (u16, i32),
     deadline: Duration,
-    op: bool,
+    (op, waker): (bool, &Waker),
 ) -> (bool, Option<pdo::Inputs>)
 where
     S: ethercrab::subdevice_group::HasPdi,
@@ -438,12 +450,8 @@ where
         return (false, None);
     };
     off.write(&mut sd.outputs_raw_mut(), control, v_counts);
-    let exchange = async { g.tx_rx(md).await.ok() };
-    let late = async {
-        async_io::Timer::after(deadline).await;
-        None
-    };
-    let Some(r) = block_on(futures_lite::future::or(exchange, late)) else {
+    let until = Instant::now() + deadline;
+    let Some(Ok(r)) = run_until(g.tx_rx(md), until, waker) else {
         return (false, None);
     };
     // LRW: read (1) + write (2) by the one drive.
@@ -454,6 +462,33 @@ where
     };
     let ok = r.working_counter == 3 && r.subdevice_states.first() == Some(&want_state);
     (ok, if ok { off.read(&sd.inputs_raw()) } else { None })
+}
+
+/// Wakes the thread that waits in [`run_until`].
+struct Unpark(std::thread::Thread);
+
+impl std::task::Wake for Unpark {
+    fn wake(self: Arc<Self>) {
+        self.0.unpark();
+    }
+}
+
+/// Poll `fut` on this thread until it is ready or `until` passes (then it
+/// is dropped): parked in between, woken by `waker` (this thread's). No
+/// allocation, unlike a reactor's timer.
+fn run_until<F: std::future::Future>(fut: F, until: Instant, waker: &Waker) -> Option<F::Output> {
+    let mut fut = std::pin::pin!(fut);
+    let mut cx = std::task::Context::from_waker(waker);
+    loop {
+        if let std::task::Poll::Ready(v) = fut.as_mut().poll(&mut cx) {
+            return Some(v);
+        }
+        let now = Instant::now();
+        if now >= until {
+            return None;
+        }
+        std::thread::park_timeout(until - now);
+    }
 }
 
 impl ServoBridge for EthercatBridge {
