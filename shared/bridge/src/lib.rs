@@ -152,6 +152,10 @@ pub trait ServoBridge: Send {
     fn fault(&self) -> Option<Fault>;
     /// Power the axis down.
     fn disable(&mut self);
+    /// A drive's exchange counters (None for the simulation).
+    fn drive_report(&self) -> Option<ethercat::DriveReport> {
+        None
+    }
 }
 
 /// A bridge's state for the run's report.
@@ -165,6 +169,9 @@ pub struct BridgeStatus {
     pub fault: Option<Fault>,
     /// Where the liquid's coordinates came from.
     pub liquid: LiquidSource,
+    /// A drive's exchanges: counts, bad ones, late answers, last statusword.
+    #[serde(default)]
+    pub drive: Option<ethercat::DriveReport>,
 }
 
 /// An implementation behind its lifecycle: prepare, enable, cycle,
@@ -256,6 +263,7 @@ impl Bridge {
             phase: self.phase,
             fault: self.inner.fault(),
             liquid: self.inner.liquid(),
+            drive: self.inner.drive_report(),
         }
     }
 }

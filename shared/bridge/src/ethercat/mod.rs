@@ -94,7 +94,7 @@ pub enum Link {
 }
 
 /// The drive's state for the report.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, serde::Deserialize)]
 pub struct DriveReport {
     /// Exchanges done in the loop.
     pub exchanges: u64,
@@ -618,6 +618,10 @@ impl ServoBridge for EthercatBridge {
 
     fn fault(&self) -> Option<Fault> {
         self.fault
+    }
+
+    fn drive_report(&self) -> Option<DriveReport> {
+        Some(self.report())
     }
 
     fn disable(&mut self) {
