@@ -274,6 +274,199 @@ fn realtime_run_completes_with_statistics() {
     assert!(shm_files(&run).is_empty(), "{:?}", shm_files(&run));
 }
 
+fn sec42() -> String {
+    scenario("sec42").display().to_string()
+}
+
+/// `slosh sim sec42 --controller lqr --json`: the binary's own result.
+fn slosh_sim_sec42_lqr() -> Value {
+    let o = Command::new(bin("slosh"))
+        .args(["sim", &sec42(), "--controller", "lqr", "--json"])
+        .output()
+        .expect("slosh sim runs");
+    finished(&o, &[]).expect("slosh sim printed JSON")
+}
+
+/// §4.2's two moves (0 -> 0.8 m, 0.5 s at rest, 0.8 -> 0 m) in lockstep:
+/// the planner publishes the second phase's plan as a scheduled plan, every
+/// stage hands over at its t0, and the run equals `slosh sim` bit for bit:
+/// every cycle's state and input, the final state and each phase's error.
+#[test]
+fn lockstep_sec42_lqr_follows_the_moves_and_equals_slosh_sim() {
+    let _serial = serial();
+    let run = run_name("lock42");
+    let out = scratch("lock42");
+    let out_s = out.display().to_string();
+    let r = slosh_run_json(
+        &[
+            &sec42(),
+            "--mode",
+            "lockstep",
+            "--controller",
+            "lqr",
+            "--run",
+            &run,
+            "--out",
+            &out_s,
+            "--plant-rows",
+            "--json",
+        ],
+        Duration::from_secs(120),
+    );
+    let sim_json = slosh_sim_sec42_lqr();
+    // The same JSON fields as `slosh sim`, the same values to the bit (the
+    // JSON round-trips f64 exactly).
+    assert_eq!(r["phase_errors"], sim_json["phase_errors"]);
+    assert_eq!(r["x_final"], sim_json["x_final"]);
+    assert_eq!(r["cycles"], sim_json["steps"]);
+    assert_eq!(r["max_eta"], sim_json["max_eta"]);
+    assert_eq!(r["final_error"], sim_json["final_error"]);
+    assert_eq!(r["violations"], serde_json::json!([]));
+
+    // The in-process loop over the moves' schedule, cycle by cycle.
+    let s = Scenario::load(scenario("sec42")).unwrap();
+    let phases = slosh_plan::moves::plan_phases(&s).unwrap();
+    let sch = slosh_plan::moves::schedule(&phases).unwrap();
+    let res = sim::run(
+        &s,
+        &sch,
+        Law::Lqr,
+        Some(CbfForm::ClosedForm),
+        s.disturbance.seed,
+    )
+    .unwrap();
+    // The run ends loop.settle_s after the last phase's arrival (2.5 s).
+    assert_eq!(res.steps, 4500);
+    assert_eq!(r["cycles"].as_u64(), Some(4500));
+    assert_eq!(f(&r["t_f"]), 2.5);
+    let rows: Vec<Value> =
+        serde_json::from_str(&std::fs::read_to_string(out.join("plant_rows.json")).unwrap())
+            .unwrap();
+    assert_eq!(rows.len(), res.rows.len());
+    for (k, (a, b)) in rows.iter().zip(&res.rows).enumerate() {
+        for i in 0..8 {
+            assert_eq!(f(&a["x"][i]), b.x[i], "x[{i}] at cycle {k}");
+        }
+        for i in 0..2 {
+            assert_eq!(f(&a["u"][i]), b.u[i], "u[{i}] at cycle {k}");
+        }
+    }
+    for i in 0..8 {
+        assert_eq!(f(&r["x_final"][i]), res.x_final[i], "x_final[{i}]");
+    }
+    let ends: Vec<sim::PhaseEnd> = phases
+        .iter()
+        .map(|p| sim::PhaseEnd {
+            goal: p.goal,
+            t0: p.t0,
+            t_end: p.t_end(),
+            t_eval: p.t_eval,
+        })
+        .collect();
+    let pe = sim::phase_errors(&res, &ends);
+    let got: Vec<sim::PhaseError> = serde_json::from_value(r["phase_errors"].clone()).unwrap();
+    assert_eq!(got, pe);
+    let judged: Vec<(f64, f64)> = got.iter().map(|p| (p.t_end, p.t_eval)).collect();
+    assert_eq!(judged, [(1.0, 1.5), (2.5, 4.5)]);
+    // Every stage took the second phase as a scheduled plan, none late.
+    for p in ["plant.json", "safety.json", "controller-1.json"] {
+        let st: Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join(p)).unwrap()).unwrap();
+        assert_eq!(st["plans"]["replans"], 1, "{p}: {}", st["plans"]);
+        assert_eq!(st["plans"]["late"], 0, "{p}");
+    }
+    assert!(shm_files(&run).is_empty(), "{:?}", shm_files(&run));
+}
+
+/// The same moves in realtime: each phase ends within 2 mm of its goal,
+/// the sloshing under limits.eta_max in both; a live `slosh retarget`
+/// meanwhile is refused (the run follows its moves) and changes nothing,
+/// and a scheduled `--retarget` is refused before anything starts.
+#[test]
+fn realtime_sec42_lqr_ends_each_phase_within_2_mm_under_eta_max() {
+    let _serial = serial();
+    let out = scratch("rt42x");
+    let o = wait_output(
+        spawn_slosh_run(&[
+            &sec42(),
+            "--retarget",
+            "0.4,0@1",
+            "--run",
+            &run_name("rt42x"),
+            "--out",
+            &out.display().to_string(),
+        ]),
+        Duration::from_secs(30),
+        "slosh run --retarget",
+    );
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("--retarget: not with") && err.contains("moves"),
+        "{err}"
+    );
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+    assert!(!out.join("planner.json").exists(), "a process ran");
+
+    let run = run_name("rt42");
+    let out = scratch("rt42");
+    let child = spawn_slosh_run(&[
+        &sec42(),
+        "--controller",
+        "lqr",
+        "--run",
+        &run,
+        "--out",
+        &out.display().to_string(),
+        "--json",
+    ]);
+    // The run may still be starting (its lock not yet taken): exit 2.
+    let t0 = std::time::Instant::now();
+    let asked = loop {
+        let o = Command::new(bin("slosh"))
+            .args(["retarget", "--run", &run, "--goal", "0.4,0", "--json"])
+            .output()
+            .unwrap();
+        let not_yet = o.status.code() == Some(2)
+            && String::from_utf8_lossy(&o.stderr).contains("is not running");
+        if !not_yet || t0.elapsed() > Duration::from_secs(60) {
+            break o;
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    };
+    assert_eq!(asked.status.code(), Some(3), "{asked:?}");
+    let v: Value = serde_json::from_slice(&asked.stdout).unwrap();
+    assert_eq!(v["accepted"], false);
+    let reason = v["reason"].as_str().unwrap();
+    assert!(reason.contains("moves"), "{reason}");
+
+    let o = wait_output(child, Duration::from_secs(90), "slosh run");
+    let r = finished(&o, &[]).expect("json");
+    assert_eq!(r["mode"].as_str(), Some("realtime"));
+    assert_eq!(r["cycles"].as_u64(), Some(4500));
+    let s = Scenario::load(scenario("sec42")).unwrap();
+    let pe: Vec<sim::PhaseError> = serde_json::from_value(r["phase_errors"].clone()).unwrap();
+    let goals: Vec<[f64; 2]> = pe.iter().map(|p| p.goal).collect();
+    assert_eq!(goals, [[0.8, 0.0], [0.0, 0.0]]);
+    for (i, p) in pe.iter().enumerate() {
+        assert!(p.error <= 2e-3, "phase {}: {p:?}", i + 1);
+        assert!(p.max_eta <= s.limits.eta_max, "phase {}: {p:?}", i + 1);
+    }
+    assert!(f(&r["max_eta"]) <= s.limits.eta_max);
+    // The refused request is recorded; the plan went on.
+    let rp = r["replans"].as_array().unwrap();
+    assert_eq!(rp.len(), 1, "{rp:?}");
+    assert_eq!(rp[0]["accepted"], false);
+    eprintln!(
+        "realtime sec42 lqr: phase errors {:.4} / {:.4} mm, peak eta {:.2} mm, {} deadline misses",
+        pe[0].error * 1e3,
+        pe[1].error * 1e3,
+        f(&r["max_eta"]) * 1e3,
+        r["deadline_misses"]
+    );
+    assert!(shm_files(&run).is_empty(), "{:?}", shm_files(&run));
+}
+
 /// Every real-time process says whether it locked its memory, and why not
 /// when it did not (`why`: the reason every one of them must give).
 fn assert_memory_reported(r: &Value, why: Option<&str>) {

@@ -2,6 +2,13 @@
 //! replans: scheduled ones (`--retarget`) before READY, live ones on
 //! request (`slosh retarget`) while the loop runs (see replans.rs).
 //!
+//! A scenario with `[[moves]]` is planned one plan per phase
+//! (`slosh_plan::moves`): the first is published as the first plan, every
+//! later one before READY as a scheduled plan with its t0 (the stages'
+//! schedules hand over at it, as at a replan's switch), so the loop
+//! follows the moves as `slosh sim` does. Such a run takes no replan: a
+//! new goal would drop the moves after it.
+//!
 //! The Trajectory service keeps every plan still held in its history, so a
 //! process that subscribes later (a swapped-in controller) gets them at
 //! once. iceoryx2 hands the history to a new subscriber from the
@@ -45,21 +52,43 @@ fn main() {
     main_with("slosh-planner", || run(Args::parse()))
 }
 
-/// Plan the scenario: the boxed trajectory, a JSON description and the
-/// limits it breaks.
-fn plan(s: &Scenario) -> Result<(Box<Trajectory>, report::PlanInfo), ProcError> {
-    let t0 = Instant::now();
-    let p = slosh_plan::plan_scenario(s).map_err(|e| ProcError::Input(format!("plan: {e}")))?;
+fn info_of(p: slosh_plan::Plan, solve_ms: f64) -> (Box<Trajectory>, report::PlanInfo) {
     let info = report::PlanInfo {
         method: p.method.into(),
         t_f: p.t_f,
         segments: p.segments,
-        solve_ms: t0.elapsed().as_secs_f64() * 1e3,
+        solve_ms,
         max_eta_planned: p.max_eta_planned,
         feasible: p.feasible,
         infeasible_because: p.infeasible_because,
     };
-    Ok((p.trajectory, info))
+    (p.trajectory, info)
+}
+
+/// Plan the scenario: the boxed trajectory and a JSON description (with
+/// the limits it breaks) of every phase, by t0; one without moves.
+fn plan(s: &Scenario) -> Result<Vec<(Box<Trajectory>, report::PlanInfo)>, ProcError> {
+    let t0 = Instant::now();
+    let bad = |e: slosh_plan::PlanError| ProcError::Input(format!("plan: {e}"));
+    if s.moves.is_empty() {
+        let p = slosh_plan::plan_scenario(s).map_err(bad)?;
+        return Ok(vec![info_of(p, t0.elapsed().as_secs_f64() * 1e3)]);
+    }
+    let phases = slosh_plan::moves::plan_phases(s).map_err(bad)?;
+    // The phases are planned together: each reports the time of all.
+    let ms = t0.elapsed().as_secs_f64() * 1e3;
+    let n = phases.len();
+    Ok(phases
+        .into_iter()
+        .enumerate()
+        .map(|(i, ph)| {
+            let (tr, mut info) = info_of(ph.plan, ms);
+            for r in info.infeasible_because.iter_mut() {
+                *r = format!("phase {} of {n}: {r}", i + 1);
+            }
+            (tr, info)
+        })
+        .collect())
 }
 
 fn run(args: Args) -> Result<(), ProcError> {
@@ -71,18 +100,41 @@ fn run(args: Args) -> Result<(), ProcError> {
     // The loop's time: the newest measurement's.
     let meas = member.stack().subscriber_quiet::<Measurement>()?;
 
-    let (trajectory, info) = plan(&scenario)?;
+    let mut plans = plan(&scenario)?.into_iter();
+    let (trajectory, info) = plans.next().expect("at least one plan");
+    let later: Vec<_> = plans.collect();
     let allowed = args.allow_infeasible || scenario.planner.allow_infeasible;
-    if !info.infeasible_because.is_empty() && !allowed {
+    let broken: Vec<&String> = std::iter::once(&info)
+        .chain(later.iter().map(|(_, i)| i))
+        .flat_map(|i| &i.infeasible_because)
+        .collect();
+    if !broken.is_empty() && !allowed {
+        let broken: Vec<&str> = broken.iter().map(|s| s.as_str()).collect();
         return Err(ProcError::Violated(format!(
             "plan infeasible: {}",
-            info.infeasible_because.join("; ")
+            broken.join("; ")
         )));
+    }
+    if !later.is_empty() && !args.retarget.is_empty() {
+        return Err(ProcError::Input(
+            "--retarget: not with a scenario's moves (a replan would drop the moves after it)"
+                .into(),
+        ));
     }
     traj_pub
         .send_trajectory(1, 0, 0, &trajectory)
         .map_err(|e| ProcError::Failed(format!("trajectory: {e}")))?;
     let mut book = Replans::new(&scenario, trajectory);
+    // The later phases, each from its t0 (before READY, so lockstep equals
+    // `slosh sim`).
+    let mut phases = Vec::new();
+    if !later.is_empty() {
+        phases.push(info.clone());
+    }
+    for (tr, i) in later {
+        phases.push(i);
+        book.phase(tr, &traj_pub)?;
+    }
     book.scheduled(&args.retarget, &traj_pub)?;
     member.status(status_state::READY, 0, 0);
 
@@ -151,6 +203,7 @@ fn run(args: Args) -> Result<(), ProcError> {
         &report::PlannerReport {
             header: report::Header::this("planner"),
             plan: info,
+            phases,
             replans: book.records,
         },
     )?;

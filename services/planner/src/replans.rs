@@ -1,7 +1,10 @@
 //! The planner's replans: scheduled ones (`--retarget`, planned before the
 //! loop starts, so lockstep equals `slosh sim`) and live requests from
 //! `slosh retarget`, each planned from the plan in force at its switch time
-//! and published only if it is ready well before that time.
+//! and published only if it is ready well before that time. The later
+//! phases of a scenario's moves are published the same way (before READY),
+//! and a run of moves refuses live requests: a replan replaces every plan
+//! after its switch, so it would drop the moves still to come.
 
 use slosh_model::Reference;
 use slosh_node::report::ReplanRecord;
@@ -54,6 +57,17 @@ impl Replans {
             .offer(tr, t0)
             .map_err(|(_, e)| ProcError::Failed(format!("replan: {e}")))?;
         Ok(k)
+    }
+
+    /// Publish the next phase of the scenario's moves (before READY), to
+    /// take over at its t0.
+    pub fn phase(
+        &mut self,
+        tr: Box<Trajectory>,
+        out: &Pub<TrajectorySample>,
+    ) -> Result<(), ProcError> {
+        self.publish(out, tr, 0)?;
+        Ok(())
     }
 
     /// Plan and publish the scheduled retargets (before READY).
@@ -139,7 +153,12 @@ impl Replans {
             latency_ms: None,
         };
         let pending = self.schedule.last().t0 > now;
+        let moves = self.scenario.moves.len();
         let verdict: Result<(f64, f64, u64), String> = match retarget {
+            _ if moves > 0 => Err(format!(
+                "the run follows the scenario's {moves} moves: a replan would drop the moves after it \
+                 (not supported yet)"
+            )),
             Err(e) => Err(format!("bad request: {e}")),
             Ok(_) if !req.goal.iter().all(|v| v.is_finite()) => {
                 Err("bad request: goal not finite".into())

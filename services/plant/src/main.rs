@@ -26,7 +26,7 @@ use std::time::Duration;
 use clap::Parser;
 use slosh_bridge::ethercat::{EthercatBridge, Link, Setup};
 use slosh_bridge::{Bridge, BridgeKind, BridgeSection, Latched, ServoBridge, SimBridge};
-use slosh_control::sim::run_steps;
+use slosh_control::sim::{run_steps, PhaseJudge};
 use slosh_control::stages::{end_of, make_plant, params_of, PlantStage};
 use slosh_model::{Input, Reference};
 use slosh_node::args::{Common, Start};
@@ -176,6 +176,14 @@ fn ethercat_bridge(
     ))
 }
 
+/// Every plan held is a phase of the scenario's moves (allocation-free;
+/// a scenario has at most as many moves as a schedule holds plans).
+fn take_phases(judge: &mut PhaseJudge, plans: &PlanFeed) {
+    for tr in plans.schedule().plans() {
+        let _ = judge.plan(tr.t0, tr.duration(), tr.goal);
+    }
+}
+
 fn run(args: Args) -> Result<(), ProcError> {
     let Start { scenario, run, out } = args.common.start()?;
     let realtime = args.mode == Mode::Realtime;
@@ -201,6 +209,13 @@ fn run(args: Args) -> Result<(), ProcError> {
         mut indices,
     } = make_plant(&scenario, seed, plans.schedule()).map_err(bad)?;
     let params = params_of(&scenario).map_err(bad)?;
+    // With moves every plan is a phase (the planner refuses replans then),
+    // judged as `slosh sim` judges it.
+    let mut phases = (!scenario.moves.is_empty()).then(|| {
+        let mut j = PhaseJudge::new(scenario.loop_.settle_s);
+        take_phases(&mut j, &plans);
+        j
+    });
     let mut bridge = Bridge::new(match args.bridge {
         BridgeKind::Sim => Box::new(SimBridge::new(plant, noise)),
         BridgeKind::Ethercat => {
@@ -282,12 +297,18 @@ fn run(args: Args) -> Result<(), ProcError> {
         if plans.poll(t) > 0 {
             let (t_end, goal) = end_of(plans.schedule());
             indices.set_plan(t_end, goal);
+            if let Some(j) = phases.as_mut() {
+                take_phases(j, &plans);
+            }
             if follow_plan {
                 n = run_steps(&scenario, t_end) as u64;
             }
         }
-        let x = bridge.state();
+        let t_exchange = now_ns();
         let q = bridge.measure();
+        hops.exchange.record((now_ns() - t_exchange).max(1));
+        // After the measurement: a drive's state is its encoders' of now.
+        let x = bridge.state();
         let m_pub = now_ns();
         meas.send(Measurement {
             seq: k,
@@ -355,6 +376,9 @@ fn run(args: Args) -> Result<(), ProcError> {
         c.max_abs_u = c.max_abs_u.max(u.x.abs().max(u.y.abs()));
         bridge.apply(k, u);
         indices.push(t, &x, &plans.schedule().at(t));
+        if let Some(j) = phases.as_mut() {
+            j.push(t, &x, slosh_model::height::eta_bar(&params, x[0], x[1]));
+        }
         plant_ns += now_ns() - apply_start;
         hops.plant.record(plant_ns.max(1));
         if rows.len() < rows.capacity() {
@@ -402,6 +426,7 @@ fn run(args: Args) -> Result<(), ProcError> {
         indices: indices.summary(),
         x_final: x_final.as_slice().to_vec(),
         plans: (&plans).into(),
+        phase_errors: phases.as_ref().map(|j| j.finish(&x_final)),
         bridge: bridge.status(),
     };
     report::write(&out, report::file::PLANT, &result)?;

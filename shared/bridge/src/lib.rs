@@ -169,8 +169,9 @@ pub struct BridgeStatus {
     pub fault: Option<Fault>,
     /// Where the liquid's coordinates came from.
     pub liquid: LiquidSource,
-    /// A drive's exchanges: counts, bad ones, late answers, last statusword.
-    #[serde(default)]
+    /// A drive's exchanges: counts, bad ones, late answers, last statusword
+    /// (absent for the simulation).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub drive: Option<ethercat::DriveReport>,
 }
 

@@ -366,49 +366,164 @@ pub struct PhaseError {
     /// [`PhaseEnd::t_eval`], or the run's end.
     pub t_eval: f64,
     /// |container position − goal| at `t_eval` (m).
+    #[serde(deserialize_with = "slosh_model::nan_null::f64")]
     pub error: f64,
     /// Largest true η̄ over [t0, t_eval] (m).
+    #[serde(deserialize_with = "slosh_model::nan_null::f64")]
     pub max_eta: f64,
     /// Largest true η̄ over [t_end, t_eval] (m): the sloshing the move left.
+    #[serde(deserialize_with = "slosh_model::nan_null::f64")]
     pub residual_eta: f64,
+}
+
+/// Phases a [`PhaseJudge`] holds: a scenario's most moves.
+pub const MAX_PHASES: usize = slosh_scenario::MAX_MOVES;
+
+#[derive(Debug, Clone, Copy)]
+struct Judged {
+    end: PhaseEnd,
+    max_eta: f64,
+    residual_eta: f64,
+    /// The cycle it was judged at: (t, container position).
+    at: Option<(f64, [f64; 2])>,
+}
+
+/// Judges the phases of a run cycle by cycle, as [`phase_errors`] judges
+/// the finished rows (that function is this judge over them): the plant
+/// process keeps one, so `slosh run` reports what `slosh sim` does.
+/// Allocation-free after construction.
+#[derive(Debug, Clone)]
+pub struct PhaseJudge {
+    settle_s: f64,
+    phases: Vec<Judged>,
+    /// t of the first two cycles pushed and of the last.
+    t_first: [Option<f64>; 2],
+    t_last: Option<f64>,
+}
+
+impl PhaseJudge {
+    /// No phase yet; the last phase is judged `settle_s` after its arrival.
+    pub fn new(settle_s: f64) -> Self {
+        Self {
+            settle_s,
+            phases: Vec::with_capacity(MAX_PHASES),
+            t_first: [None; 2],
+            t_last: None,
+        }
+    }
+
+    /// Judge exactly `ends`.
+    pub fn with_ends(ends: &[PhaseEnd]) -> Self {
+        let mut j = Self::new(0.0);
+        j.phases.extend(ends.iter().map(|&end| Judged {
+            end,
+            max_eta: 0.0,
+            residual_eta: 0.0,
+            at: None,
+        }));
+        j
+    }
+
+    /// A plan of the run (start `t0`, arrival `t_end`, both on the run's
+    /// clock, at rest at `goal`): each plan of a run of moves is one phase.
+    /// One starting after the last phase known is a new phase, which ends
+    /// the one before at its start; the newest phase is judged `settle_s`
+    /// after its arrival. Plans known already (by t0) are ignored. Returns
+    /// false when [`MAX_PHASES`] phases are held and a new one is refused.
+    pub fn plan(&mut self, t0: f64, t_end: f64, goal: [f64; 2]) -> bool {
+        let full = self.phases.len() >= MAX_PHASES;
+        if let Some(last) = self.phases.last_mut() {
+            if t0 <= last.end.t0 {
+                return true;
+            }
+            if full {
+                return false;
+            }
+            if last.at.is_none() {
+                last.end.t_eval = t0;
+            }
+        }
+        self.phases.push(Judged {
+            end: PhaseEnd {
+                goal,
+                t0,
+                t_end,
+                t_eval: t_end + self.settle_s,
+            },
+            max_eta: 0.0,
+            residual_eta: 0.0,
+            at: None,
+        });
+        true
+    }
+
+    /// Phases known.
+    pub fn len(&self) -> usize {
+        self.phases.len()
+    }
+
+    /// No phase known.
+    pub fn is_empty(&self) -> bool {
+        self.phases.is_empty()
+    }
+
+    /// Cycle at `t`: the true state `x` there and its η̄ `eta`.
+    #[inline]
+    pub fn push(&mut self, t: f64, x: &State, eta: f64) {
+        match self.t_first {
+            [None, _] => self.t_first[0] = Some(t),
+            [Some(_), None] => self.t_first[1] = Some(t),
+            _ => {}
+        }
+        self.t_last = Some(t);
+        for p in self.phases.iter_mut().filter(|p| p.at.is_none()) {
+            if t >= p.end.t_eval - 1e-9 {
+                p.at = Some((t, [x[2], x[3]]));
+                continue;
+            }
+            if t >= p.end.t0 {
+                if eta.is_nan() || eta > p.max_eta {
+                    p.max_eta = eta;
+                }
+                if t >= p.end.t_end && (eta.is_nan() || eta > p.residual_eta) {
+                    p.residual_eta = eta;
+                }
+            }
+        }
+    }
+
+    /// The phases judged; those still open at the end of the run are
+    /// judged on `x_final`, the state one period after the last cycle.
+    pub fn finish(&self, x_final: &State) -> Vec<PhaseError> {
+        let dt = match self.t_first {
+            [Some(a), Some(b)] => b - a,
+            _ => 0.0,
+        };
+        let t_fin = self.t_last.map_or(0.0, |t| t + dt);
+        self.phases
+            .iter()
+            .map(|p| {
+                let (t_eval, q) = p.at.unwrap_or((t_fin, [x_final[2], x_final[3]]));
+                PhaseError {
+                    goal: p.end.goal,
+                    t_end: p.end.t_end,
+                    t_eval,
+                    error: (q[0] - p.end.goal[0]).hypot(q[1] - p.end.goal[1]),
+                    max_eta: p.max_eta,
+                    residual_eta: p.residual_eta,
+                }
+            })
+            .collect()
+    }
 }
 
 /// Judge each phase of a finished run on its true plant states.
 pub fn phase_errors(res: &SimResult, phases: &[PhaseEnd]) -> Vec<PhaseError> {
-    let dt = match res.rows.as_slice() {
-        [a, b, ..] => b.t - a.t,
-        _ => 0.0,
-    };
-    phases
-        .iter()
-        .map(|p| {
-            // The state at the first cycle at or after t_eval (x_final
-            // is the state one period after the last row).
-            let k = res.rows.partition_point(|r| r.t < p.t_eval - 1e-9);
-            let (t_eval, x) = match res.rows.get(k) {
-                Some(r) => (r.t, r.x),
-                None => (res.rows.last().map_or(0.0, |r| r.t + dt), res.x_final),
-            };
-            let mut max_eta = 0.0f64;
-            let mut residual_eta = 0.0f64;
-            for r in res.rows[..k].iter().filter(|r| r.t >= p.t0) {
-                if r.eta.is_nan() || r.eta > max_eta {
-                    max_eta = r.eta;
-                }
-                if r.t >= p.t_end && (r.eta.is_nan() || r.eta > residual_eta) {
-                    residual_eta = r.eta;
-                }
-            }
-            PhaseError {
-                goal: p.goal,
-                t_end: p.t_end,
-                t_eval,
-                error: (x[2] - p.goal[0]).hypot(x[3] - p.goal[1]),
-                max_eta,
-                residual_eta,
-            }
-        })
-        .collect()
+    let mut j = PhaseJudge::with_ends(phases);
+    for r in &res.rows {
+        j.push(r.t, &r.x, r.eta);
+    }
+    j.finish(&res.x_final)
 }
 
 /// Cycles a run takes: (t_f + loop.settle_s) at the loop rate.

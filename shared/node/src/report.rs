@@ -183,6 +183,10 @@ pub struct PlantReport {
     /// Replans taken.
     #[serde(default)]
     pub plans: PlanStats,
+    /// With the scenario's moves: how each phase ended, judged on the true
+    /// state as `slosh sim` judges it (`slosh_control::sim::PhaseJudge`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub phase_errors: Option<Vec<slosh_control::sim::PhaseError>>,
     /// Which bridge drove the axes and how it ended.
     pub bridge: slosh_bridge::BridgeStatus,
 }
@@ -338,8 +342,12 @@ pub struct PlannerReport {
     /// Who wrote it.
     #[serde(flatten)]
     pub header: Header,
-    /// The plan it published.
+    /// The plan it published (with moves: the first phase's).
     pub plan: PlanInfo,
+    /// With the scenario's moves: every phase's plan, in order (the first
+    /// is `plan`); empty without.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub phases: Vec<PlanInfo>,
     /// Replan requests, scheduled and live, in order.
     #[serde(default)]
     pub replans: Vec<ReplanRecord>,

@@ -41,6 +41,11 @@ pub struct Args {
     /// Where the process binaries are (default: next to this executable).
     #[arg(long)]
     pub bin_dir: Option<PathBuf>,
+    /// Also check what this launch profile needs: for an EtherCAT drive,
+    /// its interface (there and up), raw sockets, io_uring where chosen,
+    /// interrupt coalescing; for a virtual rig, iproute2 and root.
+    #[arg(long)]
+    pub profile: Option<PathBuf>,
 }
 
 /// One check: what was found and, for a requirement, whether it holds.
@@ -178,7 +183,109 @@ pub fn run(a: Args) -> Result<(), CliError> {
             "the chain's core should not share a physical core with a busy sibling",
         ),
     ));
+    if let Some(p) = &a.profile {
+        let profile = super::run::profile::Profile::load(p)?;
+        checks.extend(profile_checks(&profile));
+    }
     report(a.json, &checks)
+}
+
+/// What a launch profile's bridge needs of this machine.
+fn profile_checks(p: &super::run::profile::Profile) -> Vec<(&'static str, Check)> {
+    let mut v = Vec::new();
+    let Some(ec) = &p.ethercat else {
+        return v;
+    };
+    if p.virtual_rig.is_some() {
+        let ip = std::process::Command::new("ip")
+            .arg("-V")
+            .output()
+            .is_ok_and(|o| o.status.success());
+        v.push((
+            "virtual_rig",
+            requirement(
+                ip && unsafe { libc::geteuid() } == 0,
+                json!({"iproute2": ip, "root": unsafe { libc::geteuid() } == 0}),
+                "root and iproute2 (ip) to make the namespace and the veth pair",
+            ),
+        ));
+        return v;
+    }
+    let iface = &ec.interface;
+    let dir = std::path::Path::new("/sys/class/net").join(iface);
+    let flags = read(&format!("/sys/class/net/{iface}/flags"))
+        .and_then(|f| u32::from_str_radix(f.trim().trim_start_matches("0x"), 16).ok());
+    let up = flags.is_some_and(|f| f & libc::IFF_UP as u32 != 0);
+    v.push((
+        "ethercat_interface",
+        requirement(
+            dir.exists() && up,
+            json!({"interface": iface, "exists": dir.exists(), "up": up,
+                   "operstate": read(&format!("/sys/class/net/{iface}/operstate")).map(|s| s.trim().to_string())}),
+            format!("interface {iface} present and up (ip link set {iface} up)"),
+        ),
+    ));
+    // SAFETY: a plain socket(2) that is closed at once.
+    let fd = unsafe { libc::socket(libc::AF_PACKET, libc::SOCK_RAW, (0x88A4u16).to_be() as i32) };
+    let raw = fd >= 0;
+    let why = (!raw).then(|| std::io::Error::last_os_error().to_string());
+    if raw {
+        // SAFETY: fd is ours.
+        unsafe { libc::close(fd) };
+    }
+    v.push((
+        "raw_socket",
+        requirement(
+            raw,
+            json!({"opened": raw, "error": why}),
+            "raw Ethernet sockets (root or CAP_NET_RAW)",
+        ),
+    ));
+    let uring = io_uring_allowed();
+    let need_uring = ec.transport == slosh_bridge::ethercat::Transport::IoUring;
+    let note = "io_uring: only needed with transport = \"io_uring\"";
+    v.push((
+        "io_uring",
+        if need_uring {
+            requirement(uring.is_ok(), json!(uring.as_ref().err()), note)
+        } else {
+            info(json!(uring.is_ok()), note)
+        },
+    ));
+    let coalesce = std::process::Command::new("ethtool")
+        .args(["-c", iface])
+        .output()
+        .ok()
+        .filter(|o| o.status.success())
+        .map(|o| {
+            String::from_utf8_lossy(&o.stdout)
+                .lines()
+                .filter(|l| l.starts_with("rx-usecs:") || l.starts_with("tx-usecs:"))
+                .map(|l| l.split_whitespace().collect::<Vec<_>>().join(" "))
+                .collect::<Vec<_>>()
+        });
+    v.push((
+        "interrupt_coalescing",
+        info(
+            json!(coalesce),
+            format!("rx-usecs 0 answers each frame at once (ethtool -C {iface} rx-usecs 0; null: ethtool missing or not supported)"),
+        ),
+    ));
+    v
+}
+
+/// Whether this process may set up an io_uring (seccomp and
+/// kernel.io_uring_disabled can forbid it).
+fn io_uring_allowed() -> Result<(), String> {
+    let mut params = [0u8; 120];
+    // SAFETY: io_uring_setup(2) with a zeroed params struct of its size.
+    let fd = unsafe { libc::syscall(libc::SYS_io_uring_setup, 1u32, params.as_mut_ptr()) };
+    if fd < 0 {
+        return Err(std::io::Error::last_os_error().to_string());
+    }
+    // SAFETY: fd is ours.
+    unsafe { libc::close(fd as i32) };
+    Ok(())
 }
 
 /// Every process binary answers `--wire-tag` with this build's tag.

@@ -8,8 +8,9 @@
 //! chain's core, starts the canary, sends START, supervises the run (swaps,
 //! restarts, faults: [`supervisor`], the pure policy, and [`supervise`], which
 //! executes it) until the plant finished the move plus settle (or
-//! `--duration`), sends STOP, collects every process' statistics and prints
-//! the result and the latency table ([`report`]). Ctrl-C stops the children
+//! `--duration`; with `[[moves]]`, the last phase plus settle), sends STOP,
+//! collects every process' statistics and prints the result and the
+//! latency table ([`report`]). Ctrl-C stops the children
 //! cleanly; afterwards no iceoryx2 file of the run is left in /dev/shm.
 
 mod args;
@@ -18,7 +19,7 @@ mod children;
 mod exec;
 mod lock;
 mod probe;
-mod profile;
+pub mod profile;
 mod report;
 pub mod rundir;
 pub mod supervise;
@@ -99,11 +100,12 @@ pub fn run(mut a: Args) -> Result<(), CliError> {
     }
     let placement = parse_affinity(&a.affinity)?;
     let scenario = Scenario::load(&a.scenario).map_err(|e| CliError::Input(e.to_string()))?;
-    if !scenario.moves.is_empty() {
-        // The planner process publishes one plan; the phases would need it
-        // to publish each (the schedule holds them) and is not done yet.
+    // With moves the planner publishes one plan per phase, each taking
+    // over at its t0; a replan would replace every plan after its switch,
+    // dropping the moves still to come (live requests are refused too).
+    if !scenario.moves.is_empty() && !a.retarget.is_empty() {
         return Err(CliError::Input(format!(
-            "{}: moves: slosh run follows a single move yet; slosh sim follows the moves",
+            "--retarget: not with {}'s moves (a replan would drop the moves after it)",
             a.scenario.display()
         )));
     }

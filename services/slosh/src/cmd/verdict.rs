@@ -216,6 +216,9 @@ mod tests {
             let kinds: Vec<_> = v.iter().map(|x| x.kind).collect();
             assert_eq!(kinds, ["phase_error"]);
             assert!(v[0].text.starts_with("phase 1 ends "), "{}", v[0].text);
+            // A run stopped before phase 1 ended does not judge it.
+            assert!(phase_end_violations(&s, &[end(bad), end(0.0)], 0).is_empty());
+            assert_eq!(phase_end_violations(&s, &[end(bad), end(0.0)], 1), v);
         }
         // Both moves planned over a lower eta_max: each phase's plan is named.
         s.limits.eta_max = 0.03;

@@ -153,3 +153,46 @@ fn binaries_of_another_build_fail_the_layout_tag_requirement() {
         "{lines:?}"
     );
 }
+
+#[test]
+fn a_drive_profile_whose_interface_is_missing_fails_naming_it() {
+    let dir = std::env::temp_dir().join(format!("slosh-doctor-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let profile = dir.join("drive.toml");
+    std::fs::write(
+        &profile,
+        "[bridge]\nkind = \"ethercat\"\n[bridge.ethercat]\ninterface = \"slnoif9\"\n\
+         pulses_per_rev = 1048576\ntravel_per_rev = 0.1\nsoft_limits = [0.0, 0.8]\n",
+    )
+    .unwrap();
+    let exe = Path::new(env!("CARGO_BIN_EXE_slosh"));
+    let bins = exe.parent().unwrap().display().to_string();
+    let o = Command::new(exe)
+        .args([
+            "doctor",
+            "--json",
+            "--canary-s",
+            "0.2",
+            "--bin-dir",
+            &bins,
+            "--profile",
+        ])
+        .arg(&profile)
+        .output()
+        .expect("run slosh doctor");
+    let v: Value = serde_json::from_slice(&o.stdout).expect("doctor's JSON");
+    let c = &v["checks"]["ethercat_interface"];
+    assert_eq!(c["required"], true, "{v}");
+    assert_eq!(c["ok"], false, "{c}");
+    assert_eq!(c["found"]["exists"], false, "{c}");
+    assert_eq!(o.status.code(), Some(3));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("ethercat_interface: found") && err.contains("slnoif9"),
+        "{err}"
+    );
+    for check in ["raw_socket", "io_uring", "interrupt_coalescing"] {
+        assert!(v["checks"][check].is_object(), "{check} missing: {v}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -1,6 +1,7 @@
 //! A scenario's moves on the command line (Section 4.2, sec42): `slosh sim`
 //! reports each phase's end, `slosh compare` each phase's sloshing, `slosh
-//! plan` each phase's plan; `slosh run` refuses them (exit 2, one line).
+//! plan` each phase's plan; `slosh sim` and `slosh run` refuse `--retarget`
+//! with them (exit 2, one line; tests/stack.rs runs the stack on them).
 
 use std::path::PathBuf;
 use std::process::{Command, Output};
@@ -101,13 +102,25 @@ fn sim_reports_each_phase_and_compare_each_phase_of_sec42() {
 }
 
 #[test]
-fn moves_are_refused_where_not_followed_and_bad_moves_name_the_field() {
+fn retargets_of_moves_are_refused_and_bad_moves_name_the_field() {
     let path = sec42();
-    let o = slosh(&["run", &path, "--controller", "tsmc"]);
-    one_line_error(&o, &["sec42.toml", "moves", "slosh sim"]);
+    // Refused before anything starts (no process, no run directory).
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    let o = slosh(&[
+        "run",
+        &path,
+        "--controller",
+        "lqr",
+        "--retarget",
+        "1,0@0.5",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    one_line_error(&o, &["--retarget", "sec42.toml", "moves"]);
+    assert!(!out.exists());
     let o = slosh(&["sim", &path, "--controller", "lqr", "--retarget", "1,0@0.5"]);
     one_line_error(&o, &["--retarget", "moves"]);
-    let dir = tempfile::tempdir().unwrap();
     let bad = dir.path().join("bad.toml");
     std::fs::write(
         &bad,

@@ -5,7 +5,7 @@
 use std::path::PathBuf;
 
 use slosh_control::cbf::CbfForm;
-use slosh_control::sim::{phase_errors, run, PhaseEnd};
+use slosh_control::sim::{phase_errors, run, PhaseEnd, PhaseJudge};
 use slosh_control::Law;
 use slosh_model::Reference;
 use slosh_plan::moves::{plan_phases, schedule, Phase};
@@ -82,4 +82,52 @@ fn tsmc_with_chapter_4_gains_lags_the_fast_sec42_moves() {
         );
         assert!(p.max_eta <= s.limits.eta_max, "{p:?}");
     }
+}
+
+#[test]
+fn the_phase_judge_fed_the_plans_cycle_by_cycle_judges_as_phase_errors() {
+    // What the plant process does: every plan of the schedule is a phase,
+    // each cycle's true state is pushed; the result is `slosh sim`'s.
+    let s = scenario("sec42.toml");
+    let phases = plan_phases(&s).unwrap();
+    let sch = schedule(&phases).unwrap();
+    let res = run(&s, &sch, Law::Lqr, Some(CbfForm::ClosedForm), 1).unwrap();
+    let want = phase_errors(&res, &ends_of(&phases));
+    // The plans known from the start, or the second one only arriving
+    // mid-way through the first move (before its t0).
+    for arrives_at in [0, 500] {
+        let mut j = PhaseJudge::new(s.loop_.settle_s);
+        let mut plans = sch.plans();
+        let first = plans.next().unwrap();
+        assert!(j.plan(first.t0, first.duration(), first.goal));
+        for (k, r) in res.rows.iter().enumerate() {
+            if k == arrives_at {
+                for tr in sch.plans() {
+                    assert!(j.plan(tr.t0, tr.duration(), tr.goal));
+                }
+            }
+            j.push(r.t, &r.x, r.eta);
+        }
+        assert_eq!(j.len(), 2);
+        assert_eq!(
+            j.finish(&res.x_final),
+            want,
+            "second plan at cycle {arrives_at}"
+        );
+    }
+    // A run stopped during the second move judges it at its end, on the
+    // state one period after the last cycle.
+    let mut j = PhaseJudge::new(s.loop_.settle_s);
+    for tr in sch.plans() {
+        j.plan(tr.t0, tr.duration(), tr.goal);
+    }
+    let stop = 2000;
+    for r in &res.rows[..stop] {
+        j.push(r.t, &r.x, r.eta);
+    }
+    let x = res.rows[stop].x;
+    let pe = j.finish(&x);
+    assert_eq!(pe[0], want[0]);
+    assert_eq!(pe[1].t_eval, res.rows[stop].t);
+    assert_eq!(pe[1].error, (x[2] - 0.0).hypot(x[3]));
 }
