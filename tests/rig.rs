@@ -409,3 +409,29 @@ fn a_silent_safety_filter_stops_the_axis_through_the_zv_safe_stop() {
     assert!(eta <= 0.05, "true peak sloshing {eta} m within eta_max");
     assert!(leftovers(&n).is_empty(), "left behind: {:?}", leftovers(&n));
 }
+
+#[test]
+fn sec42_both_phases_on_the_virtual_rig_end_within_2_mm_of_each_goal() {
+    let _g = serial();
+    let text = std::fs::read_to_string(scenario("sec42")).unwrap();
+    let (code, r, drive, n) = run_rig_with("42", &[], &text, |_| {});
+    let _clean = Cleanup(&n);
+    assert!(
+        code == Some(0) || code == Some(3) && kinds(&r) == [NOISE],
+        "exit {code:?}: {:?}",
+        r["violations"]
+    );
+    let phases = r["phase_errors"].as_array().expect("phase_errors");
+    assert_eq!(phases.len(), 2, "{phases:?}");
+    for (i, p) in phases.iter().enumerate() {
+        let e = f(&p["error"]);
+        assert!(e <= 2e-3, "phase {} ends {e} m off: {p}", i + 1);
+    }
+    assert!(f(&r["max_eta"]) <= 0.05, "peak {}", r["max_eta"]);
+    // Back at 0 m, at rest, by the drive's own account.
+    let x = f(&drive["x0"]);
+    assert!(x.abs() < 2e-3, "the container ended at {x} m");
+    let eta = f(&drive["eta_peak"]);
+    assert!(eta > 0.01 && eta <= 0.05, "true peak sloshing {eta} m");
+    assert!(leftovers(&n).is_empty(), "left behind: {:?}", leftovers(&n));
+}
