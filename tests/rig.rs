@@ -11,28 +11,11 @@ use std::time::Duration;
 use serde_json::Value;
 use slosh_integration::*;
 
-/// The Section 4.2 container (R = 60 mm, h = 160 mm), one 1 s move of
-/// 0.8 m (the stack follows one move; sec42's two phases run in `slosh sim`).
-const SCENARIO: &str = r#"
-name = "rig08"
-start = { x = 0.0, y = 0.0 }
-goal = { x = 0.8, y = 0.0 }
-[model]
-radius = 0.06
-fill_height = 0.16
-zeta_override = 0.00429
-[limits]
-u_max = [8.1, 8.1]
-v_max = [2.0, 2.0]
-eta_max = 0.05
-[planner]
-method = "rest-to-rest"
-t_f = 1.0
-r = 3
-[disturbance]
-sigma = 0.0
-mismatch = false
-"#;
+/// Section 4.2's first move alone (deploy/scenarios/sec42-out.toml): it
+/// ends at 0.8 m, where the encoder's counts are checked.
+fn sec42_out() -> String {
+    std::fs::read_to_string(scenario("sec42-out")).unwrap()
+}
 
 const COUNTS_PER_M: f64 = 1_048_576.0 / 0.1;
 const DIRECTION: f64 = -1.0;
@@ -65,8 +48,8 @@ fn names(tag: &str) -> Names {
 }
 
 fn write_files(dir: &Path, n: &Names) -> (PathBuf, PathBuf) {
-    let scenario = dir.join("rig08.toml");
-    std::fs::write(&scenario, SCENARIO).unwrap();
+    // The caller writes the scenario.
+    let scenario = dir.join("scenario.toml");
     let profile = dir.join("virtual-rig.toml");
     std::fs::write(
         &profile,
@@ -134,7 +117,7 @@ fn leftovers(n: &Names) -> Vec<String> {
 
 /// `slosh run` on the virtual rig: its exit code, JSON and the drive's log.
 fn run_rig(tag: &str, extra: &[&str]) -> (Option<i32>, Value, Value, Names) {
-    run_rig_with(tag, extra, SCENARIO, |_| {})
+    run_rig_with(tag, extra, &sec42_out(), |_| {})
 }
 
 /// Same, on `scenario_text`; `during(launcher pid)` runs while it runs.
@@ -343,7 +326,7 @@ fn fifty_ms_of_dropped_frames_latch_lost_process_data_exit_3() {
 fn a_missing_interface_is_named_before_the_loop() {
     need_root();
     let dir = scratch("rig-noif");
-    std::fs::write(dir.join("s.toml"), SCENARIO).unwrap();
+    std::fs::write(dir.join("s.toml"), sec42_out()).unwrap();
     let profile = dir.join("p.toml");
     std::fs::write(
         &profile,
@@ -370,7 +353,8 @@ fn a_missing_interface_is_named_before_the_loop() {
 fn a_silent_safety_filter_stops_the_axis_through_the_zv_safe_stop() {
     let _g = serial();
     // A slow move (6 s for 0.8 m) so that the kill lands mid-move.
-    let slow = SCENARIO.replace("t_f = 1.0", "t_f = 6.0");
+    let slow = sec42_out().replace("t_f = 1.0 ", "t_f = 6.0 ");
+    assert!(slow.contains("t_f = 6.0"), "the slow move");
     let (code, r, drive, n) = run_rig_with("ss", &[], &slow, |launcher| {
         let t0 = std::time::Instant::now();
         let safety = loop {

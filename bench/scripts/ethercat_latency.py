@@ -8,8 +8,8 @@ the virtual rig").
 Usage (as root, after `cargo build --workspace --release`):
     sudo python3 bench/scripts/ethercat_latency.py [--runs 3] [--json]
 
-Each run is one 0.8 m move in 1 s with R = 60 mm, h = 160 mm (Section 4.2's
-container) under LQR, 3000 cycles at 1 kHz. The cases alternate within
+Each run is deploy/scenarios/sec42-out.toml (one 0.8 m move in 1 s of Section
+4.2's container, R = 60 mm, h = 160 mm) under LQR, 3000 cycles at 1 kHz. The cases alternate within
 each round (sim idle, ethercat idle, sim hog, ethercat hog), so each sees
 the same minutes of this VM's noise. Reported per case, over its runs: the
 end-to-end chain latency, the bridge's exchange (the EtherCAT round trip
@@ -25,31 +25,12 @@ import tempfile
 
 SLOSH = "target/release/slosh"
 PROFILE = "deploy/profiles/virtual-rig.toml"
-SCENARIO = """
-name = "rig08"
-start = { x = 0.0, y = 0.0 }
-goal = { x = 0.8, y = 0.0 }
-[model]
-radius = 0.06
-fill_height = 0.16
-zeta_override = 0.00429
-[limits]
-u_max = [8.1, 8.1]
-v_max = [2.0, 2.0]
-eta_max = 0.05
-[planner]
-method = "rest-to-rest"
-t_f = 1.0
-r = 3
-[disturbance]
-sigma = 0.0
-mismatch = false
-"""
+SCENARIO = "deploy/scenarios/sec42-out.toml"
 
 
 def run(case, hog, tmp, i):
     out = os.path.join(tmp, f"{case}-{'hog' if hog else 'idle'}-{i}")
-    scn = os.path.join(tmp, "rig08.toml")
+    scn = SCENARIO
     args = [SLOSH, "run", scn, "--controller", "lqr", "--json", "--out", out,
             "--run", f"ecl{os.getpid()}{i}"]
     if case == "ethercat":
@@ -78,8 +59,6 @@ def main():
     if os.geteuid() != 0:
         sys.exit("ethercat_latency.py: needs root (the virtual rig's namespace and raw sockets)")
     tmp = tempfile.mkdtemp(prefix="slosh-ecl-")
-    with open(os.path.join(tmp, "rig08.toml"), "w") as f:
-        f.write(SCENARIO)
     cases = [(c, hog) for hog in (False, True) for c in ("sim", "ethercat")]
     res = {k: [] for k in cases}
     for i in range(runs):

@@ -184,6 +184,21 @@ fn take_phases(judge: &mut PhaseJudge, plans: &PlanFeed) {
     }
 }
 
+/// New plans in the schedule: judge to the last one's end (and each phase);
+/// returns that end.
+fn on_new_plans(
+    plans: &PlanFeed,
+    indices: &mut slosh_control::indices::Indices,
+    phases: Option<&mut PhaseJudge>,
+) -> f64 {
+    let (t_end, goal) = end_of(plans.schedule());
+    indices.set_plan(t_end, goal);
+    if let Some(j) = phases {
+        take_phases(j, plans);
+    }
+    t_end
+}
+
 fn run(args: Args) -> Result<(), ProcError> {
     let Start { scenario, run, out } = args.common.start()?;
     let realtime = args.mode == Mode::Realtime;
@@ -236,6 +251,12 @@ fn run(args: Args) -> Result<(), ProcError> {
     let mut n = if start.arg == 0 { u64::MAX } else { start.arg };
     // The run ends loop.settle_s after the last plan's end (a replan moves it).
     let follow_plan = start.arg != 0 && start.arg_f64 == control_kind::START_FOLLOW_PLAN;
+    // Every plan published before READY (a scenario's later phases) is
+    // here by START: take them now, so the run's length and the record's
+    // room cover them all.
+    if plans.poll(0.0) > 0 {
+        on_new_plans(&plans, &mut indices, phases.as_mut());
+    }
     if follow_plan {
         n = run_steps(&scenario, plans.schedule().duration()) as u64;
     }
@@ -295,11 +316,7 @@ fn run(args: Args) -> Result<(), ProcError> {
         }
         let t = k as f64 * dt;
         if plans.poll(t) > 0 {
-            let (t_end, goal) = end_of(plans.schedule());
-            indices.set_plan(t_end, goal);
-            if let Some(j) = phases.as_mut() {
-                take_phases(j, &plans);
-            }
+            let t_end = on_new_plans(&plans, &mut indices, phases.as_mut());
             if follow_plan {
                 n = run_steps(&scenario, t_end) as u64;
             }
