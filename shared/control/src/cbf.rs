@@ -8,7 +8,9 @@
 //!
 //! * Closed form (3.68)-(3.70): if I = L_f h + L_g h u_nom < J = m − αh,
 //!   u = u_nom + (J − I)/‖L_g h‖² L_g hᵀ; the result then passes the actuator
-//!   bound ±u_hard (clamp).
+//!   bound ±u_hard (clamp). If the clamp breaks the condition, the exact
+//!   minimiser of (3.67) with the box replaces it ([`project_box_halfplane`],
+//!   two variables, no solver, no allocation).
 //! * QP (3.67): min ‖v − u_nom‖² s.t. the same constraint and |v_i| ≤ u_hard,
 //!   with clarabel; the solver is built once and its data overwritten each
 //!   cycle. If the QP is infeasible (the bound cannot meet the constraint),
@@ -199,13 +201,50 @@ pub struct CbfFilter {
     robust: Option<Robust>,
     dt: f64,
     qp: Option<CbfQp>,
-    /// The closed form's fallback: when the actuator bound clips its
-    /// answer and the clipped command breaks the condition it was computed
-    /// for, the QP (3.67) with the box finds the best command inside it.
-    clip_qp: Option<CbfQp>,
-    /// Cycles the closed form was clipped into a violation and the QP
-    /// answered instead.
-    pub clipped_to_qp: u64,
+    /// Cycles the closed form was clipped into a violation and the exact
+    /// box-constrained minimiser answered instead.
+    pub clip_projections: u64,
+}
+
+/// The exact solution of min ‖v − u‖² s.t. g·v ≥ b, |v_i| ≤ bound, in two
+/// variables; None if no v meets both (then the half-plane misses the box).
+///
+/// If the box projection clamp(u) meets g·v ≥ b it is the minimiser.
+/// Otherwise the half-plane is active at the optimum (the problem is
+/// convex), so v lies on the line g·v = b: v = v₀ + s·d with v₀ the
+/// projection of u on the line and d its unit direction, where
+/// ‖v − u‖² = ‖v₀ − u‖² + s², minimised by the s of the box's interval
+/// [s_lo, s_hi] nearest 0.
+pub fn project_box_halfplane(u: Input, g: Input, b: f64, bound: f64) -> Option<Input> {
+    let c = u.map(|v| v.clamp(-bound, bound));
+    if g.dot(&c) >= b {
+        return Some(c);
+    }
+    let n2 = g.norm_squared();
+    if !(n2 > 0.0 && n2.is_finite() && b.is_finite()) {
+        return None;
+    }
+    let v0 = u + g * ((b - g.dot(&u)) / n2);
+    let d = Input::new(-g.y, g.x) / n2.sqrt();
+    let (mut lo, mut hi) = (f64::NEG_INFINITY, f64::INFINITY);
+    for i in 0..2 {
+        if d[i] == 0.0 {
+            if v0[i].abs() > bound {
+                return None;
+            }
+        } else {
+            let a = (-bound - v0[i]) / d[i];
+            let z = (bound - v0[i]) / d[i];
+            lo = lo.max(a.min(z));
+            hi = hi.min(a.max(z));
+        }
+    }
+    if lo > hi {
+        return None;
+    }
+    let v = v0 + d * 0.0f64.clamp(lo, hi);
+    // On the box's faces exactly (rounding may leave 1 ulp outside).
+    Some(v.map(|x| x.clamp(-bound, bound)))
 }
 
 /// The 2-variable QP, built once.
@@ -331,9 +370,9 @@ impl CbfFilter {
             limits.u_max[0].min(a_slosh).min(u_hard),
             limits.u_max[1].min(a_slosh).min(u_hard),
         ];
-        let (qp, clip_qp) = match form {
-            CbfForm::Qp => (Some(CbfQp::new(u_hard)?), None),
-            CbfForm::ClosedForm => (None, Some(CbfQp::new(u_hard)?)),
+        let qp = match form {
+            CbfForm::Qp => Some(CbfQp::new(u_hard)?),
+            CbfForm::ClosedForm => None,
         };
         Ok(Self {
             form,
@@ -346,8 +385,7 @@ impl CbfFilter {
             robust: None,
             dt: 0.0,
             qp,
-            clip_qp,
-            clipped_to_qp: 0,
+            clip_projections: 0,
         })
     }
 
@@ -473,11 +511,11 @@ impl CbfFilter {
             None => {
                 let u = self.clamp(cf);
                 if u != cf && t.condition(&u, self.alpha) < 0.0 {
-                    if let Some(qp) = self.clip_qp.as_mut() {
-                        self.clipped_to_qp += 1;
-                        if let Some(v) = qp.solve(u_nom, t, self.alpha) {
-                            return (self.clamp(v), true);
-                        }
+                    self.clip_projections += 1;
+                    // g·v ≥ m − αh − L_f h: the condition, exactly.
+                    let b = t.margin - self.alpha * t.h - t.lf;
+                    if let Some(v) = project_box_halfplane(*u_nom, t.lg, b, self.u_hard) {
+                        return (v, true);
                     }
                 }
                 (u, active || u != cf)

@@ -1,4 +1,5 @@
-//! Lyapunov-based MPC (3.29), one clarabel solve per cycle.
+//! Lyapunov-based MPC (3.29): one QP per cycle, answered by the first of
+//! four solvers that can (below).
 //!
 //! Prediction: the tracking-error dynamics of the linearised model (4.1)-(4.2),
 //! ė = A e + B ũ + c, ũ = u − u_r, with the affine term c = d̂ − d_r held over
@@ -27,6 +28,16 @@
 //! infeasible and would leave only the fallback); [`Lmpc::slack_cycles`]
 //! counts those cycles. If a solve fails, the saturated u_smc is applied and
 //! counted in [`Lmpc::failures`].
+//!
+//! Deviation from (3.29): its state bound ‖q̂(t)‖ ≤ q_max is kept for the
+//! sloshing (the η̄ cones above) but not for the container's velocity
+//! (`limits.v_max`). The plan meets v_max (the planner enforces it), the
+//! tracking error the feedback adds is millimetres per second, and the
+//! horizon (0.1 s) is far shorter than a velocity excursion would take to
+//! build at |u| ≤ u_max; 2N more rows in each of the four solvers would buy
+//! nothing measurable. Measured (`slosh sim X --controller lmpc --out`):
+//! peak |ẋ0|, |ẏ0| of 1.27, 0.95 m/s on table41, 2.21, 1.30 on sec43 and
+//! 2.73, 2.48 on sec44, against v_max 3, 3 and 4 m/s.
 //!
 //! Per cycle only q (linear cost), one row of A and b change: the Hessian is
 //! constant. Four solvers, the same answer:

@@ -56,6 +56,7 @@ fn per_cycle_steps_do_not_allocate() {
     let dt = 1e-3;
     let mut lmpc_allocs = 0;
     let mut qp_allocs = 0;
+    let mut clips = 0;
     for law in Law::ALL {
         let mut cl = ClosedLoop::new(&s, law, None, 1, &r).unwrap();
         let mk = |f| {
@@ -77,16 +78,9 @@ fn per_cycle_steps_do_not_allocate() {
             } else {
                 assert_eq!(n, 0, "{law} allocated");
             }
-            // The closed form itself never allocates; a cycle where its
-            // clipped answer broke the barrier condition solves the QP
-            // (clarabel's allocations, reported below).
-            let clipped = cf.clipped_to_qp;
+            // The closed form never allocates, its clip projection included.
             let (o, n) = count(|| cf.filter(u, &est));
-            if cf.clipped_to_qp == clipped {
-                assert_eq!(n, 0, "closed-form filter allocated");
-            } else {
-                qp_allocs += n;
-            }
+            assert_eq!(n, 0, "closed-form filter allocated");
             let (_, n) = count(|| qp.filter(u, &est));
             qp_allocs += n;
             let (_, n) = count(|| {
@@ -96,10 +90,12 @@ fn per_cycle_steps_do_not_allocate() {
             assert_eq!(n, 0, "plant/noise allocated");
             cl.u_prev = o.u;
         }
+        clips += cf.clip_projections;
         if law == Law::Tsmc {
             assert!(qp.qp_stats().0 > 50, "QP never solved: {:?}", qp.qp_stats());
         }
     }
+    assert!(clips > 0, "the closed form's clip projection never ran");
     // Reported, not asserted: clarabel's own per-solve behaviour.
     println!("clarabel allocations: LMPC {lmpc_allocs} over 4000 cycles, CBF-QP {qp_allocs} over 16000 cycles");
 }

@@ -1125,7 +1125,9 @@ impl<'a> Solver<'a> {
             if planes.is_empty() || (!was_loose && (prev_t - obj).abs() <= 1e-7 * obj.abs()) {
                 break;
             }
-            prev_t = obj;
+            // A loose iterate's T is the secant's guess, not a converged
+            // objective: convergence needs two non-loose iterates agreeing.
+            prev_t = if was_loose { f64::INFINITY } else { obj };
             planes = self.planes_for(&pos);
             // New half-planes: earlier brackets do not carry over.
             t_lower = 0.0;

@@ -245,3 +245,61 @@ fn fallback_brings_a_moving_container_to_rest_within_eta_max() {
     assert!(max_eta < s.limits.eta_max, "braking sloshed to {max_eta}");
     assert!(slosh_model::height::eta_bar(&p, x[0], x[1]) < 0.1 * s.limits.eta_max);
 }
+
+#[test]
+fn the_clip_projection_is_the_exact_box_constrained_minimiser() {
+    use rand::{Rng, SeedableRng};
+    use slosh_control::cbf::project_box_halfplane;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+    let (mut solved, mut infeasible) = (0, 0);
+    for case in 0..2000 {
+        let bound = rng.random_range(0.5..5.0);
+        let u = Input::new(rng.random_range(-8.0..8.0), rng.random_range(-8.0..8.0));
+        let mut g = Input::new(rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0));
+        if case % 10 == 0 {
+            g[case % 2] = 0.0; // a half-plane parallel to a box face
+        }
+        let b = rng.random_range(-1.5..1.5) * bound * (g.x.abs() + g.y.abs());
+        // The largest g·v over the box: the half-plane meets it iff ≥ b.
+        let reachable = bound * (g.x.abs() + g.y.abs()) >= b;
+        let Some(v) = project_box_halfplane(u, g, b, bound) else {
+            assert!(
+                !reachable,
+                "case {case}: None though the box reaches g·v = b"
+            );
+            infeasible += 1;
+            continue;
+        };
+        assert!(reachable, "case {case}: an answer for an empty set");
+        solved += 1;
+        let tol = 1e-9 * (1.0 + u.norm());
+        assert!(v.amax() <= bound, "case {case}: {v:?} outside ±{bound}");
+        assert!(g.dot(&v) >= b - tol, "case {case}: g·v {} < {b}", g.dot(&v));
+        // No feasible point is closer to u (samples of the box, and of the
+        // line g·v = b where the optimum usually lies).
+        let d = (v - u).norm();
+        for _ in 0..400 {
+            let w = Input::new(
+                rng.random_range(-bound..bound),
+                rng.random_range(-bound..bound),
+            );
+            let on_line = if g.norm() > 0.0 {
+                w + g * ((b - g.dot(&w)) / g.norm_squared())
+            } else {
+                w
+            };
+            for w in [w, on_line] {
+                if w.amax() <= bound && g.dot(&w) >= b {
+                    assert!(
+                        (w - u).norm() >= d - tol,
+                        "case {case}: {w:?} is closer to {u:?} than {v:?}"
+                    );
+                }
+            }
+        }
+    }
+    assert!(
+        solved > 1000 && infeasible > 50,
+        "{solved} solved, {infeasible} infeasible"
+    );
+}

@@ -321,3 +321,67 @@ fn with_the_observer_silent_the_fallback_tracks_the_plan_then_brakes() {
         &ux[150..160]
     );
 }
+
+#[test]
+fn a_silent_observer_is_propagated_exactly_while_the_container_moves_and_sloshes() {
+    // The true plant: the model plus a constant acceleration disturbance a,
+    // which an ESO would carry in q̂3 = f_q(q̂) + a. The gate, told the
+    // state once, must follow it on its own: q̂3's model part recomputed at
+    // each propagated state, the disturbance part held.
+    let (mut g, _) = gate(10);
+    let s = scenario();
+    let p = Params::from_config(&s.model).unwrap();
+    let plant = slosh_model::Plant::new(p);
+    let a = Q4::new(0.02, -0.01, 0.05, 0.0);
+    let step = |x: &slosh_model::State, u: Input| {
+        let mut f = |t: f64, x: &slosh_model::State| {
+            let mut d = plant.deriv(t, x, &u, &Q4::zeros());
+            for i in 0..4 {
+                d[4 + i] += a[i];
+            }
+            d
+        };
+        slosh_model::integrate::rk4_step(&mut f, 0.0, x, DT)
+    };
+    let estimate = |x: &slosh_model::State| {
+        let (q, dq) = (
+            x.fixed_rows::<4>(0).into_owned(),
+            x.fixed_rows::<4>(4).into_owned(),
+        );
+        Estimate {
+            q1: q,
+            q2: dq,
+            q3: slosh_control::mj::f_q(&p, &q, &dq) + a,
+        }
+    };
+    let h_true = |x: &slosh_model::State| {
+        s.limits.eta_max.powi(2)
+            - p.eta_gain.powi(2) * (x[0] * x[0] + x[1] * x[1])
+            - s.cbf.c_eps * (x[4] * x[4] + x[5] * x[5])
+    };
+    // Moving at 1 m/s diagonally, sloshing 2 mm out of phase on both axes.
+    let mut x =
+        slosh_model::State::from_column_slice(&[0.002, -0.0015, 1.0, 3.0, 0.01, 0.02, 0.8, 0.6]);
+    let h0 = h_true(&x);
+    g.on_estimate(0, estimate(&x));
+    let u = Input::new(0.3, -0.2);
+    let d = g.decide(0, 0, &[cmd(1, 0, u)]);
+    assert!(!d.propagated);
+    let mut u_applied = d.u;
+    let mut worst = 0.0f64;
+    for k in 1..=200u64 {
+        x = step(&x, u_applied);
+        let d = g.decide(k, k * MS, &[cmd(1, k, u)]);
+        assert!(d.propagated, "cycle {k}");
+        worst = worst.max((d.h - h_true(&x)).abs());
+        u_applied = d.u;
+    }
+    // 200 ms of sloshing (a third of a period): h from the propagation
+    // equals h of the true state to rounding.
+    let scale = s.limits.eta_max.powi(2);
+    assert!(worst < 1e-9 * scale, "h off by {worst:e} (of {scale:e})");
+    assert!(
+        (h_true(&x) - h0).abs() > 1e-3 * scale,
+        "the sloshing did not change h: the test would not see a stale q̂3"
+    );
+}
