@@ -26,8 +26,9 @@ fn f(v: &Value) -> f64 {
     v.as_f64().unwrap_or_else(|| panic!("not a number: {v}"))
 }
 
-fn assert_indices_equal(run: &Value, res: &sim::SimResult, tol: f64) {
-    let i = &res.indices;
+/// The stack's indices equal the in-process loop's bit for bit (the JSON
+/// round-trips f64 exactly).
+fn assert_indices_equal(run: &Value, i: &slosh_control::IndicesSummary) {
     for (axis, a) in [("x1", i.x1), ("y1", i.y1), ("x0", i.x0), ("y0", i.y0)] {
         for (k, v) in [
             ("ise", a.ise),
@@ -36,14 +37,15 @@ fn assert_indices_equal(run: &Value, res: &sim::SimResult, tol: f64) {
             ("itae", a.itae),
         ] {
             let got = f(&run["indices"][axis][k]);
-            assert!(
-                (got - v).abs() <= tol * v.abs().max(1e-300),
+            assert_eq!(
+                got.to_bits(),
+                v.to_bits(),
                 "{axis}.{k}: stack {got:e} vs in-process {v:e}"
             );
         }
     }
-    assert!((f(&run["max_eta"]) - i.max_eta).abs() <= 1e-12);
-    assert!((f(&run["final_error"]) - i.final_error).abs() <= 1e-12);
+    assert_eq!(f(&run["max_eta"]).to_bits(), i.max_eta.to_bits());
+    assert_eq!(f(&run["final_error"]).to_bits(), i.final_error.to_bits());
 }
 
 #[test]
@@ -76,42 +78,39 @@ fn lockstep_sec43_tsmc_cbf_equals_the_in_process_loop() {
     assert!(r["canary_us"].is_null(), "no canary in lockstep");
 
     // Every cycle's state and input, process by process, equal the
-    // in-process loop to 1e-12.
+    // in-process loop bit for bit.
     let text = std::fs::read_to_string(out.join("plant_rows.json")).expect("plant_rows.json");
     let rows: Vec<Value> = serde_json::from_str(&text).expect("rows parse");
     assert_eq!(rows.len(), res.rows.len());
-    let mut worst = 0.0f64;
     for (k, (a, b)) in rows.iter().zip(&res.rows).enumerate() {
-        assert!((f(&a["t"]) - b.t).abs() <= 1e-12, "t at cycle {k}");
+        assert_eq!(f(&a["t"]).to_bits(), b.t.to_bits(), "t at cycle {k}");
         for i in 0..8 {
-            let d = (f(&a["x"][i]) - b.x[i]).abs();
-            worst = worst.max(d);
-            assert!(
-                d <= 1e-12,
+            assert_eq!(
+                f(&a["x"][i]).to_bits(),
+                b.x[i].to_bits(),
                 "x[{i}] at cycle {k}: {} vs {}",
                 a["x"][i],
                 b.x[i]
             );
         }
         for i in 0..2 {
-            let d = (f(&a["u"][i]) - b.u[i]).abs();
-            assert!(
-                d <= 1e-12,
+            assert_eq!(
+                f(&a["u"][i]).to_bits(),
+                b.u[i].to_bits(),
                 "u[{i}] at cycle {k}: {} vs {}",
                 a["u"][i],
                 b.u[i]
             );
         }
     }
-    assert_indices_equal(&r, &res, 1e-12);
+    assert_indices_equal(&r, &res.indices);
     let plant: Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("plant.json")).unwrap()).unwrap();
     for i in 0..8 {
-        assert!((f(&plant["x_final"][i]) - res.x_final[i]).abs() <= 1e-12);
+        assert_eq!(f(&plant["x_final"][i]).to_bits(), res.x_final[i].to_bits());
     }
     assert_eq!(r["shm_leftovers"].as_array().map(Vec::len), Some(0));
     assert!(shm_files(&run).is_empty(), "{:?}", shm_files(&run));
-    eprintln!("lockstep vs in-process: worst state difference {worst:e}");
 }
 
 /// Lockstep with scheduled swaps: each switch at exactly the cycle of its
@@ -138,6 +137,7 @@ fn lockstep_swaps_are_deterministic_and_equal_the_in_process_loop() {
                 &run,
                 "--out",
                 &out.display().to_string(),
+                "--plant-rows",
                 "--json",
             ],
             Duration::from_secs(180),
@@ -145,10 +145,10 @@ fn lockstep_swaps_are_deterministic_and_equal_the_in_process_loop() {
         let plant: Value =
             serde_json::from_str(&std::fs::read_to_string(out.join("plant.json")).unwrap())
                 .unwrap();
-        (r, plant["x_final"].clone())
+        (r, plant["x_final"].clone(), out)
     };
-    let (a, xa) = lockstep("lsw1");
-    let (b, xb) = lockstep("lsw2");
+    let (a, xa, out_a) = lockstep("lsw1");
+    let (b, xb, _) = lockstep("lsw2");
     let cycles: Vec<(u64, &str, &str)> = a["swaps"]
         .as_array()
         .unwrap()
@@ -189,10 +189,92 @@ fn lockstep_swaps_are_deterministic_and_equal_the_in_process_loop() {
     )
     .unwrap();
     for i in 0..8 {
-        assert_eq!(f(&xa[i]), g.x_final[i], "x_final[{i}] stack vs in-process");
+        assert_eq!(
+            f(&xa[i]).to_bits(),
+            g.x_final[i].to_bits(),
+            "x_final[{i}] stack vs in-process"
+        );
     }
-    assert_eq!(f(&a["final_error"]), g.indices.final_error);
+    assert_indices_equal(&a, &g.indices);
+    // Every cycle's input, through both switches.
+    let rows: Vec<Value> =
+        serde_json::from_str(&std::fs::read_to_string(out_a.join("plant_rows.json")).unwrap())
+            .unwrap();
+    assert_eq!(rows.len(), g.u.len());
+    for (k, (a, b)) in rows.iter().zip(&g.u).enumerate() {
+        for i in 0..2 {
+            assert_eq!(
+                f(&a["u"][i]).to_bits(),
+                b[i].to_bits(),
+                "u[{i}] at cycle {k}"
+            );
+        }
+    }
     assert!(g.indices.final_error <= 0.02);
+}
+
+/// sec44 rides over η̄max on purpose (its plan peaks at 10.66 mm): the
+/// filter in the stack keeps the true η̄ under the limit, in lockstep
+/// (equal to the in-process loop; the default filter's lockstep run is in
+/// tests/matrix.rs) and in realtime, and without it the same law breaks it.
+#[test]
+fn sec44_the_filter_in_the_stack_holds_eta_max_and_without_it_the_law_breaks_it() {
+    let _serial = serial();
+    let sec44 = scenario("sec44").display().to_string();
+    let run = |tag: &str, extra: &[&str], allowed: &[&str]| {
+        let name = run_name(tag);
+        let out = scratch(tag).display().to_string();
+        let mut args = vec![
+            sec44.as_str(),
+            "--controller",
+            "tsmc",
+            "--run",
+            &name,
+            "--out",
+            &out,
+            "--json",
+        ];
+        args.extend_from_slice(extra);
+        let o = wait_output(spawn_slosh_run(&args), Duration::from_secs(180), tag);
+        finished(&o, allowed).unwrap_or_else(|| panic!("{tag}: no JSON"))
+    };
+    let eta_max = 0.01;
+    // Lockstep without a filter: over the limit, and equal to the in-process loop.
+    let bare = run(
+        "s44none",
+        &["--mode", "lockstep", "--cbf", "none"],
+        &["eta"],
+    );
+    let s = Scenario::load(scenario("sec44")).unwrap();
+    let plan = slosh_plan::plan_scenario(&s).unwrap();
+    let res = sim::run(&s, &*plan.trajectory, Law::Tsmc, None, s.disturbance.seed).unwrap();
+    assert_indices_equal(&bare, &res.indices);
+    assert!(
+        res.indices.max_eta > 1.05 * eta_max,
+        "η̄ {}",
+        res.indices.max_eta
+    );
+    // Realtime, with the default filter and without.
+    let rt = run("s44rt", &[], &[]);
+    assert_eq!(rt["cbf"], "closed-form");
+    assert!(f(&rt["max_eta"]) <= eta_max, "filtered η̄ {}", rt["max_eta"]);
+    assert!(
+        f(&rt["modified_cycles"]) > 100.0,
+        "the filter acted: {}",
+        rt["modified_cycles"]
+    );
+    assert!(
+        f(&rt["final_error"]) <= 0.02,
+        "final error {}",
+        rt["final_error"]
+    );
+    let rt_bare = run("s44rtnone", &["--cbf", "none"], &["eta"]);
+    assert!(
+        f(&rt_bare["max_eta"]) > 1.05 * eta_max,
+        "unfiltered η̄ {}",
+        rt_bare["max_eta"]
+    );
+    assert_eq!(rt_bare["modified_cycles"].as_u64(), Some(0));
 }
 
 #[test]
@@ -690,10 +772,9 @@ fn two_stacks_side_by_side_do_not_cross_talk() {
     let jb = finished(&ob, &[]).expect("json");
     assert_indices_equal(
         &ja,
-        &in_process(Law::Tsmc, Some(CbfForm::ClosedForm)),
-        1e-12,
+        &in_process(Law::Tsmc, Some(CbfForm::ClosedForm)).indices,
     );
-    assert_indices_equal(&jb, &in_process(Law::Smc, None), 1e-12);
+    assert_indices_equal(&jb, &in_process(Law::Smc, None).indices);
     // And the two runs really differ (so equality above is not trivial).
     assert_ne!(ja["indices"]["x0"]["ise"], jb["indices"]["x0"]["ise"]);
     assert!(shm_files(&ra).is_empty() && shm_files(&rb).is_empty());
