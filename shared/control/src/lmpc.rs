@@ -503,15 +503,16 @@ impl Lmpc {
             return Fast::NoAnswer;
         }
         self.cone_on.iter_mut().for_each(|c| *c = false);
-        let worst = self.mark_violated_cones(true);
+        self.mark_violated_cones(true);
         if self.cone_on.iter().any(|c| *c) {
             return Fast::ConesViolated;
         }
         let obj = self.fast.objective(&self.q[..nu]);
+        let viol = self.violation(&self.fast.x, 0.0);
         self.last.0[..nu].copy_from_slice(&self.fast.x);
         self.last.0[nu] = 0.0;
         self.last.1 = obj;
-        self.last.2 = worst.max(0.0);
+        self.last.2 = viol.max(0.0);
         Fast::Solved
     }
 
@@ -527,18 +528,9 @@ impl Lmpc {
         } else {
             (&self.conic.x[..nu], self.r_max * self.conic.x[nu].max(0.0))
         };
-        let soc0 = 2 + 4 * n;
         let mut worst = f64::NEG_INFINITY;
         for j in 0..n {
-            let mut p = [0.0; 2];
-            for (k, pk) in p.iter_mut().enumerate() {
-                let row = 2 * j + k;
-                let mut acc = self.b[soc0 + 3 * j + 1 + k];
-                for (c, xc) in x.iter().enumerate() {
-                    acc += self.gp[row * nu + c] * xc;
-                }
-                *pk = acc;
-            }
+            let p = self.cone_point(j, x);
             let excess = (p[0] * p[0] + p[1] * p[1]).sqrt() - self.r_max - sigma;
             // The conic solver's answer may touch a cone it holds from
             // inside by its tolerance; one it does not hold must be met.
@@ -632,16 +624,41 @@ impl Lmpc {
             self.cone_bound[j] = true;
         }
         let x = &self.newton.x;
-        let mut viol = self.box_row_violation(x);
-        for &j in &self.held {
-            let p = data.point(j, x);
-            viol = viol.max(p[0].hypot(p[1]) - self.r_max);
-        }
+        // Every constraint, the cones not held included.
+        let viol = self.violation(x, 0.0);
         self.last.0[..nu].copy_from_slice(x);
         self.last.0[nu] = 0.0;
         self.last.1 = self.fast.objective_at(&self.q[..nu], x);
         self.last.2 = viol.max(0.0);
         true
+    }
+
+    /// The predicted sloshing p_j of cone j at the inputs `x`.
+    fn cone_point(&self, j: usize, x: &[f64]) -> [f64; 2] {
+        let (soc0, nu) = (2 + 4 * self.n, 2 * self.n);
+        let mut p = [0.0; 2];
+        for (k, pk) in p.iter_mut().enumerate() {
+            let row = 2 * j + k;
+            let mut acc = self.b[soc0 + 3 * j + 1 + k];
+            for (c, xc) in x[..nu].iter().enumerate() {
+                acc += self.gp[row * nu + c] * xc;
+            }
+            *pk = acc;
+        }
+        p
+    }
+
+    /// The largest violation of any constraint at `x` with slack σ (m):
+    /// the box, the Lyapunov row and every η̄ cone.
+    fn violation(&self, x: &[f64], sigma: f64) -> f64 {
+        let mut viol = self.box_row_violation(x);
+        if self.eta_constraint {
+            for j in 0..self.n {
+                let p = self.cone_point(j, x);
+                viol = viol.max(p[0].hypot(p[1]) - self.r_max - sigma);
+            }
+        }
+        viol
     }
 
     /// The largest violation of the box and the Lyapunov row at `x`.
@@ -690,7 +707,7 @@ impl Lmpc {
                 return false;
             }
             let before = self.cone_on.iter().filter(|c| **c).count();
-            let worst = self.mark_violated_cones(false);
+            self.mark_violated_cones(false);
             if self.cone_on.iter().filter(|c| **c).count() == before {
                 let mut held = 0;
                 for j in 0..n {
@@ -702,8 +719,8 @@ impl Lmpc {
                 let x = &self.conic.x;
                 // An interior point meets the box and the row only to its
                 // tolerance: the largest violation of any constraint.
-                let viol = worst.max(self.box_row_violation(x));
                 let sigma = self.r_max * x[nu].max(0.0);
+                let viol = self.violation(&x[..nu], sigma);
                 if sigma > 1e-9 * self.r_max {
                     self.slack_cycles += 1;
                 }
@@ -864,10 +881,13 @@ impl Lmpc {
                 // The same objective as the fast path's, on this x (σ within
                 // clarabel's tolerance of 0 can be −1e-12: times the 1e7
                 // penalty that would be a spurious −1e-5).
+                let (z, sigma) = (&self.last.0[..nu], self.last.0[nu]);
                 self.last.1 =
-                    self.fast.objective_at(&self.q[..nu], &x[..nu]) + self.q[nu] * x[nu].max(0.0);
+                    self.fast.objective_at(&self.q[..nu], z) + self.q[nu] * sigma.max(0.0);
+                let viol = self.violation(z, sigma.max(0.0));
+                self.last.2 = viol.max(0.0);
                 if u.iter().all(|v| v.is_finite()) {
-                    if x[nu] > 1e-9 * self.r_max {
+                    if sigma > 1e-9 * self.r_max {
                         self.slack_cycles += 1;
                     }
                     return u;

@@ -1,8 +1,9 @@
 //! The LMPC's structured solvers (cone-free active set, Newton on the last
 //! binding set, conic interior point) against clarabel on the problems of real closed-loop runs (sec43,
 //! sec44): their optimum is never worse than clarabel's by more than 1e-6
-//! relative (and equal wherever clarabel is accurate), their solution is
-//! feasible to 1e-8, the cone-free path answers nearly every cycle of sec43
+//! relative (and equal wherever clarabel is accurate), their first move ũ₀
+//! is clarabel's wherever the optima agree, their solution meets every
+//! constraint (box, Lyapunov row, cones) to 1e-8, the cone-free path answers nearly every cycle of sec43
 //! and the two together every cycle of sec44 that clarabel answers.
 
 use slosh_control::cbf::{CbfFilter, CbfForm};
@@ -20,6 +21,13 @@ fn scenario(name: &str) -> Scenario {
     ))
     .unwrap()
 }
+
+/// |ũ₀ fast − ũ₀ clarabel| allowed at equal objectives (m/s²): clarabel's
+/// own accuracy (the largest seen on sec44 is 3.5e-4, 0.01 % of u_max).
+const U0_TOL: f64 = 1e-3;
+
+/// clarabel's default absolute duality-gap tolerance.
+const CLARABEL_GAP: f64 = 1e-8;
 
 fn compare(name: &str) -> Counts {
     let s = scenario(name);
@@ -41,6 +49,8 @@ fn compare(name: &str) -> Counts {
     let mut u_prev = slosh_model::Input::zeros();
     let n = ((r.duration() + 1.0) / dt) as u64;
     let mut worst_rel = 0.0f64;
+    let mut worst_du = 0.0f64;
+    let mut worst_vc = 0.0f64;
     let mut clarabel_worse = 0u64;
     let mut reference_failed = 0u64;
     for k in 0..n {
@@ -61,22 +71,39 @@ fn compare(name: &str) -> Counts {
             reference_failed += 1;
         } else {
             let (xc, oc, vc) = reference.last_solution();
-            // The fast optimum is never worse than clarabel's; where
-            // clarabel's is worse (its 1e-7 tolerances near a degenerate
+            // The fast optimum is never worse than clarabel's by more than
+            // 1e-6 relative plus clarabel's absolute gap tolerance (1e-8;
+            // no floor of 1: sec43's objectives are ~1e-3). Where
+            // clarabel's is worse (its tolerances near a degenerate
             // Lyapunov row) the fast one is feasible to 1e-8, so it is
             // counted.
-            let rel = (of - oc) / oc.abs().max(1.0);
-            worst_rel = worst_rel.max(rel.abs());
-            if rel < -1e-6 {
+            let gap = of - oc;
+            let tol = 1e-6 * oc.abs() + CLARABEL_GAP;
+            worst_rel = worst_rel.max(gap.abs() / oc.abs().max(1e-12));
+            if gap < -tol {
                 clarabel_worse += 1;
             }
             assert!(
-                rel <= 1e-6,
+                gap <= tol,
                 "{name} cycle {k}: objective fast {of} vs clarabel {oc} (x {:?} vs {:?}; violation fast {viol:e} clarabel {vc:e}, clarabel sigma {:e})",
                 &xf[..2],
                 &xc[..2],
                 xc[xc.len() - 1]
             );
+            // The applied move ũ₀, wherever the two agree on the optimum:
+            // the Hessian is positive definite, so equal optima are the
+            // same point to clarabel's accuracy.
+            if gap.abs() <= 1e-7 * oc.abs() + 0.1 * CLARABEL_GAP {
+                let du = (xf[0] - xc[0]).hypot(xf[1] - xc[1]);
+                worst_du = worst_du.max(du);
+                assert!(
+                    du <= U0_TOL,
+                    "{name} cycle {k}: u0 fast {:?} vs clarabel {:?} at equal objectives",
+                    &xf[..2],
+                    &xc[..2]
+                );
+            }
+            worst_vc = worst_vc.max(vc);
         }
         let o = cbf.filter(u, &est);
         plant.step(o.u, noise.sample(k));
@@ -84,14 +111,19 @@ fn compare(name: &str) -> Counts {
     }
     assert_eq!(fast.failures(), 0);
     println!(
-        "{name}: {} solves, {} by the cone-free path, {} by the conic path ({} of them by Newton on the binding set), worst objective difference {worst_rel:.1e}, clarabel worse by > 1e-6 in {clarabel_worse}, clarabel failed in {reference_failed}, {} slack cycles",
+        "{name}: {} solves, {} by the cone-free path, {} by the conic path ({} of them by Newton on the binding set), worst relative objective difference {worst_rel:.1e}, worst u0 difference {worst_du:.1e} m/s^2, worst clarabel violation {worst_vc:.1e}, clarabel worse by > 1e-6 rel + 1e-8 in {clarabel_worse}, clarabel failed in {reference_failed}, {} slack cycles",
         fast.solves(),
         fast.fast_solves(),
         fast.cone_solves(),
         fast.newton_solves(),
         reference.slack_cycles()
     );
-    assert!(clarabel_worse * 100 <= fast.solves(), "{clarabel_worse}");
+    // The comparison is not empty: clarabel is as good on 97 % of cycles
+    // (on sec44 it is worse on 1.5 %, small objectives near its gap tolerance).
+    assert!(
+        clarabel_worse * 100 <= 3 * fast.solves(),
+        "{clarabel_worse}"
+    );
     Counts {
         solves: fast.solves(),
         cone_free: fast.fast_solves(),
