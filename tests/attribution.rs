@@ -83,16 +83,30 @@ fn a_stopped_stage_is_the_stacks_miss() {
     let (child, safety) = start("attr-stop");
     for _ in 0..STOPS {
         // SAFETY: plain signals to a child process of this test's run.
-        unsafe { libc::kill(safety as i32, libc::SIGSTOP) };
+        assert_eq!(
+            unsafe { libc::kill(safety as i32, libc::SIGSTOP) },
+            0,
+            "SIGSTOP"
+        );
         std::thread::sleep(Duration::from_millis(5));
         // SAFETY: as above.
-        unsafe { libc::kill(safety as i32, libc::SIGCONT) };
+        assert_eq!(
+            unsafe { libc::kill(safety as i32, libc::SIGCONT) },
+            0,
+            "SIGCONT"
+        );
         std::thread::sleep(Duration::from_millis(500));
     }
-    let (stack, _machine, _) = misses(child);
+    let (stack, machine, _) = misses(child);
     assert!(
         stack >= STOPS * MIN_PER_STOP,
         "a 5 ms stop of the safety filter, {STOPS} times: {stack} stack misses"
+    );
+    // A classifier that calls every miss the machine's fails here; one
+    // that calls every miss the stack's fails the takeover test below.
+    assert!(
+        machine <= NOISE_MISSES,
+        "{machine} machine misses while only a stage stopped"
     );
 }
 
@@ -126,14 +140,10 @@ fn a_core_taken_by_a_higher_priority_thread_is_the_machines_miss() {
             }
             placed
         });
-        // SAFETY: geteuid has no preconditions.
-        let root = unsafe { libc::geteuid() } == 0;
         let placed = hog.join().unwrap();
-        assert!(placed || !root, "root may take SCHED_FIFO 99 on CPU 1");
         if !placed {
-            eprintln!("not permitted to take the chain's core: nothing to force");
             let _ = misses(child);
-            return;
+            panic!("could not take CPU 1 at SCHED_FIFO 99: this test needs root (CI runs as root)");
         }
         std::thread::sleep(Duration::from_millis(300));
     }

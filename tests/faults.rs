@@ -502,7 +502,8 @@ fn kill_mid_run(process: &str, tag: &str) -> Value {
     };
     std::thread::sleep(Duration::from_secs(3));
     // SAFETY: plain kill(2) of our own grandchild.
-    unsafe { libc::kill(victim as i32, libc::SIGKILL) };
+    let killed = unsafe { libc::kill(victim as i32, libc::SIGKILL) };
+    assert_eq!(killed, 0, "kill of {process} ({victim}) failed");
     let o = wait_output(child, Duration::from_secs(120), "slosh run");
     let stderr = String::from_utf8_lossy(&o.stderr).into_owned();
     assert!(!stderr.contains("panicked"), "no panic: {stderr}");
@@ -514,8 +515,8 @@ fn kill_mid_run(process: &str, tag: &str) -> Value {
     };
     let r = finished(&o, allowed).expect("json");
     eprintln!(
-        "{process} killed: max_eta {} v_final {} safe_stop_from {} alarms {}",
-        r["max_eta"], r["v_final"], r["safe_stop_from"], r["alarms"]
+        "{process} killed: max_eta {} v_final {} safe_stop_from {} alarms {} fallback {}",
+        r["max_eta"], r["v_final"], r["safe_stop_from"], r["alarms"], r["fallback_cycles"]
     );
     assert!(
         f(&r["max_eta"]) <= f(&r["eta_max"]),
@@ -545,10 +546,56 @@ fn kill_mid_run(process: &str, tag: &str) -> Value {
     r
 }
 
+/// Cycle of the first alarm whose text contains `what`.
+fn alarm_cycle(r: &Value, what: &str) -> u64 {
+    r["alarms"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|a| a["text"].as_str().unwrap_or("").contains(what))
+        .and_then(|a| a["cycle"].as_u64())
+        .unwrap_or_else(|| panic!("no alarm '{what}': {}", r["alarms"]))
+}
+
+/// A process death the stack recovers from: the kill landed inside the
+/// move (before t_f), recovery within `RECOVERY_CYCLES` of it, the fallback
+/// drove no longer than that, and no more stack-attributed misses than
+/// this VM makes by itself.
+fn assert_recovered_inside_the_move(r: &Value, killed_at: u64, recovered_at: u64) {
+    let t_f_cycles = (f(&r["t_f"]) * 1000.0) as u64;
+    assert!(
+        killed_at < t_f_cycles,
+        "the kill landed at cycle {killed_at}, after the move (t_f at {t_f_cycles})"
+    );
+    assert!(
+        recovered_at > killed_at && recovered_at - killed_at <= RECOVERY_CYCLES,
+        "killed at {killed_at}, recovered at {recovered_at}"
+    );
+    let fallback = r["fallback_cycles"].as_u64().unwrap();
+    assert!(fallback <= RECOVERY_CYCLES, "{fallback} fallback cycles");
+    let stack = r["misses_stack"].as_u64().unwrap();
+    assert!(stack <= STACK_MISS_NOISE, "{stack} stack-attributed misses");
+}
+
+/// Cycles from a process's death to its replacement at work (measured
+/// ~105 here, the spawn and warm-up of a new process).
+const RECOVERY_CYCLES: u64 = 1000;
+/// Stack-attributed misses this VM makes in a 14 s run by itself (0-4 in
+/// bench/scripts/swap_kill.py; a kill here gave 0-1).
+const STACK_MISS_NOISE: u64 = 5;
+
 #[test]
 fn sigkill_of_each_process_ends_as_the_fault_model_says() {
     let _serial = serial();
     let r = kill_mid_run("controller", "kc");
+    let switched = r["swaps"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|s| s["outcome"] == "switched")
+        .and_then(|s| s["cycle"].as_u64())
+        .unwrap_or_else(|| panic!("no restart: {}", r["swaps"]));
+    assert_recovered_inside_the_move(&r, alarm_cycle(&r, "exited (killed)"), switched);
     assert!(
         r["swaps"]
             .as_array()
@@ -572,6 +619,11 @@ fn sigkill_of_each_process_ends_as_the_fault_model_says() {
     };
     assert!(alarm("observer exited"), "alarms {}", r["alarms"]);
     assert!(alarm("estimates flow again"), "alarms {}", r["alarms"]);
+    assert_recovered_inside_the_move(
+        &r,
+        alarm_cycle(&r, "observer exited"),
+        alarm_cycle(&r, "estimates flow again"),
+    );
     assert_eq!(
         r["placement"]["eso"]["why"], "restarted observer, warmed up: chain stage",
         "{}",
@@ -589,7 +641,14 @@ fn sigkill_of_each_process_ends_as_the_fault_model_says() {
         f(&v[0]).abs() < 0.02 && f(&v[1]).abs() < 0.02,
         "container at rest: {v:?}"
     );
-    kill_mid_run("planner", "kp");
+    let r = kill_mid_run("planner", "kp");
+    let killed = alarm_cycle(&r, "planner exited");
+    assert!(
+        killed < (f(&r["t_f"]) * 1000.0) as u64,
+        "planner killed at {killed}"
+    );
+    assert!(r["misses_stack"].as_u64().unwrap() <= STACK_MISS_NOISE);
+    assert_move_as_good_as_without_faults(&r);
 }
 
 #[test]
