@@ -461,6 +461,8 @@ fn one_lost_smc_command_leaves_the_move_on_target() {
     assert_eq!(r["fallback_cycles"], 1);
     assert_eq!(r["vetoes_by_reason"]["cbf_modified"], 0);
     assert_move_as_good_as_without_faults(&r);
+    // Deterministic: within 2 mm (20 mm is realtime's tolerance).
+    assert!(f(&r["final_error"]) <= 2e-3, "{}", r["final_error"]);
 }
 
 fn kill_mid_run(process: &str, tag: &str) -> Value {

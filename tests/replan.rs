@@ -65,10 +65,16 @@ fn a_scheduled_retarget_in_lockstep_equals_the_in_process_loop() {
     )
     .unwrap();
     for i in 0..8 {
-        assert_eq!(f(&r["x_final"][i]), g.x_final[i], "x_final[{i}]");
+        assert_eq!(
+            f(&r["x_final"][i]).to_bits(),
+            g.x_final[i].to_bits(),
+            "x_final[{i}]"
+        );
     }
     assert_eq!(r["cycles"].as_u64(), Some(g.steps as u64));
-    assert!(distance_to(&r, [9.0, 4.0]) <= 0.020);
+    // Deterministic: the new goal within 2 mm (20 mm is realtime's tolerance).
+    let d = distance_to(&r, [9.0, 4.0]);
+    assert!(d <= 2e-3, "{d} m from the new goal");
     let rp = &r["replans"][0];
     assert_eq!(rp["accepted"], true);
     let k = rp["switch_cycle"].as_u64().unwrap();

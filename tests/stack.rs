@@ -210,7 +210,7 @@ fn lockstep_swaps_are_deterministic_and_equal_the_in_process_loop() {
             );
         }
     }
-    assert!(g.indices.final_error <= 0.02);
+    assert!(g.indices.final_error <= 2e-3, "{}", g.indices.final_error);
 }
 
 /// sec44 rides over η̄max on purpose (its plan peaks at 10.66 mm): the

@@ -10,6 +10,11 @@ use slosh_control::{sim, CbfForm, Law};
 use slosh_plan::plan_scenario;
 use slosh_scenario::Scenario;
 
+/// Final error allowed on a deterministic path (in-process: no deadline
+/// misses, no machine noise). loop.goal_tolerance_m (20 mm) is what a
+/// realtime run is judged by; these runs end within 1 mm.
+const DETERMINISTIC_TOL: f64 = 2e-3;
+
 fn scenario(name: &str) -> Scenario {
     Scenario::load(format!(
         "{}/../../deploy/scenarios/{name}.toml",
@@ -87,12 +92,16 @@ fn a_swap_happens_at_exactly_its_cycle_bumplessly() {
     // The shadow sends u_{k−1}: the switch cycle applies the previous input
     // up to one period's change of the CBF-filtered command.
     assert!(r.max_du_at_switch < 0.02, "{}", r.max_du_at_switch);
-    assert!(r.indices.final_error < 0.02, "{}", r.indices.final_error);
+    assert!(
+        r.indices.final_error < DETERMINISTIC_TOL,
+        "{}",
+        r.indices.final_error
+    );
     assert!(r.indices.max_eta <= r.indices.eta_max);
 }
 
 /// Random sequences of swaps (any law, any order) and kills of the active
-/// controller: each run ends within 20 mm of the goal with η̄ ≤ η̄ max, and
+/// controller: each run ends within 2 mm of the goal with η̄ ≤ η̄ max, and
 /// running it again gives the same input sequence bit for bit.
 #[test]
 fn random_swap_and_kill_sequences_end_on_target_reproducibly() {
@@ -101,7 +110,7 @@ fn random_swap_and_kill_sequences_end_on_target_reproducibly() {
     let t_f = plan.t_f;
     let laws = [Law::Tsmc, Law::Smc, Law::Lqr, Law::Lmpc];
     let mut rng = ChaCha8Rng::seed_from_u64(20261216);
-    let cases = 10;
+    let cases = 50;
     for case in 0..cases {
         let first = laws[rng.random_range(0..4)];
         let n = rng.random_range(1..=3);
@@ -134,7 +143,7 @@ fn random_swap_and_kill_sequences_end_on_target_reproducibly() {
         let r = run();
         let what = format!("case {case}: {first} then {ev:?}: swaps {:?}", r.swaps);
         assert!(
-            r.indices.final_error <= 0.02,
+            r.indices.final_error <= DETERMINISTIC_TOL,
             "{what}: final error {}",
             r.indices.final_error
         );
@@ -156,7 +165,7 @@ fn random_swap_and_kill_sequences_end_on_target_reproducibly() {
 /// One to three lost commands of the active controller, at times spread
 /// over sec43's move, for each law (SMC chatters ±1 m/s² from cycle to
 /// cycle): the fallback drives for exactly those cycles, the law resumes
-/// without a bias, and the move ends within 20 mm of the goal with η̄ ≤
+/// without a bias, and the move ends within 2 mm of the goal with η̄ ≤
 /// η̄ max and the CBF never braking. Before the resume was averaged one
 /// lost SMC command at 3 s ended 71 mm off (24 cycles braked by the CBF).
 #[test]
@@ -173,7 +182,7 @@ fn a_few_lost_commands_leave_the_move_on_target() {
             assert_eq!(r.fallback_cycles, cycles, "{what}");
             assert_eq!(r.vetoes.cbf_modified, 0, "{what}: {:?}", r.vetoes);
             assert!(
-                r.indices.final_error <= 0.02,
+                r.indices.final_error <= DETERMINISTIC_TOL,
                 "{what}: final error {}",
                 r.indices.final_error
             );
