@@ -277,6 +277,82 @@ fn sec44_the_filter_in_the_stack_holds_eta_max_and_without_it_the_law_breaks_it(
     assert_eq!(rt_bare["modified_cycles"].as_u64(), Some(0));
 }
 
+/// Seeded random sequences of live swaps (any law, any order) and lost
+/// commands of the first controller, through the five processes in
+/// lockstep: each equals the in-process gated loop with the same events
+/// bit for bit, and ends on target.
+#[test]
+fn random_swap_and_loss_sequences_in_lockstep_equal_the_in_process_loop() {
+    use rand::{Rng, SeedableRng};
+    let _serial = serial();
+    let s = Scenario::load(scenario("sec43")).unwrap();
+    let plan = slosh_plan::plan_scenario(&s).unwrap();
+    let laws = [Law::Tsmc, Law::Smc, Law::Lqr, Law::Lmpc];
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(20261223);
+    for case in 0..6 {
+        let first = laws[rng.random_range(0..4)];
+        let mut events = Vec::new();
+        let mut args: Vec<String> = vec!["--controller".into(), first.to_string()];
+        // Lost commands of the first controller, before any swap.
+        let lost_at = rng.random_range(500..2500u64);
+        let lost = rng.random_range(1..=3u64);
+        events.push(slosh_control::gated::LoopEvent::Silent {
+            at: lost_at as f64 / 1000.0,
+            cycles: lost,
+        });
+        args.extend(["--inject".into(), format!("silent@{lost_at}+{lost}")]);
+        let mut t = 3.0;
+        for _ in 0..rng.random_range(1..=3) {
+            let law = laws[rng.random_range(0..4)];
+            events.push(slosh_control::gated::LoopEvent::Swap { law, at: t });
+            args.extend(["--swap".into(), format!("{law}@{t}")]);
+            // Whole tenths, at least the warm-up apart.
+            t += rng.random_range(4..=25) as f64 / 10.0;
+        }
+        let tag = format!("rnd{case}");
+        let (run, out) = (run_name(&tag), scratch(&tag).display().to_string());
+        let mut all = vec![sec43(), "--mode".into(), "lockstep".into()];
+        all.extend(args.iter().cloned());
+        all.extend(["--run".into(), run, "--out".into(), out, "--json".into()]);
+        let all: Vec<&str> = all.iter().map(String::as_str).collect();
+        let r = slosh_run_json(&all, Duration::from_secs(180));
+        let g = slosh_control::gated::run(
+            &s,
+            &*plan.trajectory,
+            first,
+            Some(CbfForm::ClosedForm),
+            s.disturbance.seed,
+            &events,
+        )
+        .unwrap();
+        let what = format!("case {case}: {args:?}");
+        for i in 0..8 {
+            assert_eq!(
+                f(&r["x_final"][i]).to_bits(),
+                g.x_final[i].to_bits(),
+                "{what}: x_final[{i}]"
+            );
+        }
+        assert_indices_equal(&r, &g.indices);
+        assert_eq!(
+            r["fallback_cycles"].as_u64(),
+            Some(g.fallback_cycles),
+            "{what}"
+        );
+        let switched = |n: usize| n == events.len() - 1;
+        assert!(
+            switched(r["swaps"].as_array().unwrap().len()),
+            "{what}: swaps {}",
+            r["swaps"]
+        );
+        assert!(
+            g.indices.final_error <= 2e-3,
+            "{what}: {}",
+            g.indices.final_error
+        );
+    }
+}
+
 #[test]
 fn realtime_run_completes_with_statistics() {
     let _serial = serial();
