@@ -1,5 +1,6 @@
 //! The flight recorder in the running stack: a lockstep recording equals
-//! `slosh sim --record` cycle for cycle, a realtime recording keeps every
+//! `slosh sim --record` cycle for cycle (and its MCAP export, read by
+//! Python's mcap, the log to the bit), a realtime recording keeps every
 //! sample every stage published. Judged on the logs' contents.
 
 use std::path::Path;
@@ -9,6 +10,11 @@ use std::time::Duration;
 use serde_json::Value;
 use slosh_integration::*;
 use slosh_record::{End, Reader, Record, Sample};
+
+/// The independent MCAP reader's interpreter, shared with slosh-record's
+/// own MCAP test.
+#[path = "../shared/record/tests/suite/common/python.rs"]
+mod python;
 
 fn sec43() -> String {
     scenario("sec43").display().to_string()
@@ -142,6 +148,99 @@ fn a_lockstep_recording_equals_the_in_process_loop_cycle_for_cycle() {
     assert_eq!(v["exports"][0]["complete"], true);
     let text = std::fs::read_to_string(csv.join("actuation.csv")).unwrap();
     assert_eq!(text.lines().count(), aa.len() + 1);
+
+    // Its MCAP export, read by an independent reader (Python's mcap):
+    // every record of every topic is one message, in order, at its
+    // receive time, with the log's values to the bit.
+    let mcap = out.join("run.mcap");
+    let o = Command::new(bin("slosh"))
+        .arg("export")
+        .arg(&log)
+        .arg("--mcap")
+        .arg(&mcap)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let o = Command::new(python::python_with_mcap())
+        .arg(repo_root().join("shared/record/tests/read_mcap.py"))
+        .arg(&mcap)
+        .arg("--dump")
+        .output()
+        .expect("python3");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let mut by_topic: std::collections::BTreeMap<String, Vec<Value>> = Default::default();
+    for line in String::from_utf8(o.stdout).unwrap().lines() {
+        let v: Value = serde_json::from_str(line).unwrap();
+        by_topic
+            .entry(v["topic"].as_str().unwrap().to_string())
+            .or_default()
+            .push(v);
+    }
+    let mut next: std::collections::BTreeMap<String, usize> = Default::default();
+    for rec in &a {
+        let topic = format!("/{}", rec.sample.topic());
+        let i = next.entry(topic.clone()).or_default();
+        let m = by_topic
+            .get(&topic)
+            .and_then(|v| v.get(*i))
+            .unwrap_or_else(|| panic!("{topic}: message {i} missing"));
+        *i += 1;
+        assert_eq!(m["log_time"].as_u64(), Some(rec.recv_ns), "{topic} {i}");
+        assert_eq!(
+            m["msg"]["recv_ns"].as_u64(),
+            Some(rec.recv_ns),
+            "{topic} {i}"
+        );
+        let bits = |k: &str| m["msg"][k].as_f64().map(f64::to_bits);
+        match &rec.sample {
+            Sample::Measurement(x) => {
+                assert_eq!(m["msg"]["seq"].as_u64(), Some(x.seq));
+                for (k, v) in ["x1_m", "y1_m", "x0_m", "y0_m"].iter().zip(x.q) {
+                    assert_eq!(bits(k), Some(v.to_bits()), "{topic} {i} {k}");
+                }
+            }
+            Sample::Estimate(x) => {
+                assert_eq!(m["msg"]["seq"].as_u64(), Some(x.seq));
+                for (k, v) in ["dx1_mps", "dy1_mps", "dx0_mps", "dy0_mps"]
+                    .iter()
+                    .zip(x.q2)
+                {
+                    assert_eq!(bits(k), Some(v.to_bits()), "{topic} {i} {k}");
+                }
+            }
+            Sample::Command(x) => {
+                assert_eq!(m["msg"]["seq"].as_u64(), Some(x.seq));
+                assert_eq!(
+                    m["msg"]["controller_id"].as_u64(),
+                    Some(x.controller_id as u64)
+                );
+                assert_eq!(bits("u_x_mps2"), Some(x.u[0].to_bits()), "{topic} {i}");
+            }
+            Sample::Actuation(x) => {
+                assert_eq!(m["msg"]["seq"].as_u64(), Some(x.seq));
+                assert_eq!(bits("u_x_mps2"), Some(x.u[0].to_bits()), "{topic} {i}");
+                assert_eq!(bits("u_y_mps2"), Some(x.u[1].to_bits()), "{topic} {i}");
+                assert_eq!(bits("h_m2"), Some(x.h.to_bits()), "{topic} {i}");
+            }
+            _ => {}
+        }
+    }
+    for (topic, msgs) in &by_topic {
+        assert_eq!(
+            next.get(topic),
+            Some(&msgs.len()),
+            "{topic}: messages beyond the log"
+        );
+    }
+    for t in [
+        "/measurement",
+        "/estimate",
+        "/command",
+        "/actuation",
+        "/plan",
+    ] {
+        assert!(by_topic.contains_key(t), "no {t} in {:?}", by_topic.keys());
+    }
 }
 
 #[test]
