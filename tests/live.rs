@@ -69,7 +69,9 @@ fn a_foxglove_client_watches_a_running_move() {
     let _serial = serial();
     let port = free_port();
     let run = run_name("live");
-    let out = scratch("live").display().to_string();
+    let out_dir = scratch("live");
+    let out = out_dir.display().to_string();
+    let log = out_dir.join("live.slog").display().to_string();
     let sec43 = scenario("sec43").display().to_string();
     let addr = format!("127.0.0.1:{port}");
     let child = spawn_slosh_run(&[
@@ -80,6 +82,8 @@ fn a_foxglove_client_watches_a_running_move() {
         &out,
         "--live",
         &addr,
+        "--record",
+        &log,
         "--no-probe",
         "--json",
     ]);
@@ -118,8 +122,12 @@ fn a_foxglove_client_watches_a_running_move() {
 
     // Two seconds of messages from the first one (the loop starts after
     // planning and start-up; the server is up before): η̄ under its limit,
-    // |u| within the bound, times increasing at the decimated 50 Hz.
+    // |u| within the actuator bound, times increasing at the decimated
+    // 50 Hz; each compared with the recording once the run is over.
+    let s = slosh_scenario::Scenario::load(scenario("sec43")).unwrap();
+    let u_hard = s.limits.u_hard();
     let (mut eta_t, mut n_u) = (Vec::new(), 0);
+    let mut received: Vec<(u32, Value)> = Vec::new();
     let mut t0: Option<Instant> = None;
     let started = Instant::now();
     while t0.is_none_or(|t| t.elapsed() < Duration::from_secs(2)) {
@@ -141,14 +149,14 @@ fn a_foxglove_client_watches_a_running_move() {
                 eta_t.push(v["t"].as_f64().unwrap());
             }
             2 => {
-                let u_max = v["u_max"].as_f64().unwrap();
                 for k in ["ux", "uy"] {
-                    assert!(v[k].as_f64().unwrap().abs() <= 10.0 * u_max, "{v}");
+                    assert!(v[k].as_f64().unwrap().abs() <= u_hard, "{v}");
                 }
                 n_u += 1;
             }
             s => panic!("subscription {s}"),
         }
+        received.push((sub, v));
     }
     assert!(
         eta_t.len() >= 50 && n_u >= 50,
@@ -191,4 +199,48 @@ fn a_foxglove_client_watches_a_running_move() {
         "{}",
         r["recorder"]
     );
+
+    // Every message received carries exactly what the recording holds for
+    // its cycle: the measured sloshing, its η̄, the applied input.
+    let params = slosh_model::Params::from_config(&s.model).unwrap();
+    let mut meas = std::collections::BTreeMap::new();
+    let mut act = std::collections::BTreeMap::new();
+    for rec in slosh_record::Reader::open(std::path::Path::new(&log)).unwrap() {
+        match rec.sample {
+            slosh_record::Sample::Measurement(m) => {
+                meas.insert(m.seq, m);
+            }
+            slosh_record::Sample::Actuation(a) => {
+                act.insert(a.seq, a);
+            }
+            _ => {}
+        }
+    }
+    // JSON has no NaN: the server sends null for it.
+    let bits = |v: &Value, k: &str| v[k].as_f64().map(f64::to_bits);
+    let want = |x: f64| x.is_finite().then(|| x.to_bits());
+    for (sub, v) in &received {
+        let k = (v["t"].as_f64().unwrap() * s.loop_.rate_hz).round() as u64;
+        let m = meas
+            .get(&k)
+            .unwrap_or_else(|| panic!("cycle {k} not recorded"));
+        assert_eq!(bits(v, "t"), want(m.t), "cycle {k}");
+        if *sub == 1 {
+            assert_eq!(bits(v, "x1"), want(m.q[0]), "x1 at {k}");
+            assert_eq!(bits(v, "y1"), want(m.q[1]), "y1 at {k}");
+            let eta = slosh_model::height::eta_bar(&params, m.q[0], m.q[1]);
+            assert_eq!(bits(v, "eta_bar"), want(eta), "η̄ at {k}");
+        } else {
+            let a = act
+                .get(&k)
+                .unwrap_or_else(|| panic!("actuation {k} not recorded"));
+            assert_eq!(bits(v, "ux"), want(a.u[0]), "ux at {k}");
+            assert_eq!(bits(v, "uy"), want(a.u[1]), "uy at {k}");
+            assert_eq!(
+                bits(v, "ux_nominal"),
+                want(a.u_nominal[0]),
+                "ux_nominal at {k}"
+            );
+        }
+    }
 }
