@@ -123,6 +123,10 @@ fn assert_move_as_good_as_without_faults(r: &Value) {
         "plant safe stop at {}",
         r["safe_stop_from"]
     );
+    // A swap or a restart costs the loop no deadline of its own: at most
+    // what this VM's own stalls leave attributed to the stack.
+    let stack = r["misses_stack"].as_u64().unwrap_or(0);
+    assert!(stack <= 2 * STACK_MISS_NOISE, "{stack} stack-attributed misses");
     let machine_stalled = r["misses_machine"].as_u64().unwrap_or(0) > 0
         || r["canary_rephased_periods"].as_u64().unwrap_or(0) > 0;
     let stale = r["vetoes_by_reason"]["stale"].as_u64().unwrap_or(0);
