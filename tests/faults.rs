@@ -106,9 +106,9 @@ fn swap_tsmc_lmpc_or_lqr_smc_realtime_switches_bumplessly() {
 /// (final error ≤ 20 mm as the issue asks; bench/scripts/swap_kill.py
 /// measures ≤ 2.2 mm over 30 runs, but one two-swap test run ended beyond
 /// 5 mm, not yet explained), η̄ within its limit, no plant safe stop, and no
-/// command that arrived too late unless the machine itself stalled (this
-/// VM loses its CPUs for 10-250 ms now and then; then every process is
-/// late and the canary shows it: `misses_machine`, rephased periods).
+/// command that arrived too late unless the machine itself stalled then
+/// (this VM loses its CPUs for 10-250 ms now and then; then every process
+/// is late and the canary shows it: `stale_stack` counts the others).
 fn assert_move_as_good_as_without_faults(r: &Value) {
     assert!(
         f(&r["final_error"]) <= 0.02,
@@ -126,13 +126,20 @@ fn assert_move_as_good_as_without_faults(r: &Value) {
     // A swap or a restart costs the loop no deadline of its own: at most
     // what this VM's own stalls leave attributed to the stack.
     let stack = r["misses_stack"].as_u64().unwrap_or(0);
-    assert!(stack <= 2 * STACK_MISS_NOISE, "{stack} stack-attributed misses");
-    let machine_stalled = r["misses_machine"].as_u64().unwrap_or(0) > 0
-        || r["canary_rephased_periods"].as_u64().unwrap_or(0) > 0;
-    let stale = r["vetoes_by_reason"]["stale"].as_u64().unwrap_or(0);
     assert!(
-        stale == 0 || machine_stalled,
-        "{stale} stale vetoes without a machine stall: {} (misses stack {}, machine {})",
+        stack <= 2 * STACK_MISS_NOISE,
+        "{stack} stack-attributed misses"
+    );
+    // A stale command is excused only where the machine itself stalled:
+    // the launcher attributes each stale veto as it does a deadline miss
+    // (the canary late within the two periods the command aged).
+    // (No canary in lockstep: no stale veto at all.)
+    let stale_stack = r["stale_stack"]
+        .as_u64()
+        .unwrap_or_else(|| r["vetoes_by_reason"]["stale"].as_u64().unwrap());
+    assert!(
+        stale_stack == 0,
+        "{stale_stack} stale vetoes while the canary was on time: {} (misses stack {}, machine {})",
         r["vetoes_by_reason"],
         r["misses_stack"],
         r["misses_machine"]

@@ -23,6 +23,23 @@ pub struct Counts {
     pub late: u64,
     /// Cycles decided on a propagated estimate.
     pub propagated: u64,
+    /// When each stale veto was decided (CLOCK_MONOTONIC ns), up to the
+    /// capacity reserved before the loop: the launcher attributes them to
+    /// the stack or the machine as it does deadline misses.
+    pub stale_ns: Vec<u64>,
+}
+
+impl Counts {
+    /// Stale vetoes whose time is kept.
+    pub const STALE_KEPT: usize = 4096;
+
+    /// Nothing counted yet; room for [`Counts::STALE_KEPT`] stale vetoes.
+    pub fn new() -> Self {
+        Self {
+            stale_ns: Vec::with_capacity(Self::STALE_KEPT),
+            ..Self::default()
+        }
+    }
 }
 
 /// The gate plus its inputs and outputs.
@@ -113,6 +130,9 @@ impl Fx<'_> {
             }
         }
         self.alarms_seen += new_alarms;
+        if d.veto == Some(Veto::Stale) && self.n.stale_ns.len() < self.n.stale_ns.capacity() {
+            self.n.stale_ns.push(now);
+        }
         Ok(d.veto)
     }
 
@@ -182,6 +202,7 @@ impl Fx<'_> {
             swaps: gate.swaps.iter().copied().collect(),
             compute_us: self.compute.summary(),
             plans: (&self.plans).into(),
+            stale_ns: self.n.stale_ns.clone(),
         }
     }
 }

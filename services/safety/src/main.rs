@@ -142,7 +142,7 @@ fn run(args: Args) -> Result<(), ProcError> {
         held_est: None,
         fed_seq: None,
         alarms_seen: 0,
-        n: Counts::default(),
+        n: Counts::new(),
         compute: Latency::new(),
         dt: 1.0 / rate,
     };

@@ -315,6 +315,10 @@ pub struct SafetyReport {
     /// Replans taken.
     #[serde(default)]
     pub plans: PlanStats,
+    /// When each stale veto was decided (CLOCK_MONOTONIC ns; the first
+    /// 4096).
+    #[serde(default)]
+    pub stale_ns: Vec<u64>,
 }
 
 /// What the planner made.

@@ -91,6 +91,9 @@ pub struct RunReport {
     pub deadline_misses: u64,
     pub misses_stack: u64,
     pub misses_machine: u64,
+    /// Stale vetoes the canary was not late around (within the two periods
+    /// a command may age): the stack's, not the machine's. Realtime only.
+    pub stale_stack: Option<u64>,
     pub latency_us: Summary,
     pub hops_us: BTreeMap<String, Summary>,
     pub compute_us: BTreeMap<String, Summary>,
@@ -217,6 +220,19 @@ pub fn report(
     };
     // Misses beyond the recorded list (capacity) count as the stack's.
     let stack = stack + deadline_misses.saturating_sub(plant.miss_deadlines_ns.len() as u64);
+    // Stale vetoes the same way, over the two periods a command may age.
+    let stale_stack = match (&o.canary, &safety) {
+        (Some(c), Some(s)) => {
+            let (_, st) = canary::attribute(&s.stale_ns, &c.late_spans, 2 * o.period_ns);
+            Some(
+                st + s
+                    .vetoes_by_reason
+                    .stale
+                    .saturating_sub(s.stale_ns.len() as u64),
+            )
+        }
+        _ => None,
+    };
     let canary_summary = o.canary.as_ref().map(|c| c.lateness.summary());
     if let Some(c) = &o.canary {
         c.lateness.save_hgrm(&out.join("canary.hgrm"));
@@ -317,6 +333,7 @@ pub fn report(
         deadline_misses,
         misses_stack: stack,
         misses_machine: machine,
+        stale_stack,
         latency_us: get("e2e"),
         hops_us,
         compute_us,
