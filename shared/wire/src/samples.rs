@@ -519,7 +519,8 @@ pub mod control_kind {
     /// `arg` ([`Law`](super::Law) code) in shadow and swap to it; `arg_f64`
     /// unused. Gains file: none (the launcher's own `--swap` takes them).
     pub const SWAP_REQUEST: u32 = 5;
-    /// To the plant: enter the bridge's own safe stop now (policy `stop`).
+    /// To the plant: enter the bridge's own safe stop now. Nothing sends it
+    /// today: policy `stop` brakes through the safety filter ([`BRAKE`]).
     pub const SAFE_STOP: u32 = 6;
     /// To the safety filter: controller `arg` is gone (its process died):
     /// drop its scheduled warm-up and abort the one under way if it is its.
