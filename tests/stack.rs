@@ -22,6 +22,12 @@ fn in_process(law: Law, cbf: Option<CbfForm>) -> sim::SimResult {
     sim::run(&s, &*plan.trajectory, law, cbf, s.disturbance.seed).expect("sim runs")
 }
 
+/// The plant's per-cycle rows of a run (`--plant-rows`).
+fn plant_rows(out: &std::path::Path) -> Vec<Value> {
+    let text = std::fs::read_to_string(out.join("plant_rows.json")).expect("plant_rows.json");
+    serde_json::from_str(&text).expect("rows parse")
+}
+
 fn f(v: &Value) -> f64 {
     v.as_f64().unwrap_or_else(|| panic!("not a number: {v}"))
 }
@@ -79,8 +85,7 @@ fn lockstep_sec43_tsmc_cbf_equals_the_in_process_loop() {
 
     // Every cycle's state and input, process by process, equal the
     // in-process loop bit for bit.
-    let text = std::fs::read_to_string(out.join("plant_rows.json")).expect("plant_rows.json");
-    let rows: Vec<Value> = serde_json::from_str(&text).expect("rows parse");
+    let rows = plant_rows(&out);
     assert_eq!(rows.len(), res.rows.len());
     for (k, (a, b)) in rows.iter().zip(&res.rows).enumerate() {
         assert_eq!(f(&a["t"]).to_bits(), b.t.to_bits(), "t at cycle {k}");
@@ -197,9 +202,7 @@ fn lockstep_swaps_are_deterministic_and_equal_the_in_process_loop() {
     }
     assert_indices_equal(&a, &g.indices);
     // Every cycle's input, through both switches.
-    let rows: Vec<Value> =
-        serde_json::from_str(&std::fs::read_to_string(out_a.join("plant_rows.json")).unwrap())
-            .unwrap();
+    let rows = plant_rows(&out_a);
     assert_eq!(rows.len(), g.u.len());
     for (k, (a, b)) in rows.iter().zip(&g.u).enumerate() {
         for i in 0..2 {
@@ -497,9 +500,7 @@ fn lockstep_sec42_lqr_follows_the_moves_and_equals_slosh_sim() {
     assert_eq!(res.steps, 4500);
     assert_eq!(r["cycles"].as_u64(), Some(4500));
     assert_eq!(f(&r["t_f"]), 2.5);
-    let rows: Vec<Value> =
-        serde_json::from_str(&std::fs::read_to_string(out.join("plant_rows.json")).unwrap())
-            .unwrap();
+    let rows = plant_rows(&out);
     assert_eq!(rows.len(), res.rows.len());
     for (k, (a, b)) in rows.iter().zip(&res.rows).enumerate() {
         for i in 0..8 {

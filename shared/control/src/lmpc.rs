@@ -503,12 +503,13 @@ impl Lmpc {
             return Fast::NoAnswer;
         }
         self.cone_on.iter_mut().for_each(|c| *c = false);
-        self.mark_violated_cones(true);
+        let worst = self.mark_violated_cones(true);
         if self.cone_on.iter().any(|c| *c) {
             return Fast::ConesViolated;
         }
         let obj = self.fast.objective(&self.q[..nu]);
-        let viol = self.violation(&self.fast.x, 0.0);
+        // The cones were just evaluated; the box and the row complete it.
+        let viol = worst.max(self.box_row_violation(&self.fast.x));
         self.last.0[..nu].copy_from_slice(&self.fast.x);
         self.last.0[nu] = 0.0;
         self.last.1 = obj;
@@ -707,7 +708,7 @@ impl Lmpc {
                 return false;
             }
             let before = self.cone_on.iter().filter(|c| **c).count();
-            self.mark_violated_cones(false);
+            let worst = self.mark_violated_cones(false);
             if self.cone_on.iter().filter(|c| **c).count() == before {
                 let mut held = 0;
                 for j in 0..n {
@@ -719,8 +720,8 @@ impl Lmpc {
                 let x = &self.conic.x;
                 // An interior point meets the box and the row only to its
                 // tolerance: the largest violation of any constraint.
+                let viol = worst.max(self.box_row_violation(x));
                 let sigma = self.r_max * x[nu].max(0.0);
-                let viol = self.violation(&x[..nu], sigma);
                 if sigma > 1e-9 * self.r_max {
                     self.slack_cycles += 1;
                 }

@@ -214,23 +214,19 @@ pub fn report(
         .iter()
         .fold(None, |acc, (_, c)| SolverStats::sum(acc, c.solver));
     let deadline_misses = plant.deadline_misses;
-    let (machine, stack) = match &o.canary {
-        Some(c) => canary::attribute(&plant.miss_deadlines_ns, &c.late_spans, o.period_ns),
-        None => (0, deadline_misses),
+    // (machine, stack) of `total` events whose first times are `kept`;
+    // those beyond the kept list (its capacity) count as the stack's.
+    let split = |kept: &[u64], total: u64, window_ns: u64| match &o.canary {
+        Some(c) => {
+            let (m, s) = canary::attribute(kept, &c.late_spans, window_ns);
+            (m, s + total.saturating_sub(kept.len() as u64))
+        }
+        None => (0, total),
     };
-    // Misses beyond the recorded list (capacity) count as the stack's.
-    let stack = stack + deadline_misses.saturating_sub(plant.miss_deadlines_ns.len() as u64);
+    let (machine, stack) = split(&plant.miss_deadlines_ns, deadline_misses, o.period_ns);
     // Stale vetoes the same way, over the two periods a command may age.
     let stale_stack = match (&o.canary, &safety) {
-        (Some(c), Some(s)) => {
-            let (_, st) = canary::attribute(&s.stale_ns, &c.late_spans, 2 * o.period_ns);
-            Some(
-                st + s
-                    .vetoes_by_reason
-                    .stale
-                    .saturating_sub(s.stale_ns.len() as u64),
-            )
-        }
+        (Some(_), Some(s)) => Some(split(&s.stale_ns, s.vetoes_by_reason.stale, 2 * o.period_ns).1),
         _ => None,
     };
     let canary_summary = o.canary.as_ref().map(|c| c.lateness.summary());
