@@ -97,6 +97,9 @@ pub struct Drive {
     last_control: u16,
     /// 0x603F.
     pub(crate) error_code: u16,
+    /// A fault whose cause stays (a wiring fault, an overheated motor): a
+    /// reset does not clear it.
+    persistent_fault: Option<u16>,
     /// Largest η̄ of the liquid seen (m).
     pub(crate) eta_peak: f64,
 }
@@ -122,6 +125,7 @@ impl Drive {
             mode: 0,
             last_control: 0,
             error_code: 0,
+            persistent_fault: None,
             eta_peak: 0.0,
         }
     }
@@ -168,7 +172,7 @@ impl Drive {
         self.last_control = control;
         use Power::*;
         let next = match self.power {
-            Fault if rising_reset => Some(SwitchOnDisabled),
+            Fault if rising_reset && self.persistent_fault.is_none() => Some(SwitchOnDisabled),
             Fault | FaultReactionActive => None,
             // Disable voltage.
             _ if control & 0x02 == 0 => Some(SwitchOnDisabled),
@@ -206,6 +210,15 @@ impl Drive {
             Power::SwitchOnDisabled => Power::Fault,
             _ => Power::FaultReactionActive,
         };
+    }
+
+    /// A fault whose cause stays until `None` is set: the drive faults
+    /// with `code` now and a reset leaves it in fault.
+    pub fn set_persistent_fault(&mut self, code: Option<u16>) {
+        self.persistent_fault = code;
+        if let Some(c) = code {
+            self.fault(c);
+        }
     }
 
     /// Lost communication while powered: a fault (the outputs are stale).

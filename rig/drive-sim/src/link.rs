@@ -110,26 +110,15 @@ pub fn serve_interface(
     clock: Clock,
     stop: &AtomicBool,
 ) -> Result<(), String> {
-    use pnet_datalink::{Channel, Config};
-    let iface = pnet_datalink::interfaces()
-        .into_iter()
-        .find(|i| i.name == interface)
-        .ok_or_else(|| format!("interface {interface}: no such interface"))?;
-    let config = Config {
-        read_timeout: Some(Duration::from_millis(1)),
-        ..Config::default()
-    };
-    let (mut tx, mut rx) = match pnet_datalink::channel(&iface, config) {
-        Ok(Channel::Ethernet(tx, rx)) => (tx, rx),
-        Ok(_) => return Err(format!("interface {interface}: not an Ethernet channel")),
-        Err(e) => return Err(format!("interface {interface}: {e}")),
-    };
+    let sock = slosh_packet::PacketSocket::open(
+        interface,
+        slosh_packet::ETHERTYPE_ETHERCAT,
+        Duration::from_millis(1),
+    )?;
     let mut buf = [0u8; FRAME_MAX];
     while !stop.load(Ordering::Relaxed) {
-        match rx.next() {
-            Ok(frame) => {
-                let n = frame.len().min(FRAME_MAX);
-                buf[..n].copy_from_slice(&frame[..n]);
+        match sock.recv(&mut buf) {
+            Ok(Some(n)) => {
                 // Our own answers come back on a raw socket: skip them.
                 if n < 14 || buf[6] & 0x02 != 0 {
                     continue;
@@ -139,13 +128,12 @@ pub fn serve_interface(
                     Err(_) => return Err("drive state poisoned".into()),
                 };
                 if answered {
-                    if let Some(Err(e)) = tx.send_to(&buf[..n], None) {
+                    if let Err(e) = sock.send(&buf[..n]) {
                         return Err(format!("interface {interface}: send: {e}"));
                     }
                 }
             }
-            Err(e) if e.kind() == std::io::ErrorKind::TimedOut => {}
-            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+            Ok(None) => {}
             Err(e) => return Err(format!("interface {interface}: receive: {e}")),
         }
         if let Ok(mut s) = sim.lock() {

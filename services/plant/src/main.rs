@@ -161,15 +161,7 @@ fn ethercat_bridge(
         moves_y,
     };
     let (cpu, fifo) = (cfg.exchange_cpu, cfg.exchange_fifo);
-    let on_thread = std::sync::Arc::new(move || {
-        if let Some(c) = cpu {
-            slosh_node::clock::set_affinity(0, c)?;
-        }
-        if fifo > 0 {
-            slosh_node::clock::set_fifo(0, fifo)?;
-        }
-        Ok(())
-    });
+    let on_thread = std::sync::Arc::new(move || slosh_node::clock::place_thread(cpu, fifo));
     Ok(EthercatBridge::new(
         cfg,
         setup,

@@ -18,14 +18,14 @@ pub use error::CliError;
     version = concat!(env!("CARGO_PKG_VERSION"), " (git ", env!("SLOSH_GIT_REV"), ")"),
     about,
     after_help = "Exit codes: 0 done and within every limit; 1 the program failed; \
-2 bad input (one line: file, field, reason); 3 (plan, sim, run, swap, retarget, replay) done but a \
+2 bad input (one line: file, field, reason); 3 (plan, sim, run, swap, retarget, replay, drive) done but a \
 limit was broken: an infeasible plan (run refuses it unless \
 --allow-infeasible), peak sloshing above limits.eta_max, final error above \
 loop.goal_tolerance_m, the plant's safe stop, or (realtime) more \
 stack-attributed deadline misses than loop.max_stack_misses, or a swap the \
 safety filter refused, or a replan the planner refused (the old plan goes \
 on), or a replay with the recorded settings that does not reproduce the \
-recording bit for bit; the reasons are on one stderr line and in the JSON's \
+recording bit for bit, or (drive) the drive is in fault; the reasons are on one stderr line and in the JSON's \
 \"violations\". compare judges nothing (0, 1 or 2)."
 )]
 struct Cli {
@@ -61,6 +61,8 @@ enum Command {
     Retarget(cmd::retarget::Args),
     /// Can this machine run the 1 kHz loop? Requirements, latency settings, a 2 s canary.
     Doctor(cmd::doctor::Args),
+    /// The EtherCAT drive of a launch profile on its own: `status`, and `reset` (the operator's fault reset).
+    Drive(cmd::drive::Args),
     /// A flight-recorder log (`run --record`, `sim --record`) as CSV per topic or as MCAP.
     Export(cmd::export::Args),
     /// The thesis' figures (PNG, SVG) of logs, CSV exports and .hgrm latency files, overlaid.
@@ -91,6 +93,7 @@ fn main() {
         Command::Swap(a) => cmd::swap::run(a),
         Command::Retarget(a) => cmd::retarget::run(a),
         Command::Doctor(a) => cmd::doctor::run(a),
+        Command::Drive(a) => cmd::drive::run(a),
         Command::Export(a) => cmd::export::run(a),
         Command::Replay(a) => cmd::replay::run(a),
         Command::Plot(a) => cmd::plot::run(a),

@@ -1,24 +1,41 @@
-//! The EtherCAT bridge's cycle (exchange, checks, set-point, liquid
-//! model) allocates nothing on the thread that runs it: counted with a
-//! per-thread counting allocator over 1000 cycles against the in-process
-//! drive (its own thread is not counted).
+//! The EtherCAT bridge's cycle allocates nothing: against the in-process
+//! drive, nothing on the thread that runs the cycle (exchange, checks,
+//! set-point, liquid model); over a veth pair, nothing on any thread of the
+//! process but the drive's own (the cycle, the raw transport's exchange
+//! threads, ethercrab's and async-io's), 1000 cycles each.
 use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::cell::Cell;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 
-use slosh_bridge::ethercat::{EthercatBridge, EthercatConfig, Link, Setup};
+use slosh_bridge::ethercat::{DriveReport, EthercatBridge, EthercatConfig, Link, Setup};
 use slosh_bridge::Bridge;
 use slosh_drive_sim::link::{Clock, InProcess};
 use slosh_drive_sim::{DriveSim, Identity, Mechanics};
 use slosh_model::{Input, Params};
 
 struct Counting;
-static N: AtomicU64 = AtomicU64::new(0);
-thread_local! { static ON: std::cell::Cell<bool> = const { std::cell::Cell::new(false) }; }
+/// Allocations on the cycle's thread while it counts.
+static ON_CYCLE: AtomicU64 = AtomicU64::new(0);
+/// Allocations on every thread but a drive's while `ALL` is set.
+static ON_ALL: AtomicU64 = AtomicU64::new(0);
+static ALL: AtomicBool = AtomicBool::new(false);
+/// Sizes of the first eight counted in `ON_ALL`, for the failure message.
+static SIZES: [AtomicU64; 8] = [const { AtomicU64::new(0) }; 8];
+thread_local! {
+    static CYCLE: Cell<bool> = const { Cell::new(false) };
+    static DRIVE: Cell<bool> = const { Cell::new(false) };
+}
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, l: Layout) -> *mut u8 {
-        if ON.with(|o| o.get()) {
-            N.fetch_add(1, Ordering::Relaxed);
+        if CYCLE.with(|o| o.get()) {
+            ON_CYCLE.fetch_add(1, Ordering::Relaxed);
+        }
+        if ALL.load(Ordering::Relaxed) && !DRIVE.with(|d| d.get()) {
+            let i = ON_ALL.fetch_add(1, Ordering::Relaxed) as usize;
+            if let Some(s) = SIZES.get(i) {
+                s.store(l.size() as u64, Ordering::Relaxed);
+            }
         }
         unsafe { System.alloc(l) }
     }
@@ -29,20 +46,103 @@ unsafe impl GlobalAlloc for Counting {
 #[global_allocator]
 static A: Counting = Counting;
 
-#[test]
-fn a_thousand_cycles_allocate_nothing_on_the_cycle_thread() {
+/// The whole-process count needs the other test to be quiet.
+fn one_at_a_time() -> std::sync::MutexGuard<'static, ()> {
+    static ONE: Mutex<()> = Mutex::new(());
+    ONE.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+fn config(interface: &str) -> EthercatConfig {
+    toml::from_str(&format!("interface = \"{interface}\"\npulses_per_rev = 1048576\ntravel_per_rev = 0.1\nsoft_limits = [-1.0, 1.0]\nexchange_timeout_us = 5000\n")).unwrap()
+}
+
+fn drive() -> Arc<Mutex<DriveSim>> {
     let params = Params::from_config(&Default::default()).unwrap();
-    let cfg: EthercatConfig = toml::from_str("interface = \"x\"\npulses_per_rev = 1048576\ntravel_per_rev = 0.1\nsoft_limits = [-1.0, 1.0]\nexchange_timeout_us = 5000\n").unwrap();
-    let sim = Arc::new(Mutex::new(DriveSim::new(
+    Arc::new(Mutex::new(DriveSim::new(
         Identity::R88D_KN04H_ECT,
         Mechanics::default(),
         params,
-    )));
+    )))
+}
+
+#[test]
+fn a_thousand_cycles_allocate_nothing_on_the_cycle_thread() {
+    let _one = one_at_a_time();
+    let sim = drive();
     let clock = Clock::start();
     let s = sim.clone();
     let link = Link::InProcess(Box::new(move |tx, rx| {
         Box::new(InProcess::start(tx, rx, s, clock))
     }));
+    let (n, _) = thousand_cycles(config("x"), link, false);
+    assert_eq!(n, 0, "allocations in 1000 cycles");
+}
+
+#[test]
+fn over_a_veth_pair_no_thread_but_the_drives_allocates() {
+    let _one = one_at_a_time();
+    // SAFETY: geteuid has no preconditions.
+    let root = unsafe { libc::geteuid() } == 0;
+    assert!(
+        root,
+        "a veth pair and raw sockets need root (CI runs as root)"
+    );
+    let id = std::process::id() % 100_000;
+    let (host, far) = (format!("sla{id}h"), format!("sla{id}d"));
+    let ip = |args: &[&str]| {
+        let o = std::process::Command::new("ip")
+            .args(args)
+            .output()
+            .expect("ip (iproute2)");
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(o.status.success(), "ip {args:?}: {err}");
+    };
+    /// Deleting one end deletes the pair, also when the test fails.
+    struct Del(String);
+    impl Drop for Del {
+        fn drop(&mut self) {
+            let _ = std::process::Command::new("ip")
+                .args(["link", "del", &self.0])
+                .output();
+        }
+    }
+    ip(&["link", "add", &host, "type", "veth", "peer", "name", &far]);
+    let _del = Del(host.clone());
+    ip(&["link", "set", &host, "up"]);
+    ip(&["link", "set", &far, "up"]);
+    let sim = drive();
+    let clock = Clock::start();
+    let stop = Arc::new(AtomicBool::new(false));
+    let server = {
+        let (sim, stop, far) = (sim.clone(), stop.clone(), far.clone());
+        std::thread::spawn(move || {
+            DRIVE.with(|d| d.set(true));
+            slosh_drive_sim::link::serve_interface(&far, sim, clock, &stop)
+        })
+    };
+    let link = Link::Interface {
+        on_thread: Arc::new(|| Ok(())),
+    };
+    let (n, report) = thousand_cycles(config(&host), link, true);
+    stop.store(true, Ordering::Relaxed);
+    server.join().unwrap().unwrap();
+    let sizes: Vec<u64> = SIZES
+        .iter()
+        .map(|s| s.load(Ordering::Relaxed))
+        .filter(|&s| s > 0)
+        .collect();
+    assert_eq!(n, 0, "allocations on the cycle thread in 1000 cycles");
+    assert_eq!(
+        ON_ALL.load(Ordering::Relaxed),
+        0,
+        "allocations on the bridge's threads in 1000 cycles (sizes {sizes:?}); {report:?}"
+    );
+}
+
+/// 100 cycles to settle, then 1000 counted (on every thread but a drive's
+/// too if `all`); the cycle thread's count and the exchange counters.
+fn thousand_cycles(cfg: EthercatConfig, link: Link, all: bool) -> (u64, Option<DriveReport>) {
+    let params = Params::from_config(&Default::default()).unwrap();
     let setup = Setup {
         params,
         start: [0.0, 0.0],
@@ -58,12 +158,16 @@ fn a_thousand_cycles_allocate_nothing_on_the_cycle_thread() {
         b.measure();
         b.apply(k, Input::new(0.0, 0.0));
     }
-    ON.with(|o| o.set(true));
+    let n0 = ON_CYCLE.load(Ordering::Relaxed);
+    CYCLE.with(|o| o.set(true));
+    ALL.store(all, Ordering::Relaxed);
     for k in 100..1100 {
         b.measure();
         b.apply(k, Input::new(0.0, 0.0));
+        std::thread::sleep(std::time::Duration::from_micros(500));
     }
-    ON.with(|o| o.set(false));
-    assert_eq!(N.load(Ordering::Relaxed), 0, "allocations in 1000 cycles");
+    ALL.store(false, Ordering::Relaxed);
+    CYCLE.with(|o| o.set(false));
     assert!(b.fault().is_none(), "{:?}", b.fault());
+    (ON_CYCLE.load(Ordering::Relaxed) - n0, b.status().drive)
 }

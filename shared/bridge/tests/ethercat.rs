@@ -5,7 +5,7 @@
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use slosh_bridge::ethercat::{EthercatBridge, EthercatConfig, Link, Setup};
+use slosh_bridge::ethercat::{cia402, Drive, EthercatBridge, EthercatConfig, Link, Setup};
 use slosh_bridge::{Bridge, FaultKind};
 use slosh_drive_sim::link::{Clock, InProcess};
 use slosh_drive_sim::{od, DriveSim, Event, Identity, Inject, Mechanics, Power};
@@ -13,6 +13,13 @@ use slosh_model::params::ModelConfig;
 use slosh_model::{Input, Params};
 
 const DT: f64 = 1e-3;
+
+/// The tests run one at a time: each drive answers within the exchange's
+/// deadline only if it is not waiting behind eight others for a core.
+fn one_at_a_time() -> std::sync::MutexGuard<'static, ()> {
+    static ONE: Mutex<()> = Mutex::new(());
+    ONE.lock().unwrap_or_else(|e| e.into_inner())
+}
 
 /// The Section 4.2 container: R = 60 mm, filled to 160 mm.
 fn params() -> Params {
@@ -34,7 +41,6 @@ fn config(direction: i32) -> EthercatConfig {
         direction = {direction}
         soft_limits = [-0.05, 0.85]
         lost_cycles = 5
-        # Seven tests share two cores with their drives: a loaded machine.
         exchange_timeout_us = 5000
         "#
     ))
@@ -57,10 +63,19 @@ fn rig(id: Identity, cfg: EthercatConfig, tweak: impl FnOnce(&mut DriveSim)) -> 
     tweak(&mut sim);
     let sim = Arc::new(Mutex::new(sim));
     let clock = Clock::start();
-    let (s, c) = (sim.clone(), clock);
-    let link = Link::InProcess(Box::new(move |tx, rx| {
-        Box::new(InProcess::start(tx, rx, s, c))
-    }));
+    rig_on(cfg, sim, clock)
+}
+
+/// A new main device (a new session) on the same simulated drive.
+fn in_process(sim: &Arc<Mutex<DriveSim>>, clock: Clock) -> Link {
+    let s = sim.clone();
+    Link::InProcess(Box::new(move |tx, rx| {
+        Box::new(InProcess::start(tx, rx, s, clock))
+    }))
+}
+
+fn rig_on(cfg: EthercatConfig, sim: Arc<Mutex<DriveSim>>, clock: Clock) -> Rig {
+    let link = in_process(&sim, clock);
     let setup = Setup {
         params: params(),
         start: [0.0, 0.0],
@@ -74,6 +89,13 @@ fn rig(id: Identity, cfg: EthercatConfig, tweak: impl FnOnce(&mut DriveSim)) -> 
         sim,
         clock,
     }
+}
+
+/// Prepared and enabled.
+fn enabled(mut r: Rig) -> Rig {
+    r.bridge.prepare().expect("prepare");
+    r.bridge.enable().expect("enable");
+    r
 }
 
 /// Run `n` cycles at 1 kHz on absolute deadlines with input `u(k)`;
@@ -112,9 +134,8 @@ fn controlwords(events: &[Event]) -> Vec<u16> {
 
 #[test]
 fn start_up_assigns_the_pdos_in_pre_op_and_powers_the_drive_06_07_0f() {
-    let mut r = rig(Identity::R88D_KN04H_ECT, config(1), |_| {});
-    r.bridge.prepare().expect("prepare");
-    r.bridge.enable().expect("enable");
+    let _one = one_at_a_time();
+    let mut r = enabled(rig(Identity::R88D_KN04H_ECT, config(1), |_| {}));
     cycles(&mut r, 20, |_| 0.0, |_, _| {});
     r.bridge.disable();
     let sim = r.sim.lock().unwrap();
@@ -174,6 +195,7 @@ fn start_up_assigns_the_pdos_in_pre_op_and_powers_the_drive_06_07_0f() {
 
 #[test]
 fn a_move_of_0_8_m_is_0_8_m_of_counts_in_the_configured_direction() {
+    let _one = one_at_a_time();
     for direction in [1, -1] {
         let cfg = config(direction);
         let cpm = cfg.pulses_per_rev / cfg.travel_per_rev;
@@ -210,9 +232,8 @@ fn a_move_of_0_8_m_is_0_8_m_of_counts_in_the_configured_direction() {
 
 #[test]
 fn a_drive_fault_mid_move_is_latched_with_its_code_and_never_reset() {
-    let mut r = rig(Identity::R88D_KN04H_ECT, config(1), |_| {});
-    r.bridge.prepare().expect("prepare");
-    r.bridge.enable().expect("enable");
+    let _one = one_at_a_time();
+    let mut r = enabled(rig(Identity::R88D_KN04H_ECT, config(1), |_| {}));
     let mut latched_at = None;
     cycles(&mut r, 1500, bang_bang, |k, r| {
         if k == 300 {
@@ -246,10 +267,102 @@ fn a_drive_fault_mid_move_is_latched_with_its_code_and_never_reset() {
 }
 
 #[test]
-fn dropped_frames_latch_lost_process_data_within_the_configured_cycles() {
-    let mut r = rig(Identity::R88D_KN04H_ECT, config(1), |_| {});
+fn a_latched_drive_fault_stays_until_the_operators_reset_and_then_the_drive_moves_again() {
+    let _one = one_at_a_time();
+    let mut r = enabled(rig(Identity::R88D_KN04H_ECT, config(1), |_| {}));
+    cycles(&mut r, 600, bang_bang, |k, r| {
+        if k == 300 {
+            let now = r.clock.now();
+            r.sim
+                .lock()
+                .unwrap()
+                .inject(Inject::DriveFault(0x7305), now);
+        }
+    });
+    assert!(r.bridge.fault().is_some());
+    r.bridge.disable();
+    let (sim, clock) = (r.sim.clone(), r.clock);
+    drop(r);
+
+    // A later run refuses the drive while it is in fault, naming the code.
+    let mut again = rig_on(config(1), sim.clone(), clock);
+    again.bridge.prepare().expect("prepare");
+    let e = again.bridge.enable().unwrap_err().to_string();
+    assert!(
+        e.contains("0x603F = 0x7305") && e.contains("slosh drive reset"),
+        "{e}"
+    );
+    drop(again);
+    assert_eq!(sim.lock().unwrap().device.drive.power_state(), Power::Fault);
+
+    // The operator's reset: 0x00, then the rising edge of bit 7.
+    let before = sim.lock().unwrap().device.events.len();
+    let mut d = Drive::new(config(1), in_process(&sim, clock));
+    d.open().expect("open");
+    assert_eq!(
+        d.identity().map(|i| (i.vendor, i.product)),
+        Some((0x83, 0x07))
+    );
+    d.into_op().expect("OP");
+    let i = d.read().unwrap();
+    assert_eq!(
+        (cia402::State::of(i.status), i.error_code),
+        (cia402::State::Fault, 0x7305)
+    );
+    assert_eq!(d.reset_fault().expect("reset"), Some(0x7305));
+    let i = d.read().unwrap();
+    assert_eq!(cia402::State::of(i.status), cia402::State::SwitchOnDisabled);
+    assert_eq!(d.reset_fault().expect("nothing to reset"), None);
+    d.close();
+    // The log has each change of the controlword: 0x80 comes after 0x00,
+    // once, and only in this session.
+    let words = controlwords(&sim.lock().unwrap().device.events);
+    let resets: Vec<usize> = (0..words.len()).filter(|&i| words[i] & 0x80 != 0).collect();
+    assert_eq!(resets.len(), 1, "{words:x?}");
+    assert_eq!(words[resets[0] - 1], 0, "{words:x?}");
+    let in_session = controlwords(&sim.lock().unwrap().device.events[before..]);
+    assert!(in_session.contains(&0x80), "{in_session:x?}");
+
+    // The next run powers the drive and moves it.
+    let mut r = rig_on(config(1), sim.clone(), clock);
     r.bridge.prepare().expect("prepare");
-    r.bridge.enable().expect("enable");
+    r.bridge.enable().expect("enable after the reset");
+    let x_start = sim.lock().unwrap().device.drive.state()[2];
+    cycles(&mut r, 1200, bang_bang, |_, _| {});
+    assert!(r.bridge.fault().is_none(), "{:?}", r.bridge.fault());
+    r.bridge.disable();
+    let moved = sim.lock().unwrap().device.drive.state()[2] - x_start;
+    assert!((moved - 0.8).abs() < 1e-3, "moved {moved} m");
+}
+
+#[test]
+fn a_fault_whose_cause_stays_is_not_cleared_and_says_so() {
+    let _one = one_at_a_time();
+    let mut r = enabled(rig(Identity::R88D_KN04H_ECT, config(1), |_| {}));
+    cycles(&mut r, 50, |_| 0.0, |_, _| {});
+    r.bridge.disable();
+    let (sim, clock) = (r.sim.clone(), r.clock);
+    drop(r);
+    let mut d = Drive::new(config(1), in_process(&sim, clock));
+    d.open().expect("open");
+    d.into_op().expect("OP");
+    // The cause persists: the drive faults again as soon as it is reset.
+    sim.lock()
+        .unwrap()
+        .device
+        .drive
+        .set_persistent_fault(Some(0x4500));
+    let e = d.reset_fault().unwrap_err().to_string();
+    assert!(
+        e.contains("0x4500") && e.contains("cause is still present"),
+        "{e}"
+    );
+}
+
+#[test]
+fn dropped_frames_latch_lost_process_data_within_the_configured_cycles() {
+    let _one = one_at_a_time();
+    let mut r = enabled(rig(Identity::R88D_KN04H_ECT, config(1), |_| {}));
     let mut from = None;
     let mut latched = None;
     cycles(
@@ -282,6 +395,7 @@ fn dropped_frames_latch_lost_process_data_within_the_configured_cycles() {
 
 #[test]
 fn a_device_that_is_not_the_drive_is_refused_naming_both_identities() {
+    let _one = one_at_a_time();
     let other = Identity {
         vendor: 0x2,
         product: 0x1234_5678,
@@ -295,6 +409,7 @@ fn a_device_that_is_not_the_drive_is_refused_naming_both_identities() {
 
 #[test]
 fn a_refused_sdo_write_names_the_object_and_the_abort_code() {
+    let _one = one_at_a_time();
     // The SII says revision 2, the dictionary has no 0x1702.
     let old = Identity {
         revision: 0x0001_0000,
@@ -313,13 +428,12 @@ fn a_refused_sdo_write_names_the_object_and_the_abort_code() {
 
 #[test]
 fn revision_1_gets_the_variable_mapping_and_moves() {
+    let _one = one_at_a_time();
     let old = Identity {
         revision: 0x0001_0000,
         ..Identity::R88D_KN04H_ECT
     };
-    let mut r = rig(old, config(1), |_| {});
-    r.bridge.prepare().expect("prepare");
-    r.bridge.enable().expect("enable");
+    let mut r = enabled(rig(old, config(1), |_| {}));
     cycles(&mut r, 1200, bang_bang, |_, _| {});
     r.bridge.disable();
     let sim = r.sim.lock().unwrap();

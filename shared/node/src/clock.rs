@@ -87,6 +87,18 @@ pub fn set_fifo(pid: i32, priority: i32) -> Result<(), String> {
     Ok(())
 }
 
+/// Place the calling thread on `cpu` (None: leave it) at SCHED_FIFO
+/// `fifo` (0: leave it): a thread's placement from a profile.
+pub fn place_thread(cpu: Option<usize>, fifo: i32) -> Result<(), String> {
+    if let Some(c) = cpu {
+        set_affinity(0, c)?;
+    }
+    if fifo > 0 {
+        set_fifo(0, fifo)?;
+    }
+    Ok(())
+}
+
 /// Give the thread or process `pid` (0 = calling thread) the normal
 /// scheduling policy (SCHED_OTHER): below every real-time thread.
 pub fn set_normal(pid: i32) -> Result<(), String> {

@@ -2,6 +2,7 @@
 
 pub mod compare;
 pub mod doctor;
+pub mod drive;
 pub mod export;
 pub mod gains;
 pub mod model;

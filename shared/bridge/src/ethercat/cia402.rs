@@ -69,6 +69,9 @@ pub mod command {
     pub const ENABLE_OPERATION: u16 = 0x000F;
     /// Disable voltage: to switch on disabled.
     pub const DISABLE_VOLTAGE: u16 = 0x0000;
+    /// Fault reset (bit 7; acts on its rising edge): fault to switch on
+    /// disabled. Sent only on the operator's word (`slosh drive reset`).
+    pub const FAULT_RESET: u16 = 0x0080;
 }
 
 /// The controlword that takes `from` one step towards operation enabled,

@@ -1,5 +1,6 @@
 //! The bridge's own transport for ethercrab's PDU loop on a raw Ethernet
-//! socket: a sending thread woken by the PDU loop and a receiving thread.
+//! socket: a sending thread woken by the PDU loop and a receiving thread,
+//! sharing one AF_PACKET socket ([`PacketSocket`]: no allocation per frame).
 //!
 //! ethercrab's own loops (io_uring and async-io, 0.7.1) end with an error
 //! when an answer arrives for a frame that already timed out ("invalid PDU
@@ -14,6 +15,10 @@ use std::thread::{self, JoinHandle, Thread};
 use std::time::Duration;
 
 use ethercrab::{PduRx, PduTx};
+use slosh_packet::PacketSocket;
+
+/// Largest Ethernet frame with a VLAN tag (EtherCAT frames are at most 1514).
+const FRAME_MAX: usize = 1518;
 
 /// Counters shared with the bridge.
 #[derive(Debug, Default)]
@@ -49,29 +54,12 @@ impl RawLink {
         mut pdu_rx: PduRx<'static>,
         place: Arc<dyn Fn() -> Result<(), String> + Send + Sync>,
     ) -> Result<Self, String> {
-        use pnet_datalink::{Channel, Config};
-        let iface = pnet_datalink::interfaces()
-            .into_iter()
-            .find(|i| i.name == interface)
-            .ok_or_else(|| format!("interface {interface}: no such interface"))?;
-        if !iface.is_up() {
-            return Err(format!(
-                "interface {interface}: is down (ip link set {interface} up)"
-            ));
-        }
-        let config = Config {
-            read_timeout: Some(Duration::from_millis(5)),
-            ..Config::default()
-        };
-        let (mut tx, mut rx) = match pnet_datalink::channel(&iface, config) {
-            Ok(Channel::Ethernet(tx, rx)) => (tx, rx),
-            Ok(_) => return Err(format!("interface {interface}: not an Ethernet channel")),
-            Err(e) => {
-                return Err(format!(
-                    "interface {interface}: raw socket: {e} (needs root or CAP_NET_RAW)"
-                ))
-            }
-        };
+        let sock = Arc::new(PacketSocket::open(
+            interface,
+            slosh_packet::ETHERTYPE_ETHERCAT,
+            Duration::from_millis(5),
+        )?);
+        let tx = sock.clone();
         let stop = Arc::new(AtomicBool::new(false));
         let stats = Arc::new(LinkStats::default());
         let (ok_tx, ok_rx) = std::sync::mpsc::channel::<Result<(), String>>();
@@ -87,9 +75,8 @@ impl RawLink {
                 while !s.load(Ordering::Relaxed) && !pdu_tx.should_exit() {
                     pdu_tx.replace_waker(&waker);
                     while let Some(frame) = pdu_tx.next_sendable_frame() {
-                        let sent = frame.send_blocking(|b| match tx.send_to(b, None) {
-                            Some(Ok(())) => Ok(b.len()),
-                            _ => Err(ethercrab::error::Error::SendFrame),
+                        let sent = frame.send_blocking(|b| {
+                            tx.send(b).map_err(|_| ethercrab::error::Error::SendFrame)
                         });
                         if sent.is_err() {
                             st.send_errors.fetch_add(1, Ordering::Relaxed);
@@ -107,17 +94,17 @@ impl RawLink {
                 if ok.send(p()).is_err() {
                     return;
                 }
+                let mut buf = [0u8; FRAME_MAX];
                 while !s.load(Ordering::Relaxed) && !pdu_rx.should_exit() {
-                    match rx.next() {
-                        Ok(frame) => {
-                            // Its own frames and foreign traffic are ignored by
-                            // ethercrab; an error is an answer it no longer waits for.
-                            if pdu_rx.receive_frame(frame).is_err() {
+                    match sock.recv(&mut buf) {
+                        Ok(Some(n)) => {
+                            // Foreign traffic is ignored by ethercrab; an error
+                            // is an answer it no longer waits for.
+                            if pdu_rx.receive_frame(&buf[..n]).is_err() {
                                 st.late.fetch_add(1, Ordering::Relaxed);
                             }
                         }
-                        Err(e) if e.kind() == std::io::ErrorKind::TimedOut => {}
-                        Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+                        Ok(None) => {}
                         Err(_) => thread::sleep(Duration::from_millis(1)),
                     }
                 }
