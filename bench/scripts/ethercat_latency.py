@@ -6,7 +6,11 @@ on the core that does not carry the chain (docs/results.md, "EtherCAT on
 the virtual rig").
 
 Usage (as root, after `cargo build --workspace --release`):
-    sudo python3 bench/scripts/ethercat_latency.py [--runs 3] [--json]
+    sudo python3 bench/scripts/ethercat_latency.py [--runs 3] [--json] [--old-plant PATH]
+
+--old-plant adds a case "ethercat-old": the same run with another build's
+slosh-plant (the rest of the stack this one's), interleaved with the others,
+to compare two bridges in the same minutes.
 
 Each run is deploy/scenarios/sec42-out.toml (one 0.8 m move in 1 s of Section
 4.2's container, R = 60 mm, h = 160 mm) under LQR, 3000 cycles at 1 kHz. The cases alternate within
@@ -28,13 +32,27 @@ PROFILE = "deploy/profiles/virtual-rig.toml"
 SCENARIO = "deploy/scenarios/sec42-out.toml"
 
 
-def run(case, hog, tmp, i):
+def old_bins(tmp, plant):
+    """A bin dir: this build's binaries, `plant` as slosh-plant."""
+    d = os.path.join(tmp, "old-bin")
+    os.makedirs(d, exist_ok=True)
+    here = os.path.dirname(os.path.abspath(SLOSH))
+    for b in os.listdir(here):
+        src = os.path.join(here, b)
+        if b.startswith("slosh") and os.path.isfile(src) and os.access(src, os.X_OK):
+            os.symlink(os.path.abspath(plant) if b == "slosh-plant" else src, os.path.join(d, b))
+    return d
+
+
+def run(case, hog, tmp, i, bins=None):
     out = os.path.join(tmp, f"{case}-{'hog' if hog else 'idle'}-{i}")
     scn = SCENARIO
     args = [SLOSH, "run", scn, "--controller", "lqr", "--json", "--out", out,
             "--run", f"ecl{os.getpid()}{i}"]
-    if case == "ethercat":
+    if case.startswith("ethercat"):
         args += ["--profile", PROFILE]
+    if case == "ethercat-old":
+        args += ["--bin-dir", bins]
     h = None
     if hog:
         h = subprocess.Popen(["taskset", "-c", "0", "sh", "-c", "while :; do :; done"])
@@ -46,7 +64,7 @@ def run(case, hog, tmp, i):
             h.wait()
     r = json.loads(p.stdout)
     drive = None
-    if case == "ethercat":
+    if case.startswith("ethercat"):
         with open(os.path.join(out, "drive.json")) as f:
             drive = json.load(f)
     return r, drive, p.returncode
@@ -59,11 +77,16 @@ def main():
     if os.geteuid() != 0:
         sys.exit("ethercat_latency.py: needs root (the virtual rig's namespace and raw sockets)")
     tmp = tempfile.mkdtemp(prefix="slosh-ecl-")
-    cases = [(c, hog) for hog in (False, True) for c in ("sim", "ethercat")]
+    kinds = ["sim", "ethercat"]
+    bins = None
+    if "--old-plant" in sys.argv:
+        bins = old_bins(tmp, sys.argv[sys.argv.index("--old-plant") + 1])
+        kinds.append("ethercat-old")
+    cases = [(c, hog) for hog in (False, True) for c in kinds]
     res = {k: [] for k in cases}
     for i in range(runs):
         for c, hog in cases:
-            res[(c, hog)].append(run(c, hog, tmp, i))
+            res[(c, hog)].append(run(c, hog, tmp, i, bins))
     table = []
     for (c, hog), rs in res.items():
         row = {"case": c, "load": "hog" if hog else "idle", "runs": len(rs)}
@@ -75,7 +98,7 @@ def main():
         row["misses_stack"] = pick(lambda r, d: r["misses_stack"])
         row["misses_machine"] = pick(lambda r, d: r["misses_machine"])
         row["exit"] = [code for _, _, code in rs]
-        if c == "ethercat":
+        if c.startswith("ethercat"):
             ex = lambda k: pick(lambda r, d: r["bridge_exchange_us"][k])
             row["exchange_p50_us"] = ex("p50")
             row["exchange_p99_us"] = ex("p99")
