@@ -116,9 +116,11 @@ fn default_name() -> String {
 #[serde(deny_unknown_fields, default)]
 pub struct Limits {
     /// Container acceleration bound per axis |ux|, |uy| (m/s²).
+    #[serde(deserialize_with = "crate::validate::exact")]
     pub u_max: [f64; 2],
     /// Container velocity bound per axis (m/s). Table 4.1 gives none; the
     /// default 3 m/s is a belt-drive figure that does not bind in the thesis cases.
+    #[serde(deserialize_with = "crate::validate::exact")]
     pub v_max: [f64; 2],
     /// Maximum sloshing height η̄ max (m).
     pub eta_max: f64,
@@ -380,6 +382,7 @@ pub struct Eso {
     /// Linear (3.4) or nonlinear fal-type (3.3).
     pub kind: EsoKind,
     /// σ1, σ2, σ3 of (3.4) (the thesis' α1, α2, α3 of Ch. 4).
+    #[serde(deserialize_with = "crate::validate::exact")]
     pub sigma: [f64; 3],
     /// δ of (3.4) (the thesis' ε of Ch. 4).
     pub delta: f64,
@@ -430,14 +433,19 @@ pub struct Controllers {
 #[serde(deny_unknown_fields, default)]
 pub struct Tsmc {
     /// k_s = k_1 + k_2 of (3.32)-(3.33), the gain on the tracking error.
+    #[serde(deserialize_with = "crate::validate::exact")]
     pub k_s: [f64; 4],
     /// k_p = k_1 k_2 of (3.32)-(3.33), the gain on the error integral.
+    #[serde(deserialize_with = "crate::validate::exact")]
     pub k_p: [f64; 4],
     /// λ.
+    #[serde(deserialize_with = "crate::validate::exact")]
     pub lambda: [f64; 4],
     /// μ1 (the |s|^α term).
+    #[serde(deserialize_with = "crate::validate::exact")]
     pub mu1: [f64; 4],
     /// μ2 (the sign term).
+    #[serde(deserialize_with = "crate::validate::exact")]
     pub mu2: [f64; 4],
     /// Exponent α, 0 < α < 1.
     pub alpha: f64,
@@ -464,10 +472,13 @@ impl Default for Tsmc {
 #[serde(deny_unknown_fields, default)]
 pub struct Smc {
     /// λ of (3.20).
+    #[serde(deserialize_with = "crate::validate::exact")]
     pub lambda: [f64; 4],
     /// μ1 of (3.22).
+    #[serde(deserialize_with = "crate::validate::exact")]
     pub mu1: [f64; 4],
     /// μ2 of (3.22).
+    #[serde(deserialize_with = "crate::validate::exact")]
     pub mu2: [f64; 4],
     /// Boundary layer width replacing sgn(s) by sat(s/φ) (0: pure sign).
     pub boundary_layer: f64,
@@ -489,6 +500,7 @@ impl Default for Smc {
 #[serde(deny_unknown_fields, default)]
 pub struct Lqr {
     /// Diagonal of Q over [q, q̇].
+    #[serde(deserialize_with = "crate::validate::exact")]
     pub q: [f64; 8],
     /// R = r I2.
     pub r: f64,
@@ -513,8 +525,10 @@ impl Default for Lqr {
 #[serde(deny_unknown_fields, default)]
 pub struct Lmpc {
     /// Diagonal of Q_mpc over [q, q̇].
+    #[serde(deserialize_with = "crate::validate::exact")]
     pub q: [f64; 8],
     /// Diagonal of R_mpc.
+    #[serde(deserialize_with = "crate::validate::exact")]
     pub r: [f64; 2],
     /// Prediction horizon (steps).
     pub horizon: usize,

@@ -68,15 +68,70 @@ impl Scenario {
     }
 }
 
-/// The file's name as given and its text, or the one-line error.
+/// What the code can do: a scenario inside these bounds neither aborts nor
+/// hangs (a run preallocates its rows, the plant steps RK4 each period,
+/// the planner has a constraint per obstacle and node).
+pub mod bound {
+    /// Longest transfer time, dwell or settle time (s): 10 min, 600 000
+    /// cycles at 1 kHz.
+    pub const DURATION_S: f64 = 600.0;
+    /// Most RK4 sub-steps of the plant per period.
+    pub const PLANT_SUBSTEPS: usize = 1000;
+    /// Most obstacles (the time-optimal plan has a half-plane per obstacle
+    /// and node).
+    pub const OBSTACLES: usize = 64;
+    /// Largest scenario or profile file (bytes), checked before reading.
+    pub const FILE_BYTES: u64 = 1 << 20;
+}
+
+/// The file's name as given and its text, or the one-line error; at most
+/// [`bound::FILE_BYTES`] are read (not /dev/zero until memory runs out).
 fn read(path: &Path) -> Result<(String, String), ScenarioError> {
+    use std::io::Read;
     let file = path.display().to_string();
-    let text = std::fs::read_to_string(path).map_err(|e| ScenarioError {
+    let err = |reason: String| ScenarioError {
         file: file.clone(),
         field: "(file)".into(),
-        reason: e.to_string(),
-    })?;
+        reason,
+    };
+    let f = std::fs::File::open(path).map_err(|e| err(e.to_string()))?;
+    let mut bytes = Vec::new();
+    f.take(bound::FILE_BYTES + 1)
+        .read_to_end(&mut bytes)
+        .map_err(|e| err(e.to_string()))?;
+    if bytes.len() as u64 > bound::FILE_BYTES {
+        return Err(err(format!(
+            "larger than {} KiB: not a scenario or profile",
+            bound::FILE_BYTES >> 10
+        )));
+    }
+    let text = String::from_utf8(bytes).map_err(|e| err(format!("not UTF-8 text ({e})")))?;
     Ok((file, text))
+}
+
+/// A fixed-length array that refuses extra elements: serde's own array
+/// impl stops reading after N, and the rest would be ignored.
+pub(crate) fn exact<'de, D, const N: usize>(d: D) -> Result<[f64; N], D::Error>
+where
+    D: serde::Deserializer<'de>,
+{
+    use serde::de::Error;
+    let v = <Vec<f64> as serde::Deserialize>::deserialize(d)?;
+    let n = v.len();
+    v.try_into()
+        .map_err(|_| D::Error::invalid_length(n, &format!("an array of {N} numbers").as_str()))
+}
+
+/// `v` is finite, >= 0 and at most [`bound::DURATION_S`].
+fn duration(field: &str, v: f64) -> Result<(), Bad> {
+    non_negative(field, v)?;
+    if v > bound::DURATION_S {
+        return Err(bad(
+            field,
+            format!("must be at most {} s, got {v}", bound::DURATION_S),
+        ));
+    }
+    Ok(())
 }
 
 /// 1-based line and column of a byte offset.
@@ -282,6 +337,7 @@ pub(crate) fn validate_rest(s: &Scenario, _p: &slosh_model::Params) -> Result<()
     }
     if let Some(t_f) = pl.t_f {
         positive("planner.t_f", t_f)?;
+        duration("planner.t_f", t_f)?;
     } else if pl.method == PlanMethod::RestToRest {
         return Err(bad(
             "planner.t_f",
@@ -304,6 +360,16 @@ pub(crate) fn validate_rest(s: &Scenario, _p: &slosh_model::Params) -> Result<()
     positive("planner.replan_lead_s", pl.replan_lead_s)?;
 
     // Obstacles must be well-formed before anything is tested against them.
+    if s.obstacles.len() > bound::OBSTACLES {
+        return Err(bad(
+            "obstacles",
+            format!(
+                "at most {} obstacles, got {}",
+                bound::OBSTACLES,
+                s.obstacles.len()
+            ),
+        ));
+    }
     for (i, o) in s.obstacles.iter().enumerate() {
         let f = format!("obstacles[{i}]");
         match *o {
@@ -474,13 +540,17 @@ pub(crate) fn validate_rest(s: &Scenario, _p: &slosh_model::Params) -> Result<()
             format!("must be in [10, 20000] Hz, got {}", lp.rate_hz),
         ));
     }
-    if lp.plant_substeps < 1 {
+    if !(1..=bound::PLANT_SUBSTEPS).contains(&lp.plant_substeps) {
         return Err(bad(
             "loop.plant_substeps",
-            format!("must be >= 1, got {}", lp.plant_substeps),
+            format!(
+                "must be in [1, {}], got {}",
+                bound::PLANT_SUBSTEPS,
+                lp.plant_substeps
+            ),
         ));
     }
-    non_negative("loop.settle_s", lp.settle_s)?;
+    duration("loop.settle_s", lp.settle_s)?;
     positive("loop.goal_tolerance_m", lp.goal_tolerance_m)?;
 
     // Faults.
@@ -528,7 +598,7 @@ fn validate_moves(s: &Scenario, points: &mut Vec<(String, Point)>) -> Result<(),
         let f = format!("moves[{i}]");
         point(&format!("{f}.goal"), m.goal)?;
         let dwell = format!("{f}.dwell_s");
-        non_negative(&dwell, m.dwell_s)?;
+        duration(&dwell, m.dwell_s)?;
         if i == last && m.dwell_s > 0.0 {
             return Err(bad(
                 dwell,

@@ -427,7 +427,7 @@ fn controller_cbf_disturbance_loop_faults() {
     check(
         &with("[loop]\nplant_substeps = 0"),
         "loop.plant_substeps",
-        ">= 1",
+        "[1, 1000]",
     );
     check(
         &with("[faults]\ncontroller_timeout_cycles = 0"),
@@ -719,4 +719,57 @@ fn bad_moves_are_refused_naming_the_field() {
     );
     // No moves and no goal: the goal is still required.
     check("start = { x = 0.0, y = 0.0 }", "goal", "missing");
+}
+
+/// Values inside every type but beyond what the code can do (issue 23.2:
+/// each aborted, panicked or hung before): refused in one line.
+#[test]
+fn values_the_code_cannot_carry_out_are_refused_before_anything_runs() {
+    let r2r = "[planner]\nmethod = \"rest-to-rest\"\nt_f = 1e9";
+    check(&with(r2r), "planner.t_f", "at most 600 s");
+    check(
+        &with("[loop]\nsettle_s = 1e300"),
+        "loop.settle_s",
+        "at most 600 s",
+    );
+    check(
+        &with("[loop]\nplant_substeps = 1000000000"),
+        "loop.plant_substeps",
+        "[1, 1000]",
+    );
+    check(
+        &with("[limits]\nu_max = [0.5, 0.5, 0.5]"),
+        "limits.u_max",
+        "invalid length 3, expected an array of 2 numbers",
+    );
+    check(
+        &with("[limits]\nu_max = [0.5]"),
+        "limits.u_max",
+        "invalid length 1",
+    );
+    check(
+        &with("[controller.tsmc]\nlambda = [1.0, 1.0, 1.0, 1.0, 1.0]"),
+        "controller.tsmc.lambda",
+        "expected an array of 4 numbers",
+    );
+    let many: String = (0..65)
+        .map(|i| {
+            let x = 20.0 + 2.0 * i as f64;
+            format!("[[obstacles]]\nkind = \"rect\"\nx_min = {x}\nx_max = {}\ny_min = 10.0\ny_max = 11.0\n", x + 1.0)
+        })
+        .collect();
+    check(&with(&many), "obstacles", "at most 64 obstacles, got 66");
+    // A huge file is refused before it is read whole.
+    let dir = std::env::temp_dir().join(format!("slosh-big-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let big = dir.join("big.toml");
+    let mut text = with("");
+    text.push_str(&format!("# {}\n", "x".repeat(2 << 20)));
+    std::fs::write(&big, text).unwrap();
+    let e = Scenario::load(&big).unwrap_err();
+    assert_eq!(e.field, "(file)", "{e}");
+    assert!(e.reason.contains("larger than 1024 KiB"), "{e}");
+    let e = Scenario::load(std::path::Path::new("/dev/zero")).unwrap_err();
+    assert!(e.reason.contains("larger than 1024 KiB"), "{e}");
+    let _ = std::fs::remove_dir_all(&dir);
 }
