@@ -203,7 +203,9 @@ fn a_move_of_0_8_m_is_0_8_m_of_counts_in_the_configured_direction() {
         r.bridge.prepare().expect("prepare");
         r.bridge.enable().expect("enable");
         let c0 = r.sim.lock().unwrap().device.drive.position_counts();
-        cycles(&mut r, 1200, bang_bang, |_, _| {});
+        // The move, then 0.5 s at rest: the bridge's x0 comes to the
+        // encoder with ENCODER_TAU (50 ms).
+        cycles(&mut r, 1500, bang_bang, |_, _| {});
         let q = r.bridge.measure();
         r.bridge.disable();
         let sim = r.sim.lock().unwrap();

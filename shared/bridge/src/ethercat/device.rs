@@ -325,8 +325,9 @@ impl Drive {
         Ok(MainDevice::new(
             pdu_loop,
             Timeouts {
-                // Off: see `within`.
-                pdu: Duration::MAX,
+                // With retries: a frame lost at start-up (the first ones on a
+                // link that has just come up) is sent again.
+                pdu: Duration::from_millis(20),
                 state_transition: step,
                 wait_loop_delay: Duration::from_millis(1),
                 mailbox_echo: step,
@@ -335,7 +336,10 @@ impl Drive {
                 // threads are not real-time.
                 eeprom: step,
             },
-            MainDeviceConfig::default(),
+            MainDeviceConfig {
+                retry_behaviour: ethercrab::RetryBehaviour::Count(3),
+                ..MainDeviceConfig::default()
+            },
         ))
     }
 
@@ -563,12 +567,10 @@ where
 /// Run an ethercrab call to its end within `limit` on this thread; a timeout
 /// is ethercrab's PDU timeout error.
 ///
-/// ethercrab's own PDU timeout is off (`Duration::MAX`): its async-io timer
-/// then never registers with async-io's reactor, which otherwise allocates
-/// on its thread and wakes it twice per exchange (~2 allocations and 2
-/// context switches a cycle, measured). The cycle's exchange has its own
-/// deadline (`exchange_on`); start-up and shut-down steps have this bound,
-/// so a frame lost there fails the step instead of being retried.
+/// ethercrab's own PDU timeout (20 ms, three retries) stays on: with it off
+/// (`Duration::MAX`, so that its async-io timer never registers with the
+/// reactor, which allocates twice per exchange on async-io's thread) a
+/// frame lost at start-up failed it, 2 of 7 times on a fresh veth pair.
 fn within<T>(
     limit: Duration,
     fut: impl std::future::Future<Output = Result<T, EcError>>,

@@ -96,6 +96,22 @@ pub struct DriveReport {
     pub late_answers: u64,
 }
 
+/// Time constant of the encoder's share of the reported x0 and ẋ0 (s).
+///
+/// A velocity-mode drive performs a set-point a period after it is
+/// computed, through its own velocity loop: the encoder lags the commands
+/// by a period plus that loop's lag. Fed back as the measurement, that lag
+/// made every law chatter at ±u_hard on the virtual rig (mean |Δu| 5.8
+/// m/s² per cycle under LQR against 0.008 with the simulated plant), and a
+/// one-period predictor did not help (13.5). So x0 and ẋ0 are the model's
+/// prediction (driven by the applied inputs, as the liquid is) pulled
+/// towards the encoder by dt/τ each cycle, a complementary filter: the
+/// encoder's slow part (drift, a disturbance, a slipping belt) comes back
+/// within a few τ, its fast part (the drive's lag) does not enter the
+/// loop, and the following-error check watches the encoder against the
+/// set-point's integral.
+pub const ENCODER_TAU: f64 = 0.05;
+
 /// The bridge.
 pub struct EthercatBridge {
     drive: Drive,
@@ -203,7 +219,11 @@ impl ServoBridge for EthercatBridge {
         );
         match self.drive.exchange() {
             Some(i) => {
-                let (x0, v0) = (self.metres(i.position), i.velocity as f64 / cpm);
+                let (x_enc, v_enc) = (self.metres(i.position), i.velocity as f64 / cpm);
+                let model = self.liquid.state();
+                let gain = (self.setup.dt / ENCODER_TAU).min(1.0);
+                let x0 = model[2] + gain * (x_enc - model[2]);
+                let v0 = model[6] + gain * (v_enc - model[6]);
                 self.liquid.correct_x(x0, v0);
                 // A fault, or power lost without one (a quick stop at the
                 // drive, safe torque off): the axis no longer follows.
@@ -212,10 +232,10 @@ impl ServoBridge for EthercatBridge {
                 {
                     self.latch(FaultKind::Drive, i.error_code as u32);
                 }
-                if !(lo..=hi).contains(&x0) {
+                if !(lo..=hi).contains(&x_enc) {
                     self.latch(FaultKind::TravelLimit, 0);
                 }
-                if (self.x_cmd - x0).abs() > follow {
+                if (self.x_cmd - x_enc).abs() > follow {
                     self.latch(FaultKind::Following, 0);
                 }
             }
