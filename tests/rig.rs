@@ -95,6 +95,8 @@ struct Cleanup<'a>(&'a Names);
 
 impl Drop for Cleanup<'_> {
     fn drop(&mut self) {
+        let lock = format!("/run/lock/slosh-ethercat-{}.lock", self.0.host);
+        let _ = std::fs::remove_file(lock);
         let _ = Command::new("ip")
             .args(["link", "del", &self.0.host])
             .output();

@@ -98,13 +98,16 @@ fn over_a_veth_pair_neither_the_cycle_nor_the_exchange_threads_allocate() {
         let err = String::from_utf8_lossy(&o.stderr);
         assert!(o.status.success(), "ip {args:?}: {err}");
     };
-    /// Deleting one end deletes the pair, also when the test fails.
+    /// Deleting one end deletes the pair, also when the test fails; the
+    /// bridge's lock file for the interface goes too.
     struct Del(String);
     impl Drop for Del {
         fn drop(&mut self) {
             let _ = std::process::Command::new("ip")
                 .args(["link", "del", &self.0])
                 .output();
+            let lock = format!("/run/lock/slosh-ethercat-{}.lock", self.0);
+            let _ = std::fs::remove_file(lock);
         }
     }
     ip(&["link", "add", &host, "type", "veth", "peer", "name", &far]);

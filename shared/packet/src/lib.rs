@@ -105,6 +105,13 @@ impl InterfaceLock {
     /// Take the lock of `interface` or say who has it.
     pub fn take(interface: &str) -> Result<Self, String> {
         use std::os::unix::fs::OpenOptionsExt;
+        // No lock file for a name that is no interface (a typo).
+        if !std::path::Path::new("/sys/class/net")
+            .join(interface)
+            .exists()
+        {
+            return Err(format!("interface {interface}: no such interface"));
+        }
         let path = format!("{}/slosh-ethercat-{interface}.lock", Self::DIR);
         let file = std::fs::OpenOptions::new()
             .read(true)
@@ -147,12 +154,15 @@ mod tests {
 
     #[test]
     fn an_interface_has_one_user_at_a_time() {
-        let name = format!("lockt{}", std::process::id() % 100_000);
-        let first = InterfaceLock::take(&name).unwrap();
-        let e = InterfaceLock::take(&name).unwrap_err();
+        let name = "lo";
+        let e = InterfaceLock::take("nosuchif0").unwrap_err();
+        assert!(e.contains("no such interface"), "{e}");
+        assert!(!std::path::Path::new("/run/lock/slosh-ethercat-nosuchif0.lock").exists());
+        let first = InterfaceLock::take(name).unwrap();
+        let e = InterfaceLock::take(name).unwrap_err();
         assert!(e.contains("in use by another slosh"), "{e}");
         drop(first);
-        drop(InterfaceLock::take(&name).unwrap());
+        drop(InterfaceLock::take(name).unwrap());
         let _ = std::fs::remove_file(format!("{}/slosh-ethercat-{name}.lock", InterfaceLock::DIR));
     }
 
