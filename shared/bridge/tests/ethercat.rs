@@ -122,6 +122,12 @@ fn bang_bang(k: u64) -> f64 {
     }
 }
 
+/// A drive fault with `code`, now.
+fn drive_fault(r: &Rig, code: u16) {
+    let now = r.clock.now();
+    r.sim.lock().unwrap().inject(Inject::DriveFault(code), now);
+}
+
 fn controlwords(events: &[Event]) -> Vec<u16> {
     events
         .iter()
@@ -239,11 +245,7 @@ fn a_drive_fault_mid_move_is_latched_with_its_code_and_never_reset() {
     let mut latched_at = None;
     cycles(&mut r, 1500, bang_bang, |k, r| {
         if k == 300 {
-            let now = r.clock.now();
-            r.sim
-                .lock()
-                .unwrap()
-                .inject(Inject::DriveFault(0x7305), now);
+            drive_fault(r, 0x7305);
         }
         if latched_at.is_none() && r.bridge.fault().is_some() {
             latched_at = Some(k);
@@ -274,11 +276,7 @@ fn a_latched_drive_fault_stays_until_the_operators_reset_and_then_the_drive_move
     let mut r = enabled(rig(Identity::R88D_KN04H_ECT, config(1), |_| {}));
     cycles(&mut r, 600, bang_bang, |k, r| {
         if k == 300 {
-            let now = r.clock.now();
-            r.sim
-                .lock()
-                .unwrap()
-                .inject(Inject::DriveFault(0x7305), now);
+            drive_fault(r, 0x7305);
         }
     });
     assert!(r.bridge.fault().is_some());
