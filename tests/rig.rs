@@ -400,10 +400,14 @@ fn a_silent_safety_filter_stops_the_axis_through_the_zv_safe_stop() {
     assert!(v.abs() < 0.005, "the axis is at rest: {v} m/s");
     let x = f(&drive["x0"]);
     assert!(x > 0.0 && x < 0.8, "stopped mid-move at {x} m");
-    // Not asserted: the peak sloshing. The plant holds the last input for
-    // faults.safety_timeout_cycles before it brakes, and where the kill
-    // lands decides what the stop starts from: 7.6 mm in one run, 52.3 mm
-    // (over the 50 mm eta_max) in another (issue 25's closing note).
+    // The stop starts from where the liquid leans (a stop that took it as
+    // hanging at rest peaked at 52.3 mm here once).
+    assert!(
+        f(&r["max_eta"]) <= f(&r["eta_max"]),
+        "peak {} over {}",
+        r["max_eta"],
+        r["eta_max"]
+    );
     assert!(leftovers(&n).is_empty(), "left behind: {:?}", leftovers(&n));
 }
 

@@ -372,7 +372,7 @@ fn run(args: Args) -> Result<(), ProcError> {
         // A fault the bridge latched (a drive fault, lost process data, a
         // soft limit) brakes like a silent safety filter.
         safe_request |= bridge.fault().is_some();
-        if safe_request && safe.enter(k, bridge.container_velocity()) {
+        if safe_request && safe.enter(k, &x) {
             member.status(status_state::SAFE_STOP, cycles, k);
         }
         // Once in the safe stop the bridge stays in it (latched).

@@ -27,7 +27,7 @@ mod sim;
 use serde::{Deserialize, Serialize};
 use slosh_model::{Input, State, Q4};
 
-pub use safe_stop::{Latched, SafeStop, HOLD_TAU};
+pub use safe_stop::{Latched, Liquid, SafeStop, HOLD_TAU};
 pub use sim::SimBridge;
 
 /// Which implementation drives the axis (`[bridge] kind` of a launch
