@@ -244,3 +244,82 @@ fn a_foxglove_client_watches_a_running_move() {
         }
     }
 }
+
+#[test]
+fn a_live_client_that_never_reads_does_not_fail_a_lockstep_run() {
+    // Before: the recorder waited for that client's sends at the end and
+    // was killed ("recorder did not stop"): exit 1, no JSON.
+    let _serial = serial();
+    let port = free_port();
+    let run = run_name("liveslow");
+    let out_dir = scratch("liveslow");
+    let out = out_dir.display().to_string();
+    let sec43 = scenario("sec43").display().to_string();
+    let addr = format!("127.0.0.1:{port}");
+    let child = spawn_slosh_run(&[
+        &sec43,
+        "--mode",
+        "lockstep",
+        "--duration",
+        "120",
+        "--run",
+        &run,
+        "--out",
+        &out,
+        "--live",
+        &addr,
+        "--no-probe",
+        "--json",
+    ]);
+    let (mut ws, _) = connect(port);
+    // A small receive buffer, so the server's sends back up at once.
+    let fd = std::os::fd::AsRawFd::as_raw_fd(ws.get_ref());
+    let small: libc::c_int = 4096;
+    // SAFETY: setsockopt(2) on our own socket with an int of its size.
+    let rc = unsafe {
+        libc::setsockopt(
+            fd,
+            libc::SOL_SOCKET,
+            libc::SO_RCVBUF,
+            (&small as *const libc::c_int).cast(),
+            std::mem::size_of::<libc::c_int>() as libc::socklen_t,
+        )
+    };
+    assert_eq!(rc, 0, "SO_RCVBUF");
+    assert_eq!(text(&mut ws)["op"], "serverInfo");
+    let mut ids: Vec<Value> = Vec::new();
+    while ids.len() < 5 {
+        let m = text(&mut ws);
+        assert_eq!(m["op"], "advertise", "{m}");
+        ids.extend(
+            m["channels"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|c| c["id"].clone()),
+        );
+    }
+    let subs: Vec<Value> = ids
+        .iter()
+        .enumerate()
+        .map(|(i, id)| serde_json::json!({"id": i + 1, "channelId": id}))
+        .collect();
+    let sub = serde_json::json!({"op": "subscribe", "subscriptions": subs});
+    ws.send(Message::text(sub.to_string())).unwrap();
+    // From here on the client never reads.
+    let o = wait_output(child, Duration::from_secs(180), "slosh run");
+    let r = finished(&o, &[]).expect("the run's JSON");
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert_eq!(r["cycles"], 120_000, "the whole run");
+    let rec = &r["recorder"];
+    // 120 s at 50 Hz on five channels, published whether or not read.
+    assert_eq!(rec["live_published"], 30_000, "{rec}");
+    assert!(rec["live_clients_cut"].is_u64(), "{rec}");
+    assert!(out_dir.join("run.json").exists(), "run.json written");
+    drop(ws);
+}

@@ -18,6 +18,9 @@ use slosh_reference::{Schedule, Trajectory};
 use slosh_wire::actuation_flags::{MODIFIED, VETO};
 use slosh_wire::{Actuation, Measurement};
 
+/// How long the end of a run waits for the live view's clients.
+pub const STOP_GRACE: std::time::Duration = std::time::Duration::from_millis(500);
+
 /// Every how many cycles a sample is published (1 kHz → 50 Hz).
 pub const DECIMATE: u64 = 20;
 
@@ -177,8 +180,30 @@ impl Live {
         }
     }
 
-    /// Close the connections and stop the server.
-    pub fn stop(self) {
-        self.server.stop().wait_blocking();
+    /// Close the connections and stop the server, waiting at most
+    /// [`STOP_GRACE`] for the clients' sends: a client that never reads
+    /// keeps its send task waiting on a full socket for good, and the
+    /// launcher kills a recorder that does not exit (before, such a client
+    /// failed the run). Returns the clients cut off (connected and not done
+    /// within the grace; the process exits with their tasks).
+    pub fn stop(self) -> u64 {
+        let connected = self.server.client_count() as u64;
+        let shutdown = self.server.stop();
+        let (done_tx, done_rx) = std::sync::mpsc::channel();
+        let waiter = std::thread::Builder::new()
+            .name("live-stop".into())
+            .spawn(move || {
+                shutdown.wait_blocking();
+                let _ = done_tx.send(());
+            });
+        match waiter {
+            Ok(_) if done_rx.recv_timeout(STOP_GRACE).is_ok() => 0,
+            _ => {
+                eprintln!(
+                    "slosh-recorder: live view: {connected} client(s) still owed data at the end, cut off"
+                );
+                connected
+            }
+        }
     }
 }

@@ -77,6 +77,9 @@ struct RecorderReport {
     /// The live view's port and the messages it published (null without).
     live_port: Option<u16>,
     live_published: Option<u64>,
+    /// Live-view clients cut off at the end, still owed data (null without
+    /// the live view).
+    live_clients_cut: Option<u64>,
 }
 
 /// Counts a sequence's gaps, per source.
@@ -297,7 +300,7 @@ fn run(args: Args) -> Result<(), ProcError> {
     rep.gaps = gaps.iter().map(|(t, g)| (*t, g.lost)).collect();
     if let Some(live) = live {
         rep.live_published = Some(live.published);
-        live.stop();
+        rep.live_clients_cut = Some(live.stop());
     }
     if let Some(log) = log {
         rep.records = log.records();
