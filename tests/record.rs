@@ -305,3 +305,91 @@ fn a_realtime_recording_keeps_every_sample_the_stages_published() {
     assert!(recs.iter().any(|r| matches!(r.sample, Sample::Control(_))));
     assert!(recs.iter().any(|r| matches!(r.sample, Sample::Status(_))));
 }
+
+/// A 1 MiB tmpfs the test mounts, unmounted when dropped (also when the
+/// test fails).
+struct SmallFs(std::path::PathBuf);
+
+impl SmallFs {
+    fn mount(tag: &str) -> Self {
+        let dir = scratch(tag).join("fs");
+        std::fs::create_dir_all(&dir).unwrap();
+        let o = Command::new("mount")
+            .args(["-t", "tmpfs", "-o", "size=1m", "tmpfs"])
+            .arg(&dir)
+            .output()
+            .expect("mount(8)");
+        assert!(
+            o.status.success(),
+            "mounting a 1 MiB tmpfs needs root (CI runs as root): {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        Self(dir)
+    }
+}
+
+impl Drop for SmallFs {
+    fn drop(&mut self) {
+        let _ = Command::new("umount").arg(&self.0).status();
+    }
+}
+
+#[test]
+fn a_recording_into_a_full_filesystem_fails_the_run_and_not_the_loop() {
+    // Before: exit 0 and no violation, with only an alarm saying the log
+    // had stopped.
+    let _serial = serial();
+    let fs = SmallFs::mount("recfull");
+    let run = run_name("recfull");
+    let out = scratch("recfull").join("out");
+    let log = fs.0.join("full.slog");
+    let o = wait_output(
+        spawn_slosh_run(&[
+            &sec43(),
+            "--run",
+            &run,
+            "--out",
+            &out.display().to_string(),
+            "--record",
+            &log.display().to_string(),
+            "--no-probe",
+            "--json",
+        ]),
+        Duration::from_secs(120),
+        "slosh run",
+    );
+    assert_eq!(
+        o.status.code(),
+        Some(3),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let r = finished(&o, &["recording_incomplete"]).expect("json");
+    let v = &r["violations"].as_array().unwrap();
+    let rec = v.iter().find(|x| x["kind"] == "recording_incomplete");
+    let text = rec.expect("recording_incomplete")["text"].as_str().unwrap();
+    // The cycle it stopped at is named, and it is inside the run.
+    let k: u64 = text
+        .strip_prefix("the flight recorder stopped at cycle ")
+        .and_then(|t| t.split(':').next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("{text}"));
+    let cycles = r["cycles"].as_u64().unwrap();
+    assert!(k > 0 && k < cycles, "stopped at {k} of {cycles}");
+    // The loop did not notice: the whole move, on target, on time.
+    let s = slosh_scenario::Scenario::load(scenario("sec43")).unwrap();
+    assert!(
+        r["final_error"].as_f64().unwrap() <= s.loop_.goal_tolerance_m,
+        "{}",
+        r["final_error"]
+    );
+    assert!(r["max_eta"].as_f64().unwrap() <= s.limits.eta_max);
+    assert!(
+        r["misses_stack"].as_u64().unwrap() <= 5,
+        "{}",
+        r["misses_stack"]
+    );
+    // The log holds what fitted, cut at its last whole chunk.
+    let (recs, end, _) = read(&log);
+    assert!(!recs.is_empty() && end != End::Complete, "{end:?}");
+}

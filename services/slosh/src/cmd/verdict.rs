@@ -10,7 +10,8 @@ use crate::CliError;
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Violation {
     /// `eta`, `final_error`, `phase_error`, `safe_stop`, `bridge_fault`, `deadline_misses`,
-    /// `plan`, `replan`, `swap_refused` or `replay_differs`.
+    /// `plan`, `replan`, `swap_refused`, `replay_differs` or
+    /// `recording_incomplete`.
     pub kind: &'static str,
     /// One line for people.
     pub text: String,
@@ -89,6 +90,38 @@ pub fn bridge_fault(f: &slosh_bridge::Fault) -> Violation {
         kind: "bridge_fault",
         text: format!("the servo bridge latched {what} at cycle {}", f.cycle),
     }
+}
+
+/// How the flight recorder of a run that asked for a log ended.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RecorderEnd {
+    /// The cycle it exited at during the run (a full disk, a kill).
+    pub stopped_at: Option<u64>,
+    /// Its exit code at the end (None: a signal, or never reaped).
+    pub exit_code: Option<i32>,
+    /// Samples the stages published that the log does not hold.
+    pub lost: u64,
+}
+
+/// The log does not hold the whole run: the recorder stopped early, did
+/// not end cleanly, or lost samples. A recording the user asked for is
+/// part of the result, so this is exit 3, not only an alarm.
+pub fn recording_incomplete(r: &RecorderEnd) -> Option<Violation> {
+    let text = match (r.stopped_at, r.exit_code) {
+        (Some(k), _) => format!("the flight recorder stopped at cycle {k}: the log ends there"),
+        (None, Some(0)) if r.lost == 0 => return None,
+        (None, Some(0)) => format!("the flight recorder lost {} samples", r.lost),
+        (None, Some(c)) => {
+            format!("the flight recorder exited with code {c}: the log's tail may be lost")
+        }
+        (None, None) => {
+            "the flight recorder was killed at the end: the log's tail may be lost".into()
+        }
+    };
+    Some(Violation {
+        kind: "recording_incomplete",
+        text,
+    })
 }
 
 /// The plan broke a limit and the scenario does not accept that
@@ -258,5 +291,25 @@ mod tests {
             !line.contains('\n') && line.contains("cycle 1234"),
             "{line}"
         );
+    }
+
+    #[test]
+    fn a_recording_is_incomplete_when_the_recorder_stopped_was_killed_or_lost_samples() {
+        let end = |stopped_at, exit_code, lost| RecorderEnd {
+            stopped_at,
+            exit_code,
+            lost,
+        };
+        assert_eq!(recording_incomplete(&end(None, Some(0), 0)), None);
+        for (e, says) in [
+            (end(Some(1699), Some(1), 0), "stopped at cycle 1699"),
+            (end(None, Some(0), 7), "lost 7 samples"),
+            (end(None, Some(1), 0), "exited with code 1"),
+            (end(None, None, 0), "killed at the end"),
+        ] {
+            let v = recording_incomplete(&e).expect("a violation");
+            assert_eq!(v.kind, "recording_incomplete");
+            assert!(v.text.contains(says), "{}", v.text);
+        }
     }
 }

@@ -281,6 +281,7 @@ pub fn report(
                 .count(),
         }
     });
+    let recorder = recorder_report(out);
     let verdict_on = RunEnd {
         max_eta: ind.max_eta,
         final_error: whole_move.then_some(ind.final_error),
@@ -309,6 +310,12 @@ pub fn report(
                     .as_ref()
                     .map(crate::cmd::verdict::bridge_fault),
             );
+            if a.record.is_some() {
+                v.extend(crate::cmd::verdict::recording_incomplete(&recorder_end(
+                    &o,
+                    recorder.as_ref(),
+                )));
+            }
             v
         },
         run: run.as_str().into(),
@@ -383,7 +390,7 @@ pub fn report(
         slack_cycles: solver.map(|s| s.slack_cycles),
         lmpc_conic_solves: solver.map(|s| s.conic_solves),
         lmpc_clarabel_solves: solver.map(|s| s.clarabel_solves),
-        recorder: recorder_report(out),
+        recorder,
     };
     slosh_node::report::write(out, "run.json", &result)
         .map_err(|e| CliError::Failed(e.to_string()))?;
@@ -414,6 +421,29 @@ pub fn report(
 
 fn summary_of(v: &Value) -> Summary {
     serde_json::from_value(v.clone()).unwrap_or_default()
+}
+
+/// How the recorder ended: its launcher alarm, its exit code, what the
+/// log lost (from [`recorder_report`]).
+fn recorder_end(o: &Outcome, report: Option<&Value>) -> crate::cmd::verdict::RecorderEnd {
+    let stopped_at = o
+        .alarms
+        .iter()
+        .find(|a| a.source == "launcher" && a.text.starts_with("recorder exited"))
+        .map(|a| a.cycle);
+    let exit_code = o
+        .processes
+        .iter()
+        .find(|(name, _, _)| name == "recorder")
+        .and_then(|(_, _, code)| *code);
+    let lost = report
+        .and_then(|r| r["lost"].as_object())
+        .map_or(0, |m| m.values().filter_map(Value::as_u64).sum());
+    crate::cmd::verdict::RecorderEnd {
+        stopped_at,
+        exit_code,
+        lost,
+    }
 }
 
 /// The recorder's report with `lost` per loop topic: what the stages
