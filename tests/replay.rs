@@ -192,3 +192,55 @@ fn a_log_whose_settings_changed_is_refused_at_the_first_cycle_that_differs() {
         "{err}"
     );
 }
+
+/// Byte offsets where the log's records end (after magic and header).
+fn record_ends(bytes: &[u8]) -> Vec<usize> {
+    let frame = |at: usize| 8 + u32::from_le_bytes(bytes[at..at + 4].try_into().unwrap()) as usize;
+    let mut at = 8 + frame(8);
+    let mut ends = Vec::new();
+    while at + 8 <= bytes.len() && frame(at) > 8 {
+        at += frame(at);
+        ends.push(at);
+    }
+    ends
+}
+
+#[test]
+fn a_cut_log_replays_up_to_the_cut_and_says_where_it_ends() {
+    // Before: the actuations recorded after their commands were lost made
+    // the tail "differ" (exit 3), and a log cut between records (the
+    // recorder killed between chunks) read as complete.
+    let _serial = serial();
+    let (log, r) = record("lockstep", "repcut", &[]);
+    let cycles = r["cycles"].as_u64().unwrap();
+    let full = std::fs::read(&log).unwrap();
+    let ends = record_ends(&full);
+    let n = ends.len();
+    for (what, at, says) in [
+        ("inside a record", ends[n / 3] + 5, "truncated"),
+        ("between records", ends[2 * n / 3], "without its end marker"),
+    ] {
+        let cut = log.with_file_name(format!("cut-{}.slog", at));
+        std::fs::write(&cut, &full[..at]).unwrap();
+        let (o, v) = replay(&cut, &[]);
+        assert_eq!(o.status.code(), Some(0), "{what}: {v}");
+        assert_eq!(v["violations"], serde_json::json!([]), "{what}");
+        assert_eq!(v["bit_for_bit"], true, "{what}: {v}");
+        let stopped = v["stopped"].as_str().unwrap();
+        assert!(stopped.contains(says), "{what}: {stopped}");
+        let k = v["compared_through"].as_u64().expect("compared_through");
+        assert!(k > 0 && k + 1 < cycles, "{what}: through {k} of {cycles}");
+        assert!(stopped.contains(&format!("through cycle {k}")), "{stopped}");
+        // Every cycle up to there compared.
+        assert_eq!(v["actuations"]["compared"], k + 1, "{what}: {v}");
+    }
+    // The whole log: complete, nothing cut.
+    let (o, v) = replay(&log, &[]);
+    assert_eq!(o.status.code(), Some(0));
+    assert!(
+        v["stopped"].as_str().unwrap().ends_with("complete"),
+        "{}",
+        v["stopped"]
+    );
+    assert!(v["compared_through"].is_null());
+}

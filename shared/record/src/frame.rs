@@ -120,8 +120,13 @@ impl Writer {
         Ok(())
     }
 
-    /// Write the rest and sync the file to disk; returns (records, bytes).
+    /// Write the rest and the end marker (an empty frame: no record
+    /// encodes to zero bytes), and sync the file to disk; returns
+    /// (records, bytes). A log without the marker was cut.
     pub fn finish(mut self) -> Result<(u64, u64), RecordError> {
+        self.buf.extend_from_slice(&0u32.to_le_bytes());
+        self.buf
+            .extend_from_slice(&crc32fast::hash(&[]).to_le_bytes());
         self.flush()?;
         self.file.sync_all().map_err(|source| RecordError::Io {
             path: self.path.clone(),
@@ -163,8 +168,14 @@ pub fn write_log(
 /// How reading a log ended.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum End {
-    /// Every byte was a whole, intact record.
+    /// Every byte was a whole, intact record, up to the end marker.
     Complete,
+    /// The file ends after a whole record but without the end marker: the
+    /// writer stopped between chunks (a crash, a kill, a full disk).
+    Cut {
+        /// Byte offset where the file ends.
+        offset: u64,
+    },
     /// The file ends inside a record (a writer that crashed or is still
     /// writing): reading stopped before it.
     Truncated {
@@ -185,6 +196,9 @@ impl End {
     pub fn describe(&self, records: u64) -> String {
         match self {
             End::Complete => format!("{records} records, complete"),
+            End::Cut { offset } => format!(
+                "{records} records; the file ends at byte {offset} without its end marker (cut: the writer stopped)"
+            ),
             End::Truncated { offset } => format!(
                 "{records} records; the file ends inside the record at byte {offset} (truncated)"
             ),
@@ -346,7 +360,18 @@ impl Iterator for Reader {
                     reason: e.to_string(),
                 },
             ),
-            Ok(Frame::Eof) => stop(self, End::Complete),
+            Ok(Frame::Eof) => stop(self, End::Cut { offset: at }),
+            Ok(Frame::Whole(p)) if p.is_empty() => {
+                let after = read_frame(&mut self.input, &mut self.buf);
+                let end = match after {
+                    Ok(Frame::Eof) => End::Complete,
+                    _ => End::Corrupt {
+                        offset: at + 8,
+                        reason: "data after the end marker".into(),
+                    },
+                };
+                stop(self, end)
+            }
             Ok(Frame::Partial) => stop(self, End::Truncated { offset: at }),
             Ok(Frame::Bad(reason)) => stop(self, End::Corrupt { offset: at, reason }),
             Ok(Frame::Whole(p)) => match decode::<Record>(&p) {

@@ -8,8 +8,9 @@ use slosh_wire::{
 
 /// First bytes of every log.
 pub const MAGIC: &[u8; 8] = b"SLOSHLOG";
-/// Version of the frame and record layout; a reader refuses others.
-pub const FORMAT_VERSION: u32 = 3;
+/// Version of the frame and record layout; a reader refuses others
+/// (4: a log that was finished ends with an empty frame, the end marker).
+pub const FORMAT_VERSION: u32 = 4;
 
 /// Where a log came from.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

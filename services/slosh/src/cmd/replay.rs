@@ -15,7 +15,7 @@ use serde::Serialize;
 use serde_json::json;
 use slosh_control::cbf::{filter_name, parse_filter};
 use slosh_control::Law;
-use slosh_record::{write_log, Header, Record, Sample};
+use slosh_record::{write_log, End, Header, Record, Sample};
 use slosh_wire::actuation_flags::{MODIFIED, VETO};
 use slosh_wire::{Actuation, Command, Estimate};
 
@@ -104,9 +104,23 @@ struct Compared {
     actuations: Agreement,
 }
 
-fn compare(log: &Log, r: &Replayed) -> Compared {
+/// The last cycle a cut log holds whole: its estimate, commands and
+/// actuation all recorded (the recorder drains topic by topic, so a cut
+/// keeps an actuation whose command is lost). None for a complete log.
+fn whole_through(log: &Log) -> Option<u64> {
+    if log.end == End::Complete {
+        return None;
+    }
+    let last_e = log.estimates.keys().next_back().copied();
+    let last_c = log.commands.iter().map(|c| c.seq).max();
+    let last_a = log.actuations.keys().next_back().copied();
+    Some(last_e.min(last_c).min(last_a).unwrap_or(0))
+}
+
+fn compare(log: &Log, r: &Replayed, through: Option<u64>) -> Compared {
+    let held = |k: u64| through.is_none_or(|t| k <= t);
     let mut estimates = Agreement::default();
-    for (k, rec) in &log.estimates {
+    for (k, rec) in log.estimates.iter().filter(|(k, _)| held(**k)) {
         match r.estimates.get(k) {
             Some(e) => estimates.add(*k, &values_e(rec), &values_e(e)),
             None => estimates.not_replayed += 1,
@@ -117,14 +131,14 @@ fn compare(log: &Log, r: &Replayed) -> Compared {
     for c in &r.commands {
         replayed.entry((c.controller_id, c.seq)).or_insert(c);
     }
-    for rec in &log.commands {
+    for rec in log.commands.iter().filter(|c| held(c.seq)) {
         match replayed.get(&(rec.controller_id, rec.seq)) {
             Some(c) => commands.add(rec.seq, &values_c(rec), &values_c(c)),
             None => commands.not_replayed += 1,
         }
     }
     let mut actuations = Agreement::default();
-    for (k, rec) in &log.actuations {
+    for (k, rec) in log.actuations.iter().filter(|(k, _)| held(**k)) {
         match r.actuations.get(k) {
             Some(a) => actuations.add(*k, &values_a(rec), &values_a(a)),
             None => actuations.not_replayed += 1,
@@ -151,7 +165,8 @@ struct Commanded {
     fallback: u64,
 }
 
-fn commanded(log: &Log, r: &Replayed) -> Commanded {
+fn commanded(log: &Log, r: &Replayed, through: Option<u64>) -> Commanded {
+    let held = |k: u64| through.is_none_or(|t| k <= t);
     let mut out = Commanded::default();
     let in_charge: BTreeMap<u64, u32> = log
         .actuations
@@ -164,7 +179,7 @@ fn commanded(log: &Log, r: &Replayed) -> Commanded {
         .map(|c| ((c.controller_id, c.seq), c))
         .collect();
     let (mut sum, mut n) = (0.0, 0u64);
-    for c in &r.commands {
+    for c in r.commands.iter().filter(|c| held(c.seq)) {
         if in_charge
             .get(&c.seq)
             .is_some_and(|&id| id != c.controller_id && id != 0)
@@ -181,7 +196,7 @@ fn commanded(log: &Log, r: &Replayed) -> Commanded {
         }
     }
     out.diff_rms = if n > 0 { (sum / n as f64).sqrt() } else { 0.0 };
-    for a in r.actuations.values() {
+    for (_, a) in r.actuations.iter().filter(|(k, _)| held(**k)) {
         out.cbf_modified += (a.flags & MODIFIED != 0) as u64;
         out.vetoed += (a.flags & VETO != 0) as u64;
         out.fallback += (a.active_controller == 0) as u64;
@@ -244,8 +259,9 @@ pub fn run(a: Args) -> Result<(), CliError> {
     };
     let as_recorded = law.is_none() && cbf == log.cbf;
     let r = chain::replay(&log, &schedule, law, cbf)?;
-    let cmp = compare(&log, &r);
-    let what = commanded(&log, &r);
+    let through = whole_through(&log);
+    let cmp = compare(&log, &r, through);
+    let what = commanded(&log, &r, through);
     let law_name = law.unwrap_or(log.law).name();
     if let Some(out) = &a.out {
         let header = Header {
@@ -283,7 +299,10 @@ pub fn run(a: Args) -> Result<(), CliError> {
             }
         }
     }
-    let stopped = log.end.describe(log.records);
+    let mut stopped = log.end.describe(log.records);
+    if let Some(k) = through {
+        stopped += &format!("; compared through cycle {k}, the last the log holds whole");
+    }
     if a.json {
         let v = json!({
             "schema": 1,
@@ -292,6 +311,7 @@ pub fn run(a: Args) -> Result<(), CliError> {
             "run": log.header.run,
             "mode": log.header.mode,
             "stopped": stopped,
+            "compared_through": through,
             "controller": law_name,
             "cbf": filter_name(cbf),
             "as_recorded": as_recorded,

@@ -166,7 +166,8 @@ fn frame_starts(path: &Path, n: usize) -> Vec<u64> {
         let len = u32::from_le_bytes(bytes[at..at + 4].try_into().unwrap()) as usize;
         at += 8 + len;
     }
-    assert_eq!(at, bytes.len());
+    // Then the end marker, an empty frame.
+    assert_eq!(&bytes[at..], &[0u8; 8][..], "the end marker");
     starts
 }
 
@@ -190,11 +191,35 @@ fn a_truncated_log_reads_up_to_its_last_whole_record() {
             .describe(i as u64)
             .contains(&format!("byte {}", starts[i])));
     }
-    // Cut exactly between records: whole, nothing lost.
+    // Cut exactly between records (a writer stopped between chunks): every
+    // record up to there, and the log says it was cut (format 3 called
+    // this complete).
     let q = dir.path().join("between.slog");
     std::fs::write(&q, &full[..starts[100] as usize]).unwrap();
     let (back, end) = read_all(&q);
-    assert_eq!((back.len(), end), (100, End::Complete));
+    assert_eq!(back, recs[..100]);
+    assert_eq!(
+        end,
+        End::Cut {
+            offset: starts[100]
+        }
+    );
+    assert!(
+        end.describe(100).contains("without its end marker"),
+        "{}",
+        end.describe(100)
+    );
+    // Anything after the end marker is not a log's.
+    let q = dir.path().join("after.slog");
+    let mut more = full.clone();
+    more.extend_from_slice(&full[starts[0] as usize..starts[1] as usize]);
+    std::fs::write(&q, &more).unwrap();
+    let (back, end) = read_all(&q);
+    assert_eq!(back, recs);
+    assert!(
+        matches!(end, End::Corrupt { ref reason, .. } if reason.contains("after the end marker")),
+        "{end:?}"
+    );
 }
 
 #[test]
