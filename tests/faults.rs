@@ -109,6 +109,18 @@ fn swap_tsmc_lmpc_or_lqr_smc_realtime_switches_bumplessly() {
 /// command that arrived too late unless the machine itself stalled then
 /// (this VM loses its CPUs for 10-250 ms now and then; then every process
 /// is late and the canary shows it: `stale_stack` counts the others).
+/// Until the launcher `child` has started its safety filter.
+fn wait_for_safety(child: &std::process::Child) {
+    let t0 = std::time::Instant::now();
+    while !children_of(child.id())
+        .iter()
+        .any(|p| exe_name(*p).as_deref() == Some("slosh-safety"))
+    {
+        assert!(t0.elapsed() < Duration::from_secs(60), "no slosh-safety");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
 fn assert_move_as_good_as_without_faults(r: &Value) {
     assert!(
         f(&r["final_error"]) <= 0.02,
@@ -168,14 +180,7 @@ fn two_slosh_swap_requests_mid_move_end_on_target() {
         "--no-probe",
         "--json",
     ]);
-    let t0 = std::time::Instant::now();
-    while !children_of(child.id())
-        .iter()
-        .any(|p| exe_name(*p).as_deref() == Some("slosh-safety"))
-    {
-        assert!(t0.elapsed() < Duration::from_secs(60));
-        std::thread::sleep(Duration::from_millis(50));
-    }
+    wait_for_safety(&child);
     let swap = |to: &str| {
         let o = std::process::Command::new(bin("slosh"))
             .args(["swap", "--run", &run, "--to", to, "--json"])
@@ -209,6 +214,65 @@ fn two_slosh_swap_requests_mid_move_end_on_target() {
         .map(|s| s["to"].as_str().unwrap())
         .collect();
     assert_eq!(to, [middle, "smc"], "{}", r["swaps"]);
+    assert_move_as_good_as_without_faults(&r);
+}
+
+#[test]
+fn twenty_swap_requests_at_once_take_turns_and_the_move_ends_on_target() {
+    // Before: 17 of 20 failed with iceoryx2's ExceedsMaxSupported... (exit 1).
+    let _serial = serial();
+    let run = run_name("swap20");
+    let out = scratch("swap20");
+    let out_s = out.display().to_string();
+    let child = spawn_slosh_run(&[
+        &sec43(),
+        "--run",
+        &run,
+        "--out",
+        &out_s,
+        "--no-probe",
+        "--duration",
+        "30",
+        "--json",
+    ]);
+    wait_for_safety(&child);
+    std::thread::sleep(Duration::from_secs(3));
+    let tools: Vec<_> = (0..20)
+        .map(|i| {
+            let to = if i % 2 == 0 { "lqr" } else { "smc" };
+            std::process::Command::new(bin("slosh"))
+                .args(["swap", "--run", &run, "--to", to, "--json"])
+                .stdout(std::process::Stdio::piped())
+                .stderr(std::process::Stdio::piped())
+                .spawn()
+                .unwrap()
+        })
+        .collect();
+    let mut switched = 0;
+    for t in tools {
+        let o = t.wait_with_output().unwrap();
+        let err = String::from_utf8_lossy(&o.stderr).into_owned();
+        match o.status.code() {
+            Some(0) => {
+                let v: Value = serde_json::from_slice(&o.stdout).expect("json");
+                assert_eq!(v["outcome"], "switched", "{v}");
+                switched += 1;
+            }
+            // Refused: with one line saying why.
+            Some(3) => assert_eq!(err.trim().lines().count(), 1, "{err}"),
+            c => panic!("swap exit {c:?}: {err}"),
+        }
+    }
+    let o = wait_output(child, Duration::from_secs(120), "slosh run");
+    let r = finished(&o, &[]).expect("json");
+    let done = r["swaps"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|s| s["outcome"] == "switched")
+        .count();
+    assert_eq!(done, switched, "{}", r["swaps"]);
+    assert!(switched >= 10, "{switched} of 20 switched");
     assert_move_as_good_as_without_faults(&r);
 }
 
@@ -293,14 +357,7 @@ fn slosh_swap_talks_to_the_running_launcher() {
         &out.join("cli.slog").display().to_string(),
         "--json",
     ]);
-    let t0 = std::time::Instant::now();
-    while !children_of(child.id())
-        .iter()
-        .any(|p| exe_name(*p).as_deref() == Some("slosh-safety"))
-    {
-        assert!(t0.elapsed() < Duration::from_secs(60));
-        std::thread::sleep(Duration::from_millis(50));
-    }
+    wait_for_safety(&child);
     std::thread::sleep(Duration::from_secs(3));
     let o = std::process::Command::new(bin("slosh"))
         .args(["swap", "--run", &run, "--to", "lqr", "--json"])
@@ -722,14 +779,7 @@ fn a_rogue_actuation_publisher_is_refused() {
         "--json",
     ]);
     // Wait for the stack to run (the safety filter holds the slot).
-    let t0 = std::time::Instant::now();
-    while !children_of(child.id())
-        .iter()
-        .any(|p| exe_name(*p).as_deref() == Some("slosh-safety"))
-    {
-        assert!(t0.elapsed() < Duration::from_secs(60));
-        std::thread::sleep(Duration::from_millis(50));
-    }
+    wait_for_safety(&child);
     std::thread::sleep(Duration::from_secs(3));
     let stack = Stack::join(&RunName::new(&run).unwrap(), "rogue").expect("join");
     let e = stack

@@ -15,7 +15,7 @@ use slosh_plan::replan::{parse_obstacle, parse_point};
 use slosh_scenario::Obstacle;
 use slosh_wire::{replan_kind, ReplanMsg, RunName, Stack, MAX_REPLAN_OBSTACLES};
 
-use super::run::RunLock;
+use super::run::{RequestTurn, RunLock};
 use super::seconds;
 use crate::CliError;
 
@@ -65,6 +65,9 @@ pub fn run(a: Args) -> Result<(), CliError> {
             run.as_str()
         )));
     }
+    // One request at a time per run; waiting counts against --timeout.
+    let t0 = Instant::now();
+    let _turn = RequestTurn::wait(&run, Duration::from_secs_f64(a.timeout))?;
     let wire = |e: slosh_wire::WireError| CliError::Failed(e.to_string());
     let stack = Stack::join(&run, &format!("retarget-{}", std::process::id())).map_err(wire)?;
     let answers = stack.subscriber::<ReplanMsg>().map_err(wire)?;
@@ -84,7 +87,6 @@ pub fn run(a: Args) -> Result<(), CliError> {
             .map_err(|e| CliError::Failed(format!("replan request: {e}")))
     };
     send(&req)?;
-    let t0 = Instant::now();
     let limit = Duration::from_secs_f64(a.timeout);
     let mut last_send = Instant::now();
     let answer = loop {

@@ -46,7 +46,7 @@ pub const PROCESS_BINARIES: [&str; 5] = [
     "slosh-safety",
     "slosh-planner",
 ];
-pub use lock::RunLock;
+pub use lock::{RequestTurn, RunLock};
 use report::{report, shm_leftovers};
 
 use crate::CliError;

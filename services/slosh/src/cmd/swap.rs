@@ -16,7 +16,7 @@ use slosh_control::Law;
 use slosh_node::clock::now_ns;
 use slosh_wire::{control_kind, status_state, Control, ProcessKind, RunName, Stack, Status};
 
-use super::run::{check_gains, rundir, swap_gains_path, RunLock};
+use super::run::{check_gains, rundir, swap_gains_path, RequestTurn, RunLock};
 use super::seconds;
 use crate::CliError;
 
@@ -55,6 +55,9 @@ pub fn run(a: Args) -> Result<(), CliError> {
             run.as_str()
         )));
     }
+    // One request at a time per run; waiting counts against --timeout.
+    let t0 = Instant::now();
+    let _turn = RequestTurn::wait(&run, Duration::from_secs_f64(a.timeout))?;
     let wire = |e: slosh_wire::WireError| CliError::Failed(e.to_string());
     let stack = Stack::join(&run, &format!("swap-{}", std::process::id())).map_err(wire)?;
     let status = stack.subscriber::<Status>().map_err(wire)?;
@@ -85,7 +88,6 @@ pub fn run(a: Args) -> Result<(), CliError> {
             arg_f64: 0.0,
         })
         .map_err(|e| CliError::Failed(format!("swap request: {e}")))?;
-    let t0 = Instant::now();
     let limit = Duration::from_secs_f64(a.timeout);
     let mut id: Option<u32> = None;
     let result = loop {

@@ -1,6 +1,7 @@
-//! The launcher's lock on a run name.
+//! The launcher's lock on a run name, and the control-plane tools' turn.
 
 use std::path::PathBuf;
+use std::time::{Duration, Instant};
 
 use slosh_wire::RunName;
 
@@ -74,14 +75,64 @@ impl RunLock {
 impl Drop for RunLock {
     fn drop(&mut self) {
         // Unlink while still holding the lock, then the fd closes and unlocks.
+        let _ = std::fs::remove_file(self.path.with_extension("requests.lock"));
         let _ = std::fs::remove_file(&self.path);
         let _ = &self.file;
+    }
+}
+
+/// A control-plane tool's turn on a run: `slosh swap` and `slosh retarget`
+/// talk to a run one at a time. Each of a run's services has room for a
+/// few tools' ports; twenty requests at once failed with iceoryx2's
+/// `ExceedsMaxSupportedSubscribers` (exit 1). Now they queue on an flock
+/// of `<run>.requests.lock` (the launcher removes it at its end).
+pub struct RequestTurn {
+    _file: std::fs::File,
+}
+
+impl RequestTurn {
+    /// Wait for the turn on `run` at most `within`; refused (exit 3) after.
+    pub fn wait(run: &RunName, within: Duration) -> Result<Self, CliError> {
+        use std::os::unix::io::AsRawFd;
+        let path = runtime_dir()?.join(format!("{}.requests.lock", run.as_str()));
+        let file = open_private(&path, false)?;
+        let t0 = Instant::now();
+        // SAFETY: plain syscall on an fd we own; closing it unlocks.
+        while unsafe { libc::flock(file.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) } != 0 {
+            if t0.elapsed() >= within {
+                return Err(CliError::Violated(format!(
+                    "run '{}': other requests kept it busy for {:.1} s (--timeout); nothing was sent",
+                    run.as_str(),
+                    within.as_secs_f64()
+                )));
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        Ok(Self { _file: file })
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn requests_take_turns_and_one_that_waits_too_long_is_refused() {
+        let run = RunName::new(&format!("turns-{}", std::process::id())).unwrap();
+        let first = RequestTurn::wait(&run, Duration::from_secs(1)).unwrap();
+        let t0 = Instant::now();
+        let e = RequestTurn::wait(&run, Duration::from_millis(100))
+            .err()
+            .unwrap();
+        assert!(t0.elapsed() >= Duration::from_millis(100));
+        assert_eq!(e.exit_code(), 3);
+        drop(first);
+        let _second = RequestTurn::wait(&run, Duration::from_millis(100)).unwrap();
+        // The launcher's end removes the file.
+        drop(RunLock::take(&run).unwrap());
+        let dir = runtime_dir().unwrap();
+        assert!(!dir.join(format!("{}.requests.lock", run.as_str())).exists());
+    }
 
     #[test]
     fn a_probe_sees_the_lock_without_taking_it() {
