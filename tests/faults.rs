@@ -739,13 +739,15 @@ fn a_second_launcher_on_the_same_run_is_refused() {
         "--json",
     ]);
     std::thread::sleep(Duration::from_millis(500));
+    // Its own --out, which the refusal must not create.
+    let elsewhere = out.join("second");
     let second = wait_output(
         spawn_slosh_run(&[
             &sec43(),
             "--run",
             &run,
             "--out",
-            &out_s,
+            &elsewhere.display().to_string(),
             "--duration",
             "1",
             "--json",
@@ -756,6 +758,11 @@ fn a_second_launcher_on_the_same_run_is_refused() {
     let err = String::from_utf8_lossy(&second.stderr);
     assert_eq!(second.status.code(), Some(2), "{err}");
     assert!(err.contains("already running"), "{err}");
+    assert!(
+        !elsewhere.exists(),
+        "the refused run created {}",
+        elsewhere.display()
+    );
     let o = wait_output(first, Duration::from_secs(120), "first launcher");
     finished(&o, &[]);
 }

@@ -110,6 +110,13 @@ pub fn run(a: Args) -> Result<(), CliError> {
             }
             Series::from_log(input).map_err(plot_error)?
         };
+        if s.is_empty() {
+            // Before: exit 0, no figure and not a word.
+            return Err(CliError::Input(format!(
+                "{}: nothing to plot (no measurement in it)",
+                input.display()
+            )));
+        }
         if let Some(l) = label {
             s.label = l;
         }

@@ -137,12 +137,13 @@ pub fn run(mut a: Args) -> Result<(), CliError> {
         .unwrap_or_else(|| Path::new("runs").join(run.as_str()));
     // Owner-only from here on: runs/<run> and everything in it.
     slosh_node::process::owner_only();
+    // The name first: a run refused as a duplicate creates nothing.
+    let _lock = RunLock::take(&run)?;
     let flag = if a.out.is_some() { "--out " } else { "" };
     slosh_outfile::prepare_dir(&out).map_err(|e| CliError::Input(format!("{flag}{e}")))?;
     if a.record.is_none() && (a.record_in_out || a.plot.is_some()) {
         a.record = Some(out.join("flight.slog"));
     }
-    let _lock = RunLock::take(&run)?;
     // Files of an earlier run with this name (a crash) would be stale.
     for f in [
         "plant.json",

@@ -290,3 +290,31 @@ fn report_regenerates_chapter_4_with_tables_and_figures() {
     assert_figures(&tmp.path().join("sec44"), &CLOSED_LOOP, &["TSMC (no CBF)"]);
     assert!(tmp.path().join("logs/sec44-tsmc-cbf.slog").is_file());
 }
+
+#[test]
+fn plot_of_a_log_without_measurements_is_refused_and_creates_nothing() {
+    let tmp = tempfile::tempdir().unwrap();
+    let t = tmp.path();
+    let full = t.join("full.slog");
+    ok(&slosh(&[
+        "sim",
+        &scenario("sec43"),
+        "--controller",
+        "lqr",
+        "--record",
+        s(&full),
+    ]));
+    // Only the magic and the header frame: what a recorder leaves that
+    // died before its first chunk.
+    let bytes = std::fs::read(&full).unwrap();
+    let header_end = 16 + u32::from_le_bytes(bytes[8..12].try_into().unwrap()) as usize;
+    let head = t.join("head.slog");
+    std::fs::write(&head, &bytes[..header_end]).unwrap();
+    let out = t.join("figs");
+    let o = slosh(&["plot", s(&head), "--out", s(&out)]);
+    assert_eq!(o.status.code(), Some(2), "{o:?}");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("nothing to plot"), "{err}");
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+    assert!(!out.exists(), "no figure directory");
+}
