@@ -110,6 +110,7 @@ pub fn run(mut a: Args) -> Result<(), CliError> {
         )));
     }
     let scheduled = supervise::schedule(&a.swap, &scenario)?;
+    stages_would_start(&a, &scenario)?;
     for i in a.inject.iter().chain(&a.inject_swap) {
         slosh_scenario::Inject::parse(i).map_err(|e| CliError::Input(format!("--inject: {e}")))?;
     }
@@ -272,4 +273,23 @@ pub fn check_gains(path: &Path, scenario: &Scenario) -> Result<(), CliError> {
 /// (the user's runtime directory, see [`rundir`]).
 pub fn swap_gains_path(run: &RunName, seq: u64) -> Result<PathBuf, CliError> {
     Ok(rundir::runtime_dir()?.join(format!("{}.swap-{seq}.toml", run.as_str())))
+}
+
+/// Build every stage the processes will build (observer, safety filter,
+/// each law of the run and its scheduled swaps) and refuse the run if one
+/// refuses its settings. Before, the launcher started every process and
+/// one of them then exited 2 (`cbf.c_eps = 0`, an LMPC horizon over 100,
+/// a negative LQR weight); the checks stay defined once, in the stages.
+fn stages_would_start(a: &Args, scenario: &Scenario) -> Result<(), CliError> {
+    use slosh_control::stage::Phase;
+    use slosh_control::stages::{make_eso, make_gate, make_stage};
+    let bad =
+        |e: slosh_control::ControlError| CliError::Input(format!("{}: {e}", a.scenario.display()));
+    make_eso(scenario).map_err(bad)?;
+    make_gate(scenario, a.cbf, a.mode == Mode::Realtime).map_err(bad)?;
+    let laws = std::iter::once(a.controller).chain(a.swap.iter().map(|(law, _)| *law));
+    for law in laws {
+        make_stage(scenario, law, 1, Phase::Active).map_err(bad)?;
+    }
+    Ok(())
 }

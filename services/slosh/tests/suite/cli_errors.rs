@@ -284,3 +284,37 @@ fn replay_and_export_refuse_to_write_over_their_input() {
         "the recording changed"
     );
 }
+
+#[test]
+fn settings_a_stage_refuses_stop_a_run_before_any_process_starts() {
+    // Before: the launcher started every process and one then exited 2.
+    let dir = tempfile::tempdir().unwrap();
+    let sec43 = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../deploy/scenarios/sec43.toml"
+    ))
+    .unwrap();
+    let ceps = format!("{sec43}\n[cbf]\nc_eps = 0.0\n");
+    let horizon = sec43.replace("horizon = 8", "horizon = 200");
+    assert_ne!(horizon, sec43);
+    for (name, text, law, field) in [
+        ("ceps.toml", ceps, "tsmc", "cbf.c_eps"),
+        ("horizon.toml", horizon, "lmpc", "controller.lmpc.horizon"),
+    ] {
+        let path = dir.path().join(name);
+        std::fs::write(&path, text).unwrap();
+        let out_dir = dir.path().join(format!("{name}.out"));
+        let o = slosh(&[
+            "run",
+            path.to_str().unwrap(),
+            "--controller",
+            law,
+            "--out",
+            out_dir.to_str().unwrap(),
+        ]);
+        let line = one_line_error(&o, &[name, field]);
+        // The launcher's line, not a child's: nothing was started.
+        assert!(line.starts_with("slosh: "), "{line}");
+        assert!(!out_dir.exists(), "{name}: an output directory");
+    }
+}
