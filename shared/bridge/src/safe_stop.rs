@@ -83,8 +83,10 @@ pub struct Latched {
 }
 
 impl Latched {
-    /// A deceleration within `u_max` whose own transient stays within half
-    /// of η̄ max (the liquid may already slosh when the stop starts).
+    /// A deceleration within `u_max` whose own lean stays within 0.8 η̄ max
+    /// (the stop starts from the liquid's state, so it need not leave room
+    /// for sloshing it does not know of; 0.2 for the nonlinear model and a
+    /// swing too small to bring to rest first).
     pub fn new(eta_max: f64, u_max: [f64; 2], omega1: f64, zeta1: f64, eta_gain: f64) -> Self {
         Self {
             a_budget: SafeStop::a_for_budget(0.8 * eta_max, omega1, eta_gain),
