@@ -748,6 +748,8 @@ fn a_second_launcher_on_the_same_run_is_refused() {
             &run,
             "--out",
             &elsewhere.display().to_string(),
+            "--record",
+            &out.join("second-log").join("x.slog").display().to_string(),
             "--duration",
             "1",
             "--json",
@@ -758,11 +760,9 @@ fn a_second_launcher_on_the_same_run_is_refused() {
     let err = String::from_utf8_lossy(&second.stderr);
     assert_eq!(second.status.code(), Some(2), "{err}");
     assert!(err.contains("already running"), "{err}");
-    assert!(
-        !elsewhere.exists(),
-        "the refused run created {}",
-        elsewhere.display()
-    );
+    for made in [elsewhere, out.join("second-log")] {
+        assert!(!made.exists(), "the refused run created {}", made.display());
+    }
     let o = wait_output(first, Duration::from_secs(120), "first launcher");
     finished(&o, &[]);
 }

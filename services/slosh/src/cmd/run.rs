@@ -68,20 +68,6 @@ pub fn run(mut a: Args) -> Result<(), CliError> {
             )));
         }
     }
-    if let Some(f) = &a.record {
-        // Its directory is made like --out's; a path that cannot hold a
-        // file is refused before anything starts.
-        let dir = f.parent().filter(|d| !d.as_os_str().is_empty());
-        if let Some(d) = dir {
-            slosh_outfile::prepare_dir(d).map_err(|e| CliError::Input(format!("--record {e}")))?;
-        }
-        if f.is_dir() {
-            return Err(CliError::Input(format!(
-                "--record {}: a directory, not a file",
-                f.display()
-            )));
-        }
-    }
     if a.hold && a.duration.is_some() {
         return Err(CliError::Input(
             "--hold: runs until stopped, not for a --duration".into(),
@@ -140,6 +126,20 @@ pub fn run(mut a: Args) -> Result<(), CliError> {
     slosh_node::process::owner_only();
     // The name first: a run refused as a duplicate creates nothing.
     let _lock = RunLock::take(&run)?;
+    if let Some(f) = &a.record {
+        // Its directory is made like --out's; a path that cannot hold a
+        // file is refused before anything starts.
+        let dir = f.parent().filter(|d| !d.as_os_str().is_empty());
+        if let Some(d) = dir {
+            slosh_outfile::prepare_dir(d).map_err(|e| CliError::Input(format!("--record {e}")))?;
+        }
+        if f.is_dir() {
+            return Err(CliError::Input(format!(
+                "--record {}: a directory, not a file",
+                f.display()
+            )));
+        }
+    }
     let flag = if a.out.is_some() { "--out " } else { "" };
     slosh_outfile::prepare_dir(&out).map_err(|e| CliError::Input(format!("{flag}{e}")))?;
     if a.record.is_none() && (a.record_in_out || a.plot.is_some()) {
