@@ -4,11 +4,8 @@
 //! and limits (exit 0, η̄ ≤ η̄max), and the stack's result equals the
 //! in-process loop's bit for bit.
 //!
-//! One known exception, asserted as such so that a fix or a worse miss is
-//! noticed: sec44 under SMC ends ~77 mm from its goal (docs/results.md,
-//! "table41 under the default safety filter"): the filter's cut at the
-//! via-point turn leaves SMC a container error its λ = 0.3 decays too
-//! slowly for `loop.settle_s`.
+//! No exception: sec44 under SMC, once 77 mm off, arrives with the container
+//! sliding slope its scenario sets (deploy/scenarios/sec44.toml).
 
 use std::process::{Command, Output};
 use std::time::Duration;
@@ -17,9 +14,6 @@ use serde_json::Value;
 use slosh_integration::*;
 
 const LAWS: [&str; 4] = ["tsmc", "smc", "lqr", "lmpc"];
-
-/// (scenario, law): ends off its goal, the final error within these bounds (m).
-const KNOWN_OFF: &[(&str, &str, f64, f64)] = &[("sec44", "smc", 0.05, 0.10)];
 
 fn shipped() -> Vec<String> {
     let mut names: Vec<String> = std::fs::read_dir(repo_root().join("deploy/scenarios"))
@@ -37,30 +31,10 @@ fn f(v: &Value) -> f64 {
     v.as_f64().unwrap_or_else(|| panic!("not a number: {v}"))
 }
 
-/// The run's JSON after checking its exit: 0, or for a known exception 3
-/// with only the final error broken, inside its bounds.
-fn judged(o: &Output, what: &str, known: Option<(f64, f64)>) -> Value {
-    let v = match known {
-        None => {
-            let v = finished(o, &[]).unwrap_or_else(|| panic!("{what}: no JSON"));
-            assert_eq!(o.status.code(), Some(0), "{what}: {}", v["violations"]);
-            v
-        }
-        Some((lo, hi)) => {
-            let v = finished(o, &["final_error"]).unwrap_or_else(|| panic!("{what}: no JSON"));
-            assert_eq!(
-                o.status.code(),
-                Some(3),
-                "{what}: known to end off; fixed? update KNOWN_OFF"
-            );
-            let e = f(&v["final_error"]);
-            assert!(
-                (lo..=hi).contains(&e),
-                "{what}: final error {e} outside [{lo}, {hi}]"
-            );
-            v
-        }
-    };
+/// The run's JSON after checking that it exited 0 with η̄ ≤ η̄max.
+fn judged(o: &Output, what: &str) -> Value {
+    let v = finished(o, &[]).unwrap_or_else(|| panic!("{what}: no JSON"));
+    assert_eq!(o.status.code(), Some(0), "{what}: {}", v["violations"]);
     assert!(
         f(&v["max_eta"]) <= f(&v["eta_max"]),
         "{what}: η̄ {} over {}",
@@ -75,21 +49,15 @@ fn every_shipped_scenario_arrives_with_every_law_under_the_default_filter() {
     let _serial = serial();
     let names = shipped();
     assert!(names.len() >= 7, "scenarios: {names:?}");
-    let mut known_seen = 0;
     for name in &names {
         let path = scenario(name).display().to_string();
         for law in LAWS {
-            let known = KNOWN_OFF
-                .iter()
-                .find(|k| k.0 == name && k.1 == law)
-                .map(|k| (k.2, k.3));
-            known_seen += known.is_some() as usize;
             let what = format!("{name} {law}");
             let o = Command::new(bin("slosh"))
                 .args(["sim", &path, "--controller", law, "--json"])
                 .output()
                 .expect("slosh sim runs");
-            let sim = judged(&o, &format!("sim {what}"), known);
+            let sim = judged(&o, &format!("sim {what}"));
             let tag = format!("mx-{name}-{law}");
             let o = wait_output(
                 spawn_slosh_run(&[
@@ -107,7 +75,7 @@ fn every_shipped_scenario_arrives_with_every_law_under_the_default_filter() {
                 Duration::from_secs(180),
                 &what,
             );
-            let stack = judged(&o, &format!("lockstep {what}"), known);
+            let stack = judged(&o, &format!("lockstep {what}"));
             // The JSON round-trips f64 exactly: equal values are equal bits.
             assert_eq!(stack["cycles"], sim["steps"], "{what}: cycles");
             for k in ["x_final", "final_error", "max_eta", "indices"] {
@@ -116,9 +84,4 @@ fn every_shipped_scenario_arrives_with_every_law_under_the_default_filter() {
             assert_eq!(stack["cbf"], "closed-form", "{what}: the default filter");
         }
     }
-    assert_eq!(
-        known_seen,
-        KNOWN_OFF.len(),
-        "a known exception names no shipped run"
-    );
 }

@@ -305,6 +305,21 @@ impl ConeNewton {
         false
     }
 
+    /// The accepted answer's multipliers summed, each per unit of its own
+    /// constraint's excess (a cone's ½(‖p‖² − r²) grows by r per unit of
+    /// ‖p‖ − r; a held bound's multiplier is |∇L|, which `check` leaves in
+    /// `grad`): the Lagrangian bounds f(x) ≥ f* − this · (x's violation).
+    pub fn price(&self, hold: &[Hold], held: usize, r: f64) -> f64 {
+        let cones: f64 = self.lam[..held].iter().map(|l| l.max(0.0)).sum::<f64>() * r;
+        let bounds: f64 = hold
+            .iter()
+            .zip(&self.grad)
+            .filter(|(h, _)| **h != Hold::Free)
+            .map(|(_, g)| g.abs())
+            .sum();
+        cones + self.mu.max(0.0) + bounds
+    }
+
     /// grad ← Px + q at the current x.
     fn objective_gradient(&mut self, q: &[f64]) {
         let n = self.n;

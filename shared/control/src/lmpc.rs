@@ -137,6 +137,8 @@ pub struct Lmpc {
     cone_solves: u64,
     /// The last solution: ũ₀..ũ_{N−1}, σ, and the objective.
     last: (Vec<f64>, f64, f64),
+    /// The last Newton answer's dual price (0 after any other path).
+    last_price: f64,
 }
 
 /// The solver of the LMPC's QP.
@@ -456,6 +458,7 @@ impl Lmpc {
             fast_solves: 0,
             cone_solves: 0,
             last: (vec![0.0; nu + 1], 0.0, 0.0),
+            last_price: 0.0,
         })
     }
 
@@ -486,6 +489,14 @@ impl Lmpc {
     /// constraint violation).
     pub fn last_solution(&self) -> (&[f64], f64, f64) {
         (&self.last.0, self.last.1, self.last.2)
+    }
+
+    /// How much the last optimum falls, at most to first order, per unit
+    /// of constraint violation (the multipliers of what binds, a cone's per
+    /// unit of ‖p‖ − r): what a point infeasible by v can undercut it by is
+    /// about v times this. Known for the Newton path, else 0.
+    pub fn last_price(&self) -> f64 {
+        self.last_price
     }
 
     /// The fast path: the optimum without the cones, if it meets them.
@@ -631,6 +642,7 @@ impl Lmpc {
         self.last.0[nu] = 0.0;
         self.last.1 = self.fast.objective_at(&self.q[..nu], x);
         self.last.2 = viol.max(0.0);
+        self.last_price = self.newton.price(&self.hold, self.held.len(), self.r_max);
         true
     }
 
@@ -851,6 +863,7 @@ impl Lmpc {
         self.g[0] = smj.x;
         self.g[1] = smj.y;
         self.solves += 1;
+        self.last_price = 0.0;
         if self.solver == LmpcSolver::Fast {
             match self.solve_fast() {
                 Fast::Solved => {

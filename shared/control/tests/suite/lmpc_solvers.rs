@@ -1,7 +1,8 @@
 //! The LMPC's structured solvers (cone-free active set, Newton on the last
 //! binding set, conic interior point) against clarabel on the problems of real closed-loop runs (sec43,
 //! sec44): their optimum is never worse than clarabel's by more than 1e-6
-//! relative (and equal wherever clarabel is accurate), their first move ũ₀
+//! relative and what clarabel's own violation buys it (and equal wherever
+//! clarabel is accurate), their first move ũ₀
 //! is clarabel's wherever the optima agree, their solution meets every
 //! constraint (box, Lyapunov row, cones) to 1e-8, the cone-free path answers nearly every cycle of sec43
 //! and the two together every cycle of sec44 that clarabel answers.
@@ -73,12 +74,15 @@ fn compare(name: &str) -> Counts {
             let (xc, oc, vc) = reference.last_solution();
             // The fast optimum is never worse than clarabel's by more than
             // 1e-6 relative plus clarabel's absolute gap tolerance (1e-8;
-            // no floor of 1: sec43's objectives are ~1e-3). Where
-            // clarabel's is worse (its tolerances near a degenerate
-            // Lyapunov row) the fast one is feasible to 1e-8, so it is
-            // counted.
+            // no floor of 1: sec43's objectives are ~1e-3), plus what
+            // clarabel's own violation vc buys it: the fast answer's dual
+            // price times vc (sec44 cycle 4958 with the shipped SMC gains:
+            // two cones at multipliers 1.1e4 and 1.5e5 bind, clarabel is
+            // 4.3e-10 outside one and 3.9e-7 lower). Where clarabel's is
+            // worse (its tolerances near a degenerate Lyapunov row) the fast
+            // one is feasible to 1e-8, so it is counted.
             let gap = of - oc;
-            let tol = 1e-6 * oc.abs() + CLARABEL_GAP;
+            let tol = 1e-6 * oc.abs() + CLARABEL_GAP + fast.last_price() * vc;
             worst_rel = worst_rel.max(gap.abs() / oc.abs().max(1e-12));
             if gap < -tol {
                 clarabel_worse += 1;
