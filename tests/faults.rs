@@ -449,8 +449,10 @@ fn every_injection_is_vetoed_counted_and_never_reaches_the_plant() {
     assert!(f(&r["max_eta"]) <= f(&r["eta_max"]));
 }
 
+/// Stale commands are vetoed and counted as the stack's; a controller
+/// gone silent is replaced by the fallback, then restarted by policy.
 #[test]
-fn silent_controller_falls_back_and_is_restarted() {
+fn stale_then_silent_controller_falls_back_and_is_restarted() {
     let _serial = serial();
     let run = run_name("sil");
     let out = scratch("sil");
@@ -466,12 +468,28 @@ fn silent_controller_falls_back_and_is_restarted() {
             &out_s,
             "--no-probe",
             "--inject",
+            "stale@1000+10",
+            "--inject",
+            "stale@1500+10",
+            "--inject",
             "silent@2500",
             "--duration",
             "8",
             "--json",
         ],
         Duration::from_secs(120),
+    );
+    // The injected stale commands are the stack's, also when the canary
+    // was late elsewhere in the run: a stale veto is excused only inside
+    // the machine's own stalls (two windows of 10, so one stall cannot
+    // cover both).
+    let stale = r["vetoes_by_reason"]["stale"].as_u64().unwrap();
+    let stale_stack = r["stale_stack"].as_u64().expect("a canary ran");
+    assert!(stale >= 20, "stale vetoes {stale}");
+    assert!(
+        stale_stack >= 10,
+        "{stale_stack} of {stale} stale vetoes the stack's (canary {})",
+        r["canary_us"]
     );
     assert!(r["vetoes_by_reason"]["missing"].as_u64().unwrap() >= 5);
     assert!(r["fallback_cycles"].as_u64().unwrap() >= 5);
