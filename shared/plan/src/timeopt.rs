@@ -252,6 +252,30 @@ pub fn min_peak_eta(p: &ToProblem, t_f: f64) -> Result<ToSolution, PlanError> {
     Solver::new(p, Mode::MinPeakEta)?.run(Some(t_f), None)
 }
 
+/// Longest segment, in sloshing periods, the hint asks for. Failures were
+/// seen from about 1.1 (R = 0.1 m) or 1.3 (R = 0.05 m) periods a segment on;
+/// half a period plans both.
+const HINT_PERIODS_PER_SEGMENT: f64 = 0.5;
+
+/// A failed search whose segments are long against the sloshing period
+/// (from at least `t_least` s over `n`) is a planner.segments problem: the
+/// nodes cannot follow the liquid, and the T search runs away (a 300 m move
+/// at 200 segments: clarabel fails at T = 427 s).
+fn too_few_segments(e: PlanError, t_least: f64, n: usize, period: f64) -> PlanError {
+    let per_segment = t_least / n as f64;
+    let solver_failed = matches!(e, PlanError::Solver(_) | PlanError::LimitsContradictory(_));
+    if !solver_failed || per_segment <= HINT_PERIODS_PER_SEGMENT * period {
+        return e;
+    }
+    let wanted = (t_least / (HINT_PERIODS_PER_SEGMENT * period) / 50.0).ceil() * 50.0;
+    PlanError::Invalid {
+        field: "planner.segments",
+        reason: format!(
+            "{n} are too few for this move of about {t_least:.0} s: {per_segment:.2} s a segment against a sloshing period of {period:.2} s; raise it to about {wanted:.0} (the search failed: {e})"
+        ),
+    }
+}
+
 /// What a solve leaves for the next one: interior constraint points, the
 /// node positions (for the keep-out half-planes), T and d log ρ / d log T.
 #[derive(Debug, Clone)]
@@ -1002,13 +1026,22 @@ impl<'a> Solver<'a> {
             .collect()
     }
 
-    fn run(
+    fn run(self, fixed_t: Option<f64>, warm: Option<&WarmStart>) -> Result<ToSolution, PlanError> {
+        let poly = self.initial_path()?;
+        let len = geometry::length(&poly);
+        let t_least = fixed_t.unwrap_or_else(|| self.first_t_guess(len));
+        let (n, period) = (self.n, 2.0 * std::f64::consts::PI / self.p.model.omega1);
+        self.search(poly, len, fixed_t, warm)
+            .map_err(|e| too_few_segments(e, t_least, n, period))
+    }
+
+    fn search(
         mut self,
+        poly: Vec<P2>,
+        len: f64,
         fixed_t: Option<f64>,
         warm: Option<&WarmStart>,
     ) -> Result<ToSolution, PlanError> {
-        let poly = self.initial_path()?;
-        let len = geometry::length(&poly);
         let warm = warm.filter(|w| w.positions.len() == self.n + 1);
         let mut planes = match warm {
             Some(w) => self.planes_for(&w.positions),

@@ -188,3 +188,39 @@ fn sim_reports_the_final_state_that_its_final_error_is_measured_on() {
         );
     }
 }
+
+/// sec43 to (300, 3) at its 200 segments (0.53 s a segment, the sloshing
+/// period 0.33 s): the time-optimal search fails, and the error says it is
+/// planner.segments (exit 2) with a count that then plans. Before, exit 1
+/// with "clarabel status NumericalError at T = 427 s". (To (300, 2) the same
+/// 200 segments plan: the hint comes only with a failure.)
+#[test]
+fn a_long_move_on_too_few_segments_names_planner_segments_and_a_count_that_plans() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string(scenario("sec43")).unwrap();
+    let far = text.replace(
+        "goal = { x = 10.0, y = 2.0 }",
+        "goal = { x = 300.0, y = 3.0 }",
+    );
+    assert!(text != far, "sec43's goal is no longer (10, 2)");
+    let p = dir.path().join("far.toml");
+    std::fs::write(&p, &far).unwrap();
+    let o = slosh(&["plan", &p.display().to_string()]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert_eq!(err.lines().count(), 1, "{err:?}");
+    assert!(err.contains("planner.segments: 200 are too few"), "{err}");
+    let wanted: usize = err
+        .split("raise it to about ")
+        .nth(1)
+        .and_then(|r| r.split_whitespace().next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("no count in {err}"));
+    assert!((300..=2000).contains(&wanted), "{wanted}");
+    let seg = far.replace("segments = 200", &format!("segments = {wanted}"));
+    assert!(seg != far, "sec43 no longer sets segments = 200");
+    std::fs::write(&p, seg).unwrap();
+    let o = slosh(&["plan", &p.display().to_string(), "--json"]);
+    let v = json_exiting(&o, 0);
+    assert_eq!(v["feasible"], true);
+}
