@@ -996,3 +996,52 @@ fn bad_options_exit_2_with_one_line() {
         );
     }
 }
+
+/// Ctrl-C mid-move: exit 130, and both the summary's last line and the
+/// error line say where the run stopped and that its figures are of the
+/// part that ran (before: exit 0 and "final error 9202.27 mm", the
+/// interruption only in the JSON). The JSON still says `interrupted`.
+#[test]
+fn ctrl_c_mid_move_exits_130_and_the_verdict_says_interrupted() {
+    let _serial = serial();
+    for json in [false, true] {
+        let tag = if json { "intj" } else { "inth" };
+        let run = run_name(tag);
+        let out = scratch(tag).display().to_string();
+        let mut args = vec![sec43(), "--run".into(), run, "--out".into(), out];
+        if json {
+            args.push("--json".into());
+        }
+        let args: Vec<&str> = args.iter().map(String::as_str).collect();
+        let child = spawn_slosh_run(&args);
+        // Start-up takes ~1 s; sec43's move 10.15 s.
+        std::thread::sleep(Duration::from_secs(5));
+        // SAFETY: plain kill(2) of our own child.
+        assert_eq!(unsafe { libc::kill(child.id() as i32, libc::SIGINT) }, 0);
+        let o = wait_output(child, Duration::from_secs(60), "slosh run, Ctrl-C");
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(130), "{err}");
+        let last_err = err.lines().last().unwrap_or_default();
+        assert!(
+            last_err.starts_with("slosh: interrupted at cycle ")
+                && last_err.contains("the move did not finish"),
+            "{err}"
+        );
+        let stdout = String::from_utf8_lossy(&o.stdout);
+        if json {
+            let v: Value = serde_json::from_str(&stdout).expect("one JSON object");
+            assert_eq!(v["interrupted"], true);
+            let cycles = v["cycles"].as_u64().unwrap();
+            assert!(
+                cycles > 0 && (cycles as f64) < f(&v["t_f"]) * 1000.0,
+                "{cycles} cycles"
+            );
+        } else {
+            let last = stdout.lines().last().unwrap_or_default();
+            assert!(
+                last.starts_with("verdict: INTERRUPTED at cycle "),
+                "{stdout}"
+            );
+        }
+    }
+}

@@ -3,7 +3,8 @@
 use std::fmt;
 
 /// A failed command: bad input (exit 2), a failure while running (exit 1),
-/// or done but a limit was broken (exit 3).
+/// done but a limit was broken (exit 3), or stopped by Ctrl-C or SIGTERM
+/// before it was done (exit 130, the shell's 128 + SIGINT).
 #[derive(Debug)]
 pub enum CliError {
     /// The user's input is wrong: file, field and reason in one line.
@@ -13,6 +14,9 @@ pub enum CliError {
     /// The command finished and printed its result, but the result broke a
     /// limit: the reasons, one line.
     Violated(String),
+    /// Stopped by a signal before it was done: where, and what that means
+    /// for its result.
+    Interrupted(String),
 }
 
 impl CliError {
@@ -22,6 +26,7 @@ impl CliError {
             CliError::Input(_) => 2,
             CliError::Failed(_) => 1,
             CliError::Violated(_) => 3,
+            CliError::Interrupted(_) => 130,
         }
     }
 }
@@ -31,6 +36,7 @@ impl fmt::Display for CliError {
         match self {
             CliError::Input(m) | CliError::Failed(m) => f.write_str(m),
             CliError::Violated(m) => write!(f, "limits broken: {m}"),
+            CliError::Interrupted(m) => write!(f, "interrupted {m}"),
         }
     }
 }

@@ -9,7 +9,7 @@ use slosh_plan::moves;
 use slosh_plan::{plan_scenario, Plan, PlanError};
 use slosh_scenario::Scenario;
 
-use crate::cmd::verdict::{plan_violation, verdict, Violation};
+use crate::cmd::verdict::{plan_violation, print_verdict, verdict, Violation};
 use crate::CliError;
 
 /// Arguments of `slosh plan`.
@@ -155,7 +155,7 @@ fn run_phases(a: &Args, s: &Scenario) -> Result<(), CliError> {
     if let Some(out) = &a.out {
         let _ = writeln!(o, "  wrote            {}", out.display());
     }
-    verdict(&broken)
+    print_verdict(&broken)
 }
 
 fn report_of<'a>(s: &'a Scenario, plan: &'a Plan, broken: Vec<Violation>) -> Report<'a> {
@@ -207,7 +207,7 @@ pub fn run(a: Args) -> Result<(), CliError> {
     if let Some(out) = &a.out {
         let _ = writeln!(o, "  wrote            {}", out.display());
     }
-    verdict(&broken)
+    print_verdict(&broken)
 }
 
 /// The summary of one plan, after its heading line.

@@ -19,7 +19,7 @@ use slosh_record::{write_log, End, Header, Record, Sample};
 use slosh_wire::actuation_flags::{MODIFIED, VETO};
 use slosh_wire::{Actuation, Command, Estimate};
 
-use crate::cmd::verdict::{verdict, Violation};
+use crate::cmd::verdict::{print_verdict, verdict, Violation};
 use crate::CliError;
 use chain::Replayed;
 use log::Log;
@@ -358,7 +358,11 @@ pub fn run(a: Args) -> Result<(), CliError> {
             println!("  wrote {}", out.display());
         }
     }
-    verdict(&violations)
+    if a.json {
+        verdict(&violations)
+    } else {
+        print_verdict(&violations)
+    }
 }
 
 /// A run with swaps has several laws: `--controller` of the first one

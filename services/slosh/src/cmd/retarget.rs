@@ -114,7 +114,7 @@ pub fn run(a: Args) -> Result<(), CliError> {
             )));
         }
         if stack.node().wait(Duration::from_millis(5)).is_err() {
-            return Err(CliError::Failed("interrupted".into()));
+            return Err(CliError::Interrupted("before an answer came".into()));
         }
     };
     let latency_ms = now_ns().saturating_sub(sent) as f64 * 1e-6;

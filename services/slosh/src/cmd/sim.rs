@@ -7,7 +7,8 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use crate::cmd::verdict::{
-    phase_violations, plan_violation, replan_violations, verdict, violations, RunEnd, Violation,
+    phase_violations, plan_violation, print_verdict, replan_violations, verdict, violations,
+    RunEnd, Violation,
 };
 use serde::Serialize;
 use slosh_control::cbf::parse_filter;
@@ -276,7 +277,7 @@ fn run_gated(
         i.final_error * 1e3,
         res.fallback_cycles
     );
-    verdict(&broken)
+    print_verdict(&broken)
 }
 
 /// Where each phase is judged: its goal, arrival and the end of its dwell
@@ -517,5 +518,5 @@ pub fn run(a: Args) -> Result<(), CliError> {
     if let Some(out) = &a.out {
         let _ = writeln!(o, "  wrote            {}", out.display());
     }
-    verdict(&broken)
+    print_verdict(&broken)
 }

@@ -149,7 +149,7 @@ pub fn run(a: Args) -> Result<(), CliError> {
             )));
         }
         if stack.node().wait(Duration::from_millis(10)).is_err() {
-            break Err(CliError::Failed("interrupted".into()));
+            break Err(CliError::Interrupted("before an answer came".into()));
         }
     };
     if let Some(p) = gains_file {

@@ -224,3 +224,37 @@ fn a_long_move_on_too_few_segments_names_planner_segments_and_a_count_that_plans
     let v = json_exiting(&o, 0);
     assert_eq!(v["feasible"], true);
 }
+
+/// A human summary ends with its verdict on stdout: PASS, or LIMITS BROKEN
+/// and the reasons the stderr line gives.
+#[test]
+fn a_human_summary_ends_with_its_verdict() {
+    let last = |o: &Output| {
+        String::from_utf8_lossy(&o.stdout)
+            .lines()
+            .last()
+            .unwrap_or_default()
+            .to_string()
+    };
+    let ok = slosh(&["sim", &scenario("sec44"), "--controller", "tsmc"]);
+    assert_eq!(ok.status.code(), Some(0));
+    assert_eq!(last(&ok), "verdict: PASS");
+    let broken = slosh(&[
+        "sim",
+        &scenario("sec44"),
+        "--controller",
+        "tsmc",
+        "--cbf",
+        "none",
+    ]);
+    assert_eq!(broken.status.code(), Some(3));
+    let err = String::from_utf8_lossy(&broken.stderr);
+    let reasons = err
+        .trim()
+        .strip_prefix("slosh: limits broken: ")
+        .expect("one reason line");
+    assert_eq!(last(&broken), format!("verdict: LIMITS BROKEN: {reasons}"));
+    let plan = slosh(&["plan", &scenario("sec43")]);
+    assert_eq!(plan.status.code(), Some(0));
+    assert_eq!(last(&plan), "verdict: PASS");
+}

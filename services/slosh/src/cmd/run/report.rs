@@ -20,7 +20,7 @@ use slosh_wire::RunName;
 use super::canary;
 use super::{Args, Mode, Outcome};
 use crate::cmd::verdict::{
-    phase_end_violations, replan_refused, verdict, violations, RunEnd, Violation,
+    phase_end_violations, replan_refused, verdict, verdict_line, violations, RunEnd, Violation,
 };
 use crate::CliError;
 use slosh_scenario::Scenario;
@@ -394,6 +394,20 @@ pub fn report(
     };
     slosh_node::report::write(out, "run.json", &result)
         .map_err(|e| CliError::Failed(e.to_string()))?;
+    // A signal is how a held run ends; any other run it cut short.
+    let cut = (o.interrupted && !a.hold).then(|| {
+        let mut text = format!(
+            "at cycle {} ({:.2} s of the {:.2} s move): the move did not finish, so the final error and indices are of the part that ran",
+            result.cycles,
+            result.cycles as f64 * o.period_ns as f64 * 1e-9,
+            result.t_f
+        );
+        if !result.violations.is_empty() {
+            let broken: Vec<&str> = result.violations.iter().map(|v| v.text.as_str()).collect();
+            text += &format!("; limits broken before: {}", broken.join("; "));
+        }
+        text
+    });
     if a.json {
         println!(
             "{}",
@@ -407,6 +421,10 @@ pub fn report(
             canary_summary.as_ref(),
             o.probe.as_ref(),
         );
+        match &cut {
+            Some(text) => println!("verdict: INTERRUPTED {text}"),
+            None => println!("{}", verdict_line(&result.violations)),
+        }
     }
     if !leftovers.is_empty() {
         return Err(CliError::Failed(format!(
@@ -416,7 +434,10 @@ pub fn report(
             leftovers.join(" ")
         )));
     }
-    verdict(&result.violations)
+    match cut {
+        Some(text) => Err(CliError::Interrupted(text)),
+        None => verdict(&result.violations),
+    }
 }
 
 fn summary_of(v: &Value) -> Summary {

@@ -325,7 +325,10 @@ pub fn supervise(l: &Launch) -> Result<Outcome, CliError> {
             .wait(Duration::from_millis(5))
             .is_err()
         {
-            return fail_early(&mut x, "interrupted during startup".into());
+            let stopped = fail_early(&mut x, String::new());
+            return stopped.and(Err(CliError::Interrupted(
+                "during start-up, before the loop ran".into(),
+            )));
         }
         if t_ready.elapsed() > Duration::from_secs(300) {
             let missing: Vec<_> = x
