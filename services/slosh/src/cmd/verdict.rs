@@ -205,7 +205,6 @@ pub fn replan_refused(goal: [f64; 2], requested_at: f64, reason: &str) -> Violat
     }
 }
 
-/// Exit 3 with the reasons on one line if any limit was broken.
 /// The line a human summary ends with (stdout): PASS or LIMITS BROKEN and
 /// the reasons; then [`verdict`].
 pub fn print_verdict(v: &[Violation]) -> Result<(), CliError> {
@@ -218,16 +217,21 @@ pub fn verdict_line(v: &[Violation]) -> String {
     if v.is_empty() {
         return "verdict: PASS".into();
     }
-    let texts: Vec<&str> = v.iter().map(|x| x.text.as_str()).collect();
-    format!("verdict: LIMITS BROKEN: {}", texts.join("; "))
+    format!("verdict: LIMITS BROKEN: {}", reasons(v))
 }
 
+/// The violations' texts on one line.
+pub fn reasons(v: &[Violation]) -> String {
+    let texts: Vec<&str> = v.iter().map(|x| x.text.as_str()).collect();
+    texts.join("; ")
+}
+
+/// Exit 3 with the reasons on one line if any limit was broken.
 pub fn verdict(v: &[Violation]) -> Result<(), CliError> {
     if v.is_empty() {
         return Ok(());
     }
-    let texts: Vec<&str> = v.iter().map(|x| x.text.as_str()).collect();
-    Err(CliError::Violated(texts.join("; ")))
+    Err(CliError::Violated(reasons(v)))
 }
 
 #[cfg(test)]

@@ -20,7 +20,8 @@ use slosh_wire::RunName;
 use super::canary;
 use super::{Args, Mode, Outcome};
 use crate::cmd::verdict::{
-    phase_end_violations, replan_refused, verdict, verdict_line, violations, RunEnd, Violation,
+    phase_end_violations, reasons, replan_refused, verdict, verdict_line, violations, RunEnd,
+    Violation,
 };
 use crate::CliError;
 use slosh_scenario::Scenario;
@@ -403,8 +404,7 @@ pub fn report(
             result.t_f
         );
         if !result.violations.is_empty() {
-            let broken: Vec<&str> = result.violations.iter().map(|v| v.text.as_str()).collect();
-            text += &format!("; limits broken before: {}", broken.join("; "));
+            text += &format!("; limits broken before: {}", reasons(&result.violations));
         }
         text
     });

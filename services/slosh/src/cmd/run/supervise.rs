@@ -325,10 +325,11 @@ pub fn supervise(l: &Launch) -> Result<Outcome, CliError> {
             .wait(Duration::from_millis(5))
             .is_err()
         {
-            let stopped = fail_early(&mut x, String::new());
-            return stopped.and(Err(CliError::Interrupted(
+            // Stops and reaps the children; its own error is not the story.
+            let _ = fail_early(&mut x, String::new());
+            return Err(CliError::Interrupted(
                 "during start-up, before the loop ran".into(),
-            )));
+            ));
         }
         if t_ready.elapsed() > Duration::from_secs(300) {
             let missing: Vec<_> = x
