@@ -359,6 +359,38 @@ fn slosh_swap_talks_to_the_running_launcher() {
     ]);
     wait_for_safety(&child);
     std::thread::sleep(Duration::from_secs(3));
+    // `slosh status` and `slosh ps` see the run as its launcher does.
+    let st = status_of(&run);
+    assert_eq!(
+        (st["active_law"].as_str(), st["active_id"].as_u64()),
+        (Some("tsmc"), Some(1)),
+        "{st}"
+    );
+    assert_eq!(st["mode"], "realtime");
+    let up: Vec<&str> = st["processes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|p| p["running"] == true)
+        .filter_map(|p| p["name"].as_str())
+        .collect();
+    for name in ["planner", "plant", "eso", "controller", "safety"] {
+        assert!(up.contains(&name), "{name} not running: {st}");
+    }
+    assert!(st["cycle"].as_u64().unwrap() > 1000, "{st}");
+    let o = std::process::Command::new(bin("slosh"))
+        .args(["ps", "--json"])
+        .output()
+        .unwrap();
+    let ps: Value = serde_json::from_slice(&o.stdout).expect("ps json");
+    assert!(
+        ps["runs"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|r| r["run"] == run.as_str()),
+        "{ps}"
+    );
     let o = std::process::Command::new(bin("slosh"))
         .args(["swap", "--run", &run, "--to", "lqr", "--json"])
         .output()
@@ -367,7 +399,28 @@ fn slosh_swap_talks_to_the_running_launcher() {
     assert!(o.status.success(), "{err}");
     let v: Value = serde_json::from_slice(&o.stdout).expect("json");
     assert_eq!(v["outcome"], "switched", "{v}");
+    // Within a few status beats the run says LQR is in charge.
+    let t0 = std::time::Instant::now();
+    let st = loop {
+        let st = status_of(&run);
+        if st["active_law"] == "lqr" || t0.elapsed() > Duration::from_secs(3) {
+            break st;
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    };
+    assert_eq!(
+        (st["active_law"].as_str(), st["active_id"].as_u64()),
+        (Some("lqr"), Some(2)),
+        "{st}"
+    );
     let o = wait_output(child, Duration::from_secs(120), "slosh run");
+    // Over: `slosh status` says so (exit 2).
+    let after = std::process::Command::new(bin("slosh"))
+        .args(["status", "--run", &run])
+        .output()
+        .unwrap();
+    assert_eq!(after.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&after.stderr).contains("is not running"));
     let r = finished(&o, &[]).expect("json");
     // Bumpless: the step at the switch is no larger than the old law's own
     // cycle-to-cycle change just before it (a shadow that read its u_{k−1}
@@ -944,4 +997,14 @@ fn policy_swap_to_and_stop_act_on_a_silent_controller() {
         "at rest: {v:?}"
     );
     assert!(f(&r["max_eta"]) <= f(&r["eta_max"]));
+}
+
+/// `slosh status --run RUN --json`, which must succeed.
+fn status_of(run: &str) -> Value {
+    let o = std::process::Command::new(bin("slosh"))
+        .args(["status", "--run", run, "--json"])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    serde_json::from_slice(&o.stdout).expect("status json")
 }

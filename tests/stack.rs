@@ -1045,3 +1045,56 @@ fn ctrl_c_mid_move_exits_130_and_the_verdict_says_interrupted() {
         }
     }
 }
+
+/// `slosh run --set`: every process reads the overridden scenario (the
+/// container ends at the new goal, not at sec43's (10, 2)), the run
+/// directory keeps it as scenario.toml and the JSON echoes the override.
+#[test]
+fn a_run_with_set_drives_the_overridden_scenario() {
+    let _serial = serial();
+    let run = run_name("set");
+    let out = scratch("set");
+    let out_s = out.display().to_string();
+    let r = slosh_run_json(
+        &[
+            &sec43(),
+            "--mode",
+            "lockstep",
+            "--set",
+            "goal={x = 0.5, y = 0.1}",
+            "--run",
+            &run,
+            "--out",
+            &out_s,
+            "--json",
+        ],
+        Duration::from_secs(120),
+    );
+    let (x, y) = (f(&r["x_final"][2]), f(&r["x_final"][3]));
+    assert!(
+        (x - 0.5).abs() < 1e-3 && (y - 0.1).abs() < 1e-3,
+        "ended at ({x}, {y})"
+    );
+    assert_eq!(r["set"], serde_json::json!(["goal={ x = 0.5, y = 0.1 }"]));
+    let kept = Scenario::load(out.join("scenario.toml")).unwrap();
+    assert_eq!((kept.goal.x, kept.goal.y), (0.5, 0.1));
+    // A later run without --set in the same directory leaves no stale copy.
+    let r = slosh_run_json(
+        &[
+            &sec43(),
+            "--mode",
+            "lockstep",
+            "--duration",
+            "0.5",
+            "--run",
+            &run,
+            "--out",
+            &out_s,
+            "--json",
+        ],
+        Duration::from_secs(120),
+    );
+    assert_eq!(r["set"], serde_json::json!([]));
+    assert!(!out.join("scenario.toml").exists());
+    let _ = std::fs::remove_dir_all(&out);
+}

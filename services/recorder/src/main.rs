@@ -224,9 +224,7 @@ fn run(args: Args) -> Result<(), ProcError> {
         scenario_text,
         controller: args.controller.clone(),
         cbf: args.cbf.clone(),
-        created_unix_ms: std::time::SystemTime::now()
-            .duration_since(std::time::UNIX_EPOCH)
-            .map_or(0, |d| d.as_millis() as u64),
+        created_unix_ms: slosh_node::clock::unix_ms(),
     };
     let log = match &args.file {
         Some(f) => Some(Writer::create(f, &header).map_err(|e| ProcError::Input(e.to_string()))?),

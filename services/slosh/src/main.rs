@@ -55,6 +55,10 @@ enum Command {
     Gains(cmd::gains::Args),
     /// The multi-process stack over iceoryx2: plant, ESO, controller, safety filter, planner.
     Run(Box<cmd::run::Args>),
+    /// The runs on this machine: mode, active controller, plan time, processes, alarms.
+    Ps(cmd::ps::PsArgs),
+    /// One running run: its scenario, controller, progress, every process.
+    Status(cmd::ps::StatusArgs),
     /// Live controller swap in a running `slosh run` (shadow warm-up, bumpless switch).
     Swap(cmd::swap::Args),
     /// Replan a running `slosh run` to a new goal (and obstacles) while the container moves.
@@ -90,6 +94,8 @@ fn main() {
         Command::Sim(a) => cmd::sim::run(a),
         Command::Gains(a) => cmd::gains::run(a),
         Command::Run(a) => cmd::run::run(*a),
+        Command::Ps(a) => cmd::ps::ps(a),
+        Command::Status(a) => cmd::ps::status(a),
         Command::Swap(a) => cmd::swap::run(a),
         Command::Retarget(a) => cmd::retarget::run(a),
         Command::Doctor(a) => cmd::doctor::run(a),

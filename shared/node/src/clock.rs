@@ -3,6 +3,14 @@
 /// CLOCK_MONOTONIC now, in ns (the clock of every sample's stamps).
 pub use slosh_wire::stamp::now_ns;
 
+/// Wall-clock now, in ms since the Unix epoch (for people and files, never
+/// for the loop's timing).
+pub fn unix_ms() -> u64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_millis() as u64)
+}
+
 /// How the plant waits for its next period.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum SleepMode {

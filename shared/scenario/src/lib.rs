@@ -5,10 +5,12 @@
 
 mod inject;
 mod law;
+mod overrides;
 mod types;
 mod validate;
 
 pub use inject::{Fault, Inject};
 pub use law::Law;
+pub use overrides::{Loaded, Override};
 pub use types::*;
 pub use validate::{load_toml, ScenarioError};

@@ -86,7 +86,7 @@ pub mod bound {
 
 /// The file's name as given and its text, or the one-line error; at most
 /// [`bound::FILE_BYTES`] are read (not /dev/zero until memory runs out).
-fn read(path: &Path) -> Result<(String, String), ScenarioError> {
+pub(crate) fn read(path: &Path) -> Result<(String, String), ScenarioError> {
     use std::io::Read;
     let file = path.display().to_string();
     let err = |reason: String| ScenarioError {

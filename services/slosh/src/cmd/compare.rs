@@ -19,6 +19,8 @@ use crate::CliError;
 pub struct Args {
     /// Scenario file (TOML); T is planner.t_f, or the time-optimal T if unset.
     pub scenario: PathBuf,
+    #[arg(long = "set", value_name = "FIELD=VALUE", help = crate::cmd::scenario_set::HELP, value_parser = crate::cmd::scenario_set::parse)]
+    pub set: Vec<slosh_scenario::Override>,
     /// Print exactly one JSON object instead of the table.
     #[arg(long)]
     pub json: bool,
@@ -135,7 +137,7 @@ pub fn run(a: Args) -> Result<(), CliError> {
             a.window
         )));
     }
-    let s = Scenario::load(&a.scenario).map_err(|e| CliError::Input(e.to_string()))?;
+    let s = crate::cmd::scenario_set::load(&a.scenario, &a.set)?.scenario;
     let c = section41(&s, a.window).map_err(|e| plan_error(&a.scenario, e))?;
     if let Some(dir) = &a.plot {
         let series: Vec<Series> = c.rows.iter().map(series_of).collect();

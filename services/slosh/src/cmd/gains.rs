@@ -11,7 +11,7 @@ use slosh_control::lqr::{care_residual, gain_sloshing_first, lqr_gain, K_43};
 use slosh_control::Eso;
 use slosh_model::linear::{a_linear, b_linear};
 use slosh_model::Params;
-use slosh_scenario::{Lmpc, Scenario, Smc, Tsmc};
+use slosh_scenario::{Lmpc, Smc, Tsmc};
 
 use crate::CliError;
 
@@ -20,6 +20,8 @@ use crate::CliError;
 pub struct Args {
     /// Scenario file (TOML).
     pub scenario: PathBuf,
+    #[arg(long = "set", value_name = "FIELD=VALUE", help = crate::cmd::scenario_set::HELP, value_parser = crate::cmd::scenario_set::parse)]
+    pub set: Vec<slosh_scenario::Override>,
     /// Print exactly one JSON object instead of the summary.
     #[arg(long)]
     pub json: bool,
@@ -74,7 +76,7 @@ fn rows(k: &SMatrix<f64, 2, 8>) -> [[f64; 8]; 2] {
 
 /// Run `slosh gains`.
 pub fn run(a: Args) -> Result<(), CliError> {
-    let s = Scenario::load(&a.scenario).map_err(|e| CliError::Input(e.to_string()))?;
+    let s = crate::cmd::scenario_set::load(&a.scenario, &a.set)?.scenario;
     let file = a.scenario.display().to_string();
     let p =
         Params::from_config(&s.model).map_err(|e| CliError::Input(format!("{file}: model.{e}")))?;

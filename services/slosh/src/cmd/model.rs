@@ -14,6 +14,8 @@ use crate::CliError;
 pub struct Args {
     /// Scenario file (TOML).
     pub scenario: PathBuf,
+    #[arg(long = "set", value_name = "FIELD=VALUE", help = crate::cmd::scenario_set::HELP, value_parser = crate::cmd::scenario_set::parse)]
+    pub set: Vec<slosh_scenario::Override>,
     /// Print exactly one JSON object instead of the table.
     #[arg(long)]
     pub json: bool,
@@ -81,7 +83,7 @@ fn num(v: f64) -> String {
 
 /// Run `slosh model`.
 pub fn run(a: Args) -> Result<(), CliError> {
-    let s = Scenario::load(&a.scenario).map_err(|e| CliError::Input(e.to_string()))?;
+    let s = crate::cmd::scenario_set::load(&a.scenario, &a.set)?.scenario;
     // `load` validated the model, so this cannot fail; map it anyway.
     let p = Params::from_config(&s.model)
         .map_err(|e| CliError::Input(format!("{}: model.{e}", a.scenario.display())))?;

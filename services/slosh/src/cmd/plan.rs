@@ -17,6 +17,8 @@ use crate::CliError;
 pub struct Args {
     /// Scenario file (TOML).
     pub scenario: PathBuf,
+    #[arg(long = "set", value_name = "FIELD=VALUE", help = crate::cmd::scenario_set::HELP, value_parser = crate::cmd::scenario_set::parse)]
+    pub set: Vec<slosh_scenario::Override>,
     /// Print exactly one JSON object instead of the summary.
     #[arg(long)]
     pub json: bool,
@@ -186,7 +188,7 @@ fn report_of<'a>(s: &'a Scenario, plan: &'a Plan, broken: Vec<Violation>) -> Rep
 
 /// Run `slosh plan`.
 pub fn run(a: Args) -> Result<(), CliError> {
-    let s = Scenario::load(&a.scenario).map_err(|e| CliError::Input(e.to_string()))?;
+    let s = crate::cmd::scenario_set::load(&a.scenario, &a.set)?.scenario;
     if !s.moves.is_empty() {
         return run_phases(&a, &s);
     }

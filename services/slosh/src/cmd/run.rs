@@ -17,6 +17,7 @@ mod args;
 pub mod canary;
 mod children;
 mod exec;
+pub mod live_status;
 mod lock;
 mod probe;
 pub mod profile;
@@ -85,7 +86,9 @@ pub fn run(mut a: Args) -> Result<(), CliError> {
         )));
     }
     let placement = parse_affinity(&a.affinity)?;
-    let scenario = Scenario::load(&a.scenario).map_err(|e| CliError::Input(e.to_string()))?;
+    let loaded = crate::cmd::scenario_set::load(&a.scenario, &a.set)?;
+    let scenario = loaded.scenario;
+    a.scenario_run = a.scenario.clone();
     // With moves the planner publishes one plan per phase, each taking
     // over at its t0; a replan would replace every plan after its switch,
     // dropping the moves still to come (live requests are refused too).
@@ -142,6 +145,19 @@ pub fn run(mut a: Args) -> Result<(), CliError> {
     }
     let flag = if a.out.is_some() { "--out " } else { "" };
     slosh_outfile::prepare_dir(&out).map_err(|e| CliError::Input(format!("{flag}{e}")))?;
+    if !a.set.is_empty() {
+        // Every process reads the scenario the overrides made, and the
+        // run directory keeps it beside the figures it explains.
+        let file = out.join("scenario.toml");
+        slosh_outfile::not_the_input(&file, &a.scenario)
+            .map_err(|e| CliError::Input(format!("--set: {e}")))?;
+        slosh_outfile::write(&file, loaded.text.as_bytes())
+            .map_err(|e| CliError::Failed(format!("{}: {e}", file.display())))?;
+        a.scenario_run = file;
+    } else if slosh_outfile::not_the_input(&out.join("scenario.toml"), &a.scenario).is_ok() {
+        // An earlier --set run's scenario would be taken for this one's.
+        let _ = std::fs::remove_file(out.join("scenario.toml"));
+    }
     if a.record.is_none() && (a.record_in_out || a.plot.is_some()) {
         a.record = Some(out.join("flight.slog"));
     }
@@ -180,7 +196,7 @@ pub fn run(mut a: Args) -> Result<(), CliError> {
         Some((rig, ec)) => Some(virtual_rig::VirtualRig::up(
             rig,
             ec,
-            &a.scenario,
+            &a.scenario_run,
             &bins,
             &out,
             &a.inject_drive,

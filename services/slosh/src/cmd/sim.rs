@@ -31,6 +31,8 @@ use crate::CliError;
 pub struct Args {
     /// Scenario file (TOML).
     pub scenario: PathBuf,
+    #[arg(long = "set", value_name = "FIELD=VALUE", help = crate::cmd::scenario_set::HELP, value_parser = crate::cmd::scenario_set::parse)]
+    pub set: Vec<slosh_scenario::Override>,
     /// Tracking law: tsmc, smc, lqr or lmpc.
     #[arg(long, value_parser = clap::builder::ValueParser::new(parse_law))]
     pub controller: Law,
@@ -105,6 +107,8 @@ struct Report<'a> {
     schema: u32,
     violations: Vec<Violation>,
     scenario: &'a str,
+    /// The `--set` overrides applied to the file, as `field=value`.
+    set: Vec<String>,
     controller: &'a str,
     cbf: Option<&'a str>,
     seed: u64,
@@ -224,6 +228,7 @@ fn run_gated(
         "schema": 1,
         "violations": broken,
         "scenario": s.name,
+        "set": crate::cmd::scenario_set::echo(&a.set),
         "controller": a.controller.name(),
         "cbf": a.cbf.map(|c| c.name()),
         "seed": seed,
@@ -257,7 +262,7 @@ fn run_gated(
     println!(
         "scenario {} ({}), controller {} with {} event(s), cbf {}, seed {}",
         s.name,
-        a.scenario.display(),
+        crate::cmd::scenario_set::shown(&a.scenario, &a.set),
         a.controller,
         events.len(),
         slosh_control::cbf::filter_name(a.cbf),
@@ -348,7 +353,8 @@ fn end_of(i: &slosh_control::IndicesSummary) -> RunEnd {
 
 /// Run `slosh sim`.
 pub fn run(a: Args) -> Result<(), CliError> {
-    let s = Scenario::load(&a.scenario).map_err(|e| CliError::Input(e.to_string()))?;
+    let loaded = crate::cmd::scenario_set::load(&a.scenario, &a.set)?;
+    let s = loaded.scenario;
     let seed = a.seed.unwrap_or(s.disturbance.seed);
     // With moves: one plan per phase, all of them in the schedule.
     let phases = if s.moves.is_empty() {
@@ -398,6 +404,7 @@ pub fn run(a: Args) -> Result<(), CliError> {
     if let Some(file) = &record {
         let run = crate::cmd::sim_log::SimRun {
             scenario_path: &a.scenario,
+            scenario_text: &loaded.text,
             name: &s.name,
             law: a.controller,
             cbf: slosh_control::cbf::filter_name(a.cbf),
@@ -426,6 +433,7 @@ pub fn run(a: Args) -> Result<(), CliError> {
         schema: 1,
         violations: broken.clone(),
         scenario: &s.name,
+        set: crate::cmd::scenario_set::echo(&a.set),
         controller: res.controller,
         cbf: a.cbf.map(|c| c.name()),
         seed,
@@ -468,7 +476,7 @@ pub fn run(a: Args) -> Result<(), CliError> {
         o,
         "scenario {} ({}), controller {}, cbf {}, seed {}",
         r.scenario,
-        a.scenario.display(),
+        crate::cmd::scenario_set::shown(&a.scenario, &a.set),
         r.controller,
         r.cbf.unwrap_or("none"),
         seed

@@ -19,6 +19,8 @@ use crate::CliError;
 pub struct SimRun<'a> {
     /// Scenario path as given.
     pub scenario_path: &'a Path,
+    /// Its effective text (after `--set`).
+    pub scenario_text: &'a str,
     /// Run name (the scenario's).
     pub name: &'a str,
     /// Law.
@@ -39,8 +41,6 @@ pub fn write(
     res: &SimResult,
 ) -> Result<(), CliError> {
     let failed = |e: slosh_record::RecordError| CliError::Failed(e.to_string());
-    let scenario_text = std::fs::read_to_string(run.scenario_path)
-        .map_err(|e| CliError::Input(format!("{}: {e}", run.scenario_path.display())))?;
     let header = Header {
         format: FORMAT_VERSION,
         slosh_version: env!("CARGO_PKG_VERSION").into(),
@@ -49,12 +49,10 @@ pub fn write(
         run: run.name.into(),
         mode: "sim".into(),
         scenario_path: run.scenario_path.display().to_string(),
-        scenario_text,
+        scenario_text: run.scenario_text.to_string(),
         controller: run.law.name().into(),
         cbf: run.cbf.into(),
-        created_unix_ms: std::time::SystemTime::now()
-            .duration_since(std::time::UNIX_EPOCH)
-            .map_or(0, |d| d.as_millis() as u64),
+        created_unix_ms: slosh_node::clock::unix_ms(),
     };
     let dt = 1.0 / run.rate_hz;
     let push = |w: &mut Writer, t: f64, sample: Sample| w.push(&Record::at_plan_time(t, sample));

@@ -9,7 +9,6 @@ use slosh_model::dynamics::Mismatch;
 use slosh_model::height::eta_bar;
 use slosh_model::integrate::{rk4_substeps, Dp54, Dp54Settings};
 use slosh_model::{Input, Params, Plant, PlantOptions, State, Q4};
-use slosh_scenario::Scenario;
 
 use crate::CliError;
 
@@ -29,6 +28,8 @@ pub struct Args {
     /// Scenario file (TOML): model, start position, (4.4) mismatch on/off.
     /// The scenario's white noise is not applied (the run is deterministic).
     pub scenario: PathBuf,
+    #[arg(long = "set", value_name = "FIELD=VALUE", help = crate::cmd::scenario_set::HELP, value_parser = crate::cmd::scenario_set::parse)]
+    pub set: Vec<slosh_scenario::Override>,
     /// Input CSV with header row and columns t,ux,uy (s, m/s^2); t strictly
     /// increasing; u is linearly interpolated between rows.
     #[arg(long)]
@@ -242,7 +243,7 @@ fn write_rows(p: &Params, prof: &Profile, xs: &[State], out: &Path) -> Result<()
 
 /// Run `slosh simulate-input`.
 pub fn run(a: Args) -> Result<(), CliError> {
-    let s = Scenario::load(&a.scenario).map_err(|e| CliError::Input(e.to_string()))?;
+    let s = crate::cmd::scenario_set::load(&a.scenario, &a.set)?.scenario;
     let p = Params::from_config(&s.model)
         .map_err(|e| CliError::Input(format!("{}: model.{e}", a.scenario.display())))?;
     let prof = read_profile(&a.input)?;

@@ -10,6 +10,7 @@ mod cli_model;
 mod cli_moves;
 mod cli_plot;
 mod cli_retarget;
+mod cli_set;
 mod cli_sim;
 mod cli_simulate_input;
 mod cli_version;

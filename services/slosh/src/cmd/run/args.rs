@@ -26,6 +26,12 @@ pub use slosh_wire::Mode;
 pub struct Args {
     /// Scenario file (TOML).
     pub scenario: PathBuf,
+    #[arg(long = "set", value_name = "FIELD=VALUE", help = crate::cmd::scenario_set::HELP, value_parser = crate::cmd::scenario_set::parse)]
+    pub set: Vec<slosh_scenario::Override>,
+    /// The scenario file the processes read: `scenario`, or with `--set`
+    /// the effective scenario written to `<out>/scenario.toml`.
+    #[arg(skip)]
+    pub scenario_run: PathBuf,
     /// realtime (paced by the plant's clock) or lockstep (as fast as possible).
     #[arg(long, default_value = "realtime", value_parser = clap::builder::ValueParser::new(str::parse::<Mode>))]
     pub mode: Mode,

@@ -76,6 +76,7 @@ impl Drop for RunLock {
     fn drop(&mut self) {
         // Unlink while still holding the lock, then the fd closes and unlocks.
         let _ = std::fs::remove_file(self.path.with_extension("requests.lock"));
+        let _ = std::fs::remove_file(self.path.with_extension("status.json"));
         let _ = std::fs::remove_file(&self.path);
         let _ = &self.file;
     }

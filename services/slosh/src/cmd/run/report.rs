@@ -85,6 +85,9 @@ pub struct RunReport {
     pub run: String,
     pub mode: &'static str,
     pub scenario: String,
+    /// The `--set` overrides, as `field=value` (the effective scenario is
+    /// `<out>/scenario.toml`).
+    pub set: Vec<String>,
     pub controller: &'static str,
     pub cbf: Option<&'static str>,
     pub processes: Vec<ProcessEnd>,
@@ -322,6 +325,7 @@ pub fn report(
         run: run.as_str().into(),
         mode: a.mode.name(),
         scenario: a.scenario.display().to_string(),
+        set: crate::cmd::scenario_set::echo(&a.set),
         controller: a.controller.name(),
         cbf: a.cbf.map(|c| c.name()),
         processes: o
@@ -522,6 +526,14 @@ fn print_human(r: &Value, hist: &Value, canary: Option<&Summary>, probe: Option<
         })
         .unwrap_or_default();
     println!("processes {}", procs.join(" "));
+    if let Some(set) = r["set"].as_array().filter(|v| !v.is_empty()) {
+        let set: Vec<&str> = set.iter().filter_map(Value::as_str).collect();
+        println!(
+            "scenario {} with --set {}",
+            r["scenario"].as_str().unwrap_or(""),
+            set.join(" --set ")
+        );
+    }
     println!(
         "cycles {}  deadline misses {} (stack {}, machine {})  vetoes {}",
         r["cycles"], r["deadline_misses"], r["misses_stack"], r["misses_machine"], r["vetoes"]

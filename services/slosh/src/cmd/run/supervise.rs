@@ -26,7 +26,7 @@ use super::args::{Args, Mode, Placement};
 use super::children::{reap, spawn, stop_all};
 use super::exec::Exec;
 use super::supervisor::{Action, Event, Origin, Policy, Supervisor};
-use super::{canary, probe, rundir, swap_gains_path, Outcome};
+use super::{canary, live_status, probe, rundir, swap_gains_path, Outcome};
 use crate::CliError;
 
 /// Share of the period the chain's core may spend computing (sum of the
@@ -96,7 +96,7 @@ impl Launch<'_> {
             "--run".into(),
             self.run.as_str().into(),
             "--scenario".into(),
-            self.a.scenario.display().to_string(),
+            self.a.scenario_run.display().to_string(),
             "--out".into(),
             self.out.display().to_string(),
         ]
@@ -428,6 +428,9 @@ pub fn supervise(l: &Launch) -> Result<Outcome, CliError> {
         })
         .map_err(|e| CliError::Failed(format!("START: {e}")))?;
 
+    // `slosh ps` and `slosh status` read what the launcher sees.
+    let started_ms = live_status::unix_ms();
+    let mut status_due = Instant::now();
     // The move's progress (cycles the plant has run) on a terminal.
     let bar = crate::cmd::progress::bar(cycles, "cycles", a.json || a.hold);
     // Supervise: sleep on the Status and request listeners until the plant
@@ -525,6 +528,12 @@ pub fn supervise(l: &Launch) -> Result<Outcome, CliError> {
             }
         }
         x.step(Event::Tick);
+        if status_due.elapsed() >= Duration::ZERO {
+            if let Err(e) = live_status::write(l.run, &run_status(&x, cycles, started_ms)) {
+                tracing::debug!("status file: {e}");
+            }
+            status_due = Instant::now() + Duration::from_millis(live_status::EVERY_MS);
+        }
         if plant_done {
             break;
         }
@@ -623,4 +632,41 @@ pub fn supervise(l: &Launch) -> Result<Outcome, CliError> {
         period_ns,
         interrupted,
     })
+}
+
+/// The run as `slosh ps` and `slosh status` show it.
+fn run_status(x: &Exec, cycles: u64, started_ms: u64) -> live_status::RunStatus {
+    let a = x.l.a;
+    let active = x.sup.active();
+    let law = |id: u32| x.sup.laws().get(&id).map_or("fallback", |l| l.name());
+    live_status::RunStatus {
+        schema: 1,
+        run: x.l.run.as_str().into(),
+        launcher_pid: std::process::id(),
+        mode: a.mode.name().into(),
+        scenario: a.scenario.display().to_string(),
+        set: crate::cmd::scenario_set::echo(&a.set),
+        active_id: active,
+        active_law: law(active).into(),
+        swapping_to: x.sup.swapping(),
+        cycle: x.last_cycle,
+        cycles,
+        hold: a.hold,
+        rate_hz: x.l.scenario.loop_.rate_hz,
+        processes: x
+            .children
+            .iter()
+            .map(|c| live_status::ProcessState {
+                name: c.name.into(),
+                id: c.id,
+                pid: c.pid(),
+                running: c.exited.is_none(),
+                retired: c.name == "controller" && x.sup.was_retired(c.id),
+            })
+            .collect(),
+        alarms: x.alarms.len(),
+        last_alarm: x.alarms.last().map(|r| r.text.clone()),
+        started_unix_ms: started_ms,
+        updated_unix_ms: live_status::unix_ms(),
+    }
 }

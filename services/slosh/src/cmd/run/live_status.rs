@@ -1,0 +1,87 @@
+//! What a running launcher says about its run, for `slosh ps` and
+//! `slosh status`: a small JSON file in the runtime directory, rewritten
+//! a few times a second (write, then rename: a reader never sees half of
+//! it) and removed with the run's lock.
+
+use std::io::Write;
+use std::path::PathBuf;
+
+use serde::{Deserialize, Serialize};
+pub use slosh_node::clock::unix_ms;
+use slosh_wire::RunName;
+
+use super::rundir::{open_private, read_private, runtime_dir};
+use crate::CliError;
+
+/// How often the launcher rewrites the file (ms).
+pub const EVERY_MS: u64 = 250;
+
+/// One process of the run.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct ProcessState {
+    /// plant, eso, controller, safety, planner.
+    pub name: String,
+    /// Controller id (controllers), else 0.
+    pub id: u32,
+    pub pid: u32,
+    /// Still running (a lost controller or observer is `false` until reaped
+    /// and replaced).
+    pub running: bool,
+    /// A controller stopped after a swap away from it (its exit is no fault).
+    pub retired: bool,
+}
+
+/// The run as its launcher sees it now.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct RunStatus {
+    pub schema: u32,
+    pub run: String,
+    pub launcher_pid: u32,
+    /// realtime or lockstep.
+    pub mode: String,
+    /// The scenario file, and the `--set` overrides applied to it.
+    pub scenario: String,
+    pub set: Vec<String>,
+    /// Controller id and law whose commands the safety filter applies.
+    pub active_id: u32,
+    pub active_law: String,
+    /// A swap in progress: the id warming up in shadow.
+    pub swapping_to: Option<u32>,
+    /// Newest cycle a process reported, and the cycles the move plus
+    /// settle take (`--hold`: runs until stopped).
+    pub cycle: u64,
+    pub cycles: u64,
+    pub hold: bool,
+    /// The loop rate (Hz): cycles to plan time.
+    pub rate_hz: f64,
+    pub processes: Vec<ProcessState>,
+    /// Alarms raised so far (the safety filter's and the launcher's), the
+    /// newest one's text. Peak sloshing and final error are judged when
+    /// the run ends.
+    pub alarms: usize,
+    pub last_alarm: Option<String>,
+    pub started_unix_ms: u64,
+    pub updated_unix_ms: u64,
+}
+
+/// `<runtime dir>/<run>.status.json`.
+pub fn path(run: &RunName) -> Result<PathBuf, CliError> {
+    Ok(runtime_dir()?.join(format!("{}.status.json", run.as_str())))
+}
+
+/// Replace the file with `s` (the launcher; a failure is not the run's).
+pub fn write(run: &RunName, s: &RunStatus) -> Result<(), CliError> {
+    let dst = path(run)?;
+    let tmp = dst.with_extension("json.tmp");
+    let _ = std::fs::remove_file(&tmp);
+    let mut f = open_private(&tmp, true)?;
+    let text = serde_json::to_vec(s).map_err(|e| CliError::Failed(e.to_string()))?;
+    f.write_all(&text)
+        .map_err(|e| CliError::Failed(format!("{}: {e}", tmp.display())))?;
+    std::fs::rename(&tmp, &dst).map_err(|e| CliError::Failed(format!("{}: {e}", dst.display())))
+}
+
+/// The run's status, if its launcher wrote one.
+pub fn read(run: &RunName) -> Option<RunStatus> {
+    serde_json::from_str(&read_private(&path(run).ok()?)?).ok()
+}
