@@ -335,13 +335,15 @@ fn slosh_swap_talks_to_the_running_launcher() {
     let run = run_name("cli");
     let out = scratch("cli");
     let out_s = out.display().to_string();
-    // Not running yet: a clear refusal.
+    // Not running within --timeout: a clear refusal.
+    let t0 = std::time::Instant::now();
     let o = std::process::Command::new(bin("slosh"))
-        .args(["swap", "--run", &run, "--to", "lqr"])
+        .args(["swap", "--run", &run, "--to", "lqr", "--timeout", "0.5"])
         .output()
         .unwrap();
     assert_eq!(o.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&o.stderr).contains("not running"));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("not running (waited 0.5 s"));
+    assert!(t0.elapsed() >= Duration::from_millis(500), "did not wait");
     let child = spawn_slosh_run(&[
         &sec43(),
         "--cbf",
@@ -1007,4 +1009,52 @@ fn status_of(run: &str) -> Value {
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     serde_json::from_slice(&o.stdout).expect("status json")
+}
+
+/// A swap sent the moment the run is launched waits for the run to take
+/// requests (issue 28.4: it was exit 2 "not running", and a request sent
+/// during start-up was lost), switches, and the move still arrives.
+#[test]
+fn a_swap_sent_with_the_launch_waits_for_the_run_and_the_move_arrives() {
+    let _serial = serial();
+    let run = run_name("early");
+    let out = scratch("early");
+    let child = spawn_slosh_run(&[
+        &sec43(),
+        "--set",
+        "goal={x = 0.5, y = 0.1}",
+        "--run",
+        &run,
+        "--out",
+        &out.display().to_string(),
+        "--no-probe",
+        "--json",
+    ]);
+    let o = std::process::Command::new(bin("slosh"))
+        .args([
+            "swap",
+            "--run",
+            &run,
+            "--to",
+            "lqr",
+            "--json",
+            "--timeout",
+            "20",
+        ])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: Value = serde_json::from_slice(&o.stdout).expect("json");
+    assert_eq!(v["outcome"], "switched", "{v}");
+    let o = wait_output(child, Duration::from_secs(120), "slosh run");
+    let r = finished(&o, &[]).expect("json");
+    let swaps = r["swaps"].as_array().unwrap();
+    assert_eq!(swaps.len(), 1, "{swaps:?}");
+    assert_eq!(swaps[0]["cycle"], v["cycle"]);
+    let (x, y) = (f(&r["x_final"][2]), f(&r["x_final"][3]));
+    assert!(
+        (x - 0.5).hypot(y - 0.1) <= 0.002,
+        "ended at ({x}, {y}) under LQR"
+    );
+    let _ = std::fs::remove_dir_all(&out);
 }

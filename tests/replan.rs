@@ -3,7 +3,7 @@
 //! while the realtime loop runs). Judged on where the container ends.
 
 use std::process::{Command, Output};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use serde_json::Value;
 use slosh_control::{sim, CbfForm, Law};
@@ -87,22 +87,14 @@ fn a_scheduled_retarget_in_lockstep_equals_the_in_process_loop() {
     }
 }
 
+/// `slosh retarget --run RUN --json ARGS` (it waits for a run that is
+/// still starting).
 fn retarget(run: &str, args: &[&str]) -> Output {
-    // The run may still be starting (its lock not yet taken): exit 2.
-    let t0 = Instant::now();
-    loop {
-        let o = Command::new(bin("slosh"))
-            .args(["retarget", "--run", run, "--json"])
-            .args(args)
-            .output()
-            .unwrap();
-        let not_yet = o.status.code() == Some(2)
-            && String::from_utf8_lossy(&o.stderr).contains("is not running");
-        if !not_yet || t0.elapsed() > Duration::from_secs(60) {
-            return o;
-        }
-        std::thread::sleep(Duration::from_millis(100));
-    }
+    Command::new(bin("slosh"))
+        .args(["retarget", "--run", run, "--json"])
+        .args(args)
+        .output()
+        .unwrap()
 }
 
 #[test]

@@ -579,20 +579,11 @@ fn realtime_sec42_lqr_ends_each_phase_within_2_mm_under_eta_max() {
         &out.display().to_string(),
         "--json",
     ]);
-    // The run may still be starting (its lock not yet taken): exit 2.
-    let t0 = std::time::Instant::now();
-    let asked = loop {
-        let o = Command::new(bin("slosh"))
-            .args(["retarget", "--run", &run, "--goal", "0.4,0", "--json"])
-            .output()
-            .unwrap();
-        let not_yet = o.status.code() == Some(2)
-            && String::from_utf8_lossy(&o.stderr).contains("is not running");
-        if !not_yet || t0.elapsed() > Duration::from_secs(60) {
-            break o;
-        }
-        std::thread::sleep(Duration::from_millis(100));
-    };
+    // Sent at the launch: the tool waits for the run to take requests.
+    let asked = Command::new(bin("slosh"))
+        .args(["retarget", "--run", &run, "--goal", "0.4,0", "--json"])
+        .output()
+        .unwrap();
     assert_eq!(asked.status.code(), Some(3), "{asked:?}");
     let v: Value = serde_json::from_slice(&asked.stdout).unwrap();
     assert_eq!(v["accepted"], false);

@@ -15,7 +15,7 @@ use slosh_plan::replan::{parse_obstacle, parse_point};
 use slosh_scenario::Obstacle;
 use slosh_wire::{replan_kind, ReplanMsg, RunName, Stack, MAX_REPLAN_OBSTACLES};
 
-use super::run::{RequestTurn, RunLock};
+use super::run::{live_status, RequestTurn, RunLock};
 use super::seconds;
 use crate::CliError;
 
@@ -57,17 +57,14 @@ pub fn run(a: Args) -> Result<(), CliError> {
             a.obstacles.len()
         )));
     }
-    // No launcher holds the lock: none runs this name.
-    if !RunLock::is_held(&run) {
-        return Err(CliError::Input(format!(
-            "run '{}' is not running (start it with slosh run --run {})",
-            run.as_str(),
-            run.as_str()
-        )));
-    }
-    // One request at a time per run; waiting counts against --timeout.
+    // Waiting for the run to start, and for our turn (one request at a
+    // time per run), counts against --timeout.
     let t0 = Instant::now();
-    let _turn = RequestTurn::wait(&run, Duration::from_secs_f64(a.timeout))?;
+    live_status::wait_running(&run, Duration::from_secs_f64(a.timeout))?;
+    let _turn = RequestTurn::wait(
+        &run,
+        Duration::from_secs_f64(a.timeout).saturating_sub(t0.elapsed()),
+    )?;
     let wire = |e: slosh_wire::WireError| CliError::Failed(e.to_string());
     let stack = Stack::join(&run, &format!("retarget-{}", std::process::id())).map_err(wire)?;
     let answers = stack.subscriber::<ReplanMsg>().map_err(wire)?;

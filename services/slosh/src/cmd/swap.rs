@@ -16,7 +16,7 @@ use slosh_control::Law;
 use slosh_node::clock::now_ns;
 use slosh_wire::{control_kind, status_state, Control, ProcessKind, RunName, Stack, Status};
 
-use super::run::{check_gains, rundir, swap_gains_path, RequestTurn, RunLock};
+use super::run::{check_gains, live_status, rundir, swap_gains_path, RequestTurn, RunLock};
 use super::seconds;
 use crate::CliError;
 
@@ -47,17 +47,14 @@ pub fn run(a: Args) -> Result<(), CliError> {
     if let Some(g) = &a.gains {
         check_swap_gains(g)?;
     }
-    // No launcher holds the lock: none runs this name.
-    if !RunLock::is_held(&run) {
-        return Err(CliError::Input(format!(
-            "run '{}' is not running (start it with slosh run --run {})",
-            run.as_str(),
-            run.as_str()
-        )));
-    }
-    // One request at a time per run; waiting counts against --timeout.
+    // Waiting for the run to start, and for our turn (one request at a
+    // time per run), counts against --timeout.
     let t0 = Instant::now();
-    let _turn = RequestTurn::wait(&run, Duration::from_secs_f64(a.timeout))?;
+    live_status::wait_running(&run, Duration::from_secs_f64(a.timeout))?;
+    let _turn = RequestTurn::wait(
+        &run,
+        Duration::from_secs_f64(a.timeout).saturating_sub(t0.elapsed()),
+    )?;
     let wire = |e: slosh_wire::WireError| CliError::Failed(e.to_string());
     let stack = Stack::join(&run, &format!("swap-{}", std::process::id())).map_err(wire)?;
     let status = stack.subscriber::<Status>().map_err(wire)?;

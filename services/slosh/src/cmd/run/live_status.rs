@@ -5,12 +5,14 @@
 
 use std::io::Write;
 use std::path::PathBuf;
+use std::time::{Duration, Instant};
 
 use serde::{Deserialize, Serialize};
 pub use slosh_node::clock::unix_ms;
 use slosh_wire::RunName;
 
 use super::rundir::{open_private, read_private, runtime_dir};
+use super::RunLock;
 use crate::CliError;
 
 /// How often the launcher rewrites the file (ms).
@@ -84,4 +86,35 @@ pub fn write(run: &RunName, s: &RunStatus) -> Result<(), CliError> {
 /// The run's status, if its launcher wrote one.
 pub fn read(run: &RunName) -> Option<RunStatus> {
     serde_json::from_str(&read_private(&path(run).ok()?)?).ok()
+}
+
+/// Wait until run `run` takes requests (its launcher holds the lock and
+/// supervises: it has written its status), at most `timeout`. A tool
+/// started together with its run (`slosh run ... & slosh swap ...`) thus
+/// waits for it instead of being told it is not running.
+pub fn wait_running(run: &RunName, timeout: Duration) -> Result<(), CliError> {
+    let t0 = Instant::now();
+    loop {
+        let held = RunLock::is_held(run);
+        if held && read(run).is_some() {
+            return Ok(());
+        }
+        if t0.elapsed() >= timeout {
+            return Err(if held {
+                CliError::Failed(format!(
+                    "run '{}' is still starting after {:.1} s (--timeout)",
+                    run.as_str(),
+                    timeout.as_secs_f64()
+                ))
+            } else {
+                CliError::Input(format!(
+                    "run '{}' is not running (waited {:.1} s; start it with slosh run --run {})",
+                    run.as_str(),
+                    timeout.as_secs_f64(),
+                    run.as_str()
+                ))
+            });
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
 }

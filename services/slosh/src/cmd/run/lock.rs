@@ -45,6 +45,9 @@ impl RunLock {
                 _ => false,
             };
             if same {
+                // A launcher killed outright leaves its status behind: the
+                // tools must not take it for this run's.
+                let _ = std::fs::remove_file(path.with_extension("status.json"));
                 return Ok(Self { file, path });
             }
         }
