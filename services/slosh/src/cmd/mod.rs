@@ -20,4 +20,5 @@ pub mod sim;
 pub mod sim_log;
 pub mod simulate_input;
 pub mod swap;
+pub mod values;
 pub mod verdict;

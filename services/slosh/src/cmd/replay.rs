@@ -31,7 +31,7 @@ pub struct Args {
     pub log: PathBuf,
     /// Replay with this law for the controller in charge (default: the
     /// recorded laws, every controller of the run).
-    #[arg(long)]
+    #[arg(long, value_parser = crate::cmd::values::law())]
     pub controller: Option<Law>,
     /// Replay the safety filter with this CBF form: closed-form, qp or none
     /// (default: the recorded one).

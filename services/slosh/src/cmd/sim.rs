@@ -11,7 +11,6 @@ use crate::cmd::verdict::{
     RunEnd, Violation,
 };
 use serde::Serialize;
-use slosh_control::cbf::parse_filter;
 use slosh_control::gated::{self, LoopEvent};
 use slosh_control::sim::{self, PhaseEnd, PhaseError, SimResult};
 use slosh_control::{AxisIndices, CbfForm, Law};
@@ -34,11 +33,11 @@ pub struct Args {
     #[arg(long = "set", value_name = "FIELD=VALUE", help = crate::cmd::scenario_set::HELP, value_parser = crate::cmd::scenario_set::parse)]
     pub set: Vec<slosh_scenario::Override>,
     /// Tracking law: tsmc, smc, lqr or lmpc.
-    #[arg(long, value_parser = clap::builder::ValueParser::new(parse_law))]
+    #[arg(long, value_parser = crate::cmd::values::law())]
     pub controller: Law,
     /// CBF safety filter: closed-form (3.68)-(3.70), qp (3.67) or none.
     // `std::option::Option`: clap's value is the Option (none = no filter).
-    #[arg(long, default_value = "closed-form", value_parser = clap::builder::ValueParser::new(parse_filter))]
+    #[arg(long, default_value = "closed-form", value_parser = crate::cmd::values::filter())]
     pub cbf: std::option::Option<CbfForm>,
     /// Disturbance seed (default: the scenario's disturbance.seed).
     #[arg(long)]
@@ -88,10 +87,6 @@ pub fn schedule_of(
         let _ = schedule.offer(p.trajectory, 0.0);
     }
     (schedule, outcomes)
-}
-
-fn parse_law(s: &str) -> Result<Law, String> {
-    s.parse()
 }
 
 #[derive(Serialize)]

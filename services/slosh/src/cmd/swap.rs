@@ -27,7 +27,7 @@ pub struct Args {
     #[arg(long)]
     pub run: String,
     /// Law to swap to: tsmc, smc, lqr or lmpc.
-    #[arg(long, value_parser = clap::builder::ValueParser::new(|s: &str| s.parse::<Law>()))]
+    #[arg(long, value_parser = crate::cmd::values::law())]
     pub to: Law,
     /// Gains TOML for the new controller ([tsmc], [smc], ... tables).
     #[arg(long)]

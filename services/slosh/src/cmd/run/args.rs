@@ -3,7 +3,6 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use slosh_control::cbf::parse_filter;
 use slosh_control::{CbfForm, Law};
 use slosh_node::clock::cpus;
 
@@ -33,14 +32,14 @@ pub struct Args {
     #[arg(skip)]
     pub scenario_run: PathBuf,
     /// realtime (paced by the plant's clock) or lockstep (as fast as possible).
-    #[arg(long, default_value = "realtime", value_parser = clap::builder::ValueParser::new(str::parse::<Mode>))]
+    #[arg(long, default_value = "realtime", value_parser = crate::cmd::values::mode())]
     pub mode: Mode,
     /// Tracking law: tsmc, smc, lqr or lmpc.
-    #[arg(long, default_value = "tsmc", value_parser = clap::builder::ValueParser::new(parse_law))]
+    #[arg(long, default_value = "tsmc", value_parser = crate::cmd::values::law())]
     pub controller: Law,
     /// CBF safety filter: closed-form (3.68)-(3.70), qp (3.67) or none.
     // `std::option::Option`: clap's value is the Option (none = no filter).
-    #[arg(long, default_value = "closed-form", value_parser = clap::builder::ValueParser::new(parse_filter))]
+    #[arg(long, default_value = "closed-form", value_parser = crate::cmd::values::filter())]
     pub cbf: std::option::Option<CbfForm>,
     /// Run a plan that breaks a limit (default: the planner refuses it and
     /// the run exits 3 before the loop starts).
@@ -161,10 +160,6 @@ pub fn parse_swap(s: &str) -> Result<(Law, f64), String> {
         return Err(format!("time '{at}' of '{s}' must be >= 0"));
     }
     Ok((law, t))
-}
-
-fn parse_law(s: &str) -> Result<Law, String> {
-    s.parse()
 }
 
 /// Where each process goes.
