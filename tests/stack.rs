@@ -1053,6 +1053,8 @@ fn a_run_with_set_drives_the_overridden_scenario() {
             "lockstep",
             "--set",
             "goal={x = 0.5, y = 0.1}",
+            "--set",
+            "controller.law=lqr",
             "--run",
             &run,
             "--out",
@@ -1061,12 +1063,17 @@ fn a_run_with_set_drives_the_overridden_scenario() {
         ],
         Duration::from_secs(120),
     );
+    // Without --controller the run takes the scenario's law.
+    assert_eq!(r["controller"], "lqr");
     let (x, y) = (f(&r["x_final"][2]), f(&r["x_final"][3]));
     assert!(
         (x - 0.5).abs() < 1e-3 && (y - 0.1).abs() < 1e-3,
         "ended at ({x}, {y})"
     );
-    assert_eq!(r["set"], serde_json::json!(["goal={ x = 0.5, y = 0.1 }"]));
+    assert_eq!(
+        r["set"],
+        serde_json::json!(["goal={ x = 0.5, y = 0.1 }", "controller.law=\"lqr\""])
+    );
     let kept = Scenario::load(out.join("scenario.toml")).unwrap();
     assert_eq!((kept.goal.x, kept.goal.y), (0.5, 0.1));
     // A later run without --set in the same directory leaves no stale copy.
@@ -1086,6 +1093,7 @@ fn a_run_with_set_drives_the_overridden_scenario() {
         Duration::from_secs(120),
     );
     assert_eq!(r["set"], serde_json::json!([]));
+    assert_eq!(r["controller"], "tsmc");
     assert!(!out.join("scenario.toml").exists());
     let _ = std::fs::remove_dir_all(&out);
 }

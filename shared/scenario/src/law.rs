@@ -5,10 +5,13 @@ use std::fmt;
 use std::str::FromStr;
 
 /// The four tracking laws; the discriminant is the code carried on the wire.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Default)]
 #[repr(u32)]
 pub enum Law {
-    /// Terminal sliding mode control (3.32)-(3.36).
+    /// Terminal sliding mode control (3.32)-(3.36): the thesis' law of
+    /// choice, the default when neither the scenario (`controller.law`)
+    /// nor `--controller` names one.
+    #[default]
     Tsmc = 1,
     /// Sliding mode control (3.20)-(3.23).
     Smc = 2,
@@ -56,6 +59,19 @@ impl FromStr for Law {
             .into_iter()
             .find(|l| l.name() == s.to_ascii_lowercase())
             .ok_or_else(|| format!("unknown controller '{s}', expected tsmc, smc, lqr or lmpc"))
+    }
+}
+
+impl serde::Serialize for Law {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(self.name())
+    }
+}
+
+impl<'de> serde::Deserialize<'de> for Law {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let name = String::deserialize(d)?;
+        name.parse().map_err(serde::de::Error::custom)
     }
 }
 

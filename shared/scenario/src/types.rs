@@ -418,6 +418,9 @@ impl Default for Eso {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields, default)]
 pub struct Controllers {
+    /// The law `slosh run` and `slosh sim` use without `--controller`
+    /// (tsmc, smc, lqr or lmpc; default tsmc).
+    pub law: crate::Law,
     /// Terminal sliding mode control (3.32)-(3.36).
     pub tsmc: Tsmc,
     /// Sliding mode control (3.20)-(3.23).

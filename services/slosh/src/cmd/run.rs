@@ -89,6 +89,7 @@ pub fn run(mut a: Args) -> Result<(), CliError> {
     let loaded = crate::cmd::scenario_set::load(&a.scenario, &a.set)?;
     let scenario = loaded.scenario;
     a.scenario_run = a.scenario.clone();
+    a.controller = a.controller_arg.unwrap_or(scenario.controller.law);
     // With moves the planner publishes one plan per phase, each taking
     // over at its t0; a replan would replace every plan after its switch,
     // dropping the moves still to come (live requests are refused too).

@@ -32,8 +32,12 @@ pub struct Args {
     pub scenario: PathBuf,
     #[arg(long = "set", value_name = "FIELD=VALUE", help = crate::cmd::scenario_set::HELP, value_parser = crate::cmd::scenario_set::parse)]
     pub set: Vec<slosh_scenario::Override>,
-    /// Tracking law: tsmc, smc, lqr or lmpc.
-    #[arg(long, value_parser = crate::cmd::values::law())]
+    /// Tracking law: tsmc, smc, lqr or lmpc (default: the scenario's
+    /// controller.law, tsmc unless it says).
+    #[arg(long = "controller", value_parser = crate::cmd::values::law())]
+    pub controller_arg: Option<Law>,
+    /// The law in use: `--controller`, else the scenario's.
+    #[arg(skip)]
     pub controller: Law,
     /// CBF safety filter: closed-form (3.68)-(3.70), qp (3.67) or none.
     // `std::option::Option`: clap's value is the Option (none = no filter).
@@ -347,9 +351,10 @@ fn end_of(i: &slosh_control::IndicesSummary) -> RunEnd {
 }
 
 /// Run `slosh sim`.
-pub fn run(a: Args) -> Result<(), CliError> {
+pub fn run(mut a: Args) -> Result<(), CliError> {
     let loaded = crate::cmd::scenario_set::load(&a.scenario, &a.set)?;
     let s = loaded.scenario;
+    a.controller = a.controller_arg.unwrap_or(s.controller.law);
     let seed = a.seed.unwrap_or(s.disturbance.seed);
     // With moves: one plan per phase, all of them in the schedule.
     let phases = if s.moves.is_empty() {

@@ -21,24 +21,30 @@ fn slosh(args: &[&str]) -> std::process::Output {
         .expect("run slosh")
 }
 
-#[test]
-fn sim_with_a_new_goal_ends_there_and_echoes_the_override() {
-    let o = slosh(&[
+/// `slosh sim sec43 --json --set goal=(0.5, 0.1) ARGS`, which must pass.
+fn sim_json(args: &[&str]) -> Value {
+    let file = sec43();
+    let mut all = vec![
         "sim",
-        &sec43(),
-        "--controller",
-        "tsmc",
+        file.as_str(),
+        "--json",
         "--set",
         "goal={x = 0.5, y = 0.1}",
-        "--json",
-    ]);
+    ];
+    all.extend(args);
+    let o = slosh(&all);
     assert_eq!(
         o.status.code(),
         Some(0),
         "{}",
         String::from_utf8_lossy(&o.stderr)
     );
-    let v: Value = serde_json::from_slice(&o.stdout).expect("one JSON object");
+    serde_json::from_slice(&o.stdout).expect("one JSON object")
+}
+
+#[test]
+fn sim_with_a_new_goal_ends_there_and_echoes_the_override() {
+    let v = sim_json(&["--controller", "tsmc"]);
     // sec43's own goal is (10, 2): the container ends at the override's.
     let (x, y) = (
         v["x_final"][2].as_f64().unwrap(),
@@ -85,4 +91,23 @@ fn a_bad_override_is_one_line_naming_it_and_exit_2() {
             assert_eq!(String::from_utf8_lossy(&o.stderr), line, "{cmd} --set {set}");
         }
     }
+}
+
+#[test]
+fn sim_uses_the_scenario_law_unless_told_otherwise() {
+    let law = |args: &[&str]| sim_json(args)["controller"].as_str().unwrap().to_string();
+    // Like `slosh run`: TSMC when nothing says, the scenario's law when it
+    // names one, --controller over both.
+    assert_eq!(law(&[]), "tsmc");
+    assert_eq!(law(&["--set", "controller.law=lqr"]), "lqr");
+    assert_eq!(
+        law(&["--set", "controller.law=lqr", "--controller", "smc"]),
+        "smc"
+    );
+    let o = slosh(&["sim", &sec43(), "--set", "controller.law=pid"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert_eq!(
+        String::from_utf8_lossy(&o.stderr),
+        "slosh: --set controller.law=\"pid\": controller.law: unknown controller 'pid', expected tsmc, smc, lqr or lmpc\n"
+    );
 }

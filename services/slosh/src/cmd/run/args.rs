@@ -34,8 +34,12 @@ pub struct Args {
     /// realtime (paced by the plant's clock) or lockstep (as fast as possible).
     #[arg(long, default_value = "realtime", value_parser = crate::cmd::values::mode())]
     pub mode: Mode,
-    /// Tracking law: tsmc, smc, lqr or lmpc.
-    #[arg(long, default_value = "tsmc", value_parser = crate::cmd::values::law())]
+    /// Tracking law: tsmc, smc, lqr or lmpc (default: the scenario's
+    /// controller.law, tsmc unless it says).
+    #[arg(long = "controller", value_parser = crate::cmd::values::law())]
+    pub controller_arg: Option<Law>,
+    /// The law in use: `--controller`, else the scenario's.
+    #[arg(skip)]
     pub controller: Law,
     /// CBF safety filter: closed-form (3.68)-(3.70), qp (3.67) or none.
     // `std::option::Option`: clap's value is the Option (none = no filter).
