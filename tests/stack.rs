@@ -1035,6 +1035,25 @@ fn ctrl_c_mid_move_exits_130_and_the_verdict_says_interrupted() {
             );
         }
     }
+    // The moment its first child exists (the launcher is still starting):
+    // exit 130 with its line and nothing of the run left. Before, iceoryx2's
+    // handler was not yet installed and SIGINT killed the launcher outright.
+    let run = run_name("int-start");
+    let out = scratch("int-start").display().to_string();
+    let child = spawn_slosh_run(&[&sec43(), "--run", &run, "--out", &out]);
+    let t0 = std::time::Instant::now();
+    while children_of(child.id()).is_empty() {
+        assert!(t0.elapsed() < Duration::from_secs(30), "no child started");
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    // SAFETY: plain kill(2) of our own child.
+    assert_eq!(unsafe { libc::kill(child.id() as i32, libc::SIGINT) }, 0);
+    let o = wait_output(child, Duration::from_secs(60), "slosh run, early Ctrl-C");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(130), "{err}");
+    let last_err = err.lines().last().unwrap_or_default();
+    assert!(last_err.starts_with("slosh: interrupted "), "{err}");
+    assert!(shm_files(&run).is_empty(), "{:?}", shm_files(&run));
 }
 
 /// `slosh run --set`: every process reads the overridden scenario (the

@@ -54,6 +54,10 @@ use crate::CliError;
 
 /// Run `slosh run`.
 pub fn run(mut a: Args) -> Result<(), CliError> {
+    // iceoryx2 installs its SIGINT/SIGTERM handler on first use; until then
+    // a Ctrl-C during start-up killed the launcher before it could stop its
+    // children. From here on it becomes exit 130 (supervise's start-up).
+    let _ = slosh_node::process::interrupted_by_termination();
     if let Some(p) = &a.profile {
         profile::Profile::load(p)?.apply(&mut a);
     }
