@@ -19,7 +19,7 @@ use crate::CliError;
 pub struct Args {
     /// Scenario file (TOML); T is planner.t_f, or the time-optimal T if unset.
     pub scenario: PathBuf,
-    #[arg(long = "set", value_name = "FIELD=VALUE", help = crate::cmd::scenario_set::HELP, value_parser = crate::cmd::scenario_set::parse)]
+    #[arg(long = "set", value_name = "FIELD=VALUE", help = crate::cmd::scenario_set::HELP, value_parser = slosh_scenario::Override::parse)]
     pub set: Vec<slosh_scenario::Override>,
     /// Print exactly one JSON object instead of the table.
     #[arg(long)]

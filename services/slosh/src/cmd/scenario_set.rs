@@ -11,11 +11,6 @@ use crate::CliError;
 pub const HELP: &str = "Override one scenario field, validated like the file \
 (repeatable): --set limits.eta_max=0.02 --set goal='{x = 0.4, y = 0.2}'";
 
-/// clap's parser of one `--set` value.
-pub fn parse(s: &str) -> Result<Override, String> {
-    Override::parse(s)
-}
-
 /// The scenario at `path` with `sets` applied, or the one-line error.
 pub fn load(path: &Path, sets: &[Override]) -> Result<Loaded, CliError> {
     Scenario::load_with(path, sets).map_err(|e| CliError::Input(e.to_string()))

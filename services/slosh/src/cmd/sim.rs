@@ -30,7 +30,7 @@ use crate::CliError;
 pub struct Args {
     /// Scenario file (TOML).
     pub scenario: PathBuf,
-    #[arg(long = "set", value_name = "FIELD=VALUE", help = crate::cmd::scenario_set::HELP, value_parser = crate::cmd::scenario_set::parse)]
+    #[arg(long = "set", value_name = "FIELD=VALUE", help = crate::cmd::scenario_set::HELP, value_parser = slosh_scenario::Override::parse)]
     pub set: Vec<slosh_scenario::Override>,
     /// Tracking law: tsmc, smc, lqr or lmpc (default: the scenario's
     /// controller.law, tsmc unless it says).

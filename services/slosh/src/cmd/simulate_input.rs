@@ -28,7 +28,7 @@ pub struct Args {
     /// Scenario file (TOML): model, start position, (4.4) mismatch on/off.
     /// The scenario's white noise is not applied (the run is deterministic).
     pub scenario: PathBuf,
-    #[arg(long = "set", value_name = "FIELD=VALUE", help = crate::cmd::scenario_set::HELP, value_parser = crate::cmd::scenario_set::parse)]
+    #[arg(long = "set", value_name = "FIELD=VALUE", help = crate::cmd::scenario_set::HELP, value_parser = slosh_scenario::Override::parse)]
     pub set: Vec<slosh_scenario::Override>,
     /// Input CSV with header row and columns t,ux,uy (s, m/s^2); t strictly
     /// increasing; u is linearly interpolated between rows.

@@ -25,7 +25,7 @@ pub use slosh_wire::Mode;
 pub struct Args {
     /// Scenario file (TOML).
     pub scenario: PathBuf,
-    #[arg(long = "set", value_name = "FIELD=VALUE", help = crate::cmd::scenario_set::HELP, value_parser = crate::cmd::scenario_set::parse)]
+    #[arg(long = "set", value_name = "FIELD=VALUE", help = crate::cmd::scenario_set::HELP, value_parser = slosh_scenario::Override::parse)]
     pub set: Vec<slosh_scenario::Override>,
     /// The scenario file the processes read: `scenario`, or with `--set`
     /// the effective scenario written to `<out>/scenario.toml`.

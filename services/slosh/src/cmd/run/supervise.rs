@@ -528,7 +528,7 @@ pub fn supervise(l: &Launch) -> Result<Outcome, CliError> {
             }
         }
         x.step(Event::Tick);
-        if status_due.elapsed() >= Duration::ZERO {
+        if Instant::now() >= status_due {
             if let Err(e) = live_status::write(l.run, &run_status(&x, cycles, started_ms)) {
                 tracing::debug!("status file: {e}");
             }
