@@ -393,6 +393,54 @@ fn slosh_swap_talks_to_the_running_launcher() {
             .any(|r| r["run"] == run.as_str()),
         "{ps}"
     );
+    // A swap whose new controller dies before it switches is answered at
+    // once with the reason (it was answered only at --timeout, 20 s here).
+    let swap = std::process::Command::new(bin("slosh"))
+        .args([
+            "swap",
+            "--run",
+            &run,
+            "--to",
+            "lmpc",
+            "--json",
+            "--timeout",
+            "20",
+        ])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let t0 = std::time::Instant::now();
+    let shadow = loop {
+        let is_shadow = |p: &u32| {
+            std::fs::read(format!("/proc/{p}/cmdline"))
+                .is_ok_and(|c| c.windows(7).any(|w| w == b"--id\x002\x00"))
+        };
+        if let Some(p) = children_of(child.id()).into_iter().find(is_shadow) {
+            break p;
+        }
+        assert!(t0.elapsed() < Duration::from_secs(10), "no shadow started");
+        std::thread::sleep(Duration::from_millis(2));
+    };
+    assert_eq!(exe_name(shadow).as_deref(), Some("slosh-controller"));
+    unsafe { libc::kill(shadow as i32, libc::SIGKILL) };
+    let o = wait_output(swap, Duration::from_secs(30), "slosh swap");
+    assert!(
+        t0.elapsed() < Duration::from_secs(10),
+        "answered at its timeout"
+    );
+    assert_eq!(o.status.code(), Some(3), "{o:?}");
+    let v: Value = serde_json::from_slice(&o.stdout).expect("json");
+    let text = v["violations"][0]["text"].as_str().unwrap();
+    assert_eq!(
+        (&v["outcome"], &v["active_id"]),
+        (&"aborted".into(), &1.into()),
+        "{v}"
+    );
+    assert!(
+        text.contains("aborted: shadow controller 2 (lmpc) exited (killed)"),
+        "{text}"
+    );
     let o = std::process::Command::new(bin("slosh"))
         .args(["swap", "--run", &run, "--to", "lqr", "--json"])
         .output()
@@ -412,7 +460,7 @@ fn slosh_swap_talks_to_the_running_launcher() {
     };
     assert_eq!(
         (st["active_law"].as_str(), st["active_id"].as_u64()),
-        (Some("lqr"), Some(2)),
+        (Some("lqr"), Some(3)),
         "{st}"
     );
     let o = wait_output(child, Duration::from_secs(120), "slosh run");
@@ -1057,4 +1105,111 @@ fn a_swap_sent_with_the_launch_waits_for_the_run_and_the_move_arrives() {
         "ended at ({x}, {y}) under LQR"
     );
     let _ = std::fs::remove_dir_all(&out);
+}
+
+/// A controller that spins at SCHED_FIFO (injected from cycle 1500) starves
+/// the chain's core, so its neighbours cannot act on the launcher's death
+/// signal and it never looks at its own. With the launcher SIGKILLed, every
+/// process is still gone within seconds: the kernel kills the spinner after
+/// RUNAWAY_RT_LIMIT_US at FIFO (before: all of them lived on, over 60 s).
+#[test]
+fn a_runaway_realtime_stage_dies_with_a_killed_launcher() {
+    let _serial = serial();
+    let run = run_name("runaway");
+    let out = scratch("runaway");
+    let mut child = spawn_slosh_run(&[
+        &sec43(),
+        "--run",
+        &run,
+        "--out",
+        &out.display().to_string(),
+        "--no-probe",
+        "--inject",
+        "spin@1500",
+    ]);
+    let launcher = child.id();
+    let t0 = std::time::Instant::now();
+    // The loop's 1500th cycle is 1.5 s after START, which follows the
+    // controller's start by well under a second.
+    let controller = loop {
+        let c = children_of(launcher)
+            .into_iter()
+            .find(|p| exe_name(*p).as_deref() == Some("slosh-controller"));
+        if let Some(c) = c {
+            break c;
+        }
+        assert!(t0.elapsed() < Duration::from_secs(60), "no controller");
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    let stages = children_of(launcher);
+    // (CPU ticks, scheduling policy) of the controller, from /proc.
+    let stat = || -> Option<(u64, String)> {
+        let s = std::fs::read_to_string(format!("/proc/{controller}/stat")).ok()?;
+        let f: Vec<String> = s
+            .rsplit_once(')')?
+            .1
+            .split_whitespace()
+            .map(String::from)
+            .collect();
+        let ticks = f[11].parse::<u64>().ok()? + f[12].parse::<u64>().ok()?;
+        Some((ticks, f[38].clone()))
+    };
+    // Kill the launcher once the controller spins (its CPU time grows as
+    // fast as the clock: 10 ticks in 100 ms), before the guard fires.
+    let mut last = stat().expect("controller stat").0;
+    let policy = loop {
+        std::thread::sleep(Duration::from_millis(100));
+        let (ticks, policy) = stat().expect("the controller died before it spun");
+        if ticks >= last + 8 {
+            break policy;
+        }
+        last = ticks;
+        assert!(t0.elapsed() < Duration::from_secs(60), "never spun");
+    };
+    // SAFETY: plain kill(2) of our own child.
+    assert_eq!(unsafe { libc::kill(launcher as i32, libc::SIGKILL) }, 0);
+    let killed = std::time::Instant::now();
+    // Not wait(): without the guard the launcher itself cannot finish dying
+    // (its canary thread is starved on the chain's core).
+    let alive = |p: &u32| {
+        std::fs::read_to_string(format!("/proc/{p}/stat")).is_ok_and(|s| !s.contains(") Z "))
+    };
+    while stages.iter().any(alive) && killed.elapsed() < Duration::from_secs(20) {
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let left: Vec<(u32, Option<String>)> = stages
+        .iter()
+        .filter(|p| alive(p))
+        .map(|&p| (p, exe_name(p)))
+        .collect();
+    // Nothing may outlive the test whatever it finds.
+    for (p, _) in &left {
+        unsafe { libc::kill(*p as i32, libc::SIGKILL) };
+    }
+    let _ = child.wait();
+    assert!(
+        left.is_empty(),
+        "alive 20 s after the launcher's SIGKILL: {left:?}"
+    );
+    assert_eq!(
+        policy, "1",
+        "the controller was not at SCHED_FIFO: nothing was shown"
+    );
+    // The run's leftovers do not block the name (a new launcher clears them).
+    let r = slosh_run_json(
+        &[
+            &sec43(),
+            "--mode",
+            "lockstep",
+            "--run",
+            &run,
+            "--out",
+            &out.display().to_string(),
+            "--duration",
+            "1",
+            "--json",
+        ],
+        Duration::from_secs(120),
+    );
+    assert_eq!(r["cycles"].as_u64(), Some(1000));
 }

@@ -119,6 +119,13 @@ fn a_foxglove_client_watches_a_running_move() {
     let sub = serde_json::json!({"op": "subscribe", "subscriptions": [
         {"id": 1, "channelId": slosh_id}, {"id": 2, "channelId": input_id}]});
     ws.send(Message::text(sub.to_string())).unwrap();
+    // A client naming 300 channels that do not exist is told so; the
+    // run's log does not get a line for each (it got one per id).
+    let bogus: Vec<Value> = (0..300)
+        .map(|i| serde_json::json!({"id": 100 + i, "channelId": 900_000 + i}))
+        .collect();
+    let sub = serde_json::json!({"op": "subscribe", "subscriptions": bogus});
+    ws.send(Message::text(sub.to_string())).unwrap();
 
     // Two seconds of messages from the first one (the loop starts after
     // planning and start-up; the server is up before): η̄ under its limit,
@@ -189,6 +196,15 @@ fn a_foxglove_client_watches_a_running_move() {
     // The move completed as without a viewer.
     let o = wait_output(child, Duration::from_secs(120), "slosh run --live");
     let r = finished(&o, &[]).expect("run JSON");
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    let flood = stderr
+        .lines()
+        .filter(|l| l.contains("unknown channel"))
+        .count();
+    assert_eq!(
+        flood, 0,
+        "{flood} log lines about the client's unknown channels"
+    );
     assert!(
         r["final_error"].as_f64().unwrap() < 0.02,
         "{}",

@@ -129,16 +129,37 @@ fn a_live_retarget_mid_move_ends_at_the_new_goal_and_bad_ones_leave_the_plan() {
     assert_eq!(late.status.code(), Some(3));
     let v: Value = serde_json::from_slice(&late.stdout).unwrap();
     assert!(v["reason"].as_str().unwrap().starts_with("late"), "{v}");
-    // Taken: while the container moves.
-    let ok = retarget(&run, &["--goal", "9,4"]);
-    assert_eq!(
-        ok.status.code(),
-        Some(0),
-        "{}",
-        String::from_utf8_lossy(&ok.stderr)
-    );
-    let v: Value = serde_json::from_slice(&ok.stdout).unwrap();
+    let accept = |args: &[&str]| -> Value {
+        let o = retarget(&run, args);
+        assert_eq!(
+            o.status.code(),
+            Some(0),
+            "{args:?}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        serde_json::from_slice(&o.stdout).unwrap()
+    };
+    // Taken while the container moves: a replan pending 4 s ahead, then
+    // one switching before it, which replaces it (the run must not end
+    // at (6, 6)).
+    let far = accept(&["--goal", "6,6", "--lead", "4"]);
+    let v = accept(&["--goal", "9,4"]);
     let t_s = f(&v["t_s"]);
+    assert!(t_s < f(&far["t_s"]), "{v} switches after {far}");
+    // Once (9, 4) is in force (its switch is at most a segment after 1 s
+    // from the request): a replan pending 2 s ahead, cancelled. The run
+    // must not end at (7, 1); a second cancel finds nothing pending.
+    std::thread::sleep(Duration::from_millis(1300));
+    let dropped = accept(&["--goal", "7,1", "--lead", "2"]);
+    let cancel = accept(&["--cancel"]);
+    assert_eq!(cancel["cancel"], true);
+    assert_eq!(f(&cancel["t_s"]), f(&dropped["t_s"]), "{cancel}");
+    assert_eq!(cancel["goal"], serde_json::json!([9.0, 4.0]), "{cancel}");
+    let again = retarget(&run, &["--cancel"]);
+    assert_eq!(again.status.code(), Some(3), "{again:?}");
+    let v: Value = serde_json::from_slice(&again.stdout).unwrap();
+    assert_eq!(v["reason"], "no replan is pending", "{v}");
+
     let o = wait_output(child, Duration::from_secs(120), "slosh run");
     let r = finished(&o, &[]).expect("run JSON");
     assert!(t_s < f(&r["t_f"]) - 2.0, "switch at {t_s} s: not mid-move");
@@ -150,10 +171,19 @@ fn a_live_retarget_mid_move_ends_at_the_new_goal_and_bad_ones_leave_the_plan() {
     assert!(f(&r["max_eta"]) <= f(&r["eta_max"]));
     let replans = r["replans"].as_array().unwrap();
     let accepted: Vec<&Value> = replans.iter().filter(|p| p["accepted"] == true).collect();
-    assert_eq!((replans.len(), accepted.len()), (3, 1), "{replans:?}");
-    assert!(f(&accepted[0]["latency_ms"]) > 0.0);
+    // inside, late, (6,6), (9,4), (7,1), the cancel and the refused cancel.
+    assert_eq!((replans.len(), accepted.len()), (7, 4), "{replans:?}");
+    assert!(
+        accepted.iter().all(|p| f(&p["latency_ms"]) > 0.0),
+        "{accepted:?}"
+    );
     for p in ["plant.json", "safety.json", "controller-1.json"] {
-        assert_eq!(read(&out, p)["plans"]["replans"], 1, "{p}");
+        let plans = &read(&out, p)["plans"];
+        assert_eq!(
+            (&plans["replans"], &plans["cancels"], &plans["late"]),
+            (&3.into(), &1.into(), &0.into()),
+            "{p}"
+        );
     }
 }
 

@@ -17,7 +17,7 @@
 //! into a running stack (live swap, restart): no START to wait for.
 //! `--from-cycle K`: prepared before the run for a swap scheduled at a
 //! cycle; estimates before K are ignored (deterministic in lockstep).
-//! `--inject KIND@CYCLE[+N]` (repeatable; KIND nan, huge, stale, silent):
+//! `--inject KIND@CYCLE[+N]` (repeatable; KIND nan, huge, stale, silent, spin):
 //! from cycle CYCLE (for N cycles, default to the end) the command is NaN,
 //! 1e6 m/s², carries the previous cycle's seq, or is not sent at all.
 
@@ -60,7 +60,7 @@ struct Args {
     /// (estimates before it are ignored).
     #[arg(long)]
     from_cycle: Option<u64>,
-    /// Fault injection KIND@CYCLE[+N] (KIND: nan, huge, stale, silent); repeatable.
+    /// Fault injection KIND@CYCLE[+N] (KIND: nan, huge, stale, silent, spin); repeatable.
     #[arg(long = "inject", value_parser = clap::builder::ValueParser::new(parse_inject))]
     inject: Vec<Inject>,
     /// Controller gains TOML (the [controller] table of a scenario, e.g.
@@ -190,8 +190,12 @@ fn run(args: Args) -> Result<(), ProcError> {
                 cycles += 1;
                 last_seq = Some(e.seq);
                 heartbeat.beat(&member, cycles, e.seq, &compute);
-                if fault == Some(Fault::Silent) {
-                    return CallbackProgression::Continue;
+                match fault {
+                    Some(Fault::Silent) => return CallbackProgression::Continue,
+                    Some(Fault::Spin) => loop {
+                        std::hint::spin_loop();
+                    },
+                    _ => {}
                 }
                 let mut chain = e.chain;
                 chain.c_recv = recv;

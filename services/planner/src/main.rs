@@ -69,7 +69,14 @@ fn info_of(p: slosh_plan::Plan, solve_ms: f64) -> (Box<Trajectory>, report::Plan
 /// the limits it breaks) of every phase, by t0; one without moves.
 fn plan(s: &Scenario) -> Result<Vec<(Box<Trajectory>, report::PlanInfo)>, ProcError> {
     let t0 = Instant::now();
-    let bad = |e: slosh_plan::PlanError| ProcError::Input(format!("plan: {e}"));
+    let bad = |e: slosh_plan::PlanError| {
+        let msg = format!("plan: {e}");
+        if e.is_input() {
+            ProcError::Input(msg)
+        } else {
+            ProcError::Failed(msg)
+        }
+    };
     if s.moves.is_empty() {
         let p = slosh_plan::plan_scenario(s).map_err(bad)?;
         return Ok(vec![info_of(p, t0.elapsed().as_secs_f64() * 1e3)]);
@@ -166,10 +173,15 @@ fn run(args: Args) -> Result<(), ProcError> {
                 requests.clear_events();
                 while let Some(req) = requests.next() {
                     // A tool repeats its request until answered: once each.
-                    if req.kind != replan_kind::REQUEST || book.answered(req.request) {
+                    if book.answered(req.request) {
                         continue;
                     }
-                    let answer = match book.request(&req, &mut now, &traj_pub) {
+                    let answer = match req.kind {
+                        replan_kind::REQUEST => book.request(&req, &mut now, &traj_pub),
+                        replan_kind::CANCEL => book.cancel(&req, &mut now, &traj_pub),
+                        _ => continue,
+                    };
+                    let answer = match answer {
                         Ok(a) => a,
                         Err(e) => {
                             fail = Some(e);

@@ -23,6 +23,8 @@ const PUBLISH_GUARD_S: f64 = 0.02;
 /// by earlier replans stay).
 pub struct Replans {
     scenario: Scenario,
+    /// The scenario before the replans still pending: what a cancel restores.
+    settled: Scenario,
     schedule: Schedule<Box<Trajectory>>,
     dt: f64,
     seq: u64,
@@ -35,6 +37,7 @@ impl Replans {
     pub fn new(scenario: &Scenario, first: Box<Trajectory>) -> Self {
         Self {
             scenario: scenario.clone(),
+            settled: scenario.clone(),
             schedule: Schedule::new(first),
             dt: 1.0 / scenario.loop_.rate_hz,
             seq: 1,
@@ -90,6 +93,7 @@ impl Replans {
             }
             self.records.push(ReplanRecord {
                 request: 0,
+                cancel: false,
                 goal: o.goal,
                 obstacles_added: o.obstacles_added,
                 requested_at: o.requested_at,
@@ -140,6 +144,7 @@ impl Replans {
         });
         let mut record = ReplanRecord {
             request: req.request,
+            cancel: false,
             goal: req.goal,
             obstacles_added: req.n_obstacles as usize,
             requested_at: now + lead,
@@ -152,7 +157,6 @@ impl Replans {
             socp_solves: 0,
             latency_ms: None,
         };
-        let pending = self.schedule.last().t0 > now;
         let moves = self.scenario.moves.len();
         let verdict: Result<(f64, f64, u64), String> = match retarget {
             _ if moves > 0 => Err(format!(
@@ -163,10 +167,6 @@ impl Replans {
             Ok(_) if !req.goal.iter().all(|v| v.is_finite()) => {
                 Err("bad request: goal not finite".into())
             }
-            Ok(_) if pending => Err(format!(
-                "a replan is pending (switch at {:.3} s); ask again after it",
-                self.schedule.last().t0
-            )),
             Ok(r) => {
                 let current = self.schedule.plan_at(r.at);
                 let (plan, o) = replan_judged(
@@ -191,6 +191,9 @@ impl Replans {
                                 o.solve_ms
                             ))
                         } else {
+                            if self.schedule.last().t0 <= now {
+                                self.settled = self.scenario.clone();
+                            }
                             self.scenario =
                                 retargeted_scenario(&self.scenario, p.trajectory.start, &r);
                             let t_end = p.trajectory.duration();
@@ -201,16 +204,27 @@ impl Replans {
                 }
             }
         };
+        Ok(self.settle(req, answer, record, verdict))
+    }
+
+    /// Fill the answer and the record from the verdict (switch time, end,
+    /// first cycle of the plan published, or why not) and keep the record.
+    fn settle(
+        &mut self,
+        req: &ReplanMsg,
+        mut answer: ReplanMsg,
+        mut record: ReplanRecord,
+        verdict: Result<(f64, f64, u64), String>,
+    ) -> ReplanMsg {
         match verdict {
             Ok((t_s, t_end, k)) => {
                 answer.kind = replan_kind::ACCEPTED;
                 (answer.t_s, answer.t_end, answer.switch_cycle) = (t_s, t_end, k);
                 record.accepted = true;
-                (record.t_s, record.t_end, record.switch_cycle) = (Some(t_s), Some(t_end), Some(k));
-                let sent = req.stamp_ns;
-                let now_ns = slosh_wire::stamp::now_ns();
-                record.latency_ms =
-                    (sent > 0 && now_ns >= sent).then(|| (now_ns - sent) as f64 * 1e-6);
+                (record.t_s, record.t_end) = (Some(t_s), Some(t_end));
+                // A cancel switches nothing of its own.
+                record.switch_cycle = (!record.cancel).then_some(k);
+                record.latency_ms = since_sent(req);
             }
             Err(reason) => {
                 answer.set_reason(&reason);
@@ -218,6 +232,54 @@ impl Replans {
             }
         }
         self.records.push(record);
-        Ok(answer)
+        answer
     }
+
+    /// Answer a cancel: drop the replans whose switch is still ahead by
+    /// publishing the plan in force again (a plan replaces every later one,
+    /// see `Schedule::offer`; the stages do not count it as a replan). It
+    /// must reach every stage before the first dropped switch, as a replan
+    /// must.
+    pub fn cancel(
+        &mut self,
+        req: &ReplanMsg,
+        loop_t: &mut dyn FnMut() -> f64,
+        out: &Pub<TrajectorySample>,
+    ) -> Result<ReplanMsg, ProcError> {
+        let now = loop_t();
+        let in_force = self.schedule.plan_at(now);
+        let dropped = self.schedule.plans().find(|p| p.t0 > now).map(|p| p.t0);
+        let answer = ReplanMsg {
+            request: req.request,
+            kind: replan_kind::REFUSED,
+            goal: in_force.goal,
+            ..Default::default()
+        };
+        let record = ReplanRecord {
+            request: req.request,
+            goal: in_force.goal,
+            cancel: true,
+            ..Default::default()
+        };
+        let verdict = match dropped {
+            None => Err("no replan is pending".to_string()),
+            Some(t_s) if loop_t() + PUBLISH_GUARD_S >= t_s => Err(format!(
+                "late: the pending replan switches at {t_s:.3} s, too soon to reach every stage"
+            )),
+            Some(t_s) => {
+                let again = Box::new(*in_force);
+                let t_end = again.duration();
+                let k = self.publish(out, again, req.request)?;
+                self.scenario = self.settled.clone();
+                Ok((t_s, t_end, k))
+            }
+        };
+        Ok(self.settle(req, answer, record, verdict))
+    }
+}
+
+/// From a request being sent to now (ms), if it carries its stamp.
+fn since_sent(req: &ReplanMsg) -> Option<f64> {
+    let (sent, now) = (req.stamp_ns, slosh_wire::stamp::now_ns());
+    (sent > 0 && now >= sent).then(|| (now - sent) as f64 * 1e-6)
 }

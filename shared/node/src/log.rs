@@ -21,14 +21,32 @@ pub fn level_of(verbose: u8, quiet: bool) -> Level {
     }
 }
 
+/// Where the live view's WebSocket server logs what a client did wrong, at
+/// ERROR, one line per bad channel id (one subscribe naming 200 000 unknown
+/// channels wrote 200 000 lines). The client is told each in a status
+/// message; the log shows them only from `-v` on.
+const CLIENT_FAULTS: &str = "foxglove::websocket::connected_client";
+
 /// Start logging at `level` (and tell the processes started from here).
 pub fn init(level: Level) {
+    use tracing_subscriber::filter::{LevelFilter, Targets};
+    use tracing_subscriber::prelude::*;
     std::env::set_var(LOG_ENV, level.as_str());
+    let clients = if level >= Level::DEBUG {
+        LevelFilter::from_level(level)
+    } else {
+        LevelFilter::OFF
+    };
+    let filter = Targets::new()
+        .with_default(level)
+        .with_target(CLIENT_FAULTS, clients);
     let _ = tracing_subscriber::fmt()
         .with_writer(std::io::stderr)
         .with_max_level(level)
         .without_time()
         .with_target(false)
+        .finish()
+        .with(filter)
         .try_init();
     set_log_level_from_env_or(match level {
         Level::TRACE => LogLevel::Info,

@@ -41,6 +41,8 @@ pub struct PlanFeed {
     pub late: u64,
     /// Samples refused: malformed, or the schedule full.
     pub refused: u64,
+    /// Cancels taken: the plan in force published again.
+    pub cancels: u64,
 }
 
 impl PlanFeed {
@@ -58,6 +60,7 @@ impl PlanFeed {
             replans: 0,
             late: 0,
             refused: 0,
+            cancels: 0,
         };
         f.poll(0.0);
         // Those were published before this stage started: not late.
@@ -77,7 +80,14 @@ impl PlanFeed {
                 continue;
             }
             let t0 = s.payload().trajectory.t0;
+            // The plan in force published again cancels the later ones
+            // (`slosh retarget --cancel`): no replan, and never late.
+            let reinstated = self.schedule.plan_at(t).t0 == t0;
             match self.schedule.offer(Held(s), t) {
+                Ok(()) if reinstated => {
+                    taken += 1;
+                    self.cancels += 1;
+                }
                 Ok(()) => {
                     taken += 1;
                     self.replans += 1;

@@ -129,11 +129,36 @@ fn die_with_launcher() -> Result<(), String> {
         .map_err(|_| format!("{LAUNCHER_PID_ENV}: not a pid: '{v}'"))?;
     // SAFETY: prctl only sets this process' parent-death signal.
     unsafe { libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM) };
+    bound_realtime_runaway();
     // The launcher may have died before the prctl: then nobody reaps us.
     if std::os::unix::process::parent_id() as i32 != launcher {
         return Err("the launcher exited before this process started".into());
     }
     Ok(())
+}
+
+/// A SCHED_FIFO thread may run this long without blocking before the
+/// kernel kills the process: every stage blocks once a cycle (1 ms), so
+/// only a runaway gets near it.
+pub const RUNAWAY_RT_LIMIT_US: u64 = 1_000_000;
+
+/// A stage that spins at SCHED_FIFO starves its core's other stages, which
+/// then cannot act on the launcher's death signal or a STOP, and it never
+/// looks at its own: RLIMIT_RTTIME makes the kernel SIGKILL it, whoever is
+/// scheduled (soft = hard: no SIGXCPU and no core file first).
+fn bound_realtime_runaway() {
+    let lim = libc::rlimit {
+        rlim_cur: RUNAWAY_RT_LIMIT_US,
+        rlim_max: RUNAWAY_RT_LIMIT_US,
+    };
+    // SAFETY: setrlimit reads the struct; a failure leaves the limit unset,
+    // which is how every process ran before.
+    if unsafe { libc::setrlimit(libc::RLIMIT_RTTIME, &lim) } != 0 {
+        tracing::warn!(
+            "RLIMIT_RTTIME: {}: a runaway real-time stage will not be killed",
+            std::io::Error::last_os_error()
+        );
+    }
 }
 
 /// Make every file this process creates owner-only (umask 077). iceoryx2

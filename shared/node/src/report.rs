@@ -79,6 +79,9 @@ pub struct PlanStats {
     pub late: u64,
     /// Plan samples refused (malformed, or the schedule full).
     pub refused: u64,
+    /// Cancels taken (the plan in force published again).
+    #[serde(default)]
+    pub cancels: u64,
 }
 
 impl From<&crate::plans::PlanFeed> for PlanStats {
@@ -87,15 +90,20 @@ impl From<&crate::plans::PlanFeed> for PlanStats {
             replans: f.replans,
             late: f.late,
             refused: f.refused,
+            cancels: f.cancels,
         }
     }
 }
 
 /// One replan request and what became of it.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct ReplanRecord {
     /// Request id (0: scheduled with `--retarget`).
     pub request: u64,
+    /// A cancel (`slosh retarget --cancel`): `goal` is the goal in force
+    /// again, `t_s` the dropped switch.
+    #[serde(default)]
+    pub cancel: bool,
     /// New goal (m).
     pub goal: [f64; 2],
     /// Obstacles the request added.
@@ -397,6 +405,7 @@ mod tests {
             dry_run_p99_us: 3.5,
             solver: None,
             plans: PlanStats {
+                cancels: 0,
                 replans: 1,
                 late: 0,
                 refused: 0,

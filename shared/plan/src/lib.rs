@@ -70,6 +70,16 @@ pub enum PlanError {
     InvalidTrajectory(String),
 }
 
+impl PlanError {
+    /// The scenario asks for what cannot be planned (a field, the goal,
+    /// the start or the limits), as opposed to the numerics failing on a
+    /// problem that has an answer. Every command that plans says so the
+    /// same way: bad input (exit 2) or a failure (exit 1).
+    pub fn is_input(&self) -> bool {
+        !matches!(self, PlanError::Solver(_))
+    }
+}
+
 impl From<slosh_reference::TrajectoryError> for PlanError {
     fn from(e: slosh_reference::TrajectoryError) -> Self {
         match e {

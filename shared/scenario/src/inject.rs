@@ -12,6 +12,9 @@ pub enum Fault {
     Stale,
     /// No command at all.
     Silent,
+    /// The controller computes forever from this cycle on (a runaway at
+    /// SCHED_FIFO: see the runaway guard of slosh_node::process).
+    Spin,
 }
 
 /// One injection: `fault` over cycles [from, from + len).
@@ -36,9 +39,10 @@ impl Inject {
             "huge" => Fault::Huge,
             "stale" => Fault::Stale,
             "silent" => Fault::Silent,
+            "spin" => Fault::Spin,
             k => {
                 return Err(format!(
-                    "unknown fault '{k}' in '{s}', expected nan, huge, stale or silent"
+                    "unknown fault '{k}' in '{s}', expected nan, huge, stale, silent or spin"
                 ))
             }
         };

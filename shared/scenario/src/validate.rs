@@ -7,7 +7,7 @@ use crate::types::{Obstacle, PlanMethod, Point, Scenario, SilencePolicy, MAX_MOV
 
 /// A scenario that cannot be used, with the file, the field and the reason.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("{file}: {field}: {reason}")]
+#[error("{file}: {field}: {}", short_numbers(.reason))]
 pub struct ScenarioError {
     /// File name as given (or `<string>`).
     pub file: String,
@@ -15,6 +15,27 @@ pub struct ScenarioError {
     pub field: String,
     /// Why it was refused.
     pub reason: String,
+}
+
+/// `reason` with every numeral longer than 15 characters written in
+/// exponent form (Rust prints 1e300 as 301 digits): `got 1e300`.
+pub fn short_numbers(reason: &str) -> String {
+    let mut out = String::with_capacity(reason.len());
+    let mut rest = reason;
+    while let Some(i) = rest.find(|c: char| c.is_ascii_digit()) {
+        let run = rest[i..]
+            .find(|c: char| !(c.is_ascii_digit() || c == '.'))
+            .map_or(rest.len(), |n| i + n);
+        out.push_str(&rest[..i]);
+        let numeral = &rest[i..run];
+        match numeral.parse::<f64>() {
+            Ok(v) if numeral.len() > 15 && v.is_finite() => out.push_str(&format!("{v:e}")),
+            _ => out.push_str(numeral),
+        }
+        rest = &rest[run..];
+    }
+    out.push_str(rest);
+    out
 }
 
 impl Scenario {

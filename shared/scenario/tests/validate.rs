@@ -773,3 +773,17 @@ fn values_the_code_cannot_carry_out_are_refused_before_anything_runs() {
     assert!(e.reason.contains("larger than 1024 KiB"), "{e}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn a_huge_or_tiny_number_is_shown_in_exponent_form() {
+    let e = err(&with("[limits]\nu_max = [0.5, 0.5]\neta_max = 1e300"));
+    let line = e.to_string();
+    assert!(line.ends_with("got 1e300"), "{line}");
+    let e = err(&with("[loop]\nsettle_s = -1e-300"));
+    assert!(e.to_string().ends_with("got -1e-300"), "{e}");
+    // Short ones are left as written.
+    assert_eq!(
+        slosh_scenario::short_numbers("got 0.0925 m at 12 s"),
+        "got 0.0925 m at 12 s"
+    );
+}

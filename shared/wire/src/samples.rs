@@ -307,6 +307,10 @@ pub mod status_state {
     pub const CONTROLLER_RECOVERED: u32 = 12;
     /// Safety filter: estimates arrive again (`last_seq` = the cycle).
     pub const OBSERVER_RECOVERED: u32 = 13;
+    /// Launcher: a requested swap ended before it switched because the new
+    /// controller exited (`id` = its id, `last_seq` = the cycle; the reason
+    /// is the run's last alarm).
+    pub const SWAP_ABORTED: u32 = 14;
 }
 
 /// Status/heartbeat of a process, read by the launcher.
@@ -352,6 +356,10 @@ pub mod replan_kind {
     pub const ACCEPTED: u32 = 2;
     /// From the planner: no new plan; the old one goes on (`reason`).
     pub const REFUSED: u32 = 3;
+    /// From a tool to the planner: drop the replans whose switch is still
+    /// ahead; the plan in force goes on (answered ACCEPTED with the dropped
+    /// switch time in `t_s`, or REFUSED).
+    pub const CANCEL: u32 = 4;
 }
 
 /// Obstacles one replan request can add.
@@ -452,6 +460,15 @@ impl ReplanMsg {
             };
         }
         Ok(m)
+    }
+
+    /// A cancel request: `id` chosen by the requester.
+    pub fn cancel(id: u64) -> Self {
+        Self {
+            request: id,
+            kind: replan_kind::CANCEL,
+            ..Default::default()
+        }
     }
 
     /// The obstacles of a request; an unknown kind is an error.

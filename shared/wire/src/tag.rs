@@ -206,6 +206,7 @@ pub const LAYOUT_TAG: u64 = {
         replan_kind::REQUEST,
         replan_kind::ACCEPTED,
         replan_kind::REFUSED,
+        replan_kind::CANCEL,
         Law::Tsmc as u32,
         Law::Smc as u32,
         Law::Lqr as u32,
@@ -223,6 +224,7 @@ pub const LAYOUT_TAG: u64 = {
         status_state::SWAP_STARTED,
         status_state::CONTROLLER_RECOVERED,
         status_state::OBSERVER_RECOVERED,
+        status_state::SWAP_ABORTED,
     ];
     let mut i = 0;
     while i < codes.len() {

@@ -61,12 +61,14 @@ struct Report<'a> {
     true_eta_margin: f64,
 }
 
-/// Map a planner error: bad input is exit 2, an infeasible or failed solve exit 1.
+/// Map a planner error: what the scenario asks for is exit 2, a failed
+/// solve exit 1 ([`PlanError::is_input`]; the planner process maps alike).
 pub fn plan_error(file: &Path, e: PlanError) -> CliError {
     let msg = format!("{}: {e}", file.display());
-    match e {
-        PlanError::Invalid { .. } | PlanError::InvalidTrajectory(_) => CliError::Input(msg),
-        _ => CliError::Failed(msg),
+    if e.is_input() {
+        CliError::Input(msg)
+    } else {
+        CliError::Failed(msg)
     }
 }
 

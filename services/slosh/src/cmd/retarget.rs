@@ -1,11 +1,14 @@
 //! `slosh retarget --run NAME --goal X,Y [--obstacle …] [--lead S]`: replan a
-//! running stack to a new goal while the container moves.
+//! running stack to a new goal while the container moves;
+//! `slosh retarget --run NAME --cancel`: drop the replans still pending.
 //!
 //! Sends a REQUEST on the run's Replan service; the planner plans from the
 //! reference state at t_s = the loop's time + lead (moved to the old plan's
 //! next break), publishes the new plan if it is ready 20 ms before t_s, and
 //! answers ACCEPTED (t_s, the new arrival) or REFUSED (why; the old plan
-//! goes on, exit 3). This command waits for the answer and prints it.
+//! goes on, exit 3). A request while another replan is pending is planned
+//! from the plan in force at its own switch: one switching first replaces
+//! the pending one. This command waits for the answer and prints it.
 
 use std::time::{Duration, Instant};
 
@@ -26,8 +29,13 @@ pub struct Args {
     #[arg(long)]
     pub run: String,
     /// New goal of the container, X,Y (m).
-    #[arg(long, value_parser = clap::builder::ValueParser::new(parse_point))]
-    pub goal: [f64; 2],
+    #[arg(long, value_parser = clap::builder::ValueParser::new(parse_point),
+          required_unless_present = "cancel")]
+    pub goal: Option<[f64; 2]>,
+    /// Drop the replans whose switch is still ahead (the plan in force goes
+    /// on); refused if none is pending.
+    #[arg(long, conflicts_with_all = ["goal", "obstacles", "lead"])]
+    pub cancel: bool,
     /// Obstacle to add: rect:x_min,x_max,y_min,y_max or circle:x,y,r (m),
     /// repeatable (at most 8).
     #[arg(long = "obstacle", value_parser = clap::builder::ValueParser::new(parse_obstacle))]
@@ -71,8 +79,11 @@ pub fn run(a: Args) -> Result<(), CliError> {
     let requests = stack.publisher::<ReplanMsg>().map_err(wire)?;
     // A request id no other tool uses.
     let id = ((std::process::id() as u64) << 32) | (now_ns() & 0xffff_ffff);
-    let req = ReplanMsg::request(id, a.goal, &a.obstacles, a.lead.unwrap_or(0.0))
-        .map_err(|e| CliError::Input(format!("--obstacle: {e}")))?;
+    let req = match a.goal {
+        Some(goal) => ReplanMsg::request(id, goal, &a.obstacles, a.lead.unwrap_or(0.0))
+            .map_err(|e| CliError::Input(format!("--obstacle: {e}")))?,
+        None => ReplanMsg::cancel(id),
+    };
     let sent = now_ns();
     let req = ReplanMsg {
         stamp_ns: sent,
@@ -93,9 +104,9 @@ pub fn run(a: Args) -> Result<(), CliError> {
             send(&req)?;
             last_send = Instant::now();
         }
-        if let Some(m) = std::iter::from_fn(|| answers.next())
-            .find(|m| m.request == id && m.kind != replan_kind::REQUEST)
-        {
+        if let Some(m) = std::iter::from_fn(|| answers.next()).find(|m| {
+            m.request == id && matches!(m.kind, replan_kind::ACCEPTED | replan_kind::REFUSED)
+        }) {
             break m;
         }
         if !RunLock::is_held(&run) {
@@ -116,17 +127,17 @@ pub fn run(a: Args) -> Result<(), CliError> {
     };
     let latency_ms = now_ns().saturating_sub(sent) as f64 * 1e-6;
     let accepted = answer.kind == replan_kind::ACCEPTED;
-    let text = format!(
-        "replan to ({}, {}) refused: {}",
-        a.goal[0],
-        a.goal[1],
-        answer.reason()
-    );
+    let asked = match a.goal {
+        Some(g) => format!("replan to ({}, {})", g[0], g[1]),
+        None => "cancel".to_string(),
+    };
+    let text = format!("{asked} refused: {}", answer.reason());
     let v = json!({
         "schema": 1,
         "violations": if accepted { json!([]) } else { json!([{"kind": "replan", "text": text}]) },
         "run": run.as_str(),
-        "goal": a.goal,
+        "cancel": a.cancel,
+        "goal": a.goal.unwrap_or(answer.goal),
         "obstacles_added": a.obstacles.len(),
         "accepted": accepted,
         "reason": answer.reason(),
@@ -138,10 +149,15 @@ pub fn run(a: Args) -> Result<(), CliError> {
     });
     if a.json {
         println!("{v}");
+    } else if accepted && a.cancel {
+        println!(
+            "cancelled the replan switching at {:.3} s: the plan to ({}, {}) goes on, arrival {:.3} s; answered in {:.0} ms",
+            answer.t_s, answer.goal[0], answer.goal[1], answer.t_end, latency_ms
+        );
     } else if accepted {
         println!(
             "replanned to ({}, {}): switch at {:.3} s (cycle {}), arrival {:.3} s; planned in {:.0} ms, answered in {:.0} ms",
-            a.goal[0], a.goal[1], answer.t_s, answer.switch_cycle, answer.t_end, answer.solve_ms, latency_ms
+            answer.goal[0], answer.goal[1], answer.t_s, answer.switch_cycle, answer.t_end, answer.solve_ms, latency_ms
         );
     } else {
         println!("{text}");

@@ -108,7 +108,23 @@ pub fn run(a: Args) -> Result<(), CliError> {
                     })));
                     break;
                 }
-                (Some(i), status_state::SWAP_REFUSED) if s.id == i => {
+                (Some(i), status_state::SWAP_ABORTED) if s.id == i => {
+                    let text = format!(
+                        "swap to {} aborted: {}; controller {} stays active",
+                        a.to.name(),
+                        abort_reason(&run, i),
+                        s.prev_id
+                    );
+                    done = Some(Ok(json!({
+                        "schema": 1, "violations": [{"kind": "swap_aborted", "text": text}],
+                        "run": run.as_str(), "to": a.to.name(), "id": i, "outcome": "aborted",
+                        "cycle": s.last_seq, "active_id": s.prev_id,
+                    })));
+                    break;
+                }
+                // The safety filter also refuses a shadow whose process died:
+                // the launcher's abort, sent first, says why.
+                (Some(i), status_state::SWAP_REFUSED) if s.id == i && done.is_none() => {
                     let text = format!(
                         "swap to {} refused by the safety filter: controller {} stays active",
                         a.to.name(),
@@ -119,7 +135,6 @@ pub fn run(a: Args) -> Result<(), CliError> {
                         "run": run.as_str(), "to": a.to.name(), "id": i, "outcome": "refused",
                         "cycle": s.last_seq, "active_id": s.prev_id,
                     })));
-                    break;
                 }
                 _ => {}
             }
@@ -163,6 +178,8 @@ pub fn run(a: Args) -> Result<(), CliError> {
             v["cycle"],
             v["du"].as_f64().unwrap_or(f64::NAN)
         );
+    } else if v["outcome"] == "aborted" {
+        println!("{}", v["violations"][0]["text"].as_str().unwrap_or(""));
     } else {
         println!(
             "swap to {} (controller {}) refused at cycle {}: controller {} stays active",
@@ -178,6 +195,23 @@ pub fn run(a: Args) -> Result<(), CliError> {
         None => Ok(()),
         Some(why) => Err(CliError::Violated(why.into())),
     }
+}
+
+/// Why the launcher aborted swap `id`: its alarm, as the run's status file
+/// shows it (rewritten every 250 ms, so waited for briefly).
+fn abort_reason(run: &RunName, id: u32) -> String {
+    let mention = format!("controller {id} (");
+    let until = Instant::now() + Duration::from_millis(600);
+    while Instant::now() < until {
+        if let Some(text) = live_status::read(run)
+            .and_then(|s| s.last_alarm)
+            .filter(|t| t.contains(&mention))
+        {
+            return text.trim_end_matches(": swap aborted").to_string();
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    format!("controller {id} exited before it switched")
 }
 
 /// The file's gains checked as `slosh run --gains` checks them

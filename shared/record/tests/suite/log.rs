@@ -8,7 +8,7 @@ use std::path::Path;
 use slosh_record::*;
 use slosh_wire::{Actuation, Chain, Command, Control, Estimate, Measurement, Status};
 
-fn header() -> Header {
+pub(crate) fn header() -> Header {
     Header {
         format: FORMAT_VERSION,
         slosh_version: "0.1.0".into(),
@@ -25,7 +25,7 @@ fn header() -> Header {
 }
 
 /// Awkward floats on purpose: they must survive bincode and the CSV.
-fn records(n: u64) -> Vec<Record> {
+pub(crate) fn records(n: u64) -> Vec<Record> {
     let mut v = Vec::new();
     for k in 0..n {
         let t = k as f64 * 1e-3;
@@ -124,7 +124,7 @@ fn records(n: u64) -> Vec<Record> {
     v
 }
 
-fn write(path: &Path, recs: &[Record]) -> u64 {
+pub(crate) fn write(path: &Path, recs: &[Record]) -> u64 {
     let mut w = Writer::create(path, &header()).unwrap();
     for r in recs {
         w.push(r).unwrap();

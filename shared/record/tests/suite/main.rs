@@ -3,5 +3,6 @@
 //! runs one file's tests.
 
 mod common;
+mod fuzz;
 mod log;
 mod mcap;

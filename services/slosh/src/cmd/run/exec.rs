@@ -174,6 +174,15 @@ impl Exec<'_> {
                 Vec::new()
             }
             Action::AbortSwap { id } => {
+                // The requester hears first, from here (the safety filter's
+                // refusal of the cancelled shadow follows).
+                self.publish(Status {
+                    state: status_state::SWAP_ABORTED,
+                    id,
+                    prev_id: self.sup.active(),
+                    last_seq: self.last_cycle,
+                    ..Default::default()
+                });
                 self.send(control_kind::CANCEL_SWAP, ProcessKind::Safety, id as u64);
                 Vec::new()
             }

@@ -564,7 +564,14 @@ fn print_human(r: &Value, hist: &Value, canary: Option<&Summary>, probe: Option<
     }
     for p in r["replans"].as_array().into_iter().flatten() {
         let goal = format!("({}, {})", f(&p["goal"][0]), f(&p["goal"][1]));
-        if p["accepted"] == true {
+        if p["cancel"] == true && p["accepted"] == true {
+            println!(
+                "cancel: the replan switching at {:.3} s dropped, the plan to {goal} goes on",
+                f(&p["t_s"])
+            );
+        } else if p["cancel"] == true {
+            println!("cancel refused: {}", p["reason"].as_str().unwrap_or(""));
+        } else if p["accepted"] == true {
             println!(
                 "replan to {goal}: switch at {:.3} s (cycle {}), arrival {:.3} s, planned in {:.0} ms",
                 f(&p["t_s"]),
