@@ -230,14 +230,21 @@ fn the_stack_moves_the_container_0_8_m_over_ethercat_on_a_virtual_rig() {
         "{counts} counts for 0.8 m"
     );
     // A smooth command: with the encoder's lagging x0 fed back raw, every
-    // law chattered at ±u_hard (32.4 m/s² here) on this rig; 8.45 since.
+    // law chattered at ±u_hard (32.4 m/s² here) on this rig; with reads
+    // not dated to t_k, LQR spiked to 9.4-17.8; 5.95-6.05 since (the
+    // plan's own peak is about 6).
     let plant_json = std::env::temp_dir()
         .join(format!("slosh-it-{}-rig-ok", std::process::id()))
         .join("out/plant.json");
     let plant: Value =
         serde_json::from_str(&std::fs::read_to_string(&plant_json).unwrap()).unwrap();
     let u = f(&plant["max_abs_u_applied"]);
-    assert!(u <= 1.5 * 8.1, "largest |u| applied {u} m/s² (u_max 8.1)");
+    assert!(u <= 8.1, "largest |u| applied {u} m/s² (u_max 8.1)");
+    let following = f(&d["following_peak_m"]);
+    assert!(
+        following > 0.0 && following < 5e-3,
+        "following error peak {following} m (limit 10 mm)"
+    );
     // The model-based liquid estimate followed the true liquid.
     assert!(
         (f(&r["max_eta"]) - eta).abs() < 2e-3,

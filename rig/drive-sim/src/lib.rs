@@ -63,6 +63,9 @@ pub enum Inject {
     DropUntil(f64),
     /// Answer with an unchanged working counter until this instant.
     BadWkcUntil(f64),
+    /// Hold each answer back this long (s) until this instant: a slow
+    /// return path, the read already taken.
+    SlowAnswersUntil { until: f64, by: f64 },
 }
 
 /// One planned fault.
@@ -284,6 +287,8 @@ pub struct DriveSim {
     pub device: Device,
     drop_until: f64,
     bad_wkc_until: f64,
+    slow_until: f64,
+    slow_by: f64,
     /// Frames answered / dropped.
     pub frames: u64,
     /// Frames dropped by an injected link loss.
@@ -309,6 +314,8 @@ impl DriveSim {
             device,
             drop_until: f64::NEG_INFINITY,
             bad_wkc_until: f64::NEG_INFINITY,
+            slow_until: f64::NEG_INFINITY,
+            slow_by: 0.0,
             frames: 0,
             dropped: 0,
         }
@@ -332,7 +339,13 @@ impl DriveSim {
             }
             Inject::DropUntil(t) => self.drop_until = t,
             Inject::BadWkcUntil(t) => self.bad_wkc_until = t,
+            Inject::SlowAnswersUntil { until, by } => (self.slow_until, self.slow_by) = (until, by),
         }
+    }
+
+    /// How long to hold back an answer processed at `now`.
+    pub fn answer_delay(&self, now: f64) -> Option<std::time::Duration> {
+        (now < self.slow_until).then(|| std::time::Duration::from_secs_f64(self.slow_by))
     }
 
     /// Time passing without frames: the drive integrates and the

@@ -70,11 +70,17 @@ impl InProcess {
                     if sent.is_err() {
                         continue;
                     }
-                    let answered = match sim.lock() {
-                        Ok(mut s) => s.process(&mut buf[..n], clock.now()),
+                    let (answered, delay) = match sim.lock() {
+                        Ok(mut s) => {
+                            let now = clock.now();
+                            (s.process(&mut buf[..n], now), s.answer_delay(now))
+                        }
                         Err(_) => return,
                     };
                     if answered {
+                        if let Some(d) = delay {
+                            thread::sleep(d);
+                        }
                         let _ = rx.receive_frame(&buf[..n]);
                     }
                 }
@@ -123,11 +129,17 @@ pub fn serve_interface(
                 if n < 14 || buf[6] & 0x02 != 0 {
                     continue;
                 }
-                let answered = match sim.lock() {
-                    Ok(mut s) => s.process(&mut buf[..n], clock.now()),
+                let (answered, delay) = match sim.lock() {
+                    Ok(mut s) => {
+                        let now = clock.now();
+                        (s.process(&mut buf[..n], now), s.answer_delay(now))
+                    }
                     Err(_) => return Err("drive state poisoned".into()),
                 };
                 if answered {
+                    if let Some(d) = delay {
+                        std::thread::sleep(d);
+                    }
                     if let Err(e) = sock.send(&buf[..n]) {
                         return Err(format!("interface {interface}: send: {e}"));
                     }

@@ -315,7 +315,8 @@ fn run(args: Args) -> Result<(), ProcError> {
             }
         }
         let t_exchange = now_ns();
-        let q = bridge.measure();
+        let late = realtime.then(|| Duration::from_nanos(t_exchange.saturating_sub(deadline)));
+        let q = bridge.measure(late);
         hops.exchange.record((now_ns() - t_exchange).max(1));
         // After the measurement: a drive's state is its encoders' of now.
         let x = bridge.state();

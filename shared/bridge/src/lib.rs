@@ -24,6 +24,8 @@ pub mod liquid;
 pub mod safe_stop;
 mod sim;
 
+use std::time::Duration;
+
 use serde::{Deserialize, Serialize};
 use slosh_model::{Input, State, Q4};
 
@@ -140,7 +142,10 @@ pub trait ServoBridge: Send {
     /// Power the axis, holding zero velocity.
     fn enable(&mut self) -> Result<(), BridgeError>;
     /// Sample q = [x1, y1, x0, y0] at the start of the current period t_k.
-    fn measure(&mut self) -> Q4;
+    /// `late` is how long after t_k this call began (None when periods
+    /// have no wall time, in lockstep): a drive read later than t_k moves
+    /// its encoder back to t_k with it.
+    fn measure(&mut self, late: Option<Duration>) -> Q4;
     /// Apply u_k over [t_k, t_{k+1}] (k = the period just measured).
     fn apply(&mut self, k: u64, u: Input);
     /// The full state x_k as far as the bridge knows it (the simulation
@@ -217,10 +222,10 @@ impl Bridge {
         self.step(Phase::Prepared, Phase::Enabled, "enable")
     }
 
-    /// q_k.
+    /// q_k, begun `late` after t_k.
     #[inline]
-    pub fn measure(&mut self) -> Q4 {
-        self.inner.measure()
+    pub fn measure(&mut self, late: Option<Duration>) -> Q4 {
+        self.inner.measure(late)
     }
 
     /// Apply u_k; ignored unless enabled (a disabled axis holds still).

@@ -2,6 +2,8 @@
 //! RK4 sub-steps and the same seeded disturbance as `slosh sim`, so
 //! lockstep reproduces it.
 
+use std::time::Duration;
+
 use slosh_control::{PlantSim, WhiteNoise};
 use slosh_model::{Input, State, Q4};
 
@@ -38,7 +40,8 @@ impl ServoBridge for SimBridge {
     }
 
     #[inline]
-    fn measure(&mut self) -> Q4 {
+    fn measure(&mut self, _late: Option<Duration>) -> Q4 {
+        // The model's periods are exact.
         self.plant.measure()
     }
 

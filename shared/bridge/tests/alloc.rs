@@ -160,14 +160,14 @@ fn thousand_cycles(cfg: EthercatConfig, link: Link, all: bool) -> (u64, Option<D
     b.prepare().unwrap();
     b.enable().unwrap();
     for k in 0..100 {
-        b.measure();
+        b.measure(Some(std::time::Duration::from_micros(50)));
         b.apply(k, Input::new(0.0, 0.0));
     }
     let n0 = ON_CYCLE.load(Ordering::Relaxed);
     CYCLE.with(|o| o.set(true));
     ALL.store(all, Ordering::Relaxed);
     for k in 100..1100 {
-        b.measure();
+        b.measure(Some(std::time::Duration::from_micros(50)));
         b.apply(k, Input::new(0.0, 0.0));
         std::thread::sleep(std::time::Duration::from_micros(500));
     }

@@ -99,18 +99,28 @@ fn enabled(mut r: Rig) -> Rig {
 }
 
 /// Run `n` cycles at 1 kHz on absolute deadlines with input `u(k)`;
-/// `each(k, rig)` runs before the cycle.
-fn cycles(r: &mut Rig, n: u64, u: impl Fn(u64) -> f64, mut each: impl FnMut(u64, &mut Rig)) {
+/// `each(k, rig)` runs before the cycle (a sleep there makes it late).
+/// The measured x0 of each cycle.
+fn cycles(
+    r: &mut Rig,
+    n: u64,
+    u: impl Fn(u64) -> f64,
+    mut each: impl FnMut(u64, &mut Rig),
+) -> Vec<f64> {
     let t0 = Instant::now();
+    let mut x0 = Vec::with_capacity(n as usize);
     for k in 0..n {
+        let t_k = t0 + Duration::from_micros(1000 * k);
         each(k, r);
-        r.bridge.measure();
+        let late = Instant::now().saturating_duration_since(t_k);
+        x0.push(r.bridge.measure(Some(late))[2]);
         r.bridge.apply(k, Input::new(u(k), 0.0));
         let next = t0 + Duration::from_micros(1000 * (k + 1));
         if let Some(d) = next.checked_duration_since(Instant::now()) {
             std::thread::sleep(d);
         }
     }
+    x0
 }
 
 /// 0 → 0.8 m in 1 s: +3.2 m/s² for 0.5 s, then −3.2 m/s².
@@ -212,7 +222,7 @@ fn a_move_of_0_8_m_is_0_8_m_of_counts_in_the_configured_direction() {
         // The move, then 0.5 s at rest: the bridge's x0 comes to the
         // encoder with ENCODER_TAU (50 ms).
         cycles(&mut r, 1500, bang_bang, |_, _| {});
-        let q = r.bridge.measure();
+        let q = r.bridge.measure(None);
         r.bridge.disable();
         let sim = r.sim.lock().unwrap();
         let x_true = sim.device.drive.state()[2];
@@ -236,6 +246,42 @@ fn a_move_of_0_8_m_is_0_8_m_of_counts_in_the_configured_direction() {
         let eta_true = sim.device.drive.eta_peak();
         assert!(eta_true > 1e-3, "peak η̄ {eta_true}");
     }
+}
+
+/// The drive reads its encoder when the frame arrives, later than t_k by
+/// the wake-up and part of the round trip. Reads 0.4 ms late at about 1
+/// m/s (0.4 mm further on), answers held back 0.6 ms (the read's instant
+/// unknown within 0.3 ms) and a 15 ms stall at the peak speed of 1.6 m/s
+/// (24 mm) must neither jolt x0 nor latch the following error (10 mm).
+#[test]
+fn late_reads_and_a_stall_neither_jolt_x0_nor_latch_a_following_error() {
+    let _one = one_at_a_time();
+    let mut r = enabled(rig(Identity::R88D_KN04H_ECT, config(1), |_| {}));
+    let x0 = cycles(&mut r, 1500, bang_bang, |k, r| match k {
+        300..310 => std::thread::sleep(Duration::from_micros(400)),
+        320 => {
+            let now = r.clock.now();
+            let slow = Inject::SlowAnswersUntil {
+                until: now + 0.01,
+                by: 6e-4,
+            };
+            r.sim.lock().unwrap().inject(slow, now);
+        }
+        500 => std::thread::sleep(Duration::from_millis(15)),
+        _ => {}
+    });
+    assert!(r.bridge.fault().is_none(), "{:?}", r.bridge.fault());
+    let peak = r.bridge.status().drive.unwrap().following_peak_m;
+    assert!(peak < 5e-3, "following error peak {peak} m");
+    // x0's acceleration against the input's 3.2 m/s²: a late read taken
+    // as x0 at t_k shows as 0.02 (dt/τ) × 0.4 mm / dt² = 8 m/s².
+    let jolt = (295..340)
+        .map(|k| ((x0[k + 1] - 2.0 * x0[k] + x0[k - 1]) / (DT * DT) - 3.2).abs())
+        .fold(0.0, f64::max);
+    assert!(jolt < 1.0, "x0's acceleration off the input by {jolt} m/s²");
+    // After the move and 0.5 s at rest, x0 is the drive's.
+    let x_true = r.sim.lock().unwrap().device.drive.state()[2];
+    assert!((x0[1499] - x_true).abs() < 1e-4, "{} vs {x_true}", x0[1499]);
 }
 
 #[test]

@@ -39,7 +39,7 @@ impl ServoBridge for Probe {
         self.log("enable");
         Ok(())
     }
-    fn measure(&mut self) -> Q4 {
+    fn measure(&mut self, _late: Option<std::time::Duration>) -> Q4 {
         self.log("measure");
         Q4::zeros()
     }
@@ -78,7 +78,7 @@ fn a_run_goes_prepare_enable_cycles_disable() {
     assert_eq!(b.status().phase, Phase::Prepared);
     b.enable().unwrap();
     for k in 0..2 {
-        b.measure();
+        b.measure(None);
         b.apply(k, Input::zeros());
     }
     b.disable();

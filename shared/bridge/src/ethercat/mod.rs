@@ -34,6 +34,7 @@ pub mod pdo;
 
 use std::any::Any;
 use std::sync::Arc;
+use std::time::{Duration, Instant};
 
 use ethercrab::{PduRx, PduTx};
 use serde::Serialize;
@@ -94,6 +95,9 @@ pub struct DriveReport {
     pub position_counts: i32,
     /// Answers that came after their exchange gave up (raw transport).
     pub late_answers: u64,
+    /// The largest following error seen, |x_sent - x_encoder| (m).
+    #[serde(default)]
+    pub following_peak_m: f64,
 }
 
 /// Time constant of the encoder's share of the reported x0 and ẋ0 (s).
@@ -110,7 +114,31 @@ pub struct DriveReport {
 /// within a few τ, its fast part (the drive's lag) does not enter the
 /// loop, and the following-error check watches the encoder against the
 /// set-point's integral.
+///
+/// The encoder is read when the frame reaches the drive, later than t_k by
+/// the plant's wake-up and half the round trip, and never by the same
+/// amount twice: on this VM 0.1-0.4 ms, 0.4 mm at 1 m/s. Taken as x0 at
+/// t_k, that jitter (through the filter's dt/τ, 8 µm, which the ESO reads
+/// as an 8 m/s² blip) made the LQR spike to 18 m/s² on the virtual rig,
+/// and a 3 ms stall latched a false following error. So the encoder is
+/// moved back to t_k at its own velocity, and the set-point's integral is
+/// taken over the wall time each set-point was in the drive. Where in the
+/// round trip the drive read is not known, so a read can still be off by
+/// a tenth of a millisecond (seen: a 4 m/s² blip at 1.75 m/s): the pull
+/// uses the median of the last [`INNOVATIONS`] encoder-minus-model
+/// differences, and a read whose trip took over [`TRIP_TRUSTED`] times
+/// the usual one adds none.
 pub const ENCODER_TAU: f64 = 0.05;
+
+/// Encoder-minus-model differences the pull takes the median of.
+pub const INNOVATIONS: usize = 3;
+
+/// A round trip up to this many times the usual one (a slow average of
+/// the trips) dates its read well enough for x0.
+pub const TRIP_TRUSTED: f64 = 2.0;
+
+/// The weight of one trip in the usual one: about the last 100.
+const TRIP_WEIGHT: f64 = 0.01;
 
 /// The bridge.
 pub struct EthercatBridge {
@@ -120,7 +148,16 @@ pub struct EthercatBridge {
     home: f64,
     liquid: VirtualLiquid,
     v_set: f64,
-    x_cmd: f64,
+    /// The set-point in the drive since `sent_at`, and where the drive
+    /// should be by the set-points' integral over wall time.
+    v_sent: f64,
+    sent_at: Option<Instant>,
+    x_sent: f64,
+    following_peak: f64,
+    /// The usual round trip (s), once one was timed.
+    trip_usual: Option<f64>,
+    /// The last dated encoder-minus-model differences (m), once one was.
+    innovations: Option<[f64; INNOVATIONS]>,
     cycle: u64,
     /// Exchanges done in the loop (one per measure).
     exchanges: u64,
@@ -143,7 +180,12 @@ impl EthercatBridge {
             home: 0.0,
             liquid,
             v_set: 0.0,
-            x_cmd: setup.start[0],
+            v_sent: 0.0,
+            sent_at: None,
+            x_sent: setup.start[0],
+            following_peak: 0.0,
+            trip_usual: None,
+            innovations: None,
             cycle: 0,
             exchanges: 0,
             fault: None,
@@ -154,6 +196,7 @@ impl EthercatBridge {
     pub fn report(&self) -> DriveReport {
         DriveReport {
             exchanges: self.exchanges,
+            following_peak_m: self.following_peak,
             ..self.drive.report()
         }
     }
@@ -166,6 +209,19 @@ impl EthercatBridge {
                 cycle: self.cycle,
             });
         }
+    }
+
+    /// The median of the last dated innovations, `new` among them if
+    /// `dated`.
+    fn innovation(&mut self, new: f64, dated: bool) -> f64 {
+        let last = self.innovations.get_or_insert([new; INNOVATIONS]);
+        if dated {
+            last.rotate_left(1);
+            last[INNOVATIONS - 1] = new;
+        }
+        let mut sorted = *last;
+        sorted.sort_by(f64::total_cmp);
+        sorted[INNOVATIONS / 2]
     }
 
     fn metres(&self, counts: i32) -> f64 {
@@ -202,13 +258,14 @@ impl ServoBridge for EthercatBridge {
             None => first.position as f64 - self.setup.start[0] * cpm,
         };
         let x0 = self.metres(first.position);
-        self.x_cmd = x0;
-        self.v_set = 0.0;
+        self.x_sent = x0;
+        (self.v_set, self.v_sent, self.sent_at) = (0.0, 0.0, None);
+        self.innovations = None;
         self.liquid.correct_x(x0, first.velocity as f64 / cpm);
         Ok(())
     }
 
-    fn measure(&mut self) -> Q4 {
+    fn measure(&mut self, late: Option<Duration>) -> Q4 {
         self.exchanges += 1;
         let cfg = self.drive.config();
         let (cpm, [lo, hi], follow, lost) = (
@@ -217,12 +274,29 @@ impl ServoBridge for EthercatBridge {
             cfg.following_error_max,
             cfg.lost_cycles,
         );
-        match self.drive.exchange() {
+        let send = Instant::now();
+        let got = self.drive.exchange();
+        // The drive read its encoder and took the new set-point about
+        // halfway through the round trip.
+        let trip = send.elapsed();
+        let half_trip = trip / 2;
+        let read_at = send + half_trip;
+        if let Some(prev) = self.sent_at {
+            self.x_sent += self.v_sent * (read_at - prev).as_secs_f64();
+        }
+        (self.v_sent, self.sent_at) = (self.v_set, Some(read_at));
+        match got {
             Some(i) => {
-                let (x_enc, v_enc) = (self.metres(i.position), i.velocity as f64 / cpm);
+                let t = trip.as_secs_f64();
+                let usual = *self.trip_usual.get_or_insert(t);
+                let dated = t <= TRIP_TRUSTED * usual;
+                self.trip_usual = Some(usual + TRIP_WEIGHT * (t - usual));
+                let (x_read, v_enc) = (self.metres(i.position), i.velocity as f64 / cpm);
+                let behind = late.map_or(0.0, |l| (l + half_trip).as_secs_f64());
+                let x_enc = x_read - v_enc * behind;
                 let model = self.liquid.state();
                 let gain = (self.setup.dt / ENCODER_TAU).min(1.0);
-                let x0 = model[2] + gain * (x_enc - model[2]);
+                let x0 = model[2] + gain * self.innovation(x_enc - model[2], dated);
                 let v0 = model[6] + gain * (v_enc - model[6]);
                 self.liquid.correct_x(x0, v0);
                 // A fault, or power lost without one (a quick stop at the
@@ -232,10 +306,12 @@ impl ServoBridge for EthercatBridge {
                 {
                     self.latch(FaultKind::Drive, i.error_code as u32);
                 }
-                if !(lo..=hi).contains(&x_enc) {
+                if !(lo..=hi).contains(&x_read) {
                     self.latch(FaultKind::TravelLimit, 0);
                 }
-                if (self.x_cmd - x_enc).abs() > follow {
+                let following = (self.x_sent - x_read).abs();
+                self.following_peak = self.following_peak.max(following);
+                if following > follow {
                     self.latch(FaultKind::Following, 0);
                 }
             }
@@ -248,11 +324,8 @@ impl ServoBridge for EthercatBridge {
     fn apply(&mut self, k: u64, u: Input) {
         self.cycle = k;
         let a = actuator(u, self.setup.u_bound).x;
-        let dt = self.setup.dt;
-        // The set-point the next exchange sends; its integral is where the
-        // container should be.
-        self.x_cmd += (self.v_set + 0.5 * a * dt) * dt;
-        self.v_set += a * dt;
+        // The set-point the next exchange sends.
+        self.v_set += a * self.setup.dt;
         let v_counts = (self.v_set * self.drive.config().counts_per_m())
             .round()
             .clamp(i32::MIN as f64, i32::MAX as f64) as i32;
