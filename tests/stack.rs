@@ -999,9 +999,13 @@ fn ctrl_c_mid_move_exits_130_and_the_verdict_says_interrupted() {
         let tag = if json { "intj" } else { "inth" };
         let run = run_name(tag);
         let out = scratch(tag).display().to_string();
+        let log = format!("{out}/flight.slog");
         let mut args = vec![sec43(), "--run".into(), run, "--out".into(), out];
         if json {
             args.push("--json".into());
+        } else {
+            // The summary says where the log is and what it lost.
+            args.extend(["--record".into(), log.clone()]);
         }
         let args: Vec<&str> = args.iter().map(String::as_str).collect();
         let child = spawn_slosh_run(&args);
@@ -1032,6 +1036,14 @@ fn ctrl_c_mid_move_exits_130_and_the_verdict_says_interrupted() {
             assert!(
                 last.starts_with("verdict: INTERRUPTED at cycle "),
                 "{stdout}"
+            );
+            let recorded = stdout
+                .lines()
+                .find(|l| l.starts_with(&format!("recorded {log}: ")))
+                .unwrap_or_else(|| panic!("no 'recorded {log}' line: {stdout}"));
+            assert!(
+                recorded.contains(" records, ") && recorded.contains(" MB; lost "),
+                "{recorded}"
             );
         }
     }

@@ -1,11 +1,15 @@
 //! `slosh export LOG --csv DIR`: one CSV per topic, SI units, a header row
 //! naming each column with its unit. Floats are written in Rust's shortest
 //! round-trip form, so a CSV parses back to the recorded values exactly.
+//! Codes are written as their names (`law` = `lqr`, `state` =
+//! `switched`, ...; a code without one as its number), and "none" as an
+//! empty cell (`applied_seq` of a command that used no actuation).
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use slosh_outfile::Partial;
+use slosh_wire::{control_kind, replan_kind, status_state, Law, ProcessKind, NO_ACTUATION};
 
 use crate::frame::{End, Reader, RecordError};
 use crate::sample::Sample;
@@ -171,10 +175,15 @@ pub(crate) fn cells(recv_ns: u64, s: &Sample) -> Vec<String> {
         Sample::Command(m) => {
             u(&mut c, &[m.seq]);
             f(&mut c, &[m.t]);
-            u(&mut c, &[m.controller_id as u64, m.law as u64]);
+            u(&mut c, &[m.controller_id as u64]);
+            c.push(named(m.law, |v| Law::from_code(v).map(Law::name)));
             f(&mut c, &m.u);
             f(&mut c, &m.u_law);
-            u(&mut c, &[m.applied_seq, m.chain.c_recv, m.chain.c_pub]);
+            c.push(match m.applied_seq {
+                NO_ACTUATION => String::new(),
+                k => k.to_string(),
+            });
+            u(&mut c, &[m.chain.c_recv, m.chain.c_pub]);
         }
         Sample::Actuation(a) => {
             u(&mut c, &[a.seq]);
@@ -192,14 +201,13 @@ pub(crate) fn cells(recv_ns: u64, s: &Sample) -> Vec<String> {
             );
         }
         Sample::Status(s) => {
+            u(&mut c, &[s.seq, s.stamp_ns]);
+            c.push(process_name(s.process));
+            u(&mut c, &[s.pid as u64]);
+            c.push(named(s.state, status_state::name));
             u(
                 &mut c,
                 &[
-                    s.seq,
-                    s.stamp_ns,
-                    s.process as u64,
-                    s.pid as u64,
-                    s.state as u64,
                     s.id as u64,
                     s.cycles,
                     s.last_seq,
@@ -211,17 +219,14 @@ pub(crate) fn cells(recv_ns: u64, s: &Sample) -> Vec<String> {
             u(&mut c, &[s.compute_p99_ns]);
         }
         Sample::Control(k) => {
-            u(
-                &mut c,
-                &[
-                    k.seq,
-                    k.stamp_ns,
-                    k.kind as u64,
-                    k.target as u64,
-                    k.arg,
-                    k.arg_ns,
-                ],
-            );
+            u(&mut c, &[k.seq, k.stamp_ns]);
+            c.push(named(k.kind, control_kind::name));
+            // Target 0: every process.
+            c.push(match k.target {
+                0 => "all".into(),
+                t => process_name(t),
+            });
+            u(&mut c, &[k.arg, k.arg_ns]);
             f(&mut c, &[k.arg_f64]);
         }
         Sample::Plan(p) => {
@@ -230,7 +235,8 @@ pub(crate) fn cells(recv_ns: u64, s: &Sample) -> Vec<String> {
             u(&mut c, &[p.bytes.len() as u64]);
         }
         Sample::Replan(r) => {
-            u(&mut c, &[r.seq, r.stamp_ns, r.request, r.kind as u64]);
+            u(&mut c, &[r.seq, r.stamp_ns, r.request]);
+            c.push(named(r.kind, replan_kind::name));
             f(&mut c, &r.goal);
             // Obstacles as `kind:a:b:c:d` joined by `;`.
             c.push(
@@ -246,6 +252,15 @@ pub(crate) fn cells(recv_ns: u64, s: &Sample) -> Vec<String> {
         }
     }
     c
+}
+
+/// A code's name, or the code itself when it has none.
+fn named(code: u32, name: impl Fn(u32) -> Option<&'static str>) -> String {
+    name(code).map_or_else(|| code.to_string(), String::from)
+}
+
+fn process_name(code: u32) -> String {
+    named(code, |v| ProcessKind::from_u32(v).map(ProcessKind::name))
 }
 
 /// The columns of a topic.

@@ -311,6 +311,27 @@ pub mod status_state {
     /// controller exited (`id` = its id, `last_seq` = the cycle; the reason
     /// is the run's last alarm).
     pub const SWAP_ABORTED: u32 = 14;
+
+    /// A state's name (exports, logs), None for a code not listed here.
+    pub fn name(code: u32) -> Option<&'static str> {
+        Some(match code {
+            READY => "ready",
+            RUNNING => "running",
+            DONE => "done",
+            EXITED => "exited",
+            FAILED => "failed",
+            SWITCHED => "switched",
+            SWAP_REFUSED => "swap_refused",
+            CONTROLLER_SILENT => "controller_silent",
+            OBSERVER_SILENT => "observer_silent",
+            SAFE_STOP => "safe_stop",
+            SWAP_STARTED => "swap_started",
+            CONTROLLER_RECOVERED => "controller_recovered",
+            OBSERVER_RECOVERED => "observer_recovered",
+            SWAP_ABORTED => "swap_aborted",
+            _ => return None,
+        })
+    }
 }
 
 /// Status/heartbeat of a process, read by the launcher.
@@ -360,6 +381,17 @@ pub mod replan_kind {
     /// ahead; the plan in force goes on (answered ACCEPTED with the dropped
     /// switch time in `t_s`, or REFUSED).
     pub const CANCEL: u32 = 4;
+
+    /// A kind's name (exports, logs), None for a code not listed here.
+    pub fn name(code: u32) -> Option<&'static str> {
+        Some(match code {
+            REQUEST => "request",
+            ACCEPTED => "accepted",
+            REFUSED => "refused",
+            CANCEL => "cancel",
+            _ => return None,
+        })
+    }
 }
 
 /// Obstacles one replan request can add.
@@ -545,6 +577,21 @@ pub mod control_kind {
     /// To the safety filter: from now on the fallback brakes the container
     /// to rest instead of following the reference (policy `stop`).
     pub const BRAKE: u32 = 8;
+
+    /// A kind's name (exports, logs), None for a code not listed here.
+    pub fn name(code: u32) -> Option<&'static str> {
+        Some(match code {
+            START => "start",
+            STOP => "stop",
+            SWAP => "swap",
+            INJECT => "inject",
+            SWAP_REQUEST => "swap_request",
+            SAFE_STOP => "safe_stop",
+            CANCEL_SWAP => "cancel_swap",
+            BRAKE => "brake",
+            _ => return None,
+        })
+    }
 }
 
 /// A command from the launcher/supervisor to the processes.
@@ -603,5 +650,28 @@ pub struct TrajectorySample {
 unsafe impl ZeroCopySend for TrajectorySample {
     unsafe fn type_name() -> &'static str {
         "slosh::TrajectorySample"
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every code from 1 to `last` has its own name, and none outside.
+    fn names_cover(name: fn(u32) -> Option<&'static str>, last: u32) {
+        let mut seen: Vec<&str> = (1..=last)
+            .map(|c| name(c).unwrap_or_else(|| panic!("code {c} has no name")))
+            .collect();
+        seen.sort_unstable();
+        seen.dedup();
+        assert_eq!(seen.len(), last as usize, "a name used twice");
+        assert_eq!((name(0), name(last + 1)), (None, None));
+    }
+
+    #[test]
+    fn every_state_control_and_replan_code_has_one_name() {
+        names_cover(status_state::name, status_state::SWAP_ABORTED);
+        names_cover(control_kind::name, control_kind::BRAKE);
+        names_cover(replan_kind::name, replan_kind::CANCEL);
     }
 }

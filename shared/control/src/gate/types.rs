@@ -28,6 +28,47 @@ pub enum Veto {
     BadEstimate,
 }
 
+impl Veto {
+    /// Every reason, in the order the summaries list them.
+    pub const ALL: [Veto; 7] = [
+        Veto::NonFinite,
+        Veto::OutOfBounds,
+        Veto::Stale,
+        Veto::WrongController,
+        Veto::CbfModified,
+        Veto::Missing,
+        Veto::BadEstimate,
+    ];
+
+    /// Its key in `vetoes_by_reason`.
+    pub fn key(self) -> &'static str {
+        match self {
+            Veto::NonFinite => "non_finite",
+            Veto::OutOfBounds => "out_of_bounds",
+            Veto::Stale => "stale",
+            Veto::WrongController => "wrong_controller",
+            Veto::CbfModified => "cbf_modified",
+            Veto::Missing => "missing",
+            Veto::BadEstimate => "bad_estimate",
+        }
+    }
+
+    /// What it means, for a reader of the summary.
+    pub fn meaning(self) -> &'static str {
+        match self {
+            Veto::NonFinite => "a NaN or infinite command",
+            Veto::OutOfBounds => "a command beyond the actuator bound",
+            Veto::Stale => "a command for another cycle or too old",
+            Veto::WrongController => {
+                "from a controller neither active nor warming up: after a swap, the retired one's last commands before it stops"
+            }
+            Veto::CbfModified => "valid, changed by the CBF to keep the sloshing bound",
+            Veto::Missing => "nothing from the active controller in time",
+            Veto::BadEstimate => "a non-finite estimate, replaced by the filter's own propagation",
+        }
+    }
+}
+
 /// Count of vetoes per reason.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub struct VetoCounts {

@@ -2,7 +2,7 @@
 //! observer-silent propagation and the live swap.
 
 use slosh_control::cbf::{CbfFilter, CbfForm};
-use slosh_control::gate::{AlarmKind, CommandIn, Gate, GateConfig, SwapOutcome, Veto};
+use slosh_control::gate::{AlarmKind, CommandIn, Gate, GateConfig, SwapOutcome, Veto, VetoCounts};
 use slosh_control::Estimate;
 use slosh_model::{Input, Params, RefPoint, Q4};
 use slosh_scenario::Scenario;
@@ -384,4 +384,23 @@ fn a_silent_observer_is_propagated_exactly_while_the_container_moves_and_sloshes
         (h_true(&x) - h0).abs() > 1e-3 * scale,
         "the sloshing did not change h: the test would not see a stale q̂3"
     );
+}
+
+/// The summary's names for the reasons are the report's keys, one each.
+#[test]
+fn every_veto_reason_is_named_by_its_key_in_the_counts() {
+    let counts = serde_json::to_value(VetoCounts::default()).unwrap();
+    let mut keys: Vec<&str> = counts
+        .as_object()
+        .unwrap()
+        .keys()
+        .map(String::as_str)
+        .collect();
+    let mut ours: Vec<&str> = Veto::ALL.iter().map(|v| v.key()).collect();
+    keys.sort_unstable();
+    ours.sort_unstable();
+    assert_eq!(ours, keys);
+    for v in Veto::ALL {
+        assert_eq!(serde_json::to_value(v).unwrap(), v.key());
+    }
 }

@@ -89,6 +89,8 @@ pub(crate) fn records(n: u64) -> Vec<Record> {
                 recv_ns: 10 * k + 4,
                 sample: Sample::Status(Status {
                     seq: k / 100,
+                    process: slosh_wire::ProcessKind::Safety as u32,
+                    state: slosh_wire::status_state::SWITCHED,
                     cycles: k,
                     du: x,
                     ..Default::default()
@@ -98,6 +100,7 @@ pub(crate) fn records(n: u64) -> Vec<Record> {
                 recv_ns: 10 * k + 5,
                 sample: Sample::Control(Control {
                     seq: k,
+                    kind: slosh_wire::control_kind::STOP,
                     arg_f64: -x,
                     ..Default::default()
                 }),
@@ -323,6 +326,12 @@ fn the_csv_export_parses_back_to_the_recorded_values() {
                 let row = &c[ic];
                 ic += 1;
                 assert_eq!(row[3].parse::<u32>().unwrap(), x.controller_id);
+                // Codes by name, "none" empty.
+                assert_eq!(&row[4], "lqr");
+                match x.applied_seq {
+                    slosh_wire::NO_ACTUATION => assert_eq!(&row[9], ""),
+                    k => assert_eq!(row[9].parse::<u64>().unwrap(), k),
+                }
                 for i in 0..2 {
                     assert_eq!(parse_f(&row[5 + i]).to_bits(), x.u[i].to_bits());
                     assert_eq!(parse_f(&row[7 + i]).to_bits(), x.u_law[i].to_bits());
@@ -340,12 +349,16 @@ fn the_csv_export_parses_back_to_the_recorded_values() {
             }
             Sample::Replan(x) => {
                 let row = &rows("replan")[0];
+                assert_eq!(&row[4], "accepted");
                 assert_eq!(&row[13], x.reason.as_str());
                 assert_eq!(&row[7], "1:6:6.2:-1.5:0.5");
             }
             _ => {}
         }
     }
+    let (status, control) = (rows("status"), rows("control"));
+    assert_eq!((&status[0][3], &status[0][5]), ("safety", "switched"));
+    assert_eq!((&control[0][3], &control[0][4]), ("stop", "all"));
     // Nothing half-written is left.
     for f in std::fs::read_dir(&out).unwrap() {
         let n = f.unwrap().file_name().to_string_lossy().into_owned();

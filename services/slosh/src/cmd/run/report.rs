@@ -586,6 +586,26 @@ fn print_human(r: &Value, hist: &Value, canary: Option<&Summary>, probe: Option<
             );
         }
     }
+    if let Some(rec) = r["recorder"].as_object() {
+        let lost = rec["lost"].as_object();
+        let per_topic: Vec<String> = lost
+            .into_iter()
+            .flatten()
+            .map(|(topic, n)| format!("{topic} {n}"))
+            .collect();
+        let total: u64 = lost
+            .into_iter()
+            .flatten()
+            .filter_map(|(_, n)| n.as_u64())
+            .sum();
+        println!(
+            "recorded {}: {} records, {:.1} MB; lost {total} ({})",
+            rec["file"].as_str().unwrap_or(""),
+            rec["records"],
+            f(&rec["bytes"]) / 1e6,
+            per_topic.join(", ")
+        );
+    }
     println!();
     println!("{}", table_header());
     for (label, key) in [
@@ -635,9 +655,20 @@ fn print_human(r: &Value, hist: &Value, canary: Option<&Summary>, probe: Option<
             );
         }
     }
+    let vetoes: Vec<String> = slosh_control::gate::Veto::ALL
+        .iter()
+        .filter_map(|v| {
+            let n = r["vetoes_by_reason"][v.key()].as_u64().filter(|&n| n > 0)?;
+            Some(format!("  {} {n}: {}", v.key(), v.meaning()))
+        })
+        .collect();
+    if vetoes.is_empty() {
+        println!("vetoes none");
+    } else {
+        println!("vetoes by reason:\n{}", vetoes.join("\n"));
+    }
     println!(
-        "vetoes by reason {}  fallback cycles {}  max |u| applied {:.3} m/s^2",
-        r["vetoes_by_reason"],
+        "fallback cycles {}  max |u| applied {:.3} m/s^2",
         r["fallback_cycles"],
         f(&r["max_abs_u_applied"])
     );
