@@ -28,6 +28,21 @@ fn plant_rows(out: &std::path::Path) -> Vec<Value> {
     serde_json::from_str(&text).expect("rows parse")
 }
 
+/// Every realtime stage's loop called the allocator not once (its wait is
+/// slosh_node::wait, its sends recycle their state: slosh_wire::variant).
+fn assert_the_loop_allocates_nothing(out: &std::path::Path) {
+    for file in ["plant.json", "eso.json", "controller-1.json", "safety.json"] {
+        let text = std::fs::read_to_string(out.join(file)).expect(file);
+        let v: Value = serde_json::from_str(&text).expect("report parses");
+        assert!(v["cycles"].as_u64() > Some(0), "{file}: no cycles");
+        assert_eq!(
+            v["loop_allocations"].as_u64(),
+            Some(0),
+            "{file}: the loop allocated"
+        );
+    }
+}
+
 fn f(v: &Value) -> f64 {
     v.as_f64().unwrap_or_else(|| panic!("not a number: {v}"))
 }
@@ -109,6 +124,7 @@ fn lockstep_sec43_tsmc_cbf_equals_the_in_process_loop() {
         }
     }
     assert_indices_equal(&r, &res.indices);
+    assert_the_loop_allocates_nothing(&out);
     let plant: Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("plant.json")).unwrap()).unwrap();
     for i in 0..8 {
@@ -432,6 +448,7 @@ fn realtime_run_completes_with_statistics() {
     assert!(f(&r["max_eta"]) >= 0.0 && f(&r["eta_max"]) > 0.0);
     assert!(r["indices"]["x0"]["ise"].is_number());
     assert_memory_reported(&r, None);
+    assert_the_loop_allocates_nothing(&out);
     assert!(shm_files(&run).is_empty(), "{:?}", shm_files(&run));
 }
 

@@ -77,12 +77,12 @@ fn write_header(b: &mut [u8], h: [u64; 4]) {
     }
 }
 
-type SliceService = pubsub_pf::PortFactory<ipc::Service, [u8], ()>;
+type SliceService = pubsub_pf::PortFactory<slosh_wire::Slosh, [u8], ()>;
 
 fn services(
-    node: &Node<ipc::Service>,
+    node: &Node<slosh_wire::Slosh>,
     name: &str,
-) -> Result<(SliceService, event_pf::PortFactory<ipc::Service>), String> {
+) -> Result<(SliceService, event_pf::PortFactory<slosh_wire::Slosh>), String> {
     let service =
         ServiceName::new(&format!("slosh-bench/{name}/payload")).map_err(|e| format!("{e:?}"))?;
     let ps = node
@@ -127,7 +127,7 @@ pub fn run_rx(a: RxArgs) -> Result<(), String> {
                 .subscriber_builder()
                 .create()
                 .map_err(|e| e.to_string())?;
-            let listener: Listener<ipc::Service> =
+            let listener: Listener<slosh_wire::Slosh> =
                 ev.listener_builder().create().map_err(|e| e.to_string())?;
             a.place.apply();
             println!("ready");
@@ -184,11 +184,11 @@ pub fn run_rx(a: RxArgs) -> Result<(), String> {
 #[allow(clippy::large_enum_variant)]
 enum Tx {
     Iox {
-        publisher: Publisher<ipc::Service, [u8], ()>,
-        notifier: Notifier<ipc::Service>,
+        publisher: Publisher<slosh_wire::Slosh, [u8], ()>,
+        notifier: Notifier<slosh_wire::Slosh>,
         notify: bool,
-        _s: (SliceService, event_pf::PortFactory<ipc::Service>),
-        _node: Node<ipc::Service>,
+        _s: (SliceService, event_pf::PortFactory<slosh_wire::Slosh>),
+        _node: Node<slosh_wire::Slosh>,
     },
     Uds {
         stream: UnixStream,

@@ -64,13 +64,13 @@ static DOMAINS: std::sync::Mutex<Vec<String>> = std::sync::Mutex::new(Vec::new()
 
 /// An iceoryx2 node of benchmark run `name` (its files owner-only, as the
 /// stack's).
-pub fn iox_node(name: &str, process: &str) -> Result<Node<ipc::Service>, String> {
+pub fn iox_node(name: &str, process: &str) -> Result<Node<slosh_wire::Slosh>, String> {
     let run = RunName::new(name).map_err(|e| e.to_string())?;
     let config = run.config().map_err(|e| e.to_string())?;
     let node = NodeBuilder::new()
         .name(&NodeName::new(process).map_err(|e| format!("{e:?}"))?)
         .config(&config)
-        .create::<ipc::Service>()
+        .create::<slosh_wire::Slosh>()
         .map_err(|e| format!("node: {e}"))?;
     slosh_wire::services::tighten_global_mgmt(&run);
     if let Ok(mut d) = DOMAINS.lock() {
@@ -94,12 +94,16 @@ pub fn release_domains() {
 
 /// A hop's publish-subscribe and event services, held open.
 type HopServices = (
-    pubsub_pf::PortFactory<ipc::Service, Frame, ()>,
-    event_pf::PortFactory<ipc::Service>,
+    pubsub_pf::PortFactory<slosh_wire::Slosh, Frame, ()>,
+    event_pf::PortFactory<slosh_wire::Slosh>,
 );
 
 /// The services of hop `i` (from stage i to stage i + 1, 0 = the plant).
-fn hop_services(node: &Node<ipc::Service>, name: &str, i: usize) -> Result<HopServices, String> {
+fn hop_services(
+    node: &Node<slosh_wire::Slosh>,
+    name: &str,
+    i: usize,
+) -> Result<HopServices, String> {
     let service =
         ServiceName::new(&format!("slosh-bench/{name}/hop{i}")).map_err(|e| format!("{e:?}"))?;
     let mut last = String::new();
@@ -126,21 +130,21 @@ fn hop_services(node: &Node<ipc::Service>, name: &str, i: usize) -> Result<HopSe
 
 /// Sending side of an iceoryx2 hop.
 pub struct IoxTx {
-    publisher: Publisher<ipc::Service, Frame, ()>,
-    notifier: Notifier<ipc::Service>,
+    publisher: Publisher<slosh_wire::Slosh, Frame, ()>,
+    notifier: Notifier<slosh_wire::Slosh>,
     _s: HopServices,
 }
 
 /// Receiving side of an iceoryx2 hop.
 pub struct IoxRx {
-    subscriber: Subscriber<ipc::Service, Frame, ()>,
-    listener: Listener<ipc::Service>,
+    subscriber: Subscriber<slosh_wire::Slosh, Frame, ()>,
+    listener: Listener<slosh_wire::Slosh>,
     _s: HopServices,
 }
 
 impl IoxTx {
     /// The publisher of hop `i`.
-    pub fn new(node: &Node<ipc::Service>, name: &str, i: usize) -> Result<Self, String> {
+    pub fn new(node: &Node<slosh_wire::Slosh>, name: &str, i: usize) -> Result<Self, String> {
         let s = hop_services(node, name, i)?;
         Ok(Self {
             publisher: s
@@ -156,7 +160,7 @@ impl IoxTx {
 
 impl IoxRx {
     /// The subscriber of hop `i`.
-    pub fn new(node: &Node<ipc::Service>, name: &str, i: usize) -> Result<Self, String> {
+    pub fn new(node: &Node<slosh_wire::Slosh>, name: &str, i: usize) -> Result<Self, String> {
         let s = hop_services(node, name, i)?;
         Ok(Self {
             subscriber: s

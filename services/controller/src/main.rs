@@ -25,7 +25,6 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 use clap::Parser;
-use iceoryx2::prelude::*;
 use slosh_control::stage::{Applied, Phase};
 use slosh_control::stages::make_stage;
 use slosh_control::Law;
@@ -36,7 +35,7 @@ use slosh_node::convert::estimate_of;
 use slosh_node::plans::PlanFeed;
 use slosh_node::process::{main_with, wait_start, Heartbeat};
 use slosh_node::stats::Latency;
-use slosh_node::waitset;
+use slosh_node::wait::Wait;
 use slosh_node::{report, ProcError};
 use slosh_scenario::{Fault, Inject};
 use slosh_wire::*;
@@ -137,100 +136,94 @@ fn run(args: Args) -> Result<(), ProcError> {
     // The first commands (the bumpless start, reported in the JSON).
     let mut first_u = [[f64::NAN; 2]; 4];
 
-    let ws = waitset::new()?;
-    let g_est = waitset::on(&ws, waitset::listener(&est_sub)?)?;
-    let g_ctl = waitset::on(&ws, waitset::listener(member.control())?)?;
+    let mut wait = Wait::new()?;
+    let on_est = wait.on(&est_sub)?;
+    let on_ctl = wait.on(member.control())?;
 
     let mut compute = Latency::new();
     let (mut cycles, mut last_seq, mut skipped) = (0u64, None::<u64>, 0u64);
-    let mut stop = false;
-    let mut fail: Option<String> = None;
+    // The loop's sends then allocate nothing (slosh_wire::variant).
+    cmd_pub.warm();
+    est_sub.warm();
+    act_sub.warm();
+    member.warm();
     let alloc0 = slosh_node::alloc::allocations();
-    while !stop {
-        let r = ws.wait_and_process_once(|id| {
-            if id.has_event_from(&g_est) {
-                est_sub.clear_events();
-                // A controller that fell behind computes for the newest
-                // estimate only.
-                let Some(e) = est_sub.latest().filter(|e| e.seq >= from_cycle) else {
-                    return CallbackProgression::Continue;
-                };
-                let recv = now_ns();
-                if let Some(l) = last_seq {
-                    skipped += e.seq.saturating_sub(l + 1);
-                }
-                // Only a shadow uses u_{k−1} (the active stage ignores it).
-                let was_shadow = stage.phase() == Phase::Shadow;
-                let newest = match stage.phase() {
-                    Phase::Shadow => act_sub.latest(),
-                    Phase::Active => None,
-                };
-                if let Some(a) = newest {
-                    last_act = Some(Applied {
-                        u: Input::new(a.u[0], a.u[1]),
-                        active: a.active_controller,
-                    });
-                    last_act_seq = a.seq;
-                }
-                let est = estimate_of(&e);
-                let t = e.seq as f64 * dt;
-                plans.poll(t);
-                let r = plans.schedule().at(t);
-                // A shadow with no Actuation seen yet has nothing to be
-                // bumpless to: it sends nothing.
-                let Some(o) = stage.step(&est, &r, dt, last_act) else {
-                    return CallbackProgression::Continue;
-                };
-                let fault = Inject::at(&args.inject, e.seq);
-                let (u, u_law, seq) = faults::corrupt(fault, o.u, o.u_law, e.seq);
-                injected += fault.is_some() as u64;
-                if (cycles as usize) < first_u.len() {
-                    first_u[cycles as usize] = [u.x, u.y];
-                }
-                cycles += 1;
-                last_seq = Some(e.seq);
-                heartbeat.beat(&member, cycles, e.seq, &compute);
-                match fault {
-                    Some(Fault::Silent) => return CallbackProgression::Continue,
-                    Some(Fault::Spin) => loop {
-                        std::hint::spin_loop();
-                    },
-                    _ => {}
-                }
-                let mut chain = e.chain;
-                chain.c_recv = recv;
-                chain.c_pub = now_ns();
-                if let Err(err) = cmd_pub.send(Command {
-                    seq,
-                    t,
-                    controller_id: args.id,
-                    law,
-                    u: [u.x, u.y],
-                    u_law: [u_law.x, u_law.y],
-                    applied_seq: if was_shadow {
-                        last_act_seq
-                    } else {
-                        NO_ACTUATION
-                    },
-                    chain,
-                }) {
-                    fail = Some(format!("command {}: {err}", e.seq));
-                    return CallbackProgression::Stop;
-                }
-                compute.record_span(recv, chain.c_pub);
-            }
-            if id.has_event_from(&g_ctl) && member.stop_requested() {
-                stop = true;
-            }
-            CallbackProgression::Continue
-        });
-        stop |= slosh_node::process::wake_outcome(r)?;
-        if let Some(f) = fail.take() {
-            return Err(ProcError::Failed(f));
+    loop {
+        let woke = wait.until(None)?;
+        if woke.stop || (woke.has(on_ctl) && member.stop_requested()) {
+            break;
         }
+        if !woke.has(on_est) {
+            continue;
+        }
+        est_sub.clear_events();
+        // A controller that fell behind computes for the newest estimate only.
+        let Some(e) = est_sub.latest().filter(|e| e.seq >= from_cycle) else {
+            continue;
+        };
+        let recv = now_ns();
+        if let Some(l) = last_seq {
+            skipped += e.seq.saturating_sub(l + 1);
+        }
+        // Only a shadow uses u_{k−1} (the active stage ignores it).
+        let was_shadow = stage.phase() == Phase::Shadow;
+        let newest = match stage.phase() {
+            Phase::Shadow => act_sub.latest(),
+            Phase::Active => None,
+        };
+        if let Some(a) = newest {
+            last_act = Some(Applied {
+                u: Input::new(a.u[0], a.u[1]),
+                active: a.active_controller,
+            });
+            last_act_seq = a.seq;
+        }
+        let est = estimate_of(&e);
+        let t = e.seq as f64 * dt;
+        plans.poll(t);
+        let r = plans.schedule().at(t);
+        // A shadow with no Actuation seen yet has nothing to be bumpless
+        // to: it sends nothing.
+        let Some(o) = stage.step(&est, &r, dt, last_act) else {
+            continue;
+        };
+        let fault = Inject::at(&args.inject, e.seq);
+        let (u, u_law, seq) = faults::corrupt(fault, o.u, o.u_law, e.seq);
+        injected += fault.is_some() as u64;
+        if (cycles as usize) < first_u.len() {
+            first_u[cycles as usize] = [u.x, u.y];
+        }
+        cycles += 1;
+        last_seq = Some(e.seq);
+        heartbeat.beat(&member, cycles, e.seq, &compute);
+        match fault {
+            Some(Fault::Silent) => continue,
+            Some(Fault::Spin) => loop {
+                std::hint::spin_loop();
+            },
+            _ => {}
+        }
+        let mut chain = e.chain;
+        chain.c_recv = recv;
+        chain.c_pub = now_ns();
+        cmd_pub
+            .send(Command {
+                seq,
+                t,
+                controller_id: args.id,
+                law,
+                u: [u.x, u.y],
+                u_law: [u_law.x, u_law.y],
+                applied_seq: if was_shadow {
+                    last_act_seq
+                } else {
+                    NO_ACTUATION
+                },
+                chain,
+            })
+            .map_err(|err| ProcError::Failed(format!("command {}: {err}", e.seq)))?;
+        compute.record_span(recv, chain.c_pub);
     }
-    drop(g_est);
-    drop(g_ctl);
     let loop_allocations = slosh_node::alloc::allocations() - alloc0;
     report::write(
         &out,

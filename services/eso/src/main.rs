@@ -1,7 +1,7 @@
 //! slosh-eso: the extended state observer process.
 //!
-//! Sleeps on the Measurement listener (WaitSet deadline = the plant's
-//! silence watchdog); for every Measurement{k} it runs
+//! Sleeps on the Measurement listener (a silence longer than the plant's
+//! watchdog is counted); for every Measurement{k} it runs
 //! `est_k = eso.step(dt, q_k, u_{k−1})` with the observer built (and reset
 //! to q_0) by `stages::make_eso`, as the in-process loops build it, and
 //! publishes Estimate{k}.
@@ -16,7 +16,6 @@
 use std::time::Duration;
 
 use clap::Parser;
-use iceoryx2::prelude::*;
 use slosh_control::stages::make_eso;
 use slosh_model::{Input, Reference, Q4};
 use slosh_node::args::{Common, Start};
@@ -25,7 +24,7 @@ use slosh_node::clock::prepare_realtime;
 use slosh_node::plans::PlanFeed;
 use slosh_node::process::{main_with, ready_realtime, wait_start, Heartbeat};
 use slosh_node::stats::Latency;
-use slosh_node::waitset;
+use slosh_node::wait::Wait;
 use slosh_node::{report, ProcError};
 use slosh_wire::*;
 
@@ -94,89 +93,89 @@ fn run(args: Args) -> Result<(), ProcError> {
         (locked, None, 0)
     };
 
-    let ws = waitset::new()?;
     // No measurement for this long = the plant is silent (counted).
-    let silence = Duration::from_secs_f64(
-        (scenario.faults.observer_timeout_cycles.max(1) as f64 * dt).max(0.05),
-    );
-    let g_meas = waitset::on_or_after(&ws, waitset::listener(&meas)?, silence)?;
-    let g_ctl = waitset::on(&ws, waitset::listener(member.control())?)?;
+    let silence_ns =
+        ((scenario.faults.observer_timeout_cycles.max(1) as f64 * dt).max(0.05) * 1e9) as u64;
+    let mut wait = Wait::new()?;
+    let on_meas = wait.on(&meas)?;
+    let on_ctl = wait.on(member.control())?;
 
     let mut heartbeat = Heartbeat::new(scenario.loop_.rate_hz, locked.is_ok());
     let mut compute = Latency::new();
     let (mut cycles, mut last_seq, mut silent, mut skipped) = (0u64, None::<u64>, 0u64, 0u64);
     let mut started = false;
-    let mut stop = false;
-    let mut fail: Option<String> = None;
+    let mut last_meas_ns = now_ns();
+    // The loop's sends then allocate nothing (slosh_wire::variant).
+    est_pub.warm();
+    meas.warm();
+    member.warm();
     let alloc0 = slosh_node::alloc::allocations();
-    while !stop {
-        let r = ws.wait_and_process_once(|id| {
-            if id.has_event_from(&g_meas) {
-                meas.clear_events();
-                while let Some(m) = meas.next() {
-                    let recv = now_ns();
-                    let q = Q4::new(m.q[0], m.q[1], m.q[2], m.q[3]);
-                    started = true;
-                    if let Some(traj) = &mut plan {
-                        // Warming up: (re)start on any gap, publish nothing.
-                        if last_seq.is_none_or(|l| m.seq != l + 1) {
-                            traj.poll(m.t);
-                            let dq = traj.schedule().at(m.t).dq;
-                            eso.reset_moving(q, dq);
-                            warm = scenario.faults.swap_warmup_cycles.max(1);
-                        } else {
-                            eso.step(dt, q, Input::new(m.u_applied[0], m.u_applied[1]));
-                            warm -= 1;
-                        }
-                        last_seq = Some(m.seq);
-                        if warm == 0 {
-                            plan = None;
-                            member.report(Status {
-                                state: status_state::READY,
-                                memory_locked: locked.is_ok() as u32,
-                                ..Default::default()
-                            });
-                        }
-                        continue;
-                    }
-                    if let Some(l) = last_seq {
-                        skipped += m.seq.saturating_sub(l + 1);
-                    }
-                    let e = eso.step(dt, q, Input::new(m.u_applied[0], m.u_applied[1]));
-                    let mut chain = m.chain;
-                    chain.e_recv = recv;
-                    chain.e_pub = now_ns();
-                    if let Err(err) = est_pub.send(Estimate {
-                        seq: m.seq,
-                        t: m.t,
-                        q1: e.q1.into(),
-                        q2: e.q2.into(),
-                        q3: e.q3.into(),
-                        chain,
-                    }) {
-                        fail = Some(format!("estimate {}: {err}", m.seq));
-                        return CallbackProgression::Stop;
-                    }
-                    compute.record_span(recv, chain.e_pub);
-                    cycles += 1;
-                    heartbeat.beat(&member, cycles, m.seq, &compute);
-                    last_seq = Some(m.seq);
-                }
-            } else if id.has_missed_deadline(&g_meas) && started {
+    loop {
+        let woke = wait.until(Some(last_meas_ns + silence_ns))?;
+        if woke.stop || (woke.has(on_ctl) && member.stop_requested()) {
+            break;
+        }
+        if woke.timed_out() {
+            if started {
                 silent += 1;
             }
-            if id.has_event_from(&g_ctl) && member.stop_requested() {
-                stop = true;
+            last_meas_ns = now_ns();
+            continue;
+        }
+        if !woke.has(on_meas) {
+            continue;
+        }
+        meas.clear_events();
+        while let Some(m) = meas.next() {
+            let recv = now_ns();
+            last_meas_ns = recv;
+            let q = Q4::new(m.q[0], m.q[1], m.q[2], m.q[3]);
+            started = true;
+            if let Some(traj) = &mut plan {
+                // Warming up: (re)start on any gap, publish nothing.
+                if last_seq.is_none_or(|l| m.seq != l + 1) {
+                    traj.poll(m.t);
+                    let dq = traj.schedule().at(m.t).dq;
+                    eso.reset_moving(q, dq);
+                    warm = scenario.faults.swap_warmup_cycles.max(1);
+                } else {
+                    eso.step(dt, q, Input::new(m.u_applied[0], m.u_applied[1]));
+                    warm -= 1;
+                }
+                last_seq = Some(m.seq);
+                if warm == 0 {
+                    plan = None;
+                    member.report(Status {
+                        state: status_state::READY,
+                        memory_locked: locked.is_ok() as u32,
+                        ..Default::default()
+                    });
+                }
+                continue;
             }
-            CallbackProgression::Continue
-        });
-        stop |= slosh_node::process::wake_outcome(r)?;
-        if let Some(f) = fail.take() {
-            return Err(ProcError::Failed(f));
+            if let Some(l) = last_seq {
+                skipped += m.seq.saturating_sub(l + 1);
+            }
+            let e = eso.step(dt, q, Input::new(m.u_applied[0], m.u_applied[1]));
+            let mut chain = m.chain;
+            chain.e_recv = recv;
+            chain.e_pub = now_ns();
+            est_pub
+                .send(Estimate {
+                    seq: m.seq,
+                    t: m.t,
+                    q1: e.q1.into(),
+                    q2: e.q2.into(),
+                    q3: e.q3.into(),
+                    chain,
+                })
+                .map_err(|err| ProcError::Failed(format!("estimate {}: {err}", m.seq)))?;
+            compute.record_span(recv, chain.e_pub);
+            cycles += 1;
+            heartbeat.beat(&member, cycles, m.seq, &compute);
+            last_seq = Some(m.seq);
         }
     }
-    drop(g_meas);
-    drop(g_ctl);
     let loop_allocations = slosh_node::alloc::allocations() - alloc0;
     compute.save_hgrm(&out.join("eso_compute.hgrm"));
     report::write(

@@ -13,8 +13,8 @@
 //! process that subscribes later (a swapped-in controller) gets them at
 //! once. iceoryx2 hands the history to a new subscriber from the
 //! publisher's side, when the publisher next updates its connections; the
-//! planner therefore stays alive and does that every 20 ms (WaitSet
-//! interval) until STOP. A live replan blocks this thread while it plans
+//! planner therefore stays alive and does that every 20 ms until
+//! STOP. A live replan blocks this thread while it plans
 //! (it runs on the planner's core, below the chain's priority).
 
 mod replans;
@@ -22,11 +22,10 @@ mod replans;
 use std::time::{Duration, Instant};
 
 use clap::Parser;
-use iceoryx2::prelude::*;
 use slosh_node::args::{Common, Start};
 use slosh_node::process::main_with;
 use slosh_node::report;
-use slosh_node::waitset;
+use slosh_node::wait::{Ticks, Wait};
 use slosh_node::ProcError;
 use slosh_plan::replan::Retarget;
 use slosh_scenario::Scenario;
@@ -145,10 +144,10 @@ fn run(args: Args) -> Result<(), ProcError> {
     book.scheduled(&args.retarget, &traj_pub)?;
     member.status(status_state::READY, 0, 0);
 
-    let ws = waitset::new()?;
-    let g_tick = waitset::every(&ws, Duration::from_millis(20))?;
-    let g_ctl = waitset::on(&ws, waitset::listener(member.control())?)?;
-    let g_req = waitset::on(&ws, waitset::listener(&requests)?)?;
+    let mut wait = Wait::new()?;
+    let on_ctl = wait.on(member.control())?;
+    let on_req = wait.on(&requests)?;
+    let mut ticks = Ticks::new(Duration::from_millis(20));
     let mut loop_t = 0.0f64;
     let mut now = || {
         if let Some(m) = meas.latest() {
@@ -156,59 +155,42 @@ fn run(args: Args) -> Result<(), ProcError> {
         }
         loop_t
     };
-    let mut stop = false;
-    let mut ticks = 0u64;
-    let mut fail: Option<ProcError> = None;
-    while !stop {
-        let r = ws.wait_and_process_once(|id| {
-            if id.has_event_from(&g_tick) {
-                traj_pub.update_connections();
-                // Heartbeat at 10 Hz (every fifth tick).
-                ticks += 1;
-                if ticks.is_multiple_of(5) {
-                    member.status(status_state::RUNNING, ticks, 0);
-                }
+    let mut ticked = 0u64;
+    loop {
+        let woke = wait.until(Some(ticks.next()))?;
+        if woke.stop || (woke.has(on_ctl) && member.stop_requested()) {
+            break;
+        }
+        if ticks.due() {
+            traj_pub.update_connections();
+            // Heartbeat at 10 Hz (every fifth tick).
+            ticked += 1;
+            if ticked.is_multiple_of(5) {
+                member.status(status_state::RUNNING, ticked, 0);
             }
-            if id.has_event_from(&g_req) {
-                requests.clear_events();
-                while let Some(req) = requests.next() {
-                    // A tool repeats its request until answered: once each.
-                    if book.answered(req.request) {
-                        continue;
-                    }
-                    let answer = match req.kind {
-                        replan_kind::REQUEST => book.request(&req, &mut now, &traj_pub),
-                        replan_kind::CANCEL => book.cancel(&req, &mut now, &traj_pub),
-                        _ => continue,
-                    };
-                    let answer = match answer {
-                        Ok(a) => a,
-                        Err(e) => {
-                            fail = Some(e);
-                            return CallbackProgression::Stop;
-                        }
-                    };
-                    if let Err(e) = answers.send(ReplanMsg {
-                        stamp_ns: stamp::now_ns(),
-                        ..answer
-                    }) {
-                        tracing::warn!("slosh-planner: answer to request {}: {e}", req.request);
-                    }
-                }
+        }
+        if !woke.has(on_req) {
+            continue;
+        }
+        requests.clear_events();
+        while let Some(req) = requests.next() {
+            // A tool repeats its request until answered: once each.
+            if book.answered(req.request) {
+                continue;
             }
-            if id.has_event_from(&g_ctl) && member.stop_requested() {
-                stop = true;
+            let answer = match req.kind {
+                replan_kind::REQUEST => book.request(&req, &mut now, &traj_pub)?,
+                replan_kind::CANCEL => book.cancel(&req, &mut now, &traj_pub)?,
+                _ => continue,
+            };
+            if let Err(e) = answers.send(ReplanMsg {
+                stamp_ns: stamp::now_ns(),
+                ..answer
+            }) {
+                tracing::warn!("slosh-planner: answer to request {}: {e}", req.request);
             }
-            CallbackProgression::Continue
-        });
-        stop |= slosh_node::process::wake_outcome(r)?;
-        if let Some(e) = fail.take() {
-            return Err(e);
         }
     }
-    drop(g_tick);
-    drop(g_ctl);
-    drop(g_req);
     report::write(
         &out,
         report::file::PLANNER,

@@ -35,8 +35,7 @@ use slosh_node::clock::{now_ns, SleepMode};
 use slosh_node::pace::Pacer;
 use slosh_node::plans::PlanFeed;
 use slosh_node::process::{main_with, ready_realtime, wait_start, Heartbeat};
-use slosh_node::wake::WakeAt;
-use slosh_node::{report, waitset, ProcError};
+use slosh_node::{report, ProcError};
 use slosh_wire::*;
 use stats::{Counts, Hops, Row};
 use wait::Waiting;
@@ -257,18 +256,7 @@ fn run(args: Args) -> Result<(), ProcError> {
     let mut rows: Vec<Row> = Vec::with_capacity(if args.record { cap } else { 0 });
     let mut miss_ns: Vec<u64> = Vec::with_capacity(cap.min(1 << 20));
     let mut hops = Hops::new();
-    let ws = waitset::new()?;
-    // The realtime wait ends on this timer: a WaitSet timeout is whole
-    // milliseconds, so waiting for `need_by` with one started the next
-    // period up to 1 ms late (and the periods after it, until re-phased).
-    let timer = WakeAt::new().map_err(ProcError::Failed)?;
-    let waiting = Waiting {
-        ws: &ws,
-        g_act: waitset::on(&ws, waitset::listener(&act)?)?,
-        g_ctl: waitset::on(&ws, waitset::listener(member.control())?)?,
-        g_wake: waitset::on(&ws, &timer)?,
-        timer: &timer,
-    };
+    let waiting = Waiting::new(&act, &member)?;
 
     let mut pacer = Pacer::new(start.arg_ns.max(now_ns()), period_ns, sleep_mode);
     let watchdog_ns = (args.watchdog_s * 1e9) as u64;
@@ -283,6 +271,13 @@ fn run(args: Args) -> Result<(), ProcError> {
     let mut safe_request = false;
     let u_hard = scenario.limits.u_hard();
 
+    // The loop's sends then allocate nothing (slosh_wire::variant).
+    meas.warm();
+    act.warm();
+    if let Some(st) = &recorder {
+        st.warm();
+    }
+    member.warm();
     let alloc0 = slosh_node::alloc::allocations();
     let mut k = 0u64;
     while k < n {
@@ -337,9 +332,9 @@ fn run(args: Args) -> Result<(), ProcError> {
         // Wait for Actuation{k}: realtime until the next period starts.
         let need_by = deadline + period_ns;
         let w = if realtime {
-            waiting.actuation(&act, &member, k, need_by, period_ns, true)?
+            waiting.actuation(&act, &member, k, need_by)?
         } else {
-            waiting.actuation(&act, &member, k, m_pub + watchdog_ns, 0, false)?
+            waiting.actuation(&act, &member, k, m_pub.saturating_add(watchdog_ns))?
         };
         c.late_actuations += w.late;
         safe_request |= w.safe_stop;

@@ -21,12 +21,12 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 use clap::Parser;
-use iceoryx2::prelude::*;
 use serde::Serialize;
 use slosh_node::args::{Common, Start};
 use slosh_node::clock::now_ns;
 use slosh_node::process::main_with;
-use slosh_node::{report, waitset, ProcError};
+use slosh_node::wait::{Ticks, Wait};
+use slosh_node::{report, ProcError};
 use slosh_record::{Header, PlanRecord, Record, ReplanRecord, Sample, Writer, FORMAT_VERSION};
 use slosh_wire::*;
 
@@ -253,24 +253,20 @@ fn run(args: Args) -> Result<(), ProcError> {
         ..Default::default()
     });
 
-    let ws = waitset::new()?;
     let lockstep = args.mode == "lockstep";
     let every = if lockstep {
         LOCKSTEP_DRAIN_MS
     } else {
         DRAIN_MS
     };
-    let g_tick = waitset::every(&ws, Duration::from_millis(every))?;
+    let mut wait = Wait::new()?;
+    let on_ctl = wait.on(member.control())?;
+    let mut ticks = Ticks::new(Duration::from_millis(every));
     let mut drained = 0u64;
-    let g_ctl = waitset::on(&ws, waitset::listener(member.control())?)?;
-    let mut stop = false;
-    while !stop {
-        let r = ws.wait_and_process_once(|id| {
-            if id.has_event_from(&g_ctl) && member.stop_requested() {
-                stop = true;
-            }
-            CallbackProgression::Continue
-        });
+    loop {
+        let woke = wait.until(Some(ticks.next()))?;
+        let stop = woke.stop || (woke.has(on_ctl) && member.stop_requested());
+        ticks.due();
         if let Some(k) = rec.drain(&subs) {
             drained += 1;
             // The lockstep plant runs only so far ahead of this.
@@ -278,13 +274,10 @@ fn run(args: Args) -> Result<(), ProcError> {
                 member.status(status_state::RUNNING, drained, k);
             }
         }
-        stop |= slosh_node::process::wake_outcome(r)?;
-        if rec.err.is_some() {
+        if stop || rec.err.is_some() {
             break;
         }
     }
-    drop(g_tick);
-    drop(g_ctl);
     // What the stages sent just before STOP.
     std::thread::sleep(Duration::from_millis(2 * DRAIN_MS));
     rec.drain(&subs);

@@ -32,17 +32,16 @@ mod decide;
 use std::time::Duration;
 
 use clap::Parser;
-use iceoryx2::prelude::*;
 use slosh_control::cbf::parse_filter;
 use slosh_control::stages::make_gate;
 use slosh_control::CbfForm;
 use slosh_node::args::{Common, Start};
 use slosh_node::clock::now_ns;
 use slosh_node::plans::PlanFeed;
-use slosh_node::process::{main_with, ready_realtime, wait_start, wake_outcome, Heartbeat};
+use slosh_node::process::{main_with, ready_realtime, wait_start, Heartbeat};
 use slosh_node::stats::Latency;
-use slosh_node::wake::WakeAt;
-use slosh_node::{report, waitset, ProcError};
+use slosh_node::wait::Wait;
+use slosh_node::{report, ProcError};
 use slosh_wire::*;
 
 use cycle::{Collector, Timing};
@@ -124,12 +123,9 @@ fn run(args: Args) -> Result<(), ProcError> {
     let locked = ready_realtime(&member);
     let _start = wait_start(&member)?;
 
-    let ws = waitset::new()?;
-    let g_cmd = waitset::on(&ws, waitset::listener(&cmd_sub)?)?;
-    let g_ctl = waitset::on(&ws, waitset::listener(member.control())?)?;
-    // Give-ups wake on this timer: a WaitSet timeout is whole milliseconds.
-    let wake = WakeAt::new().map_err(ProcError::Failed)?;
-    let g_wake = waitset::on(&ws, &wake)?;
+    let mut wait = Wait::new()?;
+    let on_cmd = wait.on(&cmd_sub)?;
+    let on_ctl = wait.on(member.control())?;
 
     let timing = Timing::new(period_ns, realtime);
     let mut heartbeat = Heartbeat::new(rate, locked.is_ok());
@@ -149,39 +145,35 @@ fn run(args: Args) -> Result<(), ProcError> {
     let mut cycles = Collector::default();
     let mut stop = false;
     let mut inbox: [Command; 16] = [Command::default(); 16];
+    // The loop's sends then allocate nothing (slosh_wire::variant).
+    act_pub.warm();
+    cmd_sub.warm();
+    est_sub.warm();
+    meas_sub.warm();
+    member.warm();
     let alloc0 = slosh_node::alloc::allocations();
 
     while !stop {
-        let now = now_ns();
-        let wake_at = cycles.next_wake(&timing, now);
-        wake.arm_at(wake_at);
-        // Backstop only; the timer wakes on the instant.
-        let timeout = Duration::from_nanos(wake_at.saturating_sub(now) + 2 * period_ns);
+        // Wakes on a command, a Control sample or the give-up instant.
+        let woke = wait.until(Some(cycles.next_wake(&timing, now_ns())))?;
+        if woke.stop {
+            break;
+        }
         let mut got = 0usize;
-        let r = ws.wait_and_process_once_with_timeout(
-            |id| {
-                if id.has_event_from(&g_wake) {
-                    wake.clear();
+        if woke.has(on_cmd) {
+            cmd_sub.clear_events();
+            while let Some(c) = cmd_sub.next() {
+                if got < inbox.len() {
+                    inbox[got] = c;
+                    got += 1;
                 }
-                if id.has_event_from(&g_cmd) {
-                    cmd_sub.clear_events();
-                    while let Some(c) = cmd_sub.next() {
-                        if got < inbox.len() {
-                            inbox[got] = c;
-                            got += 1;
-                        }
-                    }
-                }
-                if id.has_event_from(&g_ctl) {
-                    while let Some(c) = fx.member.next_control() {
-                        stop |= fx.on_control(&c, cycles.next_k());
-                    }
-                }
-                CallbackProgression::Continue
-            },
-            timeout,
-        );
-        stop |= wake_outcome(r)?;
+            }
+        }
+        if woke.has(on_ctl) {
+            while let Some(c) = fx.member.next_control() {
+                stop |= fx.on_control(&c, cycles.next_k());
+            }
+        }
         if stop {
             break;
         }
@@ -192,9 +184,6 @@ fn run(args: Args) -> Result<(), ProcError> {
             heartbeat.beat(&member, fx.n.cycles, k, &fx.compute);
         }
     }
-    drop(g_cmd);
-    drop(g_ctl);
-    drop(g_wake);
     let loop_allocations = slosh_node::alloc::allocations() - alloc0;
     let result = fx.report(form, args.active, &locked, loop_allocations);
     report::write(&out, report::file::SAFETY, &result)?;

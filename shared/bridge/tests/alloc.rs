@@ -4,6 +4,8 @@
 //! thread nor on the raw transport's two exchange threads, 1000 cycles
 //! each. Not counted: async-io's reactor thread, which allocates about
 //! twice per exchange for ethercrab's PDU timeout timer (docs/results.md).
+mod common;
+
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
@@ -14,6 +16,8 @@ use slosh_bridge::Bridge;
 use slosh_drive_sim::link::{Clock, InProcess};
 use slosh_drive_sim::{DriveSim, Identity, Mechanics};
 use slosh_model::{Input, Params};
+
+use common::{ip, Veth};
 
 struct Counting;
 /// Allocations on the cycle's thread while it counts.
@@ -82,36 +86,8 @@ fn a_thousand_cycles_allocate_nothing_on_the_cycle_thread() {
 #[test]
 fn over_a_veth_pair_neither_the_cycle_nor_the_exchange_threads_allocate() {
     let _one = one_at_a_time();
-    // SAFETY: geteuid has no preconditions.
-    let root = unsafe { libc::geteuid() } == 0;
-    assert!(
-        root,
-        "a veth pair and raw sockets need root (CI runs as root)"
-    );
-    let id = std::process::id() % 100_000;
-    let (host, far) = (format!("sla{id}h"), format!("sla{id}d"));
-    let ip = |args: &[&str]| {
-        let o = std::process::Command::new("ip")
-            .args(args)
-            .output()
-            .expect("ip (iproute2)");
-        let err = String::from_utf8_lossy(&o.stderr);
-        assert!(o.status.success(), "ip {args:?}: {err}");
-    };
-    /// Deleting one end deletes the pair, also when the test fails; the
-    /// bridge's lock file for the interface goes too.
-    struct Del(String);
-    impl Drop for Del {
-        fn drop(&mut self) {
-            let _ = std::process::Command::new("ip")
-                .args(["link", "del", &self.0])
-                .output();
-            let lock = format!("/run/lock/slosh-ethercat-{}.lock", self.0);
-            let _ = std::fs::remove_file(lock);
-        }
-    }
-    ip(&["link", "add", &host, "type", "veth", "peer", "name", &far]);
-    let _del = Del(host.clone());
+    let veth = Veth::new("sla");
+    let (host, far) = (veth.host.clone(), veth.far.clone());
     ip(&["link", "set", &host, "up"]);
     ip(&["link", "set", &far, "up"]);
     let sim = drive();

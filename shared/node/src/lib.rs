@@ -8,8 +8,8 @@
 //!   umask, waiting for the trajectory and START, statistics files.
 //! * [`clock`]: CLOCK_MONOTONIC, absolute-deadline sleeps, placement,
 //!   memory locking and pre-faulting.
-//! * [`waitset`]: WaitSet set-up with the process errors.
-//! * [`wake`]: absolute-instant wake-ups for WaitSets (sub-millisecond).
+//! * [`wait`]: the loops' allocation-free wait (epoll over listeners and a timer).
+//! * [`wake`]: absolute-instant wake-ups for the wait (sub-millisecond).
 //! * [`stats`]: hdrhistogram summaries and `.hgrm` percentile files.
 //! * [`alloc`]: the counting allocator (allocations inside the loop).
 //! * [`report`]: the typed statistics every process hands to the launcher.
@@ -30,7 +30,7 @@ pub mod plans;
 pub mod process;
 pub mod report;
 pub mod stats;
-pub mod waitset;
+pub mod wait;
 pub mod wake;
 
 pub use process::ProcError;

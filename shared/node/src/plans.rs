@@ -5,7 +5,6 @@
 
 use std::time::Duration;
 
-use iceoryx2::prelude::*;
 use iceoryx2::sample::Sample;
 use slosh_reference::{Schedule, Trajectory};
 use slosh_wire::samples::TrajectorySample;
@@ -15,7 +14,7 @@ use crate::process::{wait_trajectory, ProcError};
 
 /// One plan held in shared memory.
 #[derive(Debug)]
-pub struct Held(Sample<ipc::Service, TrajectorySample, ()>);
+pub struct Held(Sample<slosh_wire::Slosh, TrajectorySample, ()>);
 
 impl Held {
     /// The sample's header fields.

@@ -4,9 +4,7 @@
 use core::time::Duration;
 use std::path::{Path, PathBuf};
 
-use iceoryx2::prelude::*;
 use iceoryx2::sample::Sample;
-use iceoryx2::waitset::WaitSetRunResult;
 
 use crate::stats::Latency;
 use slosh_wire::samples::*;
@@ -46,22 +44,6 @@ impl From<WireError> for ProcError {
 impl From<slosh_wire::SendError> for ProcError {
     fn from(e: slosh_wire::SendError) -> Self {
         ProcError::Failed(e.to_string())
-    }
-}
-
-/// What a WaitSet run means for the loop: `Ok(true)` to stop (SIGINT or
-/// SIGTERM), `Ok(false)` to go on, or the failure.
-pub fn wake_outcome<E: std::fmt::Display>(
-    r: Result<WaitSetRunResult, E>,
-) -> Result<bool, ProcError> {
-    match r {
-        Ok(WaitSetRunResult::TerminationRequest) => Ok(true),
-        // iceoryx2 reports every EINTR of its epoll as Interrupt, also the
-        // one a process gets when it is continued after SIGSTOP (signal(7)):
-        // only a SIGINT or SIGTERM stops the loop (tests/attribution.rs).
-        Ok(WaitSetRunResult::Interrupt) => Ok(interrupted_by_termination()),
-        Err(e) => Err(crate::waitset::failed(e)),
-        _ => Ok(false),
     }
 }
 
@@ -178,7 +160,7 @@ pub fn wait_trajectory(
     member: &Member,
     sub: &Sub<TrajectorySample>,
     timeout: Duration,
-) -> Result<Sample<ipc::Service, TrajectorySample, ()>, ProcError> {
+) -> Result<Sample<slosh_wire::Slosh, TrajectorySample, ()>, ProcError> {
     let t0 = std::time::Instant::now();
     loop {
         if let Some(s) = sub.next_in_place() {
@@ -225,34 +207,25 @@ pub fn ready_realtime(member: &Member) -> Result<(), String> {
     locked
 }
 
-/// Block (WaitSet on the Control listener) until START (returned) or STOP /
-/// a signal ([`ProcError::Stopped`]). READY must have been reported.
+/// Block on the Control listener until START (returned) or STOP / a
+/// signal ([`ProcError::Stopped`]). READY must have been reported.
 pub fn wait_start(member: &Member) -> Result<Control, ProcError> {
-    let ws = crate::waitset::new()?;
-    let guard = crate::waitset::on(&ws, crate::waitset::listener(member.control())?)?;
-    let mut got = None;
+    let mut wait = crate::wait::Wait::new()?;
+    let on_ctl = wait.on(member.control())?;
     loop {
-        let r = ws.wait_and_process_once_with_timeout(
-            |id| {
-                if id.has_event_from(&guard) {
-                    while let Some(c) = member.next_control() {
-                        if c.kind == control_kind::START || c.kind == control_kind::STOP {
-                            got = Some(c);
-                            return CallbackProgression::Stop;
-                        }
-                    }
-                }
-                CallbackProgression::Continue
-            },
-            Duration::from_millis(500),
-        );
-        if wake_outcome(r)? {
+        let woke = wait.within(Duration::from_millis(500))?;
+        if woke.stop {
             return Err(ProcError::Stopped);
         }
-        match got {
-            Some(c) if c.kind == control_kind::START => return Ok(c),
-            Some(_) => return Err(ProcError::Stopped),
-            None => {}
+        if !woke.has(on_ctl) {
+            continue;
+        }
+        while let Some(c) = member.next_control() {
+            match c.kind {
+                control_kind::START => return Ok(c),
+                control_kind::STOP => return Err(ProcError::Stopped),
+                _ => {}
+            }
         }
     }
 }

@@ -1,9 +1,10 @@
 //! Heap allocations of the per-cycle operations, counted with the counting
-//! global allocator. Receiving, notifying and blocking on a listener do not
-//! allocate. iceoryx2 0.10 itself allocates a little per cycle, and this
-//! test pins how much so that a change shows: one small Arc per loaned
-//! sample (the sample's shared state, `ChunkMutSharedState::new`) and the
-//! triggered-fd vectors of every WaitSet wake-up.
+//! global allocator: sending, receiving, notifying and the loops' wait
+//! (`slosh_node::wait`) allocate nothing. With `ipc::Service` a send
+//! allocates the sample's shared state (an Rc, `ChunkMutSharedState::new`);
+//! the stack's variant recycles it (slosh_wire::variant). iceoryx2's
+//! WaitSet allocates the triggered-fd vectors on every wake-up, which is why
+//! no loop waits on one; this test pins that too, so a change shows.
 
 use std::time::Duration;
 
@@ -22,7 +23,7 @@ fn per_cycle_operations_do_not_allocate() {
         let b = Stack::join(&r, "b").unwrap();
         let sub = b.subscriber::<Measurement>().unwrap();
         let publ = a.publisher::<Measurement>().unwrap();
-        let ws = WaitSetBuilder::new().create::<ipc::Service>().unwrap();
+        let ws = WaitSetBuilder::new().create::<slosh_wire::Slosh>().unwrap();
         let g = ws.attach_notification(sub.listener().unwrap()).unwrap();
         // Warm up: first sends connect the ports (allocates, once).
         for _ in 0..3 {
@@ -34,6 +35,9 @@ fn per_cycle_operations_do_not_allocate() {
         let (mut send, mut receive) = (0, 0);
         let mut listener_wait = 0;
         let mut waitset_wait = 0;
+        let mut our_wait = 0;
+        let mut wait = slosh_node::wait::Wait::new().unwrap();
+        let on = wait.on(&sub).unwrap();
         for k in 0..n {
             let a0 = allocations();
             publ.send(Measurement {
@@ -71,21 +75,33 @@ fn per_cycle_operations_do_not_allocate() {
             .unwrap();
             waitset_wait += allocations() - b0;
             while sub.next().is_some() {}
+            publ.send(Measurement {
+                seq: k,
+                ..Default::default()
+            })
+            .unwrap();
+            let c0 = allocations();
+            let woke = wait
+                .until(Some(slosh_node::clock::now_ns() + 1_000_000_000))
+                .unwrap();
+            assert!(woke.has(on), "the notification did not end the wait");
+            sub.clear_events();
+            our_wait += allocations() - c0;
+            while sub.next().is_some() {}
         }
         let per = |v: u64| v as f64 / n as f64;
         eprintln!(
-            "allocations per cycle: send {}, receive {}, listener wait {}, WaitSet wait {}",
+            "allocations per cycle: send {}, receive {}, listener wait {}, WaitSet wait {}, wait {}",
             per(send),
             per(receive),
             per(listener_wait),
-            per(waitset_wait)
+            per(waitset_wait),
+            per(our_wait)
         );
+        assert_eq!(our_wait, 0, "the loops' wait allocated");
         assert_eq!(receive, 0, "receive allocated");
         assert_eq!(listener_wait, 0, "blocking on a listener allocated");
-        assert!(
-            send <= n,
-            "more than the loaned sample's Arc per send: {send}"
-        );
+        assert_eq!(send, 0, "a send allocated");
         assert!(
             waitset_wait <= 3 * n,
             "WaitSet allocates more than before: {waitset_wait}"

@@ -20,8 +20,10 @@ pub mod samples;
 pub mod services;
 pub mod stamp;
 pub mod tag;
+pub mod variant;
 
 pub use mode::Mode;
 pub use samples::*;
 pub use services::{release_run, Member, Pub, RunName, SendError, Stack, Sub, Topic, WireError};
 pub use tag::{wire_tag, LAYOUT_TAG};
+pub use variant::Slosh;

@@ -20,6 +20,7 @@
 use core::fmt::Debug;
 use core::time::Duration;
 
+use crate::variant::Slosh;
 use iceoryx2::config::Config;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
@@ -185,7 +186,7 @@ const MAX_NODES: usize = 16;
 
 /// One process' membership in a stack: its iceoryx2 node and its tag.
 pub struct Stack {
-    node: Node<ipc::Service>,
+    node: Node<Slosh>,
     run: RunName,
     config: Config,
     tag: String,
@@ -206,7 +207,7 @@ impl Stack {
         let node = NodeBuilder::new()
             .name(&name)
             .config(&config)
-            .create::<ipc::Service>()
+            .create::<Slosh>()
             .map_err(|e| WireError::Node(format!("cannot create node '{process}': {e}")))?;
         let stack = Self {
             node,
@@ -223,7 +224,7 @@ impl Stack {
     /// Returns how many were removed.
     pub fn remove_dead_nodes(&self) -> usize {
         let mut dead = Vec::new();
-        let _ = Node::<ipc::Service>::list(&self.config, |state| {
+        let _ = Node::<Slosh>::list(&self.config, |state| {
             if let NodeState::Dead(view) = state {
                 dead.push(view);
             }
@@ -244,7 +245,7 @@ impl Stack {
     }
 
     /// The node (for WaitSets and signal checks).
-    pub fn node(&self) -> &Node<ipc::Service> {
+    pub fn node(&self) -> &Node<Slosh> {
         &self.node
     }
 
@@ -269,11 +270,7 @@ impl Stack {
     fn mismatch(&self, service: &str, pattern: MessagingPattern) -> WireError {
         let theirs = ServiceName::new(service)
             .ok()
-            .and_then(|n| {
-                ipc::Service::details(&n, &self.config, pattern)
-                    .ok()
-                    .flatten()
-            })
+            .and_then(|n| Slosh::details(&n, &self.config, pattern).ok().flatten())
             .and_then(|d| {
                 let key = AttributeKey::try_from(TAG_KEY).ok()?;
                 d.static_details
@@ -291,7 +288,7 @@ impl Stack {
 
     fn open_pubsub<T: Topical>(
         &self,
-    ) -> Result<(String, pubsub_pf::PortFactory<ipc::Service, T, ()>), WireError> {
+    ) -> Result<(String, pubsub_pf::PortFactory<Slosh, T, ()>), WireError> {
         let service = self.run.service(T::TOPIC);
         let err = |reason: String| WireError::Service {
             service: service.clone(),
@@ -338,9 +335,7 @@ impl Stack {
         Err(err(format!("cannot open: {last:?}")))
     }
 
-    fn open_event<T: Topical>(
-        &self,
-    ) -> Result<(String, event_pf::PortFactory<ipc::Service>), WireError> {
+    fn open_event<T: Topical>(&self) -> Result<(String, event_pf::PortFactory<Slosh>), WireError> {
         let service = self.run.service(T::TOPIC);
         let err = |reason: String| WireError::Service {
             service: service.clone(),
@@ -489,8 +484,8 @@ impl Stack {
 }
 
 type Pair<T> = (
-    pubsub_pf::PortFactory<ipc::Service, T, ()>,
-    event_pf::PortFactory<ipc::Service>,
+    pubsub_pf::PortFactory<Slosh, T, ()>,
+    event_pf::PortFactory<Slosh>,
 );
 
 /// Every service of a stack, held open.
@@ -542,7 +537,7 @@ pub fn release_run(run: &RunName) -> Result<bool, WireError> {
     let config = run.config()?;
     let mut alive = 0;
     let mut dead = Vec::new();
-    Node::<ipc::Service>::list(&config, |state| {
+    Node::<Slosh>::list(&config, |state| {
         match state {
             NodeState::Alive(_) | NodeState::Inaccessible(_) | NodeState::Undefined(_) => {
                 alive += 1
@@ -561,7 +556,7 @@ pub fn release_run(run: &RunName) -> Result<bool, WireError> {
     // SAFETY: no node of this run's domain (prefix) is alive, so nobody
     // uses its global management segment; a process joining later simply
     // creates a fresh one.
-    unsafe { iceoryx2::testing::remove_global_mgmt_segment::<ipc::Service>(&config) }
+    unsafe { iceoryx2::testing::remove_global_mgmt_segment::<Slosh>(&config) }
         .map_err(|e| WireError::Node(format!("removing the node counter: {e:?}")))?;
     Ok(true)
 }

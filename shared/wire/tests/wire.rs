@@ -61,7 +61,7 @@ fn a_sample_is_delivered_and_wakes_the_listener() {
             },
         };
         publ.send(m).unwrap();
-        let ws = WaitSetBuilder::new().create::<ipc::Service>().unwrap();
+        let ws = WaitSetBuilder::new().create::<slosh_wire::Slosh>().unwrap();
         let g = ws.attach_notification(sub.listener().unwrap()).unwrap();
         let mut woke = false;
         ws.wait_and_process_once_with_timeout(

@@ -283,6 +283,7 @@ impl Drive {
         if matches!(self.link, Some(Link::Interface { .. })) {
             let lock = slosh_packet::InterfaceLock::take(&self.cfg.interface);
             self.lock = Some(lock.map_err(|e| self.error(e))?);
+            wait_for_link(&self.cfg.interface, self.start_limit()).map_err(|e| self.error(e))?;
         }
         match self.link.take() {
             Some(Link::InProcess(start)) => self.guard = Some(start(tx, rx)),
@@ -604,5 +605,29 @@ fn run_until<F: std::future::Future>(fut: F, until: Instant, waker: &Waker) -> O
             return None;
         }
         std::thread::park_timeout(until - now);
+    }
+}
+
+/// Wait up to `limit` for the interface's link to be up. An interface just
+/// brought up (a veth pair, a cable plugged in) drops every frame until the
+/// kernel has seen its carrier, up to a second later (linkwatch): the
+/// device's discovery then failed with "no EtherCAT device answered", 1 in
+/// 5 runs of shared/bridge/tests/alloc.rs. An interface whose state the
+/// kernel does not know ("unknown", or no such file) is tried as it is.
+fn wait_for_link(interface: &str, limit: Duration) -> Result<(), String> {
+    let path = format!("/sys/class/net/{interface}/operstate");
+    let t0 = Instant::now();
+    loop {
+        let state = std::fs::read_to_string(&path).unwrap_or_default();
+        let state = state.trim();
+        if !matches!(state, "down" | "lowerlayerdown" | "dormant" | "notpresent") {
+            return Ok(());
+        }
+        if t0.elapsed() >= limit {
+            return Err(format!(
+                "link is {state} after {limit:?} (no carrier: check the cable; `ip link set {interface} up`)"
+            ));
+        }
+        std::thread::sleep(Duration::from_millis(5));
     }
 }

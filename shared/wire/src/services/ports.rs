@@ -5,10 +5,10 @@ use super::*;
 
 /// Sending side of a topic: publisher plus notifier.
 pub struct Pub<T: Topical> {
-    pub(super) publisher: Publisher<ipc::Service, T, ()>,
-    pub(super) notifier: Notifier<ipc::Service>,
-    pub(super) _ps: pubsub_pf::PortFactory<ipc::Service, T, ()>,
-    pub(super) _ev: event_pf::PortFactory<ipc::Service>,
+    pub(super) publisher: Publisher<Slosh, T, ()>,
+    pub(super) notifier: Notifier<Slosh>,
+    pub(super) _ps: pubsub_pf::PortFactory<Slosh, T, ()>,
+    pub(super) _ev: event_pf::PortFactory<Slosh>,
 }
 
 impl<T: Topical> Pub<T> {
@@ -25,6 +25,19 @@ impl<T: Topical> Pub<T> {
         Ok(())
     }
 
+    /// Before the loop: connect to the subscribers and listeners there are
+    /// (a send connects new ones first, allocating their connection), and loan a
+    /// chunk and return it unsent, so that the sample's shared state is a
+    /// recycled block (see [`crate::variant`]). Then the loop's sends
+    /// allocate nothing until another subscriber appears (a swap's
+    /// controller, a live view).
+    pub fn warm(&self) {
+        let _ = self.publisher.update_connections();
+        // The notifier, too, connects to new listeners at its next notify.
+        let _ = self.notifier.update_connections();
+        drop(self.publisher.loan_uninit());
+    }
+
     /// Deliver the history to subscribers that appeared since the last send
     /// (iceoryx2 connects new subscribers lazily, on the publisher's side).
     pub fn update_connections(&self) {
@@ -34,15 +47,21 @@ impl<T: Topical> Pub<T> {
 
 /// Receiving side of a topic: subscriber plus listener.
 pub struct Sub<T: Topical> {
-    pub(super) subscriber: Subscriber<ipc::Service, T, ()>,
-    pub(super) listener: Option<Listener<ipc::Service>>,
-    pub(super) _ps: pubsub_pf::PortFactory<ipc::Service, T, ()>,
-    pub(super) _ev: event_pf::PortFactory<ipc::Service>,
+    pub(super) subscriber: Subscriber<Slosh, T, ()>,
+    pub(super) listener: Option<Listener<Slosh>>,
+    pub(super) _ps: pubsub_pf::PortFactory<Slosh, T, ()>,
+    pub(super) _ev: event_pf::PortFactory<Slosh>,
 }
 
 impl<T: Topical> Sub<T> {
-    /// The listener to attach to a WaitSet (None for a quiet subscriber).
-    pub fn listener(&self) -> Option<&Listener<ipc::Service>> {
+    /// Before the loop: connect to the publishers there are (a receive
+    /// connects new ones first, allocating their connection).
+    pub fn warm(&self) {
+        let _ = self.subscriber.update_connections();
+    }
+
+    /// The listener to wait on (None for a quiet subscriber).
+    pub fn listener(&self) -> Option<&Listener<Slosh>> {
         self.listener.as_ref()
     }
 
@@ -76,7 +95,7 @@ impl<T: Topical> Sub<T> {
 
     /// The next sample, left in shared memory (zero-copy; for the large
     /// trajectory, held for the whole run).
-    pub fn next_in_place(&self) -> Option<Sample<ipc::Service, T, ()>> {
+    pub fn next_in_place(&self) -> Option<Sample<Slosh, T, ()>> {
         self.subscriber.receive().ok().flatten()
     }
 }
@@ -157,6 +176,13 @@ impl Member {
     /// The Control subscriber (attach its listener to the WaitSet).
     pub fn control(&self) -> &Sub<Control> {
         &self.control
+    }
+
+    /// Warm the Status publisher and the Control subscriber (see
+    /// [`Pub::warm`], [`Sub::warm`]).
+    pub fn warm(&self) {
+        self.status.warm();
+        self.control.warm();
     }
 
     /// Publish a status sample.

@@ -16,9 +16,9 @@ use slosh_node::stats::Latency;
 use slosh_wire::RunName;
 
 fn event(
-    node: &Node<ipc::Service>,
+    node: &Node<slosh_wire::Slosh>,
     name: &str,
-) -> Result<iceoryx2::service::port_factory::event::PortFactory<ipc::Service>, String> {
+) -> Result<iceoryx2::service::port_factory::event::PortFactory<slosh_wire::Slosh>, String> {
     let n = ServiceName::new(name).map_err(|e| format!("{e:?}"))?;
     node.service_builder(&n)
         .event()
@@ -53,7 +53,7 @@ pub fn wake_probe(
         let node = NodeBuilder::new()
             .config(&cfg_b)
             .signal_handling_mode(SignalHandlingMode::Disabled)
-            .create::<ipc::Service>()
+            .create::<slosh_wire::Slosh>()
             .map_err(|e| format!("probe node: {e}"))?;
         let ev = event(&node, &name_b)?;
         let listener = ev
@@ -62,7 +62,7 @@ pub fn wake_probe(
             .map_err(|e| format!("probe listener: {e}"))?;
         let ws = WaitSetBuilder::new()
             .signal_handling_mode(SignalHandlingMode::Disabled)
-            .create::<ipc::Service>()
+            .create::<slosh_wire::Slosh>()
             .map_err(|e| format!("probe waitset: {e}"))?;
         let g = ws
             .attach_notification(&listener)
@@ -95,7 +95,7 @@ pub fn wake_probe(
         let node = NodeBuilder::new()
             .config(&config)
             .signal_handling_mode(SignalHandlingMode::Disabled)
-            .create::<ipc::Service>()
+            .create::<slosh_wire::Slosh>()
             .map_err(|e| format!("probe node: {e}"))?;
         let ev = event(&node, &name)?;
         let notifier = ev

@@ -117,7 +117,7 @@ impl Launch<'_> {
 
 fn listener<T: slosh_wire::services::Topical>(
     s: &Sub<T>,
-) -> Result<&iceoryx2::port::listener::Listener<ipc::Service>, CliError> {
+) -> Result<&iceoryx2::port::listener::Listener<slosh_wire::Slosh>, CliError> {
     s.listener()
         .ok_or_else(|| CliError::Failed("subscriber without a listener".into()))
 }
@@ -444,7 +444,7 @@ pub fn supervise(l: &Launch) -> Result<Outcome, CliError> {
     };
     let t_run = Instant::now();
     let ws = WaitSetBuilder::new()
-        .create::<ipc::Service>()
+        .create::<slosh_wire::Slosh>()
         .map_err(|e| CliError::Failed(format!("waitset: {e}")))?;
     let g = ws
         .attach_notification(listener(&status)?)
