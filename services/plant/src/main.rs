@@ -1,7 +1,7 @@
 //! slosh-plant: the plant / servo bridge process. It owns the clock.
 //!
 //! Each period k it samples the bridge, stamps and publishes Measurement{k}
-//! (with the input applied over the previous period), waits (WaitSet on the
+//! (with the input applied over the previous period), waits (epoll on the
 //! Actuation listener) for Actuation{k}, applies it over [t_k, t_{k+1}], and
 //! records the end-to-end latency, every hop and the deadline misses.
 //!

@@ -3,7 +3,7 @@
 //! Every topic is a publish-subscribe service plus an event service of the
 //! same name (iceoryx2 keys a service by name *and* messaging pattern): the
 //! publisher writes the sample into shared memory, then notifies; the
-//! subscriber's process sleeps on the event's listener (WaitSet) and wakes
+//! subscriber's process sleeps on the event's listener (epoll) and wakes
 //! only when there is data.
 //!
 //! Names are `slosh/<run>/<topic>` and every process of a run uses an

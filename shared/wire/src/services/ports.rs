@@ -66,7 +66,7 @@ impl<T: Topical> Sub<T> {
     }
 
     /// Consume pending notifications (must be done on every wake-up, or the
-    /// WaitSet wakes again at once).
+    /// wait wakes again at once).
     #[inline]
     pub fn clear_events(&self) {
         if let Some(l) = &self.listener {
@@ -173,7 +173,7 @@ impl Member {
         self.kind
     }
 
-    /// The Control subscriber (attach its listener to the WaitSet).
+    /// The Control subscriber (its listener is in every loop's wait).
     pub fn control(&self) -> &Sub<Control> {
         &self.control
     }
