@@ -158,19 +158,11 @@ pub fn slosh_run_json(args: &[&str], timeout: Duration) -> serde_json::Value {
 
 /// Files of a run's iceoryx2 domain still present.
 pub fn shm_files(run: &str) -> Vec<String> {
-    let prefix = format!("slosh_{run}_");
-    let mut v = Vec::new();
-    for dir in ["/dev/shm", "/tmp/iceoryx2/services", "/tmp/iceoryx2/nodes"] {
-        if let Ok(rd) = std::fs::read_dir(dir) {
-            for e in rd.flatten() {
-                let n = e.file_name().to_string_lossy().into_owned();
-                if n.starts_with(&prefix) {
-                    v.push(format!("{dir}/{n}"));
-                }
-            }
-        }
-    }
-    v
+    let run = slosh_wire::RunName::new(run).expect("a valid run name");
+    slosh_wire::run_files(&run)
+        .iter()
+        .map(|p| p.display().to_string())
+        .collect()
 }
 
 /// Pids of the direct children of `parent` (from /proc/*/stat).

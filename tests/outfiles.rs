@@ -140,3 +140,40 @@ fn a_percentile_file_that_cannot_be_written_is_a_warning_and_the_run_completes()
     );
     let _ = std::fs::remove_dir_all(&cwd);
 }
+
+/// The run's node counter in /dev/shm has a predictable name (iceoryx2 0.10
+/// names it after the run's prefix alone). Planted there by another user
+/// it made the run fail ("unable to generate unique node id", exit 1)
+/// until the failed run removed it (issue 23, item 11).
+#[test]
+fn a_node_counter_planted_under_the_run_name_does_not_stop_the_run() {
+    let _serial = serial();
+    assert!(
+        unsafe { libc::geteuid() } == 0,
+        "needs root to plant a file of another user (CI runs as root)"
+    );
+    let run = run_name("planted");
+    let name = slosh_wire::RunName::new(&run).unwrap();
+    // The counter's name: join the run's domain once and leave.
+    drop(slosh_wire::Stack::join(&name, "probe").unwrap());
+    let counter = slosh_wire::run_files(&name)
+        .into_iter()
+        .find(|p| p.to_string_lossy().ends_with(".global_mgmt"))
+        .expect("joining made the node counter");
+    assert!(slosh_wire::release_run(&name).unwrap());
+    assert!(!counter.exists());
+    std::fs::write(&counter, [0xA5u8; 16]).unwrap();
+    std::os::unix::fs::chown(&counter, Some(65534), Some(65534)).unwrap();
+    std::fs::set_permissions(&counter, std::fs::Permissions::from_mode(0o600)).unwrap();
+
+    let cwd = scratch("planted");
+    let o = lockstep(&cwd, &run, &[]);
+    let json = finished(&o, &[]).expect("the run's JSON");
+    assert_eq!(json["cycles"].as_u64(), Some(12149), "{json}");
+    assert!(
+        shm_files(&run).is_empty(),
+        "left behind: {:?}",
+        shm_files(&run)
+    );
+    let _ = std::fs::remove_dir_all(&cwd);
+}

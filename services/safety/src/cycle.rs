@@ -7,7 +7,21 @@ use slosh_node::convert::command_in;
 use slosh_node::ProcError;
 use slosh_wire::{Chain, Command, Measurement};
 
-use crate::decide::Fx;
+/// What the collector needs of the deciding side (the gate and its
+/// outputs, decide.rs): so it can be stepped against the real gate with
+/// fake ports, and neither module imports the other.
+pub trait Decide {
+    /// Controller id in charge.
+    fn active(&self) -> u32;
+    /// The shadow whose command cycle `k` waits for, if any.
+    fn shadow_at(&self, k: u64) -> Option<u32>;
+    /// Decide and publish Actuation{p.k}; the veto, if any.
+    fn decide(&mut self, p: &Pending, now: u64) -> Result<Option<Veto>, ProcError>;
+    /// A command came after its cycle was decided.
+    fn count_late(&mut self);
+    /// A shadow command was filed.
+    fn count_shadow(&mut self);
+}
 
 /// Commands at most per cycle (all go into the Actuation's basis).
 pub const SLOTS: usize = slosh_wire::BASIS_COMMANDS;
@@ -155,9 +169,14 @@ impl Collector {
 
     /// File the commands received; a command for a newer cycle decides
     /// the one pending first.
-    pub fn intake(&mut self, fx: &mut Fx, cmds: &[Command], now: u64) -> Result<(), ProcError> {
+    pub fn intake(
+        &mut self,
+        fx: &mut impl Decide,
+        cmds: &[Command],
+        now: u64,
+    ) -> Result<(), ProcError> {
         for c in cmds {
-            let active = fx.gate.active();
+            let active = fx.active();
             let done = self.last_decided.is_some_and(|l| c.seq <= l);
             // The cycle this command answers: its seq, or for a command
             // that answers a newer measurement but carries an old seq (a
@@ -168,7 +187,7 @@ impl Collector {
             // of hundreds of stale vetoes after one hiccup).
             let k = if done {
                 if c.controller_id != active || c.chain.m_pub <= self.last_m_pub {
-                    fx.n.late += 1;
+                    fx.count_late();
                     continue;
                 }
                 self.next_k()
@@ -178,7 +197,7 @@ impl Collector {
             match &self.pending {
                 Some(p) if p.k == k => {}
                 Some(p) if p.k > k => {
-                    fx.n.late += 1;
+                    fx.count_late();
                     continue;
                 }
                 _ => {
@@ -191,10 +210,11 @@ impl Collector {
                 }
             }
             if let Some(p) = self.pending.as_mut() {
-                if c.controller_id != fx.gate.active() {
-                    fx.n.shadow += 1;
+                let active = fx.active();
+                if c.controller_id != active {
+                    fx.count_shadow();
                 }
-                p.push(c, fx.gate.active(), now);
+                p.push(c, active, now);
             }
         }
         Ok(())
@@ -217,15 +237,15 @@ impl Collector {
     /// decided.
     pub fn decide_if_due(
         &mut self,
-        fx: &mut Fx,
+        fx: &mut impl Decide,
         t: &Timing,
         now: u64,
     ) -> Result<Option<u64>, ProcError> {
         let Some(p) = self.pending.as_ref() else {
             return Ok(None);
         };
-        let active = fx.gate.active();
-        let answered = p.has(active) && fx.gate.shadow_at(p.k).is_none_or(|s| p.has(s));
+        let active = fx.active();
+        let answered = p.has(active) && fx.shadow_at(p.k).is_none_or(|s| p.has(s));
         if !(answered || now >= t.deadline(p, self.silent_mode)) {
             return Ok(None);
         }

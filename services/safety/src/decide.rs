@@ -1,17 +1,42 @@
 //! The deciding half of the safety filter: the gate with its inputs
-//! (estimates, the reference) and outputs (Actuation, Status reports).
+//! (estimates, the reference) and outputs (Actuation, Status reports),
+//! reached through [`Io`] (shared memory in the process, a fake in tests).
 
 use slosh_control::gate::{AlarmKind, Gate, SwapOutcome, Veto};
 use slosh_control::CbfForm;
-use slosh_model::Reference;
-use slosh_node::clock::now_ns;
+use slosh_model::RefPoint;
 use slosh_node::convert::{actuation_of, estimate_of};
-use slosh_node::plans::PlanFeed;
 use slosh_node::stats::Latency;
 use slosh_node::{report, ProcError};
 use slosh_wire::*;
 
-use crate::cycle::Pending;
+use crate::cycle::{Decide, Pending};
+
+/// The filter's ports.
+pub trait Io {
+    /// The newest estimate received, if any.
+    fn latest_estimate(&mut self) -> Option<Estimate>;
+    /// The reference at plan time `t` (plans polled first).
+    fn reference(&mut self, t: f64) -> RefPoint;
+    /// Publish Actuation{k}.
+    fn send(&mut self, a: Actuation) -> Result<(), ProcError>;
+    /// Report to the launcher.
+    fn report(&mut self, s: Status);
+    /// Now (CLOCK_MONOTONIC ns): the Actuation's publish stamp.
+    fn now(&self) -> u64;
+}
+
+/// The launcher's status for an alarm; None for the alarms a swap event
+/// reports itself (one exhaustive match: a new alarm must choose).
+fn alarm_state(kind: AlarmKind) -> Option<u32> {
+    match kind {
+        AlarmKind::ControllerSilent => Some(status_state::CONTROLLER_SILENT),
+        AlarmKind::ControllerRecovered => Some(status_state::CONTROLLER_RECOVERED),
+        AlarmKind::ObserverSilent => Some(status_state::OBSERVER_SILENT),
+        AlarmKind::ObserverRecovered => Some(status_state::OBSERVER_RECOVERED),
+        AlarmKind::SwapDone | AlarmKind::SwapRefused => None,
+    }
+}
 
 #[derive(Default)]
 pub struct Counts {
@@ -43,25 +68,53 @@ impl Counts {
 }
 
 /// The gate plus its inputs and outputs.
-pub struct Fx<'a> {
+pub struct Fx<I: Io> {
     pub gate: Gate,
-    pub member: &'a Member,
-    pub est_sub: &'a Sub<Estimate>,
-    pub act_pub: &'a Pub<Actuation>,
-    /// The plans; the reference of cycle k is theirs at t_k.
-    pub plans: PlanFeed,
-    pub held_est: Option<Estimate>,
-    pub fed_seq: Option<u64>,
-    pub alarms_seen: usize,
+    pub io: I,
+    held_est: Option<Estimate>,
+    fed_seq: Option<u64>,
+    alarms_seen: usize,
     pub n: Counts,
     pub compute: Latency,
-    pub dt: f64,
+    dt: f64,
 }
 
-impl Fx<'_> {
+impl<I: Io> Decide for Fx<I> {
+    fn active(&self) -> u32 {
+        self.gate.active()
+    }
+    fn shadow_at(&self, k: u64) -> Option<u32> {
+        self.gate.shadow_at(k)
+    }
+    fn decide(&mut self, p: &Pending, now: u64) -> Result<Option<Veto>, ProcError> {
+        Fx::decide(self, p, now)
+    }
+    fn count_late(&mut self) {
+        self.n.late += 1;
+    }
+    fn count_shadow(&mut self) {
+        self.n.shadow += 1;
+    }
+}
+
+impl<I: Io> Fx<I> {
+    /// The gate at a loop period of `dt` s, with its ports.
+    pub fn new(gate: Gate, io: I, dt: f64) -> Self {
+        Self {
+            gate,
+            io,
+            held_est: None,
+            fed_seq: None,
+            alarms_seen: 0,
+            n: Counts::new(),
+            compute: Latency::new(),
+            dt,
+        }
+    }
+
     /// Decide and publish Actuation{p.k}; report swaps and alarms.
     pub fn decide(&mut self, p: &Pending, now: u64) -> Result<Option<Veto>, ProcError> {
-        if let Some(e) = self.est_sub.latest() {
+        if let Some(e) = self.io.latest_estimate() {
             self.held_est = Some(e);
         }
         // Feed each received estimate once (re-feeding an old one would
@@ -73,17 +126,15 @@ impl Fx<'_> {
             }
         }
         let t = p.k as f64 * self.dt;
-        self.plans.poll(t);
-        self.gate.set_reference(self.plans.schedule().at(t));
+        let r = self.io.reference(t);
+        self.gate.set_reference(r);
         let before = self.gate.active();
         let d = self.gate.decide(p.k, now, &p.cmds[..p.n]);
         let mut chain = p.chain;
         chain.a_recv = now;
-        chain.a_pub = now_ns();
+        chain.a_pub = self.io.now();
         let act = actuation_of(p.k, self.dt, &d, &p.cmds[..p.n], self.fed_seq, chain);
-        self.act_pub
-            .send(act)
-            .map_err(|e| ProcError::Failed(format!("actuation {}: {e}", p.k)))?;
+        self.io.send(act)?;
         self.compute.record_span(now, chain.a_pub);
         self.n.cycles += 1;
         self.n.propagated += d.propagated as u64;
@@ -93,7 +144,7 @@ impl Fx<'_> {
                 SwapOutcome::Switched => status_state::SWITCHED,
                 _ => status_state::SWAP_REFUSED,
             };
-            self.member.report(Status {
+            self.io.report(Status {
                 state,
                 id: ev.to,
                 prev_id: before,
@@ -105,28 +156,20 @@ impl Fx<'_> {
         let mut new_alarms = 0;
         for a in self.gate.alarms.iter().skip(self.alarms_seen) {
             new_alarms += 1;
-            match a.kind {
-                AlarmKind::ControllerSilent => self.member.status_with(
-                    status_state::CONTROLLER_SILENT,
-                    self.gate.active(),
-                    0,
-                    a.cycle,
-                ),
-                AlarmKind::ControllerRecovered => self.member.status_with(
-                    status_state::CONTROLLER_RECOVERED,
-                    self.gate.active(),
-                    0,
-                    a.cycle,
-                ),
-                AlarmKind::ObserverSilent => {
-                    self.member
-                        .status_with(status_state::OBSERVER_SILENT, 0, 0, a.cycle)
-                }
-                AlarmKind::ObserverRecovered => {
-                    self.member
-                        .status_with(status_state::OBSERVER_RECOVERED, 0, 0, a.cycle)
-                }
-                _ => {}
+            if let Some(state) = alarm_state(a.kind) {
+                // The controller alarms name the controller in charge.
+                let id = match a.kind {
+                    AlarmKind::ControllerSilent | AlarmKind::ControllerRecovered => {
+                        self.gate.active()
+                    }
+                    _ => 0,
+                };
+                self.io.report(Status {
+                    state,
+                    id,
+                    last_seq: a.cycle,
+                    ..Default::default()
+                });
             }
         }
         self.alarms_seen += new_alarms;
@@ -147,7 +190,7 @@ impl Fx<'_> {
             control_kind::BRAKE => self.gate.brake(),
             control_kind::CANCEL_SWAP => {
                 if let Some(ev) = self.gate.cancel_swap(c.arg as u32, next_k) {
-                    self.member.report(Status {
+                    self.io.report(Status {
                         state: status_state::SWAP_REFUSED,
                         id: ev.to,
                         prev_id: ev.from,
@@ -168,6 +211,7 @@ impl Fx<'_> {
         active_first: u32,
         locked: &Result<(), String>,
         loop_allocations: u64,
+        plans: report::PlanStats,
     ) -> report::SafetyReport {
         let gate = &self.gate;
         let alarms = gate
@@ -201,7 +245,7 @@ impl Fx<'_> {
             alarms_dropped: gate.alarms.dropped(),
             swaps: gate.swaps.iter().copied().collect(),
             compute_us: self.compute.summary(),
-            plans: (&self.plans).into(),
+            plans,
             stale_ns: self.n.stale_ns.clone(),
         }
     }

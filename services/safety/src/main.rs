@@ -28,6 +28,9 @@
 
 mod cycle;
 mod decide;
+mod ports;
+#[cfg(test)]
+mod tests;
 
 use std::time::Duration;
 
@@ -39,13 +42,12 @@ use slosh_node::args::{Common, Start};
 use slosh_node::clock::now_ns;
 use slosh_node::plans::PlanFeed;
 use slosh_node::process::{main_with, ready_realtime, wait_start, Heartbeat};
-use slosh_node::stats::Latency;
 use slosh_node::wait::Wait;
 use slosh_node::{report, ProcError};
 use slosh_wire::*;
 
 use cycle::{Collector, Timing};
-use decide::{Counts, Fx};
+use decide::Fx;
 
 /// The safety filter process of the slosh stack.
 #[derive(Parser)]
@@ -129,28 +131,22 @@ fn run(args: Args) -> Result<(), ProcError> {
 
     let timing = Timing::new(period_ns, realtime);
     let mut heartbeat = Heartbeat::new(rate, locked.is_ok());
-    let mut fx = Fx {
-        gate,
-        member: &member,
-        est_sub: &est_sub,
-        act_pub: &act_pub,
-        plans,
-        held_est: None,
-        fed_seq: None,
-        alarms_seen: 0,
-        n: Counts::new(),
-        compute: Latency::new(),
-        dt: 1.0 / rate,
-    };
-    let mut cycles = Collector::default();
-    let mut stop = false;
-    let mut inbox: [Command; 16] = [Command::default(); 16];
     // The loop's sends then allocate nothing (slosh_wire::variant).
     act_pub.warm();
     cmd_sub.warm();
     est_sub.warm();
     meas_sub.warm();
     member.warm();
+    let io = ports::Shm {
+        member: &member,
+        est_sub,
+        act_pub,
+        plans,
+    };
+    let mut fx = Fx::new(gate, io, 1.0 / rate);
+    let mut cycles = Collector::default();
+    let mut stop = false;
+    let mut inbox: [Command; 16] = [Command::default(); 16];
     let alloc0 = slosh_node::alloc::allocations();
 
     while !stop {
@@ -170,7 +166,7 @@ fn run(args: Args) -> Result<(), ProcError> {
             }
         }
         if woke.has(on_ctl) {
-            while let Some(c) = fx.member.next_control() {
+            while let Some(c) = member.next_control() {
                 stop |= fx.on_control(&c, cycles.next_k());
             }
         }
@@ -185,7 +181,8 @@ fn run(args: Args) -> Result<(), ProcError> {
         }
     }
     let loop_allocations = slosh_node::alloc::allocations() - alloc0;
-    let result = fx.report(form, args.active, &locked, loop_allocations);
+    let plans = (&fx.io.plans).into();
+    let result = fx.report(form, args.active, &locked, loop_allocations, plans);
     report::write(&out, report::file::SAFETY, &result)?;
     fx.compute.save_hgrm(&out.join("safety_compute.hgrm"));
     member.status(

@@ -348,6 +348,11 @@ pub fn plan_scenario_with(s: &Scenario, opts: &timeopt::ToOptions) -> Result<Pla
             }
         }
     };
+    // The search may end past the bound its first guess was under.
+    let longest = slosh_scenario::bound::DURATION_S;
+    if traj.t_f > longest {
+        return Err(timeopt::too_long(traj.t_f, longest));
+    }
     let solve_ms = t0.elapsed().as_secs_f64() * 1e3;
     let t_check = Instant::now();
     let max_eta_true = match true_peak {

@@ -276,6 +276,16 @@ fn too_few_segments(e: PlanError, t_least: f64, n: usize, period: f64) -> PlanEr
     }
 }
 
+/// The move takes at least `t` s, more than a run's `longest`.
+pub(crate) fn too_long(t: f64, longest: f64) -> PlanError {
+    PlanError::Invalid {
+        field: "limits",
+        reason: format!(
+            "this move takes at least {t:.0} s at limits.u_max and limits.v_max, more than the {longest:.0} s a run can carry"
+        ),
+    }
+}
+
 /// What a solve leaves for the next one: interior constraint points, the
 /// node positions (for the keep-out half-planes), T and d log ρ / d log T.
 #[derive(Debug, Clone)]
@@ -1030,6 +1040,12 @@ impl<'a> Solver<'a> {
         let poly = self.initial_path()?;
         let len = geometry::length(&poly);
         let t_least = fixed_t.unwrap_or_else(|| self.first_t_guess(len));
+        // A run carries at most this long a move; searching past it took
+        // 10-20 s for a plan no run could use (v_max = 0.012 m/s: 938 s).
+        let longest = slosh_scenario::bound::DURATION_S;
+        if fixed_t.is_none() && t_least > longest {
+            return Err(too_long(t_least, longest));
+        }
         let (n, period) = (self.n, 2.0 * std::f64::consts::PI / self.p.model.omega1);
         self.search(poly, len, fixed_t, warm)
             .map_err(|e| too_few_segments(e, t_least, n, period))

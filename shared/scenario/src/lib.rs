@@ -13,4 +13,4 @@ pub use inject::{Fault, Inject};
 pub use law::Law;
 pub use overrides::{Loaded, Override};
 pub use types::*;
-pub use validate::{load_toml, short_numbers, ScenarioError};
+pub use validate::{bound, load_toml, short_numbers, ScenarioError};

@@ -365,8 +365,12 @@ pub(crate) fn validate_rest(s: &Scenario, _p: &slosh_model::Params) -> Result<()
             "required for method rest-to-rest (the transfer time, s)",
         ));
     }
-    if pl.r < 1 {
-        return Err(bad("planner.r", format!("must be >= 1, got {}", pl.r)));
+    let r_max = slosh_reference::trajectory::MAX_R2R_ORDER;
+    if !(1..=r_max).contains(&pl.r) {
+        return Err(bad(
+            "planner.r",
+            format!("must be in 1..={r_max}, got {}", pl.r),
+        ));
     }
     non_negative("planner.margin", pl.margin)?;
     if !(0.0..0.9).contains(&pl.eta_margin) {

@@ -312,7 +312,11 @@ fn planner_settings() {
     );
     Scenario::from_toml(&with("[planner]\nsegments = 10"), "t.toml").unwrap();
     check(&with("[planner]\nt_f = 0.0"), "planner.t_f", "> 0");
-    check(&with("[planner]\nr = 0"), "planner.r", ">= 1");
+    check(
+        &with("[planner]\nr = 0"),
+        "planner.r",
+        "must be in 1..=10, got 0",
+    );
     check(&with("[planner]\nmargin = -0.01"), "planner.margin", ">= 0");
     for bad in ["-0.1", "0.9", "nan"] {
         check(
@@ -731,6 +735,12 @@ fn values_the_code_cannot_carry_out_are_refused_before_anything_runs() {
         &with("[loop]\nsettle_s = 1e300"),
         "loop.settle_s",
         "at most 600 s",
+    );
+    // The planner process refused it after every process had started.
+    check(
+        &with("[planner]\nr = 50"),
+        "planner.r",
+        "must be in 1..=10, got 50",
     );
     check(
         &with("[loop]\nplant_substeps = 1000000000"),

@@ -24,6 +24,9 @@ pub mod variant;
 
 pub use mode::Mode;
 pub use samples::*;
-pub use services::{release_run, Member, Pub, RunName, SendError, Stack, Sub, Topic, WireError};
+pub use services::{
+    clear_run, explain, release_run, run_files, Member, Pub, RunName, SendError, Stack, Sub, Topic,
+    WireError,
+};
 pub use tag::{wire_tag, LAYOUT_TAG};
 pub use variant::Slosh;

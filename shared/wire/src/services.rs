@@ -39,8 +39,11 @@ use iceoryx2::service::port_factory::{event as event_pf, publish_subscribe as pu
 use crate::samples::*;
 use crate::tag::{wire_tag, TAG_KEY};
 
+mod explain;
 mod ports;
 mod topic;
+
+pub use explain::explain;
 
 pub use ports::{Member, Pub, Sub};
 pub use topic::{Topic, TopicSettings, Topical, RECORDER_BUFFER};
@@ -91,13 +94,13 @@ pub enum WireError {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
 pub enum SendError {
     /// No chunk could be loaned (the subscribers hold every sample).
-    #[error("loan failed: {0:?}")]
+    #[error("loan failed: {}", explain(.0))]
     Loan(iceoryx2::port::LoanError),
     /// The sample could not be delivered.
-    #[error("send failed: {0:?}")]
+    #[error("send failed: {}", explain(.0))]
     Send(iceoryx2::port::SendError),
     /// The listeners could not be woken.
-    #[error("notify failed: {0:?}")]
+    #[error("notify failed: {}", explain(.0))]
     Notify(iceoryx2::port::notifier::NotifierNotifyError),
 }
 
@@ -170,7 +173,7 @@ impl RunName {
     pub fn config(&self) -> Result<Config, WireError> {
         let mut c = Config::default();
         c.global.prefix = FileName::new(self.prefix().as_bytes())
-            .map_err(|e| WireError::Node(format!("file prefix: {e:?}")))?;
+            .map_err(|e| WireError::Node(format!("file prefix: {}", explain(&e))))?;
         Ok(c)
     }
 }
@@ -203,12 +206,15 @@ impl Stack {
     /// Join with an explicit tag (tests).
     pub fn join_with_tag(run: &RunName, process: &str, tag: &str) -> Result<Self, WireError> {
         let config = run.config()?;
-        let name = NodeName::new(process).map_err(|e| WireError::Node(format!("{e:?}")))?;
+        let name = NodeName::new(process)
+            .map_err(|e| WireError::Node(format!("node name '{process}': {}", explain(&e))))?;
         let node = NodeBuilder::new()
             .name(&name)
             .config(&config)
             .create::<Slosh>()
-            .map_err(|e| WireError::Node(format!("cannot create node '{process}': {e}")))?;
+            .map_err(|e| {
+                WireError::Node(format!("cannot create node '{process}': {}", explain(&e)))
+            })?;
         let stack = Self {
             node,
             run: run.clone(),
@@ -259,12 +265,13 @@ impl Stack {
             service: service.into(),
             reason,
         };
-        let key = AttributeKey::try_from(TAG_KEY).map_err(|e| err(format!("{e:?}")))?;
-        let value =
-            AttributeValue::try_from(self.tag.as_str()).map_err(|e| err(format!("tag: {e:?}")))?;
+        let key = AttributeKey::try_from(TAG_KEY)
+            .map_err(|e| err(format!("tag key: {}", explain(&e))))?;
+        let value = AttributeValue::try_from(self.tag.as_str())
+            .map_err(|e| err(format!("tag: {}", explain(&e))))?;
         AttributeVerifier::new()
             .require(&key, &value)
-            .map_err(|e| err(format!("{e:?}")))
+            .map_err(|e| err(format!("tag: {}", explain(&e))))
     }
 
     fn mismatch(&self, service: &str, pattern: MessagingPattern) -> WireError {
@@ -294,7 +301,7 @@ impl Stack {
             service: service.clone(),
             reason,
         };
-        let name = ServiceName::new(&service).map_err(|e| err(format!("{e:?}")))?;
+        let name = ServiceName::new(&service).map_err(|e| err(format!("name: {}", explain(&e))))?;
         let s = T::TOPIC.settings();
         let verifier = self.verifier(&service)?;
         let mut last = None;
@@ -332,7 +339,7 @@ impl Stack {
                 }
             }
         }
-        Err(err(format!("cannot open: {last:?}")))
+        Err(err(format!("cannot open: {}", explain(&last))))
     }
 
     fn open_event<T: Topical>(&self) -> Result<(String, event_pf::PortFactory<Slosh>), WireError> {
@@ -341,7 +348,7 @@ impl Stack {
             service: service.clone(),
             reason,
         };
-        let name = ServiceName::new(&service).map_err(|e| err(format!("{e:?}")))?;
+        let name = ServiceName::new(&service).map_err(|e| err(format!("name: {}", explain(&e))))?;
         let s = T::TOPIC.settings();
         let verifier = self.verifier(&service)?;
         let mut last = None;
@@ -365,7 +372,7 @@ impl Stack {
                 }
             }
         }
-        Err(err(format!("cannot open event: {last:?}")))
+        Err(err(format!("cannot open event: {}", explain(&last))))
     }
 
     /// Open the topic of `T` and create its publisher and notifier.
@@ -377,14 +384,14 @@ impl Stack {
             .create()
             .map_err(|e| WireError::Service {
                 service: service.clone(),
-                reason: format!("cannot create publisher: {e}"),
+                reason: format!("cannot create publisher: {}", explain(&e)),
             })?;
         let notifier = ev
             .notifier_builder()
             .create()
             .map_err(|e| WireError::Service {
                 service: service.clone(),
-                reason: format!("cannot create notifier: {e}"),
+                reason: format!("cannot create notifier: {}", explain(&e)),
             })?;
         Ok(Pub {
             publisher,
@@ -407,12 +414,12 @@ impl Stack {
             .subscriber_builder()
             .buffer_size(buffer)
             .create()
-            .map_err(|e| failed("subscriber", e.to_string()))?;
+            .map_err(|e| failed("subscriber", explain(&e)))?;
         let listener = if wake {
             Some(
                 ev.listener_builder()
                     .create()
-                    .map_err(|e| failed("listener", e.to_string()))?,
+                    .map_err(|e| failed("listener", explain(&e)))?,
             )
         } else {
             None
@@ -528,6 +535,62 @@ pub fn tighten_global_mgmt(run: &RunName) -> usize {
     n
 }
 
+/// The directories iceoryx2 keeps a run's files in.
+const RUN_DIRS: [&str; 4] = [
+    "/dev/shm",
+    "/tmp/iceoryx2",
+    "/tmp/iceoryx2/services",
+    "/tmp/iceoryx2/nodes",
+];
+
+/// Whether `file` is one of `run`'s iceoryx2 files: the run's prefix, then
+/// an id of at least 20 hex digits (so the files of a run named
+/// `NAME_x` are not taken for `NAME`'s).
+fn is_run_file(run: &RunName, file: &str) -> bool {
+    let Some(rest) = file.strip_prefix(&run.prefix()) else {
+        return false;
+    };
+    let id = rest.len()
+        - rest
+            .trim_start_matches(|c: char| c.is_ascii_hexdigit())
+            .len();
+    id >= 20 && matches!(rest.as_bytes().get(id), Some(b'_' | b'.'))
+}
+
+/// Every iceoryx2 file of `run` there is now.
+pub fn run_files(run: &RunName) -> Vec<std::path::PathBuf> {
+    let mut files = Vec::new();
+    for dir in RUN_DIRS {
+        let Ok(rd) = std::fs::read_dir(dir) else {
+            continue;
+        };
+        for e in rd.flatten() {
+            if is_run_file(run, &e.file_name().to_string_lossy()) {
+                files.push(e.path());
+            }
+        }
+    }
+    files
+}
+
+/// Before a run starts (its name locked): when no node of `run` is alive,
+/// remove every file of the run left by a killed launcher or planted by
+/// someone else (iceoryx2 then refuses to create the node: "unable to
+/// generate unique node id"). Returns how many were removed.
+pub fn clear_run(run: &RunName) -> Result<usize, WireError> {
+    if !release_run(run)? {
+        return Ok(0);
+    }
+    let mut n = 0;
+    for f in run_files(run) {
+        // Never follows a link: remove_file unlinks the link itself.
+        if std::fs::remove_file(&f).is_ok() {
+            n += 1;
+        }
+    }
+    Ok(n)
+}
+
 /// After the last process of a run has exited: remove its dead nodes and
 /// the run's global node counter (a 16-byte segment iceoryx2 keeps per
 /// file prefix by design; with one prefix per run it would pile up in
@@ -546,7 +609,7 @@ pub fn release_run(run: &RunName) -> Result<bool, WireError> {
         }
         CallbackProgression::Continue
     })
-    .map_err(|e| WireError::Node(format!("listing nodes: {e:?}")))?;
+    .map_err(|e| WireError::Node(format!("listing nodes: {}", explain(&e))))?;
     for view in dead {
         let _ = view.try_remove_stale_resources();
     }
@@ -557,6 +620,35 @@ pub fn release_run(run: &RunName) -> Result<bool, WireError> {
     // uses its global management segment; a process joining later simply
     // creates a fresh one.
     unsafe { iceoryx2::testing::remove_global_mgmt_segment::<Slosh>(&config) }
-        .map_err(|e| WireError::Node(format!("removing the node counter: {e:?}")))?;
+        .map_err(|e| WireError::Node(format!("removing the node counter: {}", explain(&e))))?;
     Ok(true)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_run_file_is_the_prefix_then_a_long_id() {
+        let run = RunName::new("plant1").unwrap();
+        let ours = [
+            "slosh_plant1_9204dd183d1c4d8e1ff592a30766ffa6765aa8b5_node.0_10_0.global_mgmt",
+            "slosh_plant1_1743019855264458400383333565385.event",
+            "slosh_plant1_158456605034609464769960215497.node_monitor",
+        ];
+        for f in ours {
+            assert!(is_run_file(&run, f), "{f}");
+        }
+        let theirs = [
+            // Run `plant1_ab`'s files, and other names.
+            "slosh_plant1_ab_9204dd183d1c4d8e1ff592a30766ffa6765aa8b5_node.0_10_0.global_mgmt",
+            "slosh_plant1_x_1743019855264458400383333565385.event",
+            "slosh_plant10_1743019855264458400383333565385.event",
+            "slosh_plant1_",
+            "other",
+        ];
+        for f in theirs {
+            assert!(!is_run_file(&run, f), "{f}");
+        }
+    }
 }

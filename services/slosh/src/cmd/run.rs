@@ -134,6 +134,12 @@ pub fn run(mut a: Args) -> Result<(), CliError> {
     slosh_node::process::owner_only();
     // The name first: a run refused as a duplicate creates nothing.
     let _lock = RunLock::take(&run)?;
+    // What a killed launcher left, or someone planted, under the run's name.
+    match slosh_wire::clear_run(&run) {
+        Ok(0) => {}
+        Ok(n) => tracing::info!("removed {n} stale iceoryx2 files of run {run}"),
+        Err(e) => tracing::warn!("{e}"),
+    }
     if let Some(f) = &a.record {
         // Its directory is made like --out's; a path that cannot hold a
         // file is refused before anything starts.

@@ -439,3 +439,31 @@ fn the_closed_loop_margin_plans_below_eta_max_and_reports_its_bound() {
     );
     assert!(p.t_f > thesis.t_f, "{} vs {}", p.t_f, thesis.t_f);
 }
+
+/// A move no run could carry (over `bound::DURATION_S`) is refused before
+/// the search: with v_max = 0.012 m/s sec43's move took a 9 s search to
+/// plan 938 s (issue 23, item 2). The bang-bang guess (about 1000 s) is
+/// over the bound, so no search runs.
+#[test]
+fn a_move_longer_than_a_run_can_carry_is_refused_at_once() {
+    let mut s = common::scenario("sec43.toml");
+    s.limits.v_max = [0.012, 0.012];
+    let e = plan_scenario(&s).unwrap_err();
+    assert!(
+        matches!(
+            e,
+            PlanError::Invalid {
+                field: "limits",
+                ..
+            }
+        ),
+        "{e}"
+    );
+    assert!(
+        e.to_string()
+            .contains("more than the 600 s a run can carry"),
+        "{e}"
+    );
+    assert!(e.is_input());
+    one_line(&e);
+}

@@ -19,11 +19,12 @@ fn event(
     node: &Node<slosh_wire::Slosh>,
     name: &str,
 ) -> Result<iceoryx2::service::port_factory::event::PortFactory<slosh_wire::Slosh>, String> {
-    let n = ServiceName::new(name).map_err(|e| format!("{e:?}"))?;
+    let n =
+        ServiceName::new(name).map_err(|e| format!("probe name: {}", slosh_wire::explain(&e)))?;
     node.service_builder(&n)
         .event()
         .open_or_create()
-        .map_err(|e| format!("probe event: {e}"))
+        .map_err(|e| format!("probe event: {}", slosh_wire::explain(&e)))
 }
 
 /// Measure `n` one-way wake-ups; None if the probe could not run.
@@ -54,19 +55,19 @@ pub fn wake_probe(
             .config(&cfg_b)
             .signal_handling_mode(SignalHandlingMode::Disabled)
             .create::<slosh_wire::Slosh>()
-            .map_err(|e| format!("probe node: {e}"))?;
+            .map_err(|e| format!("probe node: {}", slosh_wire::explain(&e)))?;
         let ev = event(&node, &name_b)?;
         let listener = ev
             .listener_builder()
             .create()
-            .map_err(|e| format!("probe listener: {e}"))?;
+            .map_err(|e| format!("probe listener: {}", slosh_wire::explain(&e)))?;
         let ws = WaitSetBuilder::new()
             .signal_handling_mode(SignalHandlingMode::Disabled)
             .create::<slosh_wire::Slosh>()
-            .map_err(|e| format!("probe waitset: {e}"))?;
+            .map_err(|e| format!("probe waitset: {}", slosh_wire::explain(&e)))?;
         let g = ws
             .attach_notification(&listener)
-            .map_err(|e| format!("probe: {e}"))?;
+            .map_err(|e| format!("probe: {}", slosh_wire::explain(&e)))?;
         let mut lat = Latency::new();
         ready_b.store(1, Ordering::SeqCst);
         while lat.len() < n as u64 {
@@ -96,12 +97,12 @@ pub fn wake_probe(
             .config(&config)
             .signal_handling_mode(SignalHandlingMode::Disabled)
             .create::<slosh_wire::Slosh>()
-            .map_err(|e| format!("probe node: {e}"))?;
+            .map_err(|e| format!("probe node: {}", slosh_wire::explain(&e)))?;
         let ev = event(&node, &name)?;
         let notifier = ev
             .notifier_builder()
             .create()
-            .map_err(|e| format!("probe notifier: {e}"))?;
+            .map_err(|e| format!("probe notifier: {}", slosh_wire::explain(&e)))?;
         let t0 = std::time::Instant::now();
         while ready.load(Ordering::SeqCst) == 0 && t0.elapsed() < Duration::from_secs(2) {
             std::thread::sleep(Duration::from_millis(1));

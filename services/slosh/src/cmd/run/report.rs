@@ -28,24 +28,10 @@ use slosh_scenario::Scenario;
 
 /// iceoryx2 files of this run still present (the test of a clean stop).
 pub fn shm_leftovers(run: &RunName) -> Vec<String> {
-    let prefix = run.prefix();
-    let mut left = Vec::new();
-    for dir in [
-        "/dev/shm",
-        "/tmp/iceoryx2",
-        "/tmp/iceoryx2/services",
-        "/tmp/iceoryx2/nodes",
-    ] {
-        if let Ok(rd) = std::fs::read_dir(dir) {
-            for e in rd.flatten() {
-                let n = e.file_name().to_string_lossy().into_owned();
-                if n.starts_with(&prefix) {
-                    left.push(format!("{dir}/{n}"));
-                }
-            }
-        }
-    }
-    left
+    slosh_wire::run_files(run)
+        .iter()
+        .map(|p| p.display().to_string())
+        .collect()
 }
 
 /// One process of the run and how it ended.
