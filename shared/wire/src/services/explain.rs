@@ -21,9 +21,7 @@ pub fn explain(e: &impl Debug) -> String {
 /// The last identifier of a nested enum's Debug text.
 fn innermost(text: &str) -> &str {
     let t = text.trim_end_matches(')');
-    let start = t
-        .rfind(['(', ':', ' '])
-        .map_or(0, |i| i + 1);
+    let start = t.rfind(['(', ':', ' ']).map_or(0, |i| i + 1);
     &t[start..]
 }
 

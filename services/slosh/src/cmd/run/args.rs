@@ -8,7 +8,7 @@ use slosh_node::clock::cpus;
 
 use crate::CliError;
 
-/// The placement measured best on the 2-core machine (README, "Latency"):
+/// The placement measured best on the 2-core machine (docs/results.md, "Loop latency"):
 /// the whole chain and the canary on CPU 1 (a wake-up on the same core
 /// costs a few µs, across cores tens), planner and launcher on CPU 0.
 pub const DEFAULT_AFFINITY: &str =
