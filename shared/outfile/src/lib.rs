@@ -111,6 +111,23 @@ fn parent(path: &Path) -> &Path {
     }
 }
 
+/// Whether `path` names a file whose directory exists, checked before the
+/// work that produces it (a command then refuses at once, as bad input);
+/// its file name.
+pub fn can_create(path: &Path) -> Result<&std::ffi::OsStr, OutError> {
+    let name = path
+        .file_name()
+        .ok_or_else(|| OutError::new(path, "not a file name"))?;
+    let dir = parent(path);
+    if !dir.is_dir() {
+        return Err(OutError::new(
+            path,
+            format!("its directory {} does not exist", dir.display()),
+        ));
+    }
+    Ok(name)
+}
+
 /// A file being written: a new temporary file beside its target, renamed
 /// over the target by [`Partial::commit`]; dropped uncommitted, it is
 /// removed. The directory must exist: nothing is created outside it.
@@ -122,19 +139,11 @@ pub struct Partial {
 impl Partial {
     /// Start writing `path`.
     pub fn create(path: &Path) -> Result<Self, OutError> {
-        let name = path
-            .file_name()
-            .ok_or_else(|| OutError::new(path, "not a file name"))?;
+        let name = can_create(path)?;
         let mut prefix = OsString::from(".");
         prefix.push(name);
         prefix.push(".");
         let dir = parent(path);
-        if !dir.is_dir() {
-            return Err(OutError::new(
-                path,
-                format!("its directory {} does not exist", dir.display()),
-            ));
-        }
         let tmp = tempfile::Builder::new()
             .prefix(&prefix)
             .suffix(".partial")

@@ -243,6 +243,7 @@ pub fn run(a: Args) -> Result<(), CliError> {
     if let Some(out) = &a.out {
         slosh_outfile::not_the_input(out, &a.log)
             .map_err(|e| CliError::Input(format!("--out {e}")))?;
+        slosh_outfile::can_create(out).map_err(|e| CliError::Input(format!("--out: {e}")))?;
     }
     let log = Log::read(&a.log)?;
     let schedule = log.schedule(&a.log)?;

@@ -283,6 +283,15 @@ fn replay_and_export_refuse_to_write_over_their_input() {
         before,
         "the recording changed"
     );
+    // No command makes a directory it was not given (issue 23, item 8:
+    // `replay --out /nonexistent/x.slog` created /nonexistent).
+    let missing = dir.path().join("missing");
+    let out = missing.join("x.slog");
+    one_line_error(
+        &slosh(&["replay", l, "--out", out.to_str().unwrap()]),
+        &["does not exist"],
+    );
+    assert!(!missing.exists(), "replay made {}", missing.display());
 }
 
 #[test]
