@@ -26,14 +26,15 @@ pub trait Io {
     fn now(&self) -> u64;
 }
 
-/// The launcher's status for an alarm; None for the alarms a swap event
-/// reports itself (one exhaustive match: a new alarm must choose).
-fn alarm_state(kind: AlarmKind) -> Option<u32> {
+/// The launcher's status for an alarm, and whether it names the controller
+/// in charge; None for the alarms a swap event reports itself (one
+/// exhaustive match: a new alarm must choose).
+fn alarm_state(kind: AlarmKind) -> Option<(u32, bool)> {
     match kind {
-        AlarmKind::ControllerSilent => Some(status_state::CONTROLLER_SILENT),
-        AlarmKind::ControllerRecovered => Some(status_state::CONTROLLER_RECOVERED),
-        AlarmKind::ObserverSilent => Some(status_state::OBSERVER_SILENT),
-        AlarmKind::ObserverRecovered => Some(status_state::OBSERVER_RECOVERED),
+        AlarmKind::ControllerSilent => Some((status_state::CONTROLLER_SILENT, true)),
+        AlarmKind::ControllerRecovered => Some((status_state::CONTROLLER_RECOVERED, true)),
+        AlarmKind::ObserverSilent => Some((status_state::OBSERVER_SILENT, false)),
+        AlarmKind::ObserverRecovered => Some((status_state::OBSERVER_RECOVERED, false)),
         AlarmKind::SwapDone | AlarmKind::SwapRefused => None,
     }
 }
@@ -156,17 +157,10 @@ impl<I: Io> Fx<I> {
         let mut new_alarms = 0;
         for a in self.gate.alarms.iter().skip(self.alarms_seen) {
             new_alarms += 1;
-            if let Some(state) = alarm_state(a.kind) {
-                // The controller alarms name the controller in charge.
-                let id = match a.kind {
-                    AlarmKind::ControllerSilent | AlarmKind::ControllerRecovered => {
-                        self.gate.active()
-                    }
-                    _ => 0,
-                };
+            if let Some((state, names_active)) = alarm_state(a.kind) {
                 self.io.report(Status {
                     state,
-                    id,
+                    id: if names_active { self.gate.active() } else { 0 },
                     last_seq: a.cycle,
                     ..Default::default()
                 });
