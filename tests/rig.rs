@@ -231,14 +231,10 @@ fn the_stack_moves_the_container_0_8_m_over_ethercat_on_a_virtual_rig() {
     );
     // A smooth command: with the encoder's lagging x0 fed back raw, every
     // law chattered at ±u_hard (32.4 m/s² here) on this rig; with reads
-    // not dated to t_k, LQR spiked to 9.4-17.8; 5.95-6.05 since (the
-    // plan's own peak is about 6).
-    let plant_json = std::env::temp_dir()
-        .join(format!("slosh-it-{}-rig-ok", std::process::id()))
-        .join("out/plant.json");
-    let plant: Value =
-        serde_json::from_str(&std::fs::read_to_string(&plant_json).unwrap()).unwrap();
-    let u = f(&plant["max_abs_u_applied"]);
+    // not dated to t_k, LQR spiked to 9.4-17.8; with a first-order pull a
+    // stall of the VM spiked it to 8.7-25.9; 5.92-5.93 with the
+    // second-order correction (the plan's own peak is about 6).
+    let u = f(&plant_report("ok")["max_abs_u_applied"]);
     assert!(u <= 8.1, "largest |u| applied {u} m/s² (u_max 8.1)");
     let following = f(&d["following_peak_m"]);
     assert!(
@@ -286,6 +282,71 @@ fn the_stack_moves_the_container_0_8_m_over_ethercat_on_a_virtual_rig() {
     );
     assert_eq!(drive["al_state"], 1, "the drive is back in INIT");
     assert!(leftovers(&n).is_empty(), "left behind: {:?}", leftovers(&n));
+}
+
+/// A real-time hog on the loop's core (SCHED_FIFO above the stack) stalls
+/// the plant 2.5 ms every 100 ms: each stall re-phases the plant's schedule
+/// while the drive holds its set-point, and the container really is ahead
+/// of the model by up to 4 mm. The move still ends at 0.8 m and the input
+/// stays within u_max: the bridge's correction enters as a small
+/// acceleration (it was a one-cycle jolt, and LQR swung to u_hard, 32.4).
+#[test]
+fn stalls_of_the_plant_mid_move_neither_spike_u_nor_move_the_goal() {
+    let _g = serial();
+    let (code, r, drive, n) = run_rig_with("st", &[], &sec42_out(), |pid| {
+        std::thread::spawn(move || hog(pid, 1, Duration::from_micros(2500)));
+    });
+    let _clean = Cleanup(&n);
+    assert!(
+        code == Some(0) || code == Some(3) && kinds(&r) == [NOISE],
+        "exit {code:?}: {:?}",
+        r["violations"]
+    );
+    assert!(r["bridge"]["fault"].is_null(), "{}", r["bridge"]);
+    let plant = plant_report("st");
+    assert!(
+        f(&plant["rephased_periods"]) >= 10.0,
+        "the hog stalled the plant: {} periods re-phased",
+        plant["rephased_periods"]
+    );
+    let x = f(&drive["x0"]);
+    assert!((x - 0.8).abs() < 2e-3, "the container ended at {x} m");
+    let u = f(&plant["max_abs_u_applied"]);
+    assert!(u <= 8.1, "largest |u| applied {u} m/s² (u_max 8.1)");
+    assert!(leftovers(&n).is_empty(), "left behind: {:?}", leftovers(&n));
+}
+
+/// Spin for `stall` on `cpu` at SCHED_FIFO 70 every 100 ms while process
+/// `pid` lives.
+fn hog(pid: u32, cpu: usize, stall: Duration) {
+    // SAFETY: a zeroed cpu_set_t is a valid empty set; the calls only read
+    // the set and the parameter given.
+    unsafe {
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        libc::CPU_SET(cpu, &mut set);
+        assert_eq!(
+            libc::sched_setaffinity(0, std::mem::size_of_val(&set), &set),
+            0
+        );
+        let param = libc::sched_param { sched_priority: 70 };
+        assert_eq!(libc::sched_setscheduler(0, libc::SCHED_FIFO, &param), 0);
+    }
+    let alive = format!("/proc/{pid}");
+    while Path::new(&alive).exists() {
+        let t = std::time::Instant::now();
+        while t.elapsed() < stall {
+            std::hint::spin_loop();
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+}
+
+/// The plant's own report of the run tagged `tag`.
+fn plant_report(tag: &str) -> Value {
+    let path = std::env::temp_dir()
+        .join(format!("slosh-it-{}-rig-{tag}", std::process::id()))
+        .join("out/plant.json");
+    serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap()
 }
 
 #[test]

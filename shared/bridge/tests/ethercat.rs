@@ -100,23 +100,32 @@ fn enabled(mut r: Rig) -> Rig {
 
 /// Run `n` cycles at 1 kHz on absolute deadlines with input `u(k)`;
 /// `each(k, rig)` runs before the cycle (a sleep there makes it late).
-/// The measured x0 of each cycle.
+/// Like the plant, a cycle that starts more than a period late re-phases
+/// the schedule: the lost periods are skipped, not run back to back, so
+/// the drive holds its set-point longer than the model's period. The
+/// measured x0 of each cycle.
 fn cycles(
     r: &mut Rig,
     n: u64,
     u: impl Fn(u64) -> f64,
     mut each: impl FnMut(u64, &mut Rig),
 ) -> Vec<f64> {
-    let t0 = Instant::now();
+    let period = Duration::from_micros(1000);
+    let mut t0 = Instant::now();
     let mut x0 = Vec::with_capacity(n as usize);
     for k in 0..n {
-        let t_k = t0 + Duration::from_micros(1000 * k);
         each(k, r);
-        let late = Instant::now().saturating_duration_since(t_k);
+        let mut t_k = t0 + period * k as u32;
+        let mut late = Instant::now().saturating_duration_since(t_k);
+        if late > period {
+            let skip = (late.as_nanos() / period.as_nanos()) as u32;
+            t0 += period * skip;
+            t_k += period * skip;
+            late -= period * skip;
+        }
         x0.push(r.bridge.measure(Some(late))[2]);
         r.bridge.apply(k, Input::new(u(k), 0.0));
-        let next = t0 + Duration::from_micros(1000 * (k + 1));
-        if let Some(d) = next.checked_duration_since(Instant::now()) {
+        if let Some(d) = (t_k + period).checked_duration_since(Instant::now()) {
             std::thread::sleep(d);
         }
     }
@@ -274,12 +283,36 @@ fn late_reads_and_a_stall_neither_jolt_x0_nor_latch_a_following_error() {
     let peak = r.bridge.status().drive.unwrap().following_peak_m;
     assert!(peak < 5e-3, "following error peak {peak} m");
     // x0's acceleration against the input's 3.2 m/s²: a late read taken
-    // as x0 at t_k shows as 0.02 (dt/τ) × 0.4 mm / dt² = 8 m/s².
+    // as x0 at t_k would show as 0.4 mm/τ² = 0.16 m/s² at each read.
     let jolt = (295..340)
         .map(|k| ((x0[k + 1] - 2.0 * x0[k] + x0[k - 1]) / (DT * DT) - 3.2).abs())
         .fold(0.0, f64::max);
     assert!(jolt < 1.0, "x0's acceleration off the input by {jolt} m/s²");
     // After the move and 0.5 s at rest, x0 is the drive's.
+    let x_true = r.sim.lock().unwrap().device.drive.state()[2];
+    assert!((x0[1499] - x_true).abs() < 1e-4, "{} vs {x_true}", x0[1499]);
+}
+
+/// A stall the plant re-phases after: the drive held its set-point two
+/// periods longer than the model, 1.6 mm at 0.8 m/s. That difference must
+/// enter x0 as a small acceleration, ω²·1.6 mm = 0.64 m/s² decaying (the
+/// ESO reads x0's acceleration beyond the input as a disturbance; the
+/// first-order pull made it a one-cycle spike of 32 m/s², and the LQR then
+/// swung to u_hard).
+#[test]
+fn a_stall_that_skips_periods_moves_x0_by_a_small_smooth_acceleration() {
+    let _one = one_at_a_time();
+    let mut r = enabled(rig(Identity::R88D_KN04H_ECT, config(1), |_| {}));
+    let x0 = cycles(&mut r, 1500, bang_bang, |k, _| {
+        if k == 250 {
+            std::thread::sleep(Duration::from_micros(2500));
+        }
+    });
+    assert!(r.bridge.fault().is_none(), "{:?}", r.bridge.fault());
+    let off = (240..400)
+        .map(|k| ((x0[k + 1] - 2.0 * x0[k] + x0[k - 1]) / (DT * DT) - 3.2).abs())
+        .fold(0.0, f64::max);
+    assert!(off < 1.0, "x0's acceleration off the input by {off} m/s²");
     let x_true = r.sim.lock().unwrap().device.drive.state()[2];
     assert!((x0[1499] - x_true).abs() < 1e-4, "{} vs {x_true}", x0[1499]);
 }

@@ -106,32 +106,31 @@ pub struct DriveReport {
 /// computed, through its own velocity loop: the encoder lags the commands
 /// by a period plus that loop's lag. Fed back as the measurement, that lag
 /// made every law chatter at ±u_hard on the virtual rig (mean |Δu| 5.8
-/// m/s² per cycle under LQR against 0.008 with the simulated plant), and a
-/// one-period predictor did not help (13.5). So x0 and ẋ0 are the model's
-/// prediction (driven by the applied inputs, as the liquid is) pulled
-/// towards the encoder by dt/τ each cycle, a complementary filter: the
-/// encoder's slow part (drift, a disturbance, a slipping belt) comes back
-/// within a few τ, its fast part (the drive's lag) does not enter the
-/// loop, and the following-error check watches the encoder against the
-/// set-point's integral.
+/// m/s² per cycle under LQR against 0.008 with the simulated plant). So x0
+/// and ẋ0 are the model's prediction (driven by the applied inputs, as the
+/// liquid is) steered towards the encoder by a critically damped
+/// second-order correction with both poles at −1/τ: the encoder's slow part
+/// (drift, a disturbance, a slipping belt) comes back within a few τ, its
+/// fast part (the drive's lag) does not enter the loop, and the
+/// following-error check watches the encoder against the set-point's
+/// integral.
+///
+/// The correction is an acceleration, ω²·(x_enc − x̂0) + 2ω·(v_enc − ẋ̂0)
+/// with ω = 1/τ, added to the model's ẋ0: a sudden encoder-minus-model
+/// difference D moves x0's acceleration by ω²·D, never x0 itself. The
+/// first-order pull it replaces moved x0 by D·dt/τ in one cycle, which the
+/// ESO reads as an acceleration of D/(τ·dt): a period the plant skipped
+/// after a stall (the drive held its set-point 1 ms longer than the model,
+/// 0.4 mm at 0.4 m/s) made the LQR swing to u_hard, 32.4 m/s²; the same
+/// difference now moves x0's acceleration by 0.15 m/s².
 ///
 /// The encoder is read when the frame reaches the drive, later than t_k by
-/// the plant's wake-up and half the round trip, and never by the same
-/// amount twice: on this VM 0.1-0.4 ms, 0.4 mm at 1 m/s. Taken as x0 at
-/// t_k, that jitter (through the filter's dt/τ, 8 µm, which the ESO reads
-/// as an 8 m/s² blip) made the LQR spike to 18 m/s² on the virtual rig,
-/// and a 3 ms stall latched a false following error. So the encoder is
-/// moved back to t_k at its own velocity, and the set-point's integral is
-/// taken over the wall time each set-point was in the drive. Where in the
-/// round trip the drive read is not known, so a read can still be off by
-/// a tenth of a millisecond (seen: a 4 m/s² blip at 1.75 m/s): the pull
-/// uses the median of the last [`INNOVATIONS`] encoder-minus-model
-/// differences, and a read whose trip took over [`TRIP_TRUSTED`] times
-/// the usual one adds none.
+/// the plant's wake-up and half the round trip: it is moved back to t_k at
+/// its own velocity, and the set-point's integral is taken over the wall
+/// time each set-point was in the drive. A read whose trip took over
+/// [`TRIP_TRUSTED`] times the usual one is not dated well enough: it, and
+/// an exchange without an answer, keep the last correction.
 pub const ENCODER_TAU: f64 = 0.05;
-
-/// Encoder-minus-model differences the pull takes the median of.
-pub const INNOVATIONS: usize = 3;
 
 /// A round trip up to this many times the usual one (a slow average of
 /// the trips) dates its read well enough for x0.
@@ -156,8 +155,9 @@ pub struct EthercatBridge {
     following_peak: f64,
     /// The usual round trip (s), once one was timed.
     trip_usual: Option<f64>,
-    /// The last dated encoder-minus-model differences (m), once one was.
-    innovations: Option<[f64; INNOVATIONS]>,
+    /// The correction added to the model's ẋ0 each cycle (m/s²), from the
+    /// last dated read ([`ENCODER_TAU`]).
+    correction: f64,
     cycle: u64,
     /// Exchanges done in the loop (one per measure).
     exchanges: u64,
@@ -185,7 +185,7 @@ impl EthercatBridge {
             x_sent: setup.start[0],
             following_peak: 0.0,
             trip_usual: None,
-            innovations: None,
+            correction: 0.0,
             cycle: 0,
             exchanges: 0,
             fault: None,
@@ -209,19 +209,6 @@ impl EthercatBridge {
                 cycle: self.cycle,
             });
         }
-    }
-
-    /// The median of the last dated innovations, `new` among them if
-    /// `dated`.
-    fn innovation(&mut self, new: f64, dated: bool) -> f64 {
-        let last = self.innovations.get_or_insert([new; INNOVATIONS]);
-        if dated {
-            last.rotate_left(1);
-            last[INNOVATIONS - 1] = new;
-        }
-        let mut sorted = *last;
-        sorted.sort_by(f64::total_cmp);
-        sorted[INNOVATIONS / 2]
     }
 
     fn metres(&self, counts: i32) -> f64 {
@@ -260,7 +247,7 @@ impl ServoBridge for EthercatBridge {
         let x0 = self.metres(first.position);
         self.x_sent = x0;
         (self.v_set, self.v_sent, self.sent_at) = (0.0, 0.0, None);
-        self.innovations = None;
+        self.correction = 0.0;
         self.liquid.correct_x(x0, first.velocity as f64 / cpm);
         Ok(())
     }
@@ -295,10 +282,10 @@ impl ServoBridge for EthercatBridge {
                 let behind = late.map_or(0.0, |l| (l + half_trip).as_secs_f64());
                 let x_enc = x_read - v_enc * behind;
                 let model = self.liquid.state();
-                let gain = (self.setup.dt / ENCODER_TAU).min(1.0);
-                let x0 = model[2] + gain * self.innovation(x_enc - model[2], dated);
-                let v0 = model[6] + gain * (v_enc - model[6]);
-                self.liquid.correct_x(x0, v0);
+                if dated {
+                    let w = 1.0 / ENCODER_TAU;
+                    self.correction = w * w * (x_enc - model[2]) + 2.0 * w * (v_enc - model[6]);
+                }
                 // A fault, or power lost without one (a quick stop at the
                 // drive, safe torque off): the axis no longer follows.
                 if cia402::State::is_fault(i.status)
@@ -318,6 +305,9 @@ impl ServoBridge for EthercatBridge {
             None if self.drive.bad_run() >= lost => self.latch(FaultKind::ProcessData, 0),
             None => {}
         }
+        let model = self.liquid.state();
+        self.liquid
+            .correct_x(model[2], model[6] + self.correction * self.setup.dt);
         self.liquid.q()
     }
 
