@@ -77,37 +77,52 @@ fn misses(child: Child) -> (u64, u64, u64) {
     m
 }
 
+/// Runs of the stop test at most: a run in which the plant itself re-phased
+/// (the VM stalled the whole machine, 8 machine misses and 10 re-phased
+/// periods seen once) cannot tell the classifier's error from the
+/// machine's, and is run again.
+const STOP_RUNS: usize = 3;
+
 #[test]
 fn a_stopped_stage_is_the_stacks_miss() {
     let _serial = serial();
-    let (child, safety) = start("attr-stop");
-    for _ in 0..STOPS {
-        // SAFETY: plain signals to a child process of this test's run.
-        assert_eq!(
-            unsafe { libc::kill(safety as i32, libc::SIGSTOP) },
-            0,
-            "SIGSTOP"
+    let mut seen = Vec::new();
+    for _ in 0..STOP_RUNS {
+        let (child, safety) = start("attr-stop");
+        for _ in 0..STOPS {
+            // SAFETY: plain signals to a child process of this test's run.
+            assert_eq!(
+                unsafe { libc::kill(safety as i32, libc::SIGSTOP) },
+                0,
+                "SIGSTOP"
+            );
+            std::thread::sleep(Duration::from_millis(5));
+            // SAFETY: as above.
+            assert_eq!(
+                unsafe { libc::kill(safety as i32, libc::SIGCONT) },
+                0,
+                "SIGCONT"
+            );
+            std::thread::sleep(Duration::from_millis(500));
+        }
+        let (stack, machine, rephased) = misses(child);
+        assert!(
+            stack >= STOPS * MIN_PER_STOP,
+            "a 5 ms stop of the safety filter, {STOPS} times: {stack} stack misses"
         );
-        std::thread::sleep(Duration::from_millis(5));
-        // SAFETY: as above.
-        assert_eq!(
-            unsafe { libc::kill(safety as i32, libc::SIGCONT) },
-            0,
-            "SIGCONT"
+        if machine > NOISE_MISSES && rephased > 0 {
+            seen.push((machine, rephased));
+            continue;
+        }
+        // A classifier that calls every miss the machine's fails here; one
+        // that calls every miss the stack's fails the takeover test below.
+        assert!(
+            machine <= NOISE_MISSES,
+            "{machine} machine misses while only a stage stopped"
         );
-        std::thread::sleep(Duration::from_millis(500));
+        return;
     }
-    let (stack, machine, _) = misses(child);
-    assert!(
-        stack >= STOPS * MIN_PER_STOP,
-        "a 5 ms stop of the safety filter, {STOPS} times: {stack} stack misses"
-    );
-    // A classifier that calls every miss the machine's fails here; one
-    // that calls every miss the stack's fails the takeover test below.
-    assert!(
-        machine <= NOISE_MISSES,
-        "{machine} machine misses while only a stage stopped"
-    );
+    panic!("the machine stalled in every run: (machine misses, re-phased periods) {seen:?}");
 }
 
 #[test]
