@@ -1,5 +1,18 @@
 //! When cycle k is complete: the commands collected for it, the give-up
-//! instants, and the bookkeeping of the last cycle decided.
+//! instants, and the bookkeeping of the last cycle decided. Cycle k is
+//! complete when
+//!
+//! * the active controller's Command{k} arrived and, during a swap, the
+//!   shadow's Command{k} too (realtime: the shadow gets at most 20 % of a
+//!   period more than the active one; a later shadow command counts as
+//!   missing for its warm-up, the chain does not wait for it); or
+//! * give-up: realtime at 70 % of the period after the plant published
+//!   Measurement{k} (the plant needs Actuation{k} by the next period); in
+//!   lockstep 500 ms after the cycle was first seen (a dead controller),
+//!   for the shadow as for the active one (deterministic swaps).
+//!
+//! Cycle k is learnt from the commands, or from the Measurement (quiet
+//! subscriber) when no command comes (controller or observer dead).
 
 use slosh_control::gate::{CommandIn, Veto};
 use slosh_model::Input;

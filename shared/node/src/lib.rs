@@ -9,6 +9,7 @@
 //! * [`clock`]: CLOCK_MONOTONIC, absolute-deadline sleeps, placement,
 //!   memory locking and pre-faulting.
 //! * [`wait`]: the loops' allocation-free wait (epoll over listeners and a timer).
+//! * [`runner`]: the loop of every stage woken by samples, written once.
 //! * [`wake`]: absolute-instant wake-ups for the wait (sub-millisecond).
 //! * [`stats`]: hdrhistogram summaries and `.hgrm` percentile files.
 //! * [`alloc`]: the counting allocator (allocations inside the loop).
@@ -29,6 +30,7 @@ pub mod pace;
 pub mod plans;
 pub mod process;
 pub mod report;
+pub mod runner;
 pub mod stats;
 pub mod wait;
 pub mod wake;
