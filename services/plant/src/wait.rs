@@ -1,6 +1,8 @@
 //! The plant's wait for Actuation{k}: on the Actuation listener, the
 //! Control listener and the instant it needs it by.
 
+use std::time::Duration;
+
 use slosh_node::clock::now_ns;
 use slosh_node::wait::{Source, Wait};
 use slosh_node::ProcError;
@@ -72,5 +74,45 @@ impl Waiting {
             }
         }
         Ok(w)
+    }
+}
+
+/// Cycles a lockstep plant may run ahead of the recorder (a quarter of its
+/// buffer).
+pub const RECORDER_LAG: u64 = (slosh_wire::services::RECORDER_BUFFER / 4) as u64;
+
+/// Lockstep: wait until the recorder has drained up to `k − RECORDER_LAG`
+/// (its RUNNING status carries the last measurement it holds).
+pub fn wait_for_recorder(
+    status: &Sub<Status>,
+    member: &Member,
+    k: u64,
+    recorded: &mut u64,
+    watchdog_s: f64,
+) -> Result<(), ProcError> {
+    let t0 = std::time::Instant::now();
+    loop {
+        while let Some(s) = status.next() {
+            if s.process == ProcessKind::Recorder as u32 && s.state == status_state::RUNNING {
+                *recorded = (*recorded).max(s.last_seq);
+            }
+        }
+        if k < *recorded + RECORDER_LAG {
+            return Ok(());
+        }
+        if t0.elapsed().as_secs_f64() > watchdog_s {
+            return Err(ProcError::Failed(format!(
+                "lockstep: the recorder has not drained cycle {} within {watchdog_s} s",
+                k - RECORDER_LAG
+            )));
+        }
+        if member
+            .stack()
+            .node()
+            .wait(Duration::from_micros(200))
+            .is_err()
+        {
+            return Ok(());
+        }
     }
 }
