@@ -16,7 +16,8 @@ use crate::CliError;
 pub struct Args {
     /// The log.
     pub log: PathBuf,
-    /// Write one CSV per topic into this directory (created).
+    /// Write one CSV per topic into this directory (created; its parent
+    /// must exist).
     #[arg(long, value_name = "DIR")]
     pub csv: Option<PathBuf>,
     /// Write an MCAP file: one channel per topic, JSON messages.
@@ -52,6 +53,13 @@ pub fn run(a: Args) -> Result<(), CliError> {
     if let Some(file) = &a.mcap {
         slosh_outfile::not_the_input(file, &a.log)
             .map_err(|e| CliError::Input(format!("--mcap {e}")))?;
+    }
+    // Before reading the log: the file's directory, or the CSV directory's
+    // parent, must exist (nothing is made outside the path given).
+    for (flag, path) in [("--csv", &a.csv), ("--mcap", &a.mcap)] {
+        if let Some(p) = path {
+            slosh_outfile::can_create(p).map_err(|e| CliError::Input(format!("{flag} {e}")))?;
+        }
     }
     let header = open(&a)?.header().clone();
     let failed = |e: slosh_record::RecordError| CliError::Failed(e.to_string());

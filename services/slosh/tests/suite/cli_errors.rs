@@ -291,7 +291,17 @@ fn replay_and_export_refuse_to_write_over_their_input() {
         &slosh(&["replay", l, "--out", out.to_str().unwrap()]),
         &["does not exist"],
     );
-    assert!(!missing.exists(), "replay made {}", missing.display());
+    // Nor does export, for its MCAP file or its CSV directory's parent.
+    one_line_error(
+        &slosh(&["export", l, "--mcap", out.to_str().unwrap()]),
+        &["--mcap", "does not exist"],
+    );
+    let csv = missing.join("csv");
+    one_line_error(
+        &slosh(&["export", l, "--csv", csv.to_str().unwrap()]),
+        &["--csv", "does not exist"],
+    );
+    assert!(!missing.exists(), "made {}", missing.display());
 }
 
 #[test]
