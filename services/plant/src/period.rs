@@ -289,10 +289,12 @@ impl<'m> Plant<'m> {
                 self.c.received(&a, self.u_hard);
                 (Input::new(a.u[0], a.u[1]), a.flags)
             }
-            None if !realtime => return Err(ProcError::Failed(format!(
+            None if !realtime => {
+                return Err(ProcError::Failed(format!(
                 "lockstep: no Actuation for cycle {k} within {} s (is the safety filter running?)",
                 self.args.watchdog_s
-            ))),
+            )))
+            }
             None => {
                 self.c.misses += 1;
                 if self.miss_ns.len() < self.miss_ns.capacity() {
