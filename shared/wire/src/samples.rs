@@ -559,14 +559,16 @@ pub mod control_kind {
     /// with `arg` = id: that controller only, `arg` = 0: every controller).
     pub const STOP: u32 = 2;
     /// To the safety filter: start a swap to controller `arg` (shadow
-    /// warm-up, then the switch at a cycle boundary). `arg` = 0 aborts the
-    /// swap under way (its shadow died).
+    /// warm-up, then the switch at a cycle boundary); `arg` = 0 or the
+    /// active id is ignored (a warm-up is dropped by [`CANCEL_SWAP`]).
     pub const SWAP: u32 = 3;
     /// Reserved: inject a fault (`arg` = fault code) into `target`.
     pub const INJECT: u32 = 4;
     /// To the launcher (from `slosh swap`): start a controller of law
     /// `arg` ([`Law`](super::Law) code) in shadow and swap to it; `arg_f64`
-    /// unused. Gains file: none (the launcher's own `--swap` takes them).
+    /// unused. With `--gains`, `slosh swap` first writes them to the user's
+    /// runtime directory as `<run>.swap-<seq>.toml`, where the launcher
+    /// looks for request `seq`'s.
     pub const SWAP_REQUEST: u32 = 5;
     /// To the plant: enter the bridge's own safe stop now. Nothing sends it
     /// today: policy `stop` brakes through the safety filter ([`BRAKE`]).
