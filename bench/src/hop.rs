@@ -120,7 +120,7 @@ pub fn run_rx(a: RxArgs) -> Result<(), String> {
         }
     };
     match a.transport {
-        Transport::Iceoryx2 => {
+        Transport::Iceoryx2 | Transport::Iceoryx2Listener => {
             let node = iox_node(&a.name, "hop-rx")?;
             let (ps, ev) = services(&node, &a.name)?;
             let sub = ps
@@ -129,6 +129,12 @@ pub fn run_rx(a: RxArgs) -> Result<(), String> {
                 .map_err(|e| e.to_string())?;
             let listener: Listener<slosh_wire::Slosh> =
                 ev.listener_builder().create().map_err(|e| e.to_string())?;
+            // The stack's wait, or iceoryx2's listener wait.
+            let mut stack = slosh_node::wait::Wait::new().map_err(|e| e.to_string())?;
+            let stack_wait = a.transport == Transport::Iceoryx2;
+            if stack_wait {
+                stack.listener(&listener).map_err(|e| e.to_string())?;
+            }
             a.place.apply();
             println!("ready");
             let _ = std::io::stdout().flush();
@@ -143,6 +149,13 @@ pub fn run_rx(a: RxArgs) -> Result<(), String> {
                         record(h, at);
                     }
                     None => match a.wait {
+                        Wait::Event if stack_wait => {
+                            let _ = listener.try_wait(|_| {});
+                            if sub.has_samples().unwrap_or(false) {
+                                continue;
+                            }
+                            stack.until(None).map_err(|e| e.to_string())?;
+                        }
                         Wait::Event => {
                             listener.blocking_wait(|_| {}).map_err(|e| e.to_string())?;
                         }
@@ -272,7 +285,7 @@ fn open_pair(
     };
     // iceoryx2: the sender's ports exist before the receiver connects.
     let iox = match t {
-        Transport::Iceoryx2 => {
+        Transport::Iceoryx2 | Transport::Iceoryx2Listener => {
             let node = iox_node(&name, "hop-tx")?;
             let s = services(&node, &name)?;
             let publisher =
@@ -469,14 +482,26 @@ struct Row {
 
 const ROWS: &[Row] = &[
     Row {
-        what: "iceoryx2, event wake-up, same core",
+        what: "iceoryx2, doorbell in the stages' wait, same core",
         transport: Transport::Iceoryx2,
         wait: Wait::Event,
         same_core: true,
     },
     Row {
-        what: "iceoryx2, event wake-up, cross core",
+        what: "iceoryx2, doorbell in the stages' wait, cross core",
         transport: Transport::Iceoryx2,
+        wait: Wait::Event,
+        same_core: false,
+    },
+    Row {
+        what: "iceoryx2, doorbell through iceoryx2's Listener wait, same core",
+        transport: Transport::Iceoryx2Listener,
+        wait: Wait::Event,
+        same_core: true,
+    },
+    Row {
+        what: "iceoryx2, doorbell through iceoryx2's Listener wait, cross core",
+        transport: Transport::Iceoryx2Listener,
         wait: Wait::Event,
         same_core: false,
     },

@@ -4,6 +4,9 @@ use std::fmt::Write as _;
 
 use serde_json::Value;
 
+/// The loop's lanes, in table order.
+const LANES: [&str; 4] = ["in_process", "iceoryx2", "iceoryx2_listener", "uds"];
+
 fn f(v: &Value) -> String {
     v.as_f64().map_or("–".into(), |x| {
         if x >= 100.0 {
@@ -42,15 +45,19 @@ pub fn loop_table(v: &Value) -> String {
     );
     let _ = writeln!(
         s,
-        "| transport | cycles | p50 | p90 | p99 | p99.9 | p99.99 | max (µs) | misses | lost |"
+        "| transport | cycles | p50 | p90 | p99 | p99.9 | p99.99 | max (µs) | misses | lost | syscalls / cycle | switches / cycle |"
     );
-    let _ = writeln!(s, "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
-    for key in ["in_process", "iceoryx2", "uds"] {
+    let _ = writeln!(
+        s,
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"
+    );
+    for key in LANES {
         let t = &v["transports"][key];
         let l = &t["latency_us"];
+        let n = &t["per_cycle"];
         let _ = writeln!(
             s,
-            "| {key} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+            "| {key} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
             t["cycles"],
             f(&l["p50"]),
             f(&l["p90"]),
@@ -60,12 +67,14 @@ pub fn loop_table(v: &Value) -> String {
             f(&l["max"]),
             t["deadline_misses"],
             t["lost"],
+            f(&n["syscalls"]),
+            f(&n["context_switches"]),
         );
     }
     let _ = writeln!(s, "\nwhere the time goes, p50 / p99 (µs):\n");
     let _ = writeln!(s, "| transport | plant→eso | eso | eso→controller | controller | controller→safety | safety | safety→plant |");
     let _ = writeln!(s, "|---|---:|---:|---:|---:|---:|---:|---:|");
-    for key in ["in_process", "iceoryx2", "uds"] {
+    for key in LANES {
         let sp = &v["transports"][key]["spans_us"];
         let cells: Vec<String> = [
             "plant_to_eso",
@@ -83,18 +92,25 @@ pub fn loop_table(v: &Value) -> String {
     }
     let r = &v["ratios"];
     let _ = writeln!(s, "\nper-round ratios, median (min-max):");
-    let _ = writeln!(
-        s,
-        "- iceoryx2 / uds: p50 {}, p99 {}",
-        ratio(&r["iceoryx2_over_uds"]["p50"]),
-        ratio(&r["iceoryx2_over_uds"]["p99"])
-    );
-    let _ = writeln!(
-        s,
-        "- iceoryx2 / in-process: p50 {}, p99 {}",
-        ratio(&r["iceoryx2_over_in_process"]["p50"]),
-        ratio(&r["iceoryx2_over_in_process"]["p99"])
-    );
+    for (what, key) in [
+        ("iceoryx2 / uds", "iceoryx2_over_uds"),
+        ("iceoryx2-listener / uds", "iceoryx2_listener_over_uds"),
+        (
+            "iceoryx2 / iceoryx2-listener",
+            "iceoryx2_over_iceoryx2_listener",
+        ),
+        ("iceoryx2 / in-process", "iceoryx2_over_in_process"),
+    ] {
+        let q = &r[key];
+        let _ = writeln!(
+            s,
+            "- {what}: p50 {}, p90 {}, p99 {}, p99.9 {}",
+            ratio(&q["p50"]),
+            ratio(&q["p90"]),
+            ratio(&q["p99"]),
+            ratio(&q["p999"])
+        );
+    }
     if let Some(rows) = v["payload_sweep"].as_array() {
         let _ = writeln!(s, "\n| payload | bytes | iceoryx2 p50 | p99 | uds p50 | p99 (µs) | uds / iceoryx2 p50 | lost (iceoryx2 / uds) |");
         let _ = writeln!(s, "|---|---:|---:|---:|---:|---:|---:|---:|");

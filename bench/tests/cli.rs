@@ -52,8 +52,16 @@ fn the_loop_carries_the_same_move_over_every_transport() {
     let t = &v["transports"];
     let reference = t["in_process"]["x_final"].as_array().unwrap().clone();
     assert_eq!(reference.len(), 8);
-    for key in ["in_process", "iceoryx2", "uds"] {
+    for key in ["in_process", "iceoryx2", "iceoryx2_listener", "uds"] {
         let lane = &t[key];
+        // perf counted the lane's own untimed block: the plant sleeps once
+        // a cycle at least, whatever the transport.
+        let sys = lane["per_cycle"]["syscalls"].as_f64();
+        assert!(
+            sys.is_some_and(|n| n >= 1.0),
+            "{key}: {}",
+            lane["per_cycle"]
+        );
         // 0.25 s warm-up and one 0.5 s block timed: 500 cycles each.
         assert_eq!(lane["cycles"], 500, "{key}: {lane}");
         assert_eq!(lane["lost"], 0, "{key}");

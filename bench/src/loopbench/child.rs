@@ -18,7 +18,7 @@ pub struct StageArgs {
     /// Which stage.
     #[arg(long, value_enum)]
     pub role: Role,
-    /// iceoryx2 or uds.
+    /// iceoryx2, iceoryx2-listener or uds.
     #[arg(long, value_enum)]
     pub transport: Transport,
     /// Benchmark run name (iceoryx2 services).
@@ -52,13 +52,15 @@ pub fn run(a: StageArgs) -> Result<(), String> {
     let mut stage = Stage::new(a.role, &setup)?;
     let i = hop_in(a.role);
     let mut hop: Box<dyn Hop> = match a.transport {
-        Transport::Iceoryx2 => {
+        t @ (Transport::Iceoryx2 | Transport::Iceoryx2Listener) => {
             let node = iox_node(&a.name, a.role.name())?;
-            Box::new(IoxHop {
-                tx: IoxTx::new(&node, &a.name, i + 1)?,
-                rx: IoxRx::new(&node, &a.name, i)?,
-                timeout: None,
-            })
+            let lane = format!("{}/{}", a.name, t.key());
+            Box::new(IoxHop::new(
+                IoxTx::new(&node, &lane, i + 1)?,
+                IoxRx::new(&node, &lane, i)?,
+                t,
+                None,
+            )?)
         }
         Transport::Uds => {
             let dir = a.dir.as_ref().ok_or("--dir is required with uds")?;

@@ -1,7 +1,10 @@
 //! `slosh-bench loop`: the four-stage loop with the real algorithms over
-//! three transports, interleaved in short blocks so all three see the same
-//! machine: (a) one process, plain calls; (b) iceoryx2 between processes;
-//! (c) Unix domain sockets between the same processes.
+//! four transports, interleaved in short blocks so all see the same
+//! machine: (a) one process, plain calls; (b) iceoryx2 between processes,
+//! waiting as the stack's stages wait; (c) the same with iceoryx2's
+//! `Listener` wait; (d) Unix domain sockets between the same processes.
+//! After the timed rounds, one more block per lane runs under `perf stat`
+//! for its syscalls and context switches per cycle.
 //!
 //! This process is the plant: it wakes at every 1 ms deadline, sends
 //! Measurement{k} round the chain of the transport whose block it is and
@@ -11,6 +14,7 @@
 //! a finished move starts again from rest (that cycle is not timed).
 
 pub mod child;
+pub mod counters;
 pub mod frame;
 pub mod stages;
 pub mod transport;
@@ -124,6 +128,9 @@ impl Hop for InProcess {
         Ok(self.pending.take())
     }
 }
+
+/// Cycles of each lane's counted (untimed) block.
+const COUNTED_CYCLES: u64 = 2000;
 
 /// A receive gives up after this long (a lost frame, counted).
 const RECV_TIMEOUT: Duration = Duration::from_millis(200);
@@ -375,17 +382,25 @@ pub fn run(a: LoopArgs) -> Result<Value, String> {
 
     // The plant's ends are made first: the children connect to them.
     let node = iox_node(&name, "plant")?;
-    let iox = IoxHop {
-        tx: IoxTx::new(&node, &name, 0)?,
-        rx: IoxRx::new(&node, &name, 3)?,
-        timeout: Some(RECV_TIMEOUT),
+    let iox_hop = |t: Transport| -> Result<IoxHop, String> {
+        let lane = format!("{name}/{}", t.key());
+        IoxHop::new(
+            IoxTx::new(&node, &lane, 0)?,
+            IoxRx::new(&node, &lane, 3)?,
+            t,
+            Some(RECV_TIMEOUT),
+        )
     };
+    let iox = iox_hop(Transport::Iceoryx2)?;
+    let iox_listener = iox_hop(Transport::Iceoryx2Listener)?;
     let plant_sock = std::os::unix::net::UnixListener::bind(sockets.path().join("plant.sock"))
         .map_err(|e| format!("bind plant.sock: {e}"))?;
     let mut iox_kids = spawn_stages(&a, Transport::Iceoryx2, &name, None)?;
+    let mut listener_kids = spawn_stages(&a, Transport::Iceoryx2Listener, &name, None)?;
     let mut uds_kids = spawn_stages(&a, Transport::Uds, &name, Some(sockets.path()))?;
     let uds = UdsHop::ring_bound(plant_sock, sockets.path(), "eso", Some(RECV_TIMEOUT))?;
     wait_ready(&mut iox_kids)?;
+    wait_ready(&mut listener_kids)?;
     wait_ready(&mut uds_kids)?;
 
     let mut lanes = vec![
@@ -399,7 +414,21 @@ pub fn run(a: LoopArgs) -> Result<Value, String> {
             &setup,
         )?,
         new_lane(Transport::Iceoryx2, Box::new(iox), &setup)?,
+        new_lane(Transport::Iceoryx2Listener, Box::new(iox_listener), &setup)?,
         new_lane(Transport::Uds, Box::new(uds), &setup)?,
+    ];
+    // The processes of each lane, for the syscall count.
+    let me = std::process::id();
+    let pids = |k: &Children| -> Vec<u32> {
+        std::iter::once(me)
+            .chain(k.0.iter().map(|c| c.id()))
+            .collect()
+    };
+    let lane_pids = [
+        vec![me],
+        pids(&iox_kids),
+        pids(&listener_kids),
+        pids(&uds_kids),
     ];
 
     let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
@@ -410,16 +439,22 @@ pub fn run(a: LoopArgs) -> Result<Value, String> {
     }
     let rate = setup.scenario.loop_.rate_hz;
     let block_cycles = (a.block * rate).round().max(1.0) as u64;
-    let mut timers: Vec<Latency> = (0..3).map(|_| Latency::new()).collect();
+    let mut timers: Vec<Latency> = (0..lanes.len()).map(|_| Latency::new()).collect();
     // Warm-up: half a block each, not timed.
     for (lane, timer) in lanes.iter_mut().zip(&mut timers) {
         run_block(lane, &setup, block_cycles / 2, false, timer)?;
     }
-    let rounds = ((a.secs / a.block / 3.0).round() as usize).max(1);
+    let rounds = ((a.secs / a.block / lanes.len() as f64).round() as usize).max(1);
     for _ in 0..rounds {
         for (lane, timer) in lanes.iter_mut().zip(&mut timers) {
             run_block(lane, &setup, block_cycles, true, timer)?;
         }
+    }
+    let mut counts = Vec::new();
+    for ((lane, timer), pids) in lanes.iter_mut().zip(&mut timers).zip(&lane_pids) {
+        counts.push(counters::per_cycle(pids, COUNTED_CYCLES, || {
+            run_block(lane, &setup, COUNTED_CYCLES, false, timer)
+        })?);
     }
     let sweep = if a.no_sweep {
         Value::Null
@@ -434,10 +469,11 @@ pub fn run(a: LoopArgs) -> Result<Value, String> {
         stop_lane(lane);
     }
     drop(iox_kids);
+    drop(listener_kids);
     drop(uds_kids);
 
     let mut transports = serde_json::Map::new();
-    for (lane, timer) in lanes.iter().zip(&timers) {
+    for ((lane, timer), count) in lanes.iter().zip(&timers).zip(&counts) {
         let s = lane.all.summary();
         let key = lane.transport.key();
         lane.all
@@ -452,6 +488,7 @@ pub fn run(a: LoopArgs) -> Result<Value, String> {
                 "cycles": s.count,
                 "moves_completed": lane.moves,
                 "plant_timer_late_us": summary_json(&timer.summary()),
+                "per_cycle": count,
                 "spans_us": SPANS.iter().zip(&lane.spans).map(|(n, l)| {
                     let s = l.summary();
                     (n.to_string(), json!({"p50": s.p50, "p99": s.p99}))
@@ -462,7 +499,15 @@ pub fn run(a: LoopArgs) -> Result<Value, String> {
             }),
         );
     }
-    let (inp, iox, uds) = (&lanes[0], &lanes[1], &lanes[2]);
+    let (inp, iox, listener, uds) = (&lanes[0], &lanes[1], &lanes[2], &lanes[3]);
+    let quantiles = |num: &Lane, den: &Lane| {
+        json!({
+            "p50": ratios(num, den, 0.5),
+            "p90": ratios(num, den, 0.9),
+            "p99": ratios(num, den, 0.99),
+            "p999": ratios(num, den, 0.999),
+        })
+    };
     let result = json!({
         "scenario": a.scenario.display().to_string(),
         "law": a.law.name(),
@@ -475,8 +520,10 @@ pub fn run(a: LoopArgs) -> Result<Value, String> {
         "frame_bytes": std::mem::size_of::<Frame>(),
         "transports": transports,
         "ratios": {
-            "iceoryx2_over_uds": {"p50": ratios(iox, uds, 0.5), "p99": ratios(iox, uds, 0.99)},
-            "iceoryx2_over_in_process": {"p50": ratios(iox, inp, 0.5), "p99": ratios(iox, inp, 0.99)},
+            "iceoryx2_over_uds": quantiles(iox, uds),
+            "iceoryx2_listener_over_uds": quantiles(listener, uds),
+            "iceoryx2_over_iceoryx2_listener": quantiles(iox, listener),
+            "iceoryx2_over_in_process": quantiles(iox, inp),
         },
         "payload_sweep": sweep,
     });

@@ -1,6 +1,9 @@
 //! The hops of the benchmark's loop over iceoryx2 (publish-subscribe of a
-//! [`Frame`] plus an event to wake the receiver, as the stack's processes
-//! do) and over Unix domain stream sockets (what one would otherwise write).
+//! [`Frame`] plus the doorbell event that wakes the receiver, as the
+//! stack's processes do) and over Unix domain stream sockets (what one
+//! would otherwise write). An iceoryx2 receiver waits as the stack's
+//! stages wait (`slosh_node::wait`: one futex_waitv with the deadline), or,
+//! in the listener lane, through iceoryx2's own `Listener::timed_wait`.
 
 use std::io::{Read, Write};
 use std::os::unix::net::{UnixListener, UnixStream};
@@ -13,6 +16,7 @@ use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::{event as event_pf, publish_subscribe as pubsub_pf};
+use slosh_node::wait::{Source, Wait};
 use slosh_wire::RunName;
 
 use super::frame::Frame;
@@ -22,23 +26,37 @@ use super::frame::Frame;
 pub enum Transport {
     /// One process, plain calls.
     InProcess,
-    /// iceoryx2 shared memory between processes.
+    /// iceoryx2 shared memory between processes, waiting as the stack's
+    /// stages wait.
     Iceoryx2,
+    /// The same, waiting through iceoryx2's `Listener` API.
+    Iceoryx2Listener,
     /// Unix domain sockets between processes.
     Uds,
 }
 
 impl Transport {
-    /// The three, in the order the blocks rotate.
-    pub const ALL: [Transport; 3] = [Transport::InProcess, Transport::Iceoryx2, Transport::Uds];
+    /// All of them, in the order the blocks rotate.
+    pub const ALL: [Transport; 4] = [
+        Transport::InProcess,
+        Transport::Iceoryx2,
+        Transport::Iceoryx2Listener,
+        Transport::Uds,
+    ];
 
     /// The command-line value (clap's name of the variant).
     pub fn arg(self) -> &'static str {
         match self {
             Transport::InProcess => "in-process",
             Transport::Iceoryx2 => "iceoryx2",
+            Transport::Iceoryx2Listener => "iceoryx2-listener",
             Transport::Uds => "uds",
         }
+    }
+
+    /// Over iceoryx2 (either wait).
+    pub fn is_iceoryx2(self) -> bool {
+        matches!(self, Transport::Iceoryx2 | Transport::Iceoryx2Listener)
     }
 
     /// JSON key.
@@ -46,6 +64,7 @@ impl Transport {
         match self {
             Transport::InProcess => "in_process",
             Transport::Iceoryx2 => "iceoryx2",
+            Transport::Iceoryx2Listener => "iceoryx2_listener",
             Transport::Uds => "uds",
         }
     }
@@ -176,12 +195,37 @@ impl IoxRx {
 
 /// Both ends a process holds: in from the previous stage, out to the next.
 pub struct IoxHop {
-    /// Out.
-    pub tx: IoxTx,
-    /// In.
-    pub rx: IoxRx,
+    tx: IoxTx,
+    rx: IoxRx,
+    /// The stack's wait on the receiving side (None: iceoryx2's listener).
+    wait: Option<(Wait, Source)>,
     /// Give up a receive after this long (None: wait for ever).
-    pub timeout: Option<Duration>,
+    timeout: Option<Duration>,
+}
+
+impl IoxHop {
+    /// The hop of `transport` (one of the iceoryx2 two).
+    pub fn new(
+        tx: IoxTx,
+        rx: IoxRx,
+        transport: Transport,
+        timeout: Option<Duration>,
+    ) -> Result<Self, String> {
+        let wait = match transport {
+            Transport::Iceoryx2 => {
+                let mut w = Wait::new().map_err(|e| e.to_string())?;
+                let s = w.listener(&rx.listener).map_err(|e| e.to_string())?;
+                Some((w, s))
+            }
+            _ => None,
+        };
+        Ok(Self {
+            tx,
+            rx,
+            wait,
+            timeout,
+        })
+    }
 }
 
 impl Hop for IoxHop {
@@ -194,9 +238,23 @@ impl Hop for IoxHop {
 
     fn recv(&mut self) -> Result<Option<Frame>, String> {
         let t0 = Instant::now();
+        let deadline = self
+            .timeout
+            .map(|t| slosh_node::clock::now_ns() + t.as_nanos() as u64);
         loop {
+            if let Some((_, _)) = &self.wait {
+                // As a stage: collect the notification, then the samples.
+                let _ = self.rx.listener.try_wait(|_| {});
+            }
             if let Some(s) = self.rx.subscriber.receive().map_err(|e| e.to_string())? {
                 return Ok(Some(*s.payload()));
+            }
+            if let Some((w, _)) = &self.wait {
+                let woke = w.until(deadline).map_err(|e| e.to_string())?;
+                if woke.timed_out() && deadline.is_some() {
+                    return Ok(None);
+                }
+                continue;
             }
             let r = match self.timeout {
                 None => self.rx.listener.blocking_wait(|_| {}),

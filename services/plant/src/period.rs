@@ -347,7 +347,6 @@ impl<'m> Plant<'m> {
 
     /// Disable the bridge, write plant.json (and the rows), EXITED.
     fn finish(mut self, loop_allocations: u64) -> Result<(), ProcError> {
-        drop(self.waiting);
         self.bridge.disable();
         let x_final = self.bridge.state();
         self.indices.set_final(&x_final);

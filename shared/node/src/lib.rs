@@ -8,9 +8,9 @@
 //!   umask, waiting for the trajectory and START, statistics files.
 //! * [`clock`]: CLOCK_MONOTONIC, absolute-deadline sleeps, placement,
 //!   memory locking and pre-faulting.
-//! * [`wait`]: the loops' allocation-free wait (epoll over listeners and a timer).
+//! * [`wait`]: the loops' allocation-free wait (one futex_waitv over the
+//!   sources' doorbells, with its deadline).
 //! * [`runner`]: the loop of every stage woken by samples, written once.
-//! * [`wake`]: absolute-instant wake-ups for the wait (sub-millisecond).
 //! * [`stats`]: hdrhistogram summaries and `.hgrm` percentile files.
 //! * [`alloc`]: the counting allocator (allocations inside the loop).
 //! * [`report`]: the typed statistics every process hands to the launcher.
@@ -33,6 +33,5 @@ pub mod report;
 pub mod runner;
 pub mod stats;
 pub mod wait;
-pub mod wake;
 
 pub use process::ProcError;

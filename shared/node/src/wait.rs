@@ -1,35 +1,34 @@
-//! The wait of every loop: one epoll over the listeners of the topics a
-//! stage waits on, its Control listener and a wake-up timer, allocating
-//! nothing per wake (iceoryx2 0.10's WaitSet collects the triggered
-//! descriptors into fresh vectors on every wake-up, two allocations a cycle
-//! in each stage).
+//! The wait of every loop: one `futex_waitv` over the doorbells of the
+//! topics a stage waits on and its Control topic, with an absolute
+//! CLOCK_MONOTONIC deadline (slosh_wire::doorbell; issue 26). One syscall
+//! to sleep, none to drain, no timer to arm, no millisecond rounding, and
+//! nothing allocated per wake.
 //!
-//! A wait ends when a listener has notifications, when the instant passes
-//! (a timerfd armed at it: epoll's own timeout is whole milliseconds), or
-//! on SIGINT/SIGTERM. The caller then drains the samples of the sources
-//! that woke it; [`Woke::has`] says which.
+//! A wait ends when a source has rung, when the instant passes, or on
+//! SIGINT/SIGTERM. The caller then drains the samples of the sources that
+//! woke it; [`Woke::has`] says which.
 
-use core::mem::MaybeUninit;
-use std::os::fd::{AsFd, BorrowedFd, OwnedFd};
+use core::ptr::NonNull;
 use std::time::Duration;
 
 use iceoryx2::port::listener::Listener;
-use iceoryx2::prelude::FileDescriptorBased;
-use rustix::event::epoll;
-use rustix::time::Timespec;
+use rustix::thread::futex;
+use slosh_wire::doorbell::{bell_of, Bell};
 use slosh_wire::services::{Sub, Topical};
 
 use crate::clock::now_ns;
 use crate::process::interrupted_by_termination;
-use crate::wake::WakeAt;
 use crate::ProcError;
 
 /// One thing a [`Wait`] watches.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Source(u32);
 
-/// The timer's token in the epoll set.
-const TIMER: Source = Source(1);
+/// The deadline's bit in [`Woke`].
+const TIMER: u32 = 1;
+
+/// Sources one wait watches at most (a bit each in [`Woke`]).
+const MAX_SOURCES: usize = 31;
 
 /// What ended a wait.
 #[derive(Debug, Clone, Copy, Default)]
@@ -46,18 +45,17 @@ impl Woke {
         self.bits & s.0 != 0
     }
 
-    /// The instant passed (or the backstop timeout) with no notification.
+    /// The instant passed with no notification.
     #[inline]
     pub fn timed_out(&self) -> bool {
-        self.bits & !TIMER.0 == 0 && !self.stop
+        self.bits & !TIMER == 0 && !self.stop
     }
 }
 
-/// An epoll set of listeners plus a wake-up timer.
+/// The doorbells of a loop's sources.
 pub struct Wait {
-    epoll: OwnedFd,
-    timer: WakeAt,
-    next: u32,
+    bells: [Option<NonNull<Bell>>; MAX_SOURCES],
+    n: usize,
 }
 
 fn failed(e: impl core::fmt::Display) -> ProcError {
@@ -65,45 +63,29 @@ fn failed(e: impl core::fmt::Display) -> ProcError {
 }
 
 impl Wait {
-    /// An empty set (with its timer).
+    /// An empty set.
     pub fn new() -> Result<Self, ProcError> {
-        // iceoryx2's signal handler records SIGINT/SIGTERM; installing it
-        // now makes a signal interrupt epoll_wait (EINTR) from the start.
+        // iceoryx2's signal handler records SIGINT/SIGTERM (without
+        // SA_RESTART); installing it now makes a signal end the futex wait
+        // (EINTR) from the start.
         let _ = interrupted_by_termination();
-        let epoll = epoll::create(epoll::CreateFlags::CLOEXEC).map_err(failed)?;
-        let timer = WakeAt::new().map_err(ProcError::Failed)?;
-        let w = Self {
-            epoll,
-            timer,
-            next: TIMER.0 << 1,
-        };
-        w.add_fd(w.timer.as_fd(), TIMER)?;
-        Ok(w)
-    }
-
-    fn add_fd(&self, fd: BorrowedFd<'_>, s: Source) -> Result<(), ProcError> {
-        epoll::add(
-            &self.epoll,
-            fd,
-            epoll::EventData::new_u64(s.0 as u64),
-            epoll::EventFlags::IN,
-        )
-        .map_err(failed)
+        Ok(Self {
+            bells: [None; MAX_SOURCES],
+            n: 0,
+        })
     }
 
     /// Watch a listener.
     pub fn listener(&mut self, l: &Listener<slosh_wire::Slosh>) -> Result<Source, ProcError> {
-        if self.next == 0 {
+        if self.n == MAX_SOURCES {
             return Err(failed("more than 31 sources"));
         }
-        let s = Source(self.next);
-        self.next <<= 1;
-        // SAFETY: the listener outlives its registration or is closed first
-        // (epoll forgets a closed descriptor by itself); the set only reads
-        // readiness, it never uses the descriptor otherwise.
-        let fd = unsafe { BorrowedFd::borrow_raw(l.file_descriptor().native_handle()) };
-        self.add_fd(fd, s)?;
-        Ok(s)
+        // The bell lives in the listener's segment: the listener outlives
+        // its registration here (every stage holds both for the loop).
+        let bell = bell_of(l).ok_or_else(|| failed("a listener without a doorbell"))?;
+        self.bells[self.n] = Some(bell);
+        self.n += 1;
+        Ok(Source(1 << self.n))
     }
 
     /// Watch the listener of a subscription (every loop topic has one).
@@ -114,52 +96,90 @@ impl Wait {
         self.listener(l)
     }
 
-    /// Block until a source has notifications, `at_ns` (CLOCK_MONOTONIC)
-    /// passes, or a termination signal. `None`: no instant, block until a
-    /// notification. Allocation-free.
-    pub fn until(&self, at_ns: Option<u64>) -> Result<Woke, ProcError> {
-        if interrupted_by_termination() {
-            return Ok(Woke {
-                bits: 0,
-                stop: true,
-            });
+    fn bells(&self) -> impl Iterator<Item = (u32, &Bell)> {
+        self.bells[..self.n].iter().enumerate().map(|(i, b)| {
+            // SAFETY: see `listener`.
+            (1u32 << (i + 1), unsafe { b.expect("registered").as_ref() })
+        })
+    }
+
+    /// The rings not yet taken, taken.
+    fn take(&self) -> u32 {
+        let mut bits = 0;
+        for (bit, b) in self.bells() {
+            if b.take() {
+                bits |= bit;
+            }
         }
-        // The timer ends the wait on the instant; epoll's timeout (whole
-        // milliseconds, rounded up) is only a backstop 2 ms later.
-        let backstop = at_ns.map(|at| {
-            self.timer.arm_at(at);
-            let d = Duration::from_nanos(at.saturating_sub(now_ns())) + Duration::from_millis(2);
-            Timespec {
-                tv_sec: d.as_secs() as _,
-                tv_nsec: d.subsec_nanos() as _,
-            }
+        bits
+    }
+
+    /// Block until a source has rung, `at_ns` (CLOCK_MONOTONIC) passes, or
+    /// a termination signal. `None`: no instant, block until a ring.
+    /// Allocation-free.
+    pub fn until(&self, at_ns: Option<u64>) -> Result<Woke, ProcError> {
+        let deadline = at_ns.map(|at| futex::Timespec {
+            tv_sec: (at / 1_000_000_000) as _,
+            tv_nsec: (at % 1_000_000_000) as _,
         });
-        let mut events = [MaybeUninit::<epoll::Event>::uninit(); 8];
-        let n = match epoll::wait(self.epoll.as_fd(), &mut events, backstop.as_ref()) {
-            Ok((ready, _)) => {
-                let mut bits = 0;
-                for e in ready.iter() {
-                    bits |= e.data.u64() as u32;
-                }
-                bits
-            }
-            // A signal: SIGINT/SIGTERM stop; any other (SIGCONT after a
-            // stop, tests/attribution.rs) is a spurious wake.
-            Err(rustix::io::Errno::INTR) => {
+        loop {
+            if interrupted_by_termination() {
                 return Ok(Woke {
                     bits: 0,
-                    stop: interrupted_by_termination(),
-                })
+                    stop: true,
+                });
             }
-            Err(e) => return Err(failed(e)),
-        };
-        if n & TIMER.0 != 0 {
-            self.timer.clear();
+            let bits = self.take();
+            if bits != 0 {
+                return Ok(Woke { bits, stop: false });
+            }
+            if at_ns.is_some_and(|at| now_ns() >= at) {
+                return Ok(Woke {
+                    bits: TIMER,
+                    stop: false,
+                });
+            }
+            let mut waits = [futex::Wait::new(); MAX_SOURCES];
+            for ((_, b), w) in self.bells().zip(waits.iter_mut()) {
+                w.val = b.seen() as u64;
+                w.uaddr = futex::WaitPtr::new(b.word().as_ptr().cast());
+                // Shared (not PRIVATE): the ringer is another process.
+                w.flags = futex::WaitFlags::SIZE_U32;
+            }
+            let r = if self.n == 0 {
+                match at_ns {
+                    Some(at) => match crate::clock::sleep_until(at, crate::clock::SleepMode::Sleep)
+                    {
+                        crate::clock::Woke::Interrupted => Err(rustix::io::Errno::INTR),
+                        _ => Ok(0),
+                    },
+                    None => Err(rustix::io::Errno::INVAL),
+                }
+            } else {
+                futex::waitv(
+                    &waits[..self.n],
+                    futex::WaitvFlags::empty(),
+                    deadline.as_ref(),
+                    futex::ClockId::Monotonic,
+                )
+            };
+            match r {
+                // Woken, or a word moved before the sleep: take it above.
+                Ok(_) | Err(rustix::io::Errno::AGAIN) | Err(rustix::io::Errno::TIMEDOUT) => {}
+                // A signal: SIGINT/SIGTERM stop (above); any other (SIGCONT
+                // after a stop, tests/attribution.rs) is a spurious wake.
+                Err(rustix::io::Errno::INTR) => {
+                    return Ok(Woke {
+                        bits: 0,
+                        stop: interrupted_by_termination(),
+                    })
+                }
+                Err(rustix::io::Errno::NOSYS) => {
+                    return Err(failed("futex_waitv needs Linux 5.16 or later"))
+                }
+                Err(e) => return Err(failed(e)),
+            }
         }
-        Ok(Woke {
-            bits: n,
-            stop: false,
-        })
     }
 
     /// Block at most `timeout` for a notification (off the real-time path:
@@ -224,24 +244,17 @@ mod tests {
         }
         late.sort_unstable();
         // epoll's own timeout would wake >= 0.7 ms late every time; the
-        // median of a timerfd wake-up is the scheduler's latency.
+        // median of an absolute futex deadline is the scheduler's latency.
         let median = late[late.len() / 2];
         assert!(median < 500_000, "median lateness {median} ns");
     }
 
     #[test]
-    fn a_past_instant_ends_the_wait_at_once_and_a_new_one_replaces_it() {
+    fn a_past_instant_ends_the_wait_at_once() {
         let wait = Wait::new().unwrap();
         let t0 = now_ns();
         assert!(wait.until(Some(1)).unwrap().timed_out());
         assert!(now_ns() - t0 < 50_000_000, "a past instant blocked");
-        // Armed in the past and not consumed, then re-armed 20 ms ahead:
-        // the old expiry must not end the new wait early.
-        wait.timer.arm_at(1);
-        std::thread::sleep(Duration::from_millis(2));
-        let at = now_ns() + 20_000_000;
-        wait.until(Some(at)).unwrap();
-        assert!(now_ns() >= at, "an expiry from before the re-arm woke it");
     }
 
     #[test]

@@ -2,13 +2,12 @@
 //! global allocator: sending, receiving, notifying and the loops' wait
 //! (`slosh_node::wait`) allocate nothing. With `ipc::Service` a send
 //! allocates the sample's shared state (an Rc, `ChunkMutSharedState::new`);
-//! the stack's variant recycles it (slosh_wire::variant). iceoryx2's
-//! WaitSet allocates the triggered-fd vectors on every wake-up, which is why
-//! no loop waits on one; this test pins that too, so a change shows.
+//! the stack's variant recycles it (slosh_wire::variant). (iceoryx2's
+//! WaitSet, which allocated on every wake-up, cannot wait on the stack's
+//! futex doorbells at all: it needs file descriptors.)
 
 use std::time::Duration;
 
-use iceoryx2::prelude::*;
 use slosh_node::alloc::{allocations, Counting};
 use slosh_wire::*;
 
@@ -23,8 +22,6 @@ fn per_cycle_operations_do_not_allocate() {
         let b = Stack::join(&r, "b").unwrap();
         let sub = b.subscriber::<Measurement>().unwrap();
         let publ = a.publisher::<Measurement>().unwrap();
-        let ws = WaitSetBuilder::new().create::<slosh_wire::Slosh>().unwrap();
-        let g = ws.attach_notification(sub.listener().unwrap()).unwrap();
         // Warm up: first sends connect the ports (allocates, once).
         for _ in 0..3 {
             publ.send(Measurement::default()).unwrap();
@@ -34,7 +31,6 @@ fn per_cycle_operations_do_not_allocate() {
         let n = 200u64;
         let (mut send, mut receive) = (0, 0);
         let mut listener_wait = 0;
-        let mut waitset_wait = 0;
         let mut our_wait = 0;
         let mut wait = slosh_node::wait::Wait::new().unwrap();
         let on = wait.on(&sub).unwrap();
@@ -62,19 +58,6 @@ fn per_cycle_operations_do_not_allocate() {
                 ..Default::default()
             })
             .unwrap();
-            let b0 = allocations();
-            ws.wait_and_process_once_with_timeout(
-                |id| {
-                    if id.has_event_from(&g) {
-                        sub.clear_events();
-                    }
-                    CallbackProgression::Continue
-                },
-                Duration::from_secs(1),
-            )
-            .unwrap();
-            waitset_wait += allocations() - b0;
-            while sub.next().is_some() {}
             publ.send(Measurement {
                 seq: k,
                 ..Default::default()
@@ -91,21 +74,16 @@ fn per_cycle_operations_do_not_allocate() {
         }
         let per = |v: u64| v as f64 / n as f64;
         eprintln!(
-            "allocations per cycle: send {}, receive {}, listener wait {}, WaitSet wait {}, wait {}",
+            "allocations per cycle: send {}, receive {}, listener wait {}, wait {}",
             per(send),
             per(receive),
             per(listener_wait),
-            per(waitset_wait),
             per(our_wait)
         );
         assert_eq!(our_wait, 0, "the loops' wait allocated");
         assert_eq!(receive, 0, "receive allocated");
         assert_eq!(listener_wait, 0, "blocking on a listener allocated");
         assert_eq!(send, 0, "a send allocated");
-        assert!(
-            waitset_wait <= 3 * n,
-            "WaitSet allocates more than before: {waitset_wait}"
-        );
     }
     assert!(release_run(&r).unwrap(), "a node of the run is still alive");
 }

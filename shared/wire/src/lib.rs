@@ -6,6 +6,7 @@
 //! * [`tag`]: the layout/version tag every service carries as an attribute.
 //! * [`services`]: service names derived from a run name, the services'
 //!   settings, and opening them with the tag check (the loop contract).
+//! * [`doorbell`]: the futex event that wakes a receiver.
 //! * [`mode`]: the loop mode every process of a run is started in.
 //! * [`stamp`]: the CLOCK_MONOTONIC clock of every stamp.
 //!
@@ -15,6 +16,7 @@
 //! (opening services) happens before the first or after the last cycle.
 #![warn(missing_docs)]
 
+pub mod doorbell;
 pub mod mode;
 pub mod samples;
 pub mod services;

@@ -60,6 +60,8 @@ macro_rules! layout {
 /// The tag of the samples compiled into this binary.
 pub const LAYOUT_TAG: u64 = {
     let mut h = fnv_bytes(FNV_OFFSET, env!("CARGO_PKG_VERSION").as_bytes());
+    // The event mechanism: it fixes the layout of a listener's segment.
+    h = fnv_bytes(h, b"event: futex doorbell (slosh_wire::doorbell::Bell)");
     h = layout!(
         h,
         Chain {

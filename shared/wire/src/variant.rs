@@ -1,5 +1,7 @@
-//! The stack's iceoryx2 service variant: `ipc::Service` with one change, so
-//! that sending a sample allocates nothing in the loop.
+//! The stack's iceoryx2 service variant: `ipc::Service` with two changes:
+//! sending a sample allocates nothing in the loop (below), and the event
+//! that wakes a receiver is a futex doorbell ([`crate::doorbell`]), not a
+//! Unix datagram socket.
 //!
 //! iceoryx2 0.10 gives every loaned sample a small reference-counted shared
 //! state (`ChunkMutSharedState`), created with the variant's
@@ -7,9 +9,10 @@
 //! allocation per send. Here it is [`Recycled`]: the same single-threaded
 //! count, in a block taken from a per-thread free list and given back to it
 //! when the last reference goes, so after the first send (or
-//! [`crate::Pub::warm`]) no send calls the allocator. Everything else, the
-//! shared-memory layout included, is `ipc::Service`'s: a process with either
-//! variant can open the other's services.
+//! [`crate::Pub::warm`]) no send calls the allocator. Everything else is
+//! `ipc::Service`'s. The doorbell changes the layout of a listener's event
+//! segment, so the layout tag names it: a process built with another event
+//! mechanism is refused, not misread.
 
 use core::alloc::Layout;
 use core::cell::{Cell, RefCell};
@@ -40,7 +43,7 @@ impl iceoryx2::service::Service for Slosh {
     type SharedMemory = shared_memory::recommended::Ipc<PoolAllocator>;
     type ResizableSharedMemory = resizable_shared_memory::recommended::Ipc<PoolAllocator>;
     type Connection = zero_copy_connection::recommended::Ipc;
-    type Event = event::recommended::Ipc;
+    type Event = crate::doorbell::Doorbell;
     type Monitoring = monitoring::recommended::Ipc;
     type Reactor = reactor::recommended::Ipc;
     type ArcThreadSafetyPolicy<T: Send + Debug + Abandonable> = Recycled<T>;

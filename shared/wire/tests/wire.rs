@@ -4,7 +4,6 @@
 
 use std::time::Duration;
 
-use iceoryx2::prelude::*;
 use slosh_wire::*;
 
 fn run(tag: &str) -> RunName {
@@ -61,17 +60,16 @@ fn a_sample_is_delivered_and_wakes_the_listener() {
             },
         };
         publ.send(m).unwrap();
-        let ws = WaitSetBuilder::new().create::<slosh_wire::Slosh>().unwrap();
-        let g = ws.attach_notification(sub.listener().unwrap()).unwrap();
-        let mut woke = false;
-        ws.wait_and_process_once_with_timeout(
-            |id| {
-                woke |= id.has_event_from(&g);
-                CallbackProgression::Continue
-            },
-            Duration::from_secs(5),
-        )
-        .unwrap();
+        // iceoryx2's own wait, over the doorbell: the sample's notification
+        // ends it (a lost ring would block the full 5 s and find nothing).
+        let mut woke = 0;
+        let t0 = std::time::Instant::now();
+        sub.listener()
+            .unwrap()
+            .timed_wait(|_| woke += 1, Duration::from_secs(5))
+            .unwrap();
+        assert!(t0.elapsed() < Duration::from_secs(4), "the ring was lost");
+        let woke = woke > 0;
         assert!(woke, "the listener was not notified");
         sub.clear_events();
         assert_eq!(sub.next(), Some(m));

@@ -1,9 +1,9 @@
-//! The wake-up probe: the cost of one iceoryx2 event wake-up on the chain's
+//! The wake-up probe: the cost of one doorbell wake-up on the chain's
 //! core, measured in the same run (just before START), for the latency
 //! floor "four wake-ups plus the stages' compute time".
 //!
 //! Two threads, both pinned to the chain's core, each with its own node: A
-//! stamps and notifies, B sleeps on a WaitSet, wakes, records now − stamp.
+//! stamps and notifies, B sleeps in the stages' wait, wakes, records now − stamp.
 //! A pauses `gap` between pings so B really sleeps (as the stages do).
 
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -61,29 +61,22 @@ pub fn wake_probe(
             .listener_builder()
             .create()
             .map_err(|e| format!("probe listener: {}", slosh_wire::explain(&e)))?;
-        let ws = WaitSetBuilder::new()
-            .signal_handling_mode(SignalHandlingMode::Disabled)
-            .create::<slosh_wire::Slosh>()
-            .map_err(|e| format!("probe waitset: {}", slosh_wire::explain(&e)))?;
-        let g = ws
-            .attach_notification(&listener)
-            .map_err(|e| format!("probe: {}", slosh_wire::explain(&e)))?;
+        let mut wait = slosh_node::wait::Wait::new().map_err(|e| format!("probe: {e}"))?;
+        let g = wait
+            .listener(&listener)
+            .map_err(|e| format!("probe: {e}"))?;
         let mut lat = Latency::new();
         ready_b.store(1, Ordering::SeqCst);
         while lat.len() < n as u64 {
-            let r = ws.wait_and_process_once_with_timeout(
-                |id| {
-                    if id.has_event_from(&g) {
-                        let woke = now_ns();
-                        let _ = listener.try_wait(|_| {});
-                        lat.record_span(stamp_b.load(Ordering::SeqCst), woke);
-                    }
-                    CallbackProgression::Continue
-                },
-                Duration::from_secs(1),
-            );
-            if r.is_err() {
-                break;
+            match wait.within(Duration::from_secs(1)) {
+                Ok(w) if w.has(g) => {
+                    let woke = now_ns();
+                    let _ = listener.try_wait(|_| {});
+                    lat.record_span(stamp_b.load(Ordering::SeqCst), woke);
+                }
+                Ok(w) if w.stop => break,
+                Ok(_) => {}
+                Err(_) => break,
             }
             if ready_b.load(Ordering::SeqCst) == 2 {
                 break;

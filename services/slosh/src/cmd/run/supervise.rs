@@ -8,8 +8,6 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
-use iceoryx2::prelude::*;
-use iceoryx2::waitset::WaitSetRunResult;
 use serde_json::{json, Value};
 use slosh_control::gated::{cycle_of, warmup_start};
 use slosh_control::sim::run_steps;
@@ -443,60 +441,41 @@ pub fn supervise(l: &Launch) -> Result<Outcome, CliError> {
         Duration::from_secs(1800)
     };
     let t_run = Instant::now();
-    let ws = WaitSetBuilder::new()
-        .create::<slosh_wire::Slosh>()
-        .map_err(|e| CliError::Failed(format!("waitset: {e}")))?;
-    let g = ws
-        .attach_notification(listener(&status)?)
-        .map_err(|e| CliError::Failed(format!("waitset: {e}")))?;
-    let g_req = ws
-        .attach_notification(listener(&requests)?)
-        .map_err(|e| CliError::Failed(format!("waitset: {e}")))?;
+    let wait_failed = |e: slosh_node::ProcError| CliError::Failed(e.to_string());
+    let mut wait = slosh_node::wait::Wait::new().map_err(wait_failed)?;
+    let g = wait.listener(listener(&status)?).map_err(wait_failed)?;
+    let g_req = wait.listener(listener(&requests)?).map_err(wait_failed)?;
     let plant_pid = x.pid_of("plant", 0).unwrap_or(0);
     let mut interrupted = false;
     let mut failure: Option<String> = None;
     loop {
         let mut got: Vec<Status> = Vec::new();
         let mut reqs: Vec<Control> = Vec::new();
-        let r = ws.wait_and_process_once_with_timeout(
-            |id| {
-                if id.has_event_from(&g) {
-                    status.clear_events();
-                    while let Some(s) = status.next() {
-                        got.push(s);
-                    }
-                }
-                if id.has_event_from(&g_req) {
-                    requests.clear_events();
-                    while let Some(c) = requests.next() {
-                        if c.kind == control_kind::SWAP_REQUEST
-                            && c.target == ProcessKind::Launcher as u32
-                        {
-                            reqs.push(c);
-                        }
-                    }
-                }
-                CallbackProgression::Continue
-            },
-            Duration::from_millis(20),
-        );
-        match r {
-            Ok(WaitSetRunResult::TerminationRequest) => {
-                interrupted = true;
-                break;
-            }
-            // Any EINTR (also SIGCONT after a stop) reads Interrupt.
-            Ok(WaitSetRunResult::Interrupt)
-                if slosh_node::process::interrupted_by_termination() =>
-            {
-                interrupted = true;
-                break;
-            }
+        let woke = match wait.within(Duration::from_millis(20)) {
+            Ok(w) => w,
             Err(e) => {
-                failure = Some(format!("waitset: {e}"));
+                failure = Some(e.to_string());
                 break;
             }
-            _ => {}
+        };
+        if woke.stop {
+            interrupted = true;
+            break;
+        }
+        if woke.has(g) {
+            status.clear_events();
+            while let Some(s) = status.next() {
+                got.push(s);
+            }
+        }
+        if woke.has(g_req) {
+            requests.clear_events();
+            while let Some(c) = requests.next() {
+                if c.kind == control_kind::SWAP_REQUEST && c.target == ProcessKind::Launcher as u32
+                {
+                    reqs.push(c);
+                }
+            }
         }
         let mut plant_done = false;
         for s in &got {
@@ -562,8 +541,6 @@ pub fn supervise(l: &Launch) -> Result<Outcome, CliError> {
         }
     }
     bar.finish_and_clear();
-    drop(g);
-    drop(g_req);
     stop_all(x.control, &mut x.control_seq);
     let processes = reap(&mut x.children, Duration::from_secs(5));
     let canary = canary.map(|c| c.finish());
