@@ -98,6 +98,7 @@ fn services(
     let ev = node
         .service_builder(&service)
         .event()
+        .event_id_max_value(slosh_wire::services::EVENT_ID_MAX)
         .open_or_create()
         .map_err(|e| format!("payload event: {e}"))?;
     Ok((ps, ev))

@@ -39,6 +39,7 @@ pub fn median_p90(samples_ms: &[f64]) -> (f64, f64) {
     )
 }
 
+pub mod floor;
 pub mod hop;
 pub mod loopbench;
 pub mod place;

@@ -1,11 +1,12 @@
-//! slosh-bench: the loop over three transports (`loop`), the cost of one
-//! hop and of waking up (`hops`); `stage` and `hop-rx` are the child
-//! processes they start.
+//! slosh-bench: the loop over its transports (`loop`), the cost of one
+//! hop and of waking up (`hops`), the machine's floor for four hops
+//! (`floor`); `stage`, `hop-rx` and `floor-member` are the child processes
+//! they start.
 
 use clap::{Parser, Subcommand};
 use serde_json::Value;
 
-use slosh_bench::{hop, loopbench};
+use slosh_bench::{floor, hop, loopbench};
 
 #[derive(Parser)]
 #[command(
@@ -20,16 +21,21 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Cmd {
-    /// The four-stage loop in-process, over iceoryx2 and over UDS, interleaved.
+    /// The four-stage loop in-process, over iceoryx2 (two waits) and over UDS, interleaved.
     Loop(loopbench::LoopArgs),
     /// Per-hop latency: event wake-up against busy polling, same and cross core.
     Hops(hop::HopsArgs),
+    /// A ring of four processes on one core: futex words against pipes.
+    Floor(floor::FloorArgs),
     /// (child) one stage of the loop in its own process.
     #[command(hide = true)]
     Stage(loopbench::child::StageArgs),
     /// (child) the receiving end of one hop.
     #[command(hide = true)]
     HopRx(hop::RxArgs),
+    /// (child) one member of the floor's ring.
+    #[command(hide = true)]
+    FloorMember(floor::MemberArgs),
 }
 
 fn main() {
@@ -41,6 +47,10 @@ fn main() {
         Cmd::Hops(a) => hop::hops(&a).map(|v| print(&v, a.json, slosh_bench::table::hops_table)),
         Cmd::Stage(a) => loopbench::child::run(a),
         Cmd::HopRx(a) => hop::run_rx(a),
+        Cmd::Floor(a) => {
+            floor::floor(&a).map(|v| print(&v, a.json, slosh_bench::table::floor_table))
+        }
+        Cmd::FloorMember(a) => floor::run_member(a),
     };
     loopbench::transport::release_domains();
     if let Err(e) = r {

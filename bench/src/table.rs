@@ -162,3 +162,33 @@ pub fn hops_table(v: &Value) -> String {
     }
     s
 }
+
+/// The floor's table.
+pub fn floor_table(v: &Value) -> String {
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "a ring of {} processes on CPU {} (SCHED_FIFO {}), one token round per ms\n",
+        v["processes"], v["cpu"], v["fifo"]
+    );
+    let _ = writeln!(
+        s,
+        "| mechanism | p50 | p90 | p99 | p99.9 | max (µs) | per hop p50 |"
+    );
+    let _ = writeln!(s, "|---|---:|---:|---:|---:|---:|---:|");
+    for r in v["rows"].as_array().into_iter().flatten() {
+        let l = &r["round_trip_us"];
+        let _ = writeln!(
+            s,
+            "| {} | {} | {} | {} | {} | {} | {} |",
+            r["mechanism"].as_str().unwrap_or("?"),
+            f(&l["p50"]),
+            f(&l["p90"]),
+            f(&l["p99"]),
+            f(&l["p999"]),
+            f(&l["max"]),
+            f(&r["per_hop_p50_us"]),
+        );
+    }
+    s
+}

@@ -135,7 +135,11 @@ fn hop_services(
             .subscriber_max_buffer_size(4)
             .history_size(0)
             .open_or_create();
-        let ev = node.service_builder(&service).event().open_or_create();
+        let ev = node
+            .service_builder(&service)
+            .event()
+            .event_id_max_value(slosh_wire::services::EVENT_ID_MAX)
+            .open_or_create();
         match (ps, ev) {
             (Ok(p), Ok(e)) => return Ok((p, e)),
             (p, e) => {

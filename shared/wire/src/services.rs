@@ -48,6 +48,11 @@ pub use explain::explain;
 pub use ports::{Member, Pub, Sub};
 pub use topic::{Topic, TopicSettings, Topical, RECORDER_BUFFER};
 
+/// The largest event id of every event service: the stack notifies with
+/// id 0 only, and each listener's every wake drains the counters of all
+/// ids (an atomic swap each; iceoryx2's default is 255, 256 swaps a wake).
+pub const EVENT_ID_MAX: usize = 0;
+
 /// Longest run name accepted (the shm file names embed it).
 pub const MAX_RUN_NAME: usize = 48;
 
@@ -357,6 +362,7 @@ impl Stack {
                 .node
                 .service_builder(&name)
                 .event()
+                .event_id_max_value(EVENT_ID_MAX)
                 .max_notifiers(s.max_publishers + 1)
                 .max_listeners(s.max_subscribers)
                 .max_nodes(MAX_NODES)

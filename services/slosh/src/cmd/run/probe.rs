@@ -23,6 +23,7 @@ fn event(
         ServiceName::new(name).map_err(|e| format!("probe name: {}", slosh_wire::explain(&e)))?;
     node.service_builder(&n)
         .event()
+        .event_id_max_value(slosh_wire::services::EVENT_ID_MAX)
         .open_or_create()
         .map_err(|e| format!("probe event: {}", slosh_wire::explain(&e)))
 }
