@@ -29,7 +29,7 @@ pub fn loop_table(v: &Value) -> String {
     let mut s = String::new();
     let _ = writeln!(
         s,
-        "loop: {} {} + {}, {} s in {} s blocks, {}, chain on CPU {} (SCHED_FIFO {})\n",
+        "loop: {} {} + {}, {} s in {} s blocks, {}, chain on CPU {} (SCHED_FIFO {}{})\n",
         v["scenario"].as_str().unwrap_or(""),
         v["law"].as_str().unwrap_or(""),
         v["cbf"].as_str().unwrap_or(""),
@@ -42,6 +42,11 @@ pub fn loop_table(v: &Value) -> String {
         },
         v["placement"]["cpu"],
         v["placement"]["fifo"],
+        if v["placement"]["ladder"].as_bool() == Some(true) {
+            ", ladder: +1 a stage, plant +3"
+        } else {
+            ""
+        },
     );
     let _ = writeln!(
         s,

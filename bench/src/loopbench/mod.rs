@@ -63,6 +63,11 @@ pub struct LoopArgs {
     /// CBF form.
     #[arg(long, default_value = "closed-form")]
     pub cbf: CbfForm,
+    /// A priority ladder: observer < controller < safety filter < plant
+    /// (SCHED_FIFO fifo, +1, +2, +3), so that three of the four notifies
+    /// hand the core to the receiver at once (with a fifo priority).
+    #[arg(long)]
+    pub ladder: bool,
     /// Skip the payload sweep.
     #[arg(long)]
     pub no_sweep: bool,
@@ -148,6 +153,23 @@ impl Drop for Children {
     }
 }
 
+/// Where a stage runs (None: the plant): on the ladder's rung with
+/// `--ladder`, else at the common priority.
+fn rung(a: &LoopArgs, role: Option<Role>) -> Placement {
+    let step = match role {
+        Some(r) => Role::CHAIN.iter().position(|&c| c == r).unwrap_or(0),
+        None => Role::CHAIN.len(),
+    };
+    Placement {
+        fifo: if a.ladder && a.place.fifo > 0 {
+            a.place.fifo + step as i32
+        } else {
+            a.place.fifo
+        },
+        ..a.place
+    }
+}
+
 fn spawn_stages(
     a: &LoopArgs,
     t: Transport,
@@ -166,7 +188,7 @@ fn spawn_stages(
             .arg(&a.scenario)
             .args(["--law", a.law.name()])
             .args(["--cbf", a.cbf.name()])
-            .args(a.place.args())
+            .args(rung(a, Some(role)).args())
             .stdout(Stdio::piped());
         if let Some(d) = dir {
             cmd.arg("--dir").arg(d);
@@ -433,7 +455,7 @@ pub fn run(a: LoopArgs) -> Result<Value, String> {
 
     let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
     let hog = a.hog.then(|| crate::place::hog(a.hog_cpu, stop.clone()));
-    let refused = a.place.apply();
+    let refused = rung(&a, None).apply();
     for r in &refused {
         eprintln!("slosh-bench: placement refused: {r}");
     }
@@ -516,7 +538,7 @@ pub fn run(a: LoopArgs) -> Result<Value, String> {
         "secs": a.secs,
         "block_s": a.block,
         "rate_hz": rate,
-        "placement": {"cpu": a.place.cpu, "fifo": a.place.fifo, "refused": refused},
+        "placement": {"cpu": a.place.cpu, "fifo": a.place.fifo, "ladder": a.ladder, "refused": refused},
         "frame_bytes": std::mem::size_of::<Frame>(),
         "transports": transports,
         "ratios": {
