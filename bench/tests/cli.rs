@@ -112,7 +112,15 @@ fn the_loop_carries_the_same_move_over_every_transport() {
 fn hops_measure_every_row() {
     let v = bench(&["hops", "--count", "50", "--fifo", "0", "--json"]);
     let rows = v["rows"].as_array().unwrap();
-    assert_eq!(rows.len(), 8);
+    // Six iceoryx2 rows (two waits on the doorbell, polls), two UDS, two timer.
+    assert_eq!(rows.len(), 10);
+    for what in ["doorbell in the stages' wait", "doorbell through iceoryx2's Listener wait"] {
+        let n = rows
+            .iter()
+            .filter(|r| r["hop"].as_str().unwrap().contains(what))
+            .count();
+        assert_eq!(n, 2, "{what}: a same-core and a cross-core row");
+    }
     for r in rows {
         // Every message is either timed or counted as lost.
         assert_eq!(
