@@ -114,7 +114,10 @@ fn hops_measure_every_row() {
     let rows = v["rows"].as_array().unwrap();
     // Six iceoryx2 rows (two waits on the doorbell, polls), two UDS, two timer.
     assert_eq!(rows.len(), 10);
-    for what in ["doorbell in the stages' wait", "doorbell through iceoryx2's Listener wait"] {
+    for what in [
+        "doorbell in the stages' wait",
+        "doorbell through iceoryx2's Listener wait",
+    ] {
         let n = rows
             .iter()
             .filter(|r| r["hop"].as_str().unwrap().contains(what))
