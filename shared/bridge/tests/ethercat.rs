@@ -104,12 +104,18 @@ fn enabled(mut r: Rig) -> Rig {
 /// the schedule: the lost periods are skipped, not run back to back, so
 /// the drive holds its set-point longer than the model's period. The
 /// measured x0 of each cycle.
+/// One paced loop at a time: the tests run on parallel threads, and on two
+/// cores two paced loops stall each other into skipped periods, which move
+/// an open-loop bang-bang further than 0.8 m.
+static PACED: Mutex<()> = Mutex::new(());
+
 fn cycles(
     r: &mut Rig,
     n: u64,
     u: impl Fn(u64) -> f64,
     mut each: impl FnMut(u64, &mut Rig),
 ) -> Vec<f64> {
+    let _one_at_a_time = PACED.lock().unwrap_or_else(|e| e.into_inner());
     let period = Duration::from_micros(1000);
     let mut t0 = Instant::now();
     let mut x0 = Vec::with_capacity(n as usize);
@@ -411,7 +417,9 @@ fn a_latched_drive_fault_stays_until_the_operators_reset_and_then_the_drive_move
     assert!(r.bridge.fault().is_none(), "{:?}", r.bridge.fault());
     r.bridge.disable();
     let moved = sim.lock().unwrap().device.drive.state()[2] - x_start;
-    assert!((moved - 0.8).abs() < 1e-3, "moved {moved} m");
+    // Open loop on wall-clock pacing, as the move above: within 5 mm (a
+    // skipped period holds 1.76 m/s for 1 ms more).
+    assert!((moved - 0.8).abs() < 5e-3, "moved {moved} m");
 }
 
 #[test]
