@@ -79,8 +79,8 @@ pub enum Planned {
     BadWkc { at: f64, len: f64 },
 }
 
-/// Parse drive-fault@T[:CODE], link-loss@T+D or bad-wkc@T+D (seconds
-/// after the drive enters OP; CODE in hex).
+/// Parse drive-fault@T[:CODE], link-loss@T+D or bad-wkc@T+D (T in seconds
+/// after the axis first moves; CODE in hex).
 pub fn parse_planned(s: &str) -> Result<Planned, String> {
     let bad = |why: &str| format!("{s:?}: {why}");
     let (what, when) = s.split_once('@').ok_or_else(|| bad("expected WHAT@T"))?;

@@ -37,7 +37,7 @@ struct Args {
     /// Container position at power-on (m).
     #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
     start_x: f64,
-    /// Faults, in seconds after the first process data in OP:
+    /// Faults, in seconds after the axis first moves:
     /// drive-fault@T[:CODE] (CODE hex, default 0x7305), link-loss@T+D,
     /// bad-wkc@T+D.
     #[arg(long)]
@@ -137,17 +137,19 @@ fn run(args: Args) -> Result<(), String> {
     served
 }
 
-/// Apply each planned fault when its time after the first OP comes.
+/// Apply each planned fault when its time after the axis first moves
+/// comes: a drill's "0.5 s" is 0.5 s into the move, however long the stack
+/// took to start after the drive reached OP.
 fn inject_when_due(sim: &Mutex<DriveSim>, clock: Clock, mut planned: Vec<Planned>) {
-    let mut op_since = None;
+    let mut moving_since = None;
     while !STOP.load(Ordering::Relaxed) && !planned.is_empty() {
         std::thread::sleep(Duration::from_micros(500));
         let now = clock.now();
         let Ok(mut s) = sim.lock() else { return };
-        if op_since.is_none() && s.al_state() == slosh_drive_sim::esc::al::OP {
-            op_since = Some(now);
+        if moving_since.is_none() && s.device.drive.velocity_counts() != 0 {
+            moving_since = Some(now);
         }
-        let Some(t0) = op_since else { continue };
+        let Some(t0) = moving_since else { continue };
         planned.retain(|p| {
             let (at, what) = match *p {
                 Planned::DriveFault { at, code } => (at, Inject::DriveFault(code)),

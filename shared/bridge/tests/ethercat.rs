@@ -98,27 +98,38 @@ fn enabled(mut r: Rig) -> Rig {
     r
 }
 
-/// Run `n` cycles at 1 kHz on absolute deadlines with input `u(k)`;
-/// `each(k, rig)` runs before the cycle (a sleep there makes it late).
-/// Like the plant, a cycle that starts more than a period late re-phases
-/// the schedule: the lost periods are skipped, not run back to back, so
-/// the drive holds its set-point longer than the model's period. The
-/// measured x0 of each cycle.
-/// One paced loop at a time: the tests run on parallel threads, and on two
-/// cores two paced loops stall each other into skipped periods, which move
-/// an open-loop bang-bang further than 0.8 m.
-static PACED: Mutex<()> = Mutex::new(());
-
+/// Run `n` cycles at 1 kHz on absolute deadlines with input `u(k, x0, ẋ0)`
+/// from the bridge's measured x0 and its velocity; `each(k, rig)` runs
+/// before the cycle (a sleep there makes it late). Like the plant, a cycle
+/// that starts more than a period late re-phases the schedule: the lost
+/// periods are skipped, not run back to back, so the drive holds its
+/// set-point longer than the model's period. The measured x0 of each cycle.
 fn cycles(
     r: &mut Rig,
     n: u64,
-    u: impl Fn(u64) -> f64,
-    mut each: impl FnMut(u64, &mut Rig),
+    u: impl Fn(u64, f64, f64) -> f64,
+    each: impl FnMut(u64, &mut Rig),
 ) -> Vec<f64> {
-    let _one_at_a_time = PACED.lock().unwrap_or_else(|e| e.into_inner());
+    paced(r, n, u, each).x0
+}
+
+/// What a paced run measured: x0 of each cycle, and the cycles that began
+/// more than a period late (the schedule re-phased there).
+struct Paced {
+    x0: Vec<f64>,
+    rephased: Vec<u64>,
+}
+
+fn paced(
+    r: &mut Rig,
+    n: u64,
+    u: impl Fn(u64, f64, f64) -> f64,
+    mut each: impl FnMut(u64, &mut Rig),
+) -> Paced {
     let period = Duration::from_micros(1000);
     let mut t0 = Instant::now();
     let mut x0 = Vec::with_capacity(n as usize);
+    let mut rephased = Vec::new();
     for k in 0..n {
         each(k, r);
         let mut t_k = t0 + period * k as u32;
@@ -128,23 +139,77 @@ fn cycles(
             t0 += period * skip;
             t_k += period * skip;
             late -= period * skip;
+            rephased.push(k);
         }
-        x0.push(r.bridge.measure(Some(late))[2]);
-        r.bridge.apply(k, Input::new(u(k), 0.0));
+        let x = r.bridge.measure(Some(late))[2];
+        let v = r.bridge.container_velocity()[0];
+        x0.push(x);
+        r.bridge.apply(k, Input::new(u(k, x, v), 0.0));
         if let Some(d) = (t_k + period).checked_duration_since(Instant::now()) {
             std::thread::sleep(d);
         }
     }
-    x0
+    Paced { x0, rephased }
 }
 
-/// 0 → 0.8 m in 1 s: +3.2 m/s² for 0.5 s, then −3.2 m/s².
-fn bang_bang(k: u64) -> f64 {
+/// A run in which the only late starts near `window` (from 50 cycles
+/// before it, as long as the bridge's correction takes to settle) are the
+/// test's own stalls (`planned`): the open-loop shape checks hold for the
+/// events the test makes, and a stall of the machine's on top of them would
+/// be a second event. Up to three attempts; if the machine stalls each one,
+/// the test fails saying where.
+fn with_only_planned_stalls(
+    planned: &[u64],
+    window: std::ops::Range<u64>,
+    mut run: impl FnMut() -> (Rig, Paced),
+) -> (Rig, Paced) {
+    let near = window.start.saturating_sub(50)..window.end;
+    let mut seen = Vec::new();
+    for _ in 0..3 {
+        let (r, p) = run();
+        let unplanned: Vec<u64> = p
+            .rephased
+            .iter()
+            .copied()
+            .filter(|k| near.contains(k) && !planned.contains(k))
+            .collect();
+        if unplanned.is_empty() {
+            return (r, p);
+        }
+        seen.push(unplanned);
+    }
+    panic!(
+        "the machine stalled the test thread near cycles {near:?} in every attempt, at {seen:?}"
+    );
+}
+
+/// 0 → 0.8 m in 1 s: +3.2 m/s² for 0.5 s, then −3.2 m/s², open loop.
+fn bang_bang(k: u64, _x0: f64, _v0: f64) -> f64 {
     match k {
         0..500 => 3.2,
         500..1000 => -3.2,
         _ => 0.0,
     }
+}
+
+/// The bang-bang with its path x(t), v(t) tracked (ω = 20 rad/s, critically
+/// damped). On wall-clock pacing a stalled test thread makes the drive hold
+/// a set-point for longer than a period (one 12 ms stall at 1.6 m/s is
+/// 19 mm); the feedback takes that out, so a move that ends off 0.8 m is
+/// the bridge's error (scale, direction), not the machine's load.
+fn tracked(k: u64, x0: f64, v0: f64) -> f64 {
+    let t = k as f64 * DT;
+    let (x, v) = match k {
+        0..500 => (1.6 * t * t, 3.2 * t),
+        500..1000 => (0.8 - 1.6 * (1.0 - t).powi(2), 3.2 * (1.0 - t)),
+        _ => (0.8, 0.0),
+    };
+    const W: f64 = 20.0;
+    bang_bang(k, x0, v0) + W * W * (x - x0) + 2.0 * W * (v - v0)
+}
+
+fn rest(_k: u64, _x0: f64, _v0: f64) -> f64 {
+    0.0
 }
 
 /// A drive fault with `code`, now.
@@ -167,7 +232,7 @@ fn controlwords(events: &[Event]) -> Vec<u16> {
 fn start_up_assigns_the_pdos_in_pre_op_and_powers_the_drive_06_07_0f() {
     let _one = one_at_a_time();
     let mut r = enabled(rig(Identity::R88D_KN04H_ECT, config(1), |_| {}));
-    cycles(&mut r, 20, |_| 0.0, |_, _| {});
+    cycles(&mut r, 20, rest, |_, _| {});
     r.bridge.disable();
     let sim = r.sim.lock().unwrap();
     let ev = &sim.device.events;
@@ -236,16 +301,16 @@ fn a_move_of_0_8_m_is_0_8_m_of_counts_in_the_configured_direction() {
         let c0 = r.sim.lock().unwrap().device.drive.position_counts();
         // The move, then 0.5 s at rest: the bridge's x0 comes to the
         // encoder with ENCODER_TAU (50 ms).
-        cycles(&mut r, 1500, bang_bang, |_, _| {});
+        cycles(&mut r, 1500, tracked, |_, _| {});
         let q = r.bridge.measure(None);
         r.bridge.disable();
         let sim = r.sim.lock().unwrap();
         let x_true = sim.device.drive.state()[2];
         let counts = (sim.device.drive.position_counts() - c0) as f64;
         assert!(r.bridge.fault().is_none(), "{:?}", r.bridge.fault());
-        // Open loop on wall-clock pacing: within 5 mm of 0.8 m.
+        // Tracked: within 1 mm of 0.8 m.
         assert!(
-            (x_true - 0.8).abs() < 5e-3,
+            (x_true - 0.8).abs() < 1e-3,
             "direction {direction}: container at {x_true} m"
         );
         assert!(
@@ -271,26 +336,32 @@ fn a_move_of_0_8_m_is_0_8_m_of_counts_in_the_configured_direction() {
 #[test]
 fn late_reads_and_a_stall_neither_jolt_x0_nor_latch_a_following_error() {
     let _one = one_at_a_time();
-    let mut r = enabled(rig(Identity::R88D_KN04H_ECT, config(1), |_| {}));
-    let x0 = cycles(&mut r, 1500, bang_bang, |k, r| match k {
-        300..310 => std::thread::sleep(Duration::from_micros(400)),
-        320 => {
-            let now = r.clock.now();
-            let slow = Inject::SlowAnswersUntil {
-                until: now + 0.01,
-                by: 6e-4,
-            };
-            r.sim.lock().unwrap().inject(slow, now);
-        }
-        500 => std::thread::sleep(Duration::from_millis(15)),
-        _ => {}
+    // The late reads and the slow answers, where x0's shape is checked.
+    const SHAPE: std::ops::Range<u64> = 295..340;
+    let (r, Paced { x0, .. }) = with_only_planned_stalls(&[500], SHAPE, || {
+        let mut r = enabled(rig(Identity::R88D_KN04H_ECT, config(1), |_| {}));
+        let p = paced(&mut r, 1500, bang_bang, |k, r| match k {
+            300..310 => std::thread::sleep(Duration::from_micros(400)),
+            320 => {
+                let now = r.clock.now();
+                let slow = Inject::SlowAnswersUntil {
+                    until: now + 0.01,
+                    by: 6e-4,
+                };
+                r.sim.lock().unwrap().inject(slow, now);
+            }
+            500 => std::thread::sleep(Duration::from_millis(15)),
+            _ => {}
+        });
+        (r, p)
     });
     assert!(r.bridge.fault().is_none(), "{:?}", r.bridge.fault());
     let peak = r.bridge.status().drive.unwrap().following_peak_m;
     assert!(peak < 5e-3, "following error peak {peak} m");
     // x0's acceleration against the input's 3.2 m/s²: a late read taken
     // as x0 at t_k would show as 0.4 mm/τ² = 0.16 m/s² at each read.
-    let jolt = (295..340)
+    let jolt = SHAPE
+        .map(|k| k as usize)
         .map(|k| ((x0[k + 1] - 2.0 * x0[k] + x0[k - 1]) / (DT * DT) - 3.2).abs())
         .fold(0.0, f64::max);
     assert!(jolt < 1.0, "x0's acceleration off the input by {jolt} m/s²");
@@ -308,14 +379,19 @@ fn late_reads_and_a_stall_neither_jolt_x0_nor_latch_a_following_error() {
 #[test]
 fn a_stall_that_skips_periods_moves_x0_by_a_small_smooth_acceleration() {
     let _one = one_at_a_time();
-    let mut r = enabled(rig(Identity::R88D_KN04H_ECT, config(1), |_| {}));
-    let x0 = cycles(&mut r, 1500, bang_bang, |k, _| {
-        if k == 250 {
-            std::thread::sleep(Duration::from_micros(2500));
-        }
+    const SHAPE: std::ops::Range<u64> = 240..400;
+    let (r, Paced { x0, .. }) = with_only_planned_stalls(&[250], SHAPE, || {
+        let mut r = enabled(rig(Identity::R88D_KN04H_ECT, config(1), |_| {}));
+        let p = paced(&mut r, 1500, bang_bang, |k, _| {
+            if k == 250 {
+                std::thread::sleep(Duration::from_micros(2500));
+            }
+        });
+        (r, p)
     });
     assert!(r.bridge.fault().is_none(), "{:?}", r.bridge.fault());
-    let off = (240..400)
+    let off = SHAPE
+        .map(|k| k as usize)
         .map(|k| ((x0[k + 1] - 2.0 * x0[k] + x0[k - 1]) / (DT * DT) - 3.2).abs())
         .fold(0.0, f64::max);
     assert!(off < 1.0, "x0's acceleration off the input by {off} m/s²");
@@ -413,20 +489,19 @@ fn a_latched_drive_fault_stays_until_the_operators_reset_and_then_the_drive_move
     r.bridge.prepare().expect("prepare");
     r.bridge.enable().expect("enable after the reset");
     let x_start = sim.lock().unwrap().device.drive.state()[2];
-    cycles(&mut r, 1200, bang_bang, |_, _| {});
+    cycles(&mut r, 1200, tracked, |_, _| {});
     assert!(r.bridge.fault().is_none(), "{:?}", r.bridge.fault());
     r.bridge.disable();
     let moved = sim.lock().unwrap().device.drive.state()[2] - x_start;
-    // Open loop on wall-clock pacing, as the move above: within 5 mm (a
-    // skipped period holds 1.76 m/s for 1 ms more).
-    assert!((moved - 0.8).abs() < 5e-3, "moved {moved} m");
+    // Tracked, as the move above: within 1 mm.
+    assert!((moved - 0.8).abs() < 1e-3, "moved {moved} m");
 }
 
 #[test]
 fn a_fault_whose_cause_stays_is_not_cleared_and_says_so() {
     let _one = one_at_a_time();
     let mut r = enabled(rig(Identity::R88D_KN04H_ECT, config(1), |_| {}));
-    cycles(&mut r, 50, |_| 0.0, |_, _| {});
+    cycles(&mut r, 50, rest, |_, _| {});
     r.bridge.disable();
     let (sim, clock) = (r.sim.clone(), r.clock);
     drop(r);
@@ -452,24 +527,19 @@ fn dropped_frames_latch_lost_process_data_within_the_configured_cycles() {
     let mut r = enabled(rig(Identity::R88D_KN04H_ECT, config(1), |_| {}));
     let mut from = None;
     let mut latched = None;
-    cycles(
-        &mut r,
-        400,
-        |_| 0.0,
-        |k, r| {
-            if k == 100 {
-                let now = r.clock.now();
-                r.sim
-                    .lock()
-                    .unwrap()
-                    .inject(Inject::DropUntil(now + 0.05), now);
-                from = Some(k);
-            }
-            if latched.is_none() && r.bridge.fault().is_some() {
-                latched = Some(k);
-            }
-        },
-    );
+    cycles(&mut r, 400, rest, |k, r| {
+        if k == 100 {
+            let now = r.clock.now();
+            r.sim
+                .lock()
+                .unwrap()
+                .inject(Inject::DropUntil(now + 0.05), now);
+            from = Some(k);
+        }
+        if latched.is_none() && r.bridge.fault().is_some() {
+            latched = Some(k);
+        }
+    });
     let f = r.bridge.fault().expect("latched");
     assert_eq!(f.kind, FaultKind::ProcessData);
     // 5 lost exchanges, the sixth cycle sees it.
@@ -521,7 +591,7 @@ fn revision_1_gets_the_variable_mapping_and_moves() {
         ..Identity::R88D_KN04H_ECT
     };
     let mut r = enabled(rig(old, config(1), |_| {}));
-    cycles(&mut r, 1200, bang_bang, |_, _| {});
+    cycles(&mut r, 1200, tracked, |_, _| {});
     r.bridge.disable();
     let sim = r.sim.lock().unwrap();
     let wrote_1600 = sim.device.events.iter().any(|e| {
@@ -537,5 +607,5 @@ fn revision_1_gets_the_variable_mapping_and_moves() {
     });
     assert!(wrote_1600, "{:?}", sim.device.events);
     let x = sim.device.drive.state()[2];
-    assert!((x - 0.8).abs() < 5e-3, "container at {x} m");
+    assert!((x - 0.8).abs() < 1e-3, "container at {x} m");
 }

@@ -109,8 +109,8 @@ pub struct Args {
         super::virtual_rig::VirtualRigSection,
         slosh_bridge::ethercat::EthercatConfig,
     )>,
-    /// Faults of the simulated drive on a virtual rig, in s after it enters
-    /// OP: drive-fault@T[:CODE] (hex error code, default 7305),
+    /// Faults of the simulated drive on a virtual rig, in s after the axis
+    /// first moves: drive-fault@T[:CODE] (hex error code, default 7305),
     /// link-loss@T+D, bad-wkc@T+D.
     #[arg(long = "inject-drive", value_name = "FAULT")]
     pub inject_drive: Vec<String>,
