@@ -184,6 +184,28 @@ fn f(v: &Value) -> f64 {
     v.as_f64().unwrap_or(f64::NAN)
 }
 
+/// The run's alarm texts.
+fn alarms(r: &Value) -> Vec<&str> {
+    r["alarms"]
+        .as_array()
+        .map(|a| a.iter().filter_map(|v| v["text"].as_str()).collect())
+        .unwrap_or_default()
+}
+
+/// The plant's safe stop is reported with `cause` and no other.
+fn safe_stop_alarm_says(r: &Value, cause: &str) {
+    let stops: Vec<&str> = alarms(r)
+        .into_iter()
+        .filter(|t| t.contains("plant safe stop"))
+        .collect();
+    assert_eq!(
+        stops,
+        [format!("{cause}: plant safe stop")],
+        "{}",
+        r["alarms"]
+    );
+}
+
 fn kinds(r: &Value) -> Vec<&str> {
     r["violations"]
         .as_array()
@@ -358,6 +380,7 @@ fn a_drive_fault_mid_move_is_latched_with_its_code_exit_3_and_the_axis_at_rest()
     assert_eq!(r["bridge"]["fault"]["kind"], "drive");
     assert_eq!(r["bridge"]["fault"]["code"], 0x7305);
     assert!(kinds(&r).contains(&"bridge_fault"), "{:?}", kinds(&r));
+    safe_stop_alarm_says(&r, "servo bridge fault");
     assert_eq!(drive["power"], "fault", "never reset");
     assert!(
         controlwords(&drive).iter().all(|cw| cw & 0x80 == 0),
@@ -382,6 +405,7 @@ fn fifty_ms_of_dropped_frames_latch_lost_process_data_exit_3() {
         "{}",
         r["bridge"]
     );
+    safe_stop_alarm_says(&r, "servo bridge fault");
     assert!(
         f(&drive["dropped"]) >= 20.0,
         "frames dropped: {}",
@@ -464,6 +488,7 @@ fn a_silent_safety_filter_stops_the_axis_through_the_zv_safe_stop() {
         "plant safe stop: {}",
         r["safe_stop_from"]
     );
+    safe_stop_alarm_says(&r, "safety filter silent");
     let v = f(&drive["v0"]);
     assert!(v.abs() < 0.005, "the axis is at rest: {v} m/s");
     let x = f(&drive["x0"]);

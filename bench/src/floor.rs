@@ -18,7 +18,7 @@ use serde_json::{json, Value};
 use slosh_node::clock::{now_ns, sleep_until, SleepMode};
 use slosh_node::stats::Latency;
 
-use crate::place::Placement;
+use crate::place::Pinning;
 
 /// Processes in the ring (the loop's four stages).
 const RING: usize = 4;
@@ -45,7 +45,7 @@ pub struct FloorArgs {
     pub json: bool,
     /// Where every member runs.
     #[command(flatten)]
-    pub place: Placement,
+    pub place: Pinning,
 }
 
 /// Arguments of one member (`slosh-bench floor-member`).
@@ -62,7 +62,7 @@ pub struct MemberArgs {
     pub dir: PathBuf,
     /// Where this member runs.
     #[command(flatten)]
-    pub place: Placement,
+    pub place: Pinning,
 }
 
 /// One cache line per word, so members do not share lines.

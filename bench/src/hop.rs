@@ -20,7 +20,7 @@ use slosh_node::clock::{now_ns, sleep_until, SleepMode};
 use slosh_node::stats::{Latency, Summary};
 
 use crate::loopbench::transport::{iox_node, Transport};
-use crate::place::Placement;
+use crate::place::Pinning;
 
 /// Header at the start of every payload: stamp, length, class, flags.
 const HEADER: usize = 32;
@@ -59,7 +59,7 @@ pub struct RxArgs {
     pub max_bytes: usize,
     /// Where this process runs.
     #[command(flatten)]
-    pub place: Placement,
+    pub place: Pinning,
 }
 
 fn header(b: &[u8]) -> [u64; 4] {
@@ -271,7 +271,7 @@ fn open_pair(
     wait: Wait,
     name: &str,
     max_bytes: usize,
-    rx_place: Placement,
+    rx_place: Pinning,
 ) -> Result<Pair, String> {
     let exe = std::env::current_exe().map_err(|e| e.to_string())?;
     let name = format!("{name}-{}-{wait:?}", t.key()).to_lowercase();
@@ -381,7 +381,7 @@ fn send_paced(
 
 /// Run `f` on a new thread placed at `place` (the sender's CPU).
 fn on_thread<T: Send + 'static>(
-    place: Placement,
+    place: Pinning,
     f: impl FnOnce() -> Result<T, String> + Send + 'static,
 ) -> Result<T, String> {
     std::thread::spawn(move || {
@@ -407,10 +407,10 @@ pub fn sweep_sizes() -> [(&'static str, usize); 4] {
 
 /// iceoryx2 against UDS for each payload size, cross-core (sender on the
 /// other CPU, receiver on the chain's), in alternating blocks of 50.
-pub fn payload_sweep(name: &str, chain: Placement) -> Result<Value, String> {
+pub fn payload_sweep(name: &str, chain: Pinning) -> Result<Value, String> {
     let sizes = sweep_sizes();
     let max = sizes.iter().map(|s| s.1).max().unwrap_or(64);
-    let sender = Placement {
+    let sender = Pinning {
         cpu: if chain.cpu == 0 { 1 } else { 0 },
         ..chain
     };
@@ -534,7 +534,7 @@ const ROWS: &[Row] = &[
 
 /// Lateness of clock_nanosleep(TIMER_ABSTIME) to 1 ms deadlines (the
 /// plant's timer) at `place`.
-fn timer_lateness(place: Placement, count: usize) -> Result<Summary, String> {
+fn timer_lateness(place: Pinning, count: usize) -> Result<Summary, String> {
     on_thread(place, move || {
         let mut late = Latency::new();
         let mut at = now_ns() + 1_000_000;
@@ -551,7 +551,7 @@ fn timer_lateness(place: Placement, count: usize) -> Result<Summary, String> {
 pub fn hops(a: &HopsArgs) -> Result<Value, String> {
     let frame = core::mem::size_of::<crate::loopbench::frame::Frame>();
     let other = if a.cpu == 0 { 1 } else { 0 };
-    let chain = Placement {
+    let chain = Pinning {
         cpu: a.cpu,
         fifo: a.fifo,
     };
@@ -559,12 +559,12 @@ pub fn hops(a: &HopsArgs) -> Result<Value, String> {
     let t0 = Instant::now();
     let mut rows = Vec::new();
     for (i, r) in ROWS.iter().enumerate() {
-        let sender = Placement {
+        let sender = Pinning {
             cpu: if r.same_core { a.cpu } else { other },
             fifo: a.fifo,
         };
         // A spinning receiver on the sender's core must sit below it.
-        let rx = Placement {
+        let rx = Pinning {
             fifo: if r.wait == Wait::PollYield { 0 } else { a.fifo },
             ..chain
         };
@@ -584,7 +584,7 @@ pub fn hops(a: &HopsArgs) -> Result<Value, String> {
         }));
     }
     let fifo = timer_lateness(chain, a.count)?;
-    let normal = timer_lateness(Placement { fifo: 0, ..chain }, a.count)?;
+    let normal = timer_lateness(Pinning { fifo: 0, ..chain }, a.count)?;
     for (what, s) in [
         ("plant timer lateness, SCHED_FIFO", fifo),
         ("plant timer lateness, normal priority", normal),

@@ -1,8 +1,9 @@
 //! Where a benchmark process runs: its CPU, its scheduling, its memory lock.
 
-/// CPU placement and priority of a benchmark process.
+/// The CPU and priority of a benchmark process (the launcher's `Placement`
+/// is the stack's per-process map).
 #[derive(Debug, Clone, Copy, clap::Args)]
-pub struct Placement {
+pub struct Pinning {
     /// CPU to pin to.
     #[arg(long, default_value_t = 1)]
     pub cpu: usize,
@@ -11,7 +12,7 @@ pub struct Placement {
     pub fifo: i32,
 }
 
-impl Placement {
+impl Pinning {
     /// The arguments that give a child the same placement.
     pub fn args(&self) -> Vec<String> {
         vec![

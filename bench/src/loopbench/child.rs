@@ -10,7 +10,7 @@ use slosh_control::Law;
 use super::frame::{RESET, STOP};
 use super::stages::{Role, Setup, Stage};
 use super::transport::{iox_node, Hop, IoxHop, IoxRx, IoxTx, Transport, UdsHop};
-use crate::place::Placement;
+use crate::place::Pinning;
 
 /// Arguments of one stage process.
 #[derive(Debug, clap::Args)]
@@ -38,7 +38,7 @@ pub struct StageArgs {
     pub cbf: CbfForm,
     /// Where this process runs.
     #[command(flatten)]
-    pub place: Placement,
+    pub place: Pinning,
 }
 
 /// Index of the hop into `role` (0 = plant → eso).

@@ -34,7 +34,7 @@ use slosh_node::clock::{now_ns, sleep_until, SleepMode};
 use slosh_node::stats::{Latency, Summary};
 use slosh_wire::{Actuation, Chain as Stamps, Measurement};
 
-use crate::place::Placement;
+use crate::place::Pinning;
 use frame::{Frame, RESET, STOP};
 use stages::{Chain, Role, Setup};
 use transport::{iox_node, Hop, IoxHop, IoxRx, IoxTx, Transport, UdsHop};
@@ -80,7 +80,7 @@ pub struct LoopArgs {
     pub out: Option<PathBuf>,
     /// Where this process runs.
     #[command(flatten)]
-    pub place: Placement,
+    pub place: Pinning,
 }
 
 /// The plant's side of one transport: its own plant, its hop, its figures.
@@ -155,12 +155,12 @@ impl Drop for Children {
 
 /// Where a stage runs (None: the plant): on the ladder's rung with
 /// `--ladder`, else at the common priority.
-fn rung(a: &LoopArgs, role: Option<Role>) -> Placement {
+fn rung(a: &LoopArgs, role: Option<Role>) -> Pinning {
     let step = match role {
         Some(r) => Role::CHAIN.iter().position(|&c| c == r).unwrap_or(0),
         None => Role::CHAIN.len(),
     };
-    Placement {
+    Pinning {
         fifo: if a.ladder && a.place.fifo > 0 {
             a.place.fifo + step as i32
         } else {

@@ -142,7 +142,7 @@ fn run(args: Args) -> Result<(), ProcError> {
         book.phase(tr, &traj_pub)?;
     }
     book.scheduled(&args.retarget, &traj_pub)?;
-    member.status(status_state::READY, 0, 0);
+    member.status(Life::Ready, 0, 0);
 
     let mut wait = Wait::new()?;
     let on_ctl = wait.on(member.control())?;
@@ -166,7 +166,7 @@ fn run(args: Args) -> Result<(), ProcError> {
             // Heartbeat at 10 Hz (every fifth tick).
             ticked += 1;
             if ticked.is_multiple_of(5) {
-                member.status(status_state::RUNNING, ticked, 0);
+                member.status(Life::Running, ticked, 0);
             }
         }
         if !woke.has(on_req) {
@@ -201,6 +201,6 @@ fn run(args: Args) -> Result<(), ProcError> {
             replans: book.records,
         },
     )?;
-    member.status(status_state::EXITED, 0, 0);
+    member.status(Life::Exited, 0, 0);
     Ok(())
 }

@@ -11,11 +11,12 @@
 //!   miss and the previous input is held. After `faults.safety_timeout_cycles`
 //!   misses in a row (the safety filter is silent) the bridge runs its own
 //!   safe stop ([`slosh_bridge::SafeStop`], a ZV-shaped deceleration to rest
-//!   tuned to ω1, ζ1, within u_max, then a slow hold) and stays in it; a
-//!   Control SAFE_STOP would force it (nothing sends one: the launcher's
-//!   `stop` policy brakes through the safety filter, BRAKE). If the plant itself
-//!   wakes more than a period late (the machine lost the CPU), the schedule
-//!   is re-phased instead of running the lost periods back to back.
+//!   tuned to ω1, ζ1, within u_max, then a slow hold) and stays in it, as
+//!   after a fault the bridge latched; it tells the launcher which (the
+//!   launcher's `stop` policy brakes through the safety filter instead,
+//!   BRAKE). If the plant itself wakes more than a period late (the machine
+//!   lost the CPU), the schedule is re-phased instead of running the lost
+//!   periods back to back.
 //! * lockstep: the next period starts as soon as Actuation{k} arrived; same
 //!   scenario and seed give the same trajectory as `slosh sim`.
 

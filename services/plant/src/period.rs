@@ -278,7 +278,6 @@ impl<'m> Plant<'m> {
         };
         let w = self.waiting.actuation(&self.act, self.member, k, until)?;
         self.c.late_actuations += w.late;
-        self.safe_request |= w.safe_stop;
         if w.stop {
             return Ok(false);
         }
@@ -307,9 +306,16 @@ impl<'m> Plant<'m> {
         };
         // A fault the bridge latched (a drive fault, lost process data, a
         // soft limit) brakes like a silent safety filter.
-        self.safe_request |= self.bridge.fault().is_some();
+        let faulted = self.bridge.fault().is_some();
+        self.safe_request |= faulted;
         if self.safe_request && self.safe.enter(k, &x) {
-            self.member.status(status_state::SAFE_STOP, self.cycles, k);
+            let cause = if faulted {
+                SafeStopCause::BridgeFault
+            } else {
+                SafeStopCause::SafetySilent
+            };
+            self.member
+                .report(Status::event(StageEvent::SafeStop { cause, cycle: k }));
         }
         // Once in the safe stop the bridge stays in it (latched).
         let v = self.bridge.container_velocity();
@@ -387,7 +393,7 @@ impl<'m> Plant<'m> {
             report::write(&self.out, "plant_rows.json", &self.rows)?;
         }
         let last = self.cycles.saturating_sub(1);
-        self.member.status(status_state::EXITED, self.cycles, last);
+        self.member.status(Life::Exited, self.cycles, last);
         Ok(())
     }
 }

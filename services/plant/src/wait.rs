@@ -24,8 +24,6 @@ pub struct Waited {
     pub late: u64,
     /// STOP or a signal.
     pub stop: bool,
-    /// The launcher asked for the safe stop.
-    pub safe_stop: bool,
 }
 
 impl Waiting {
@@ -66,7 +64,6 @@ impl Waiting {
             if woke.has(self.on_ctl) {
                 while let Some(c) = member.next_control() {
                     w.stop |= c.kind == control_kind::STOP;
-                    w.safe_stop |= c.kind == control_kind::SAFE_STOP;
                 }
             }
             if w.got.is_some() || w.stop {

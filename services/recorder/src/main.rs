@@ -27,7 +27,7 @@ use slosh_node::clock::now_ns;
 use slosh_node::process::main_with;
 use slosh_node::wait::{Ticks, Wait};
 use slosh_node::{report, ProcError};
-use slosh_record::{Header, PlanRecord, Record, ReplanRecord, Sample, Writer, FORMAT_VERSION};
+use slosh_record::{Header, PlanRecord, Record, ReplanMessage, Sample, Writer, FORMAT_VERSION};
 use slosh_wire::*;
 
 /// How often the recorder drains its subscriptions (realtime; lockstep
@@ -186,7 +186,7 @@ impl Recorder {
             self.push(Sample::Control(c), None);
         }
         while let Some(r) = s.replan.next() {
-            self.push(Sample::Replan(ReplanRecord::from(&r)), None);
+            self.push(Sample::Replan(ReplanMessage::from(&r)), None);
         }
         newest
     }
@@ -271,7 +271,7 @@ fn run(args: Args) -> Result<(), ProcError> {
             drained += 1;
             // The lockstep plant runs only so far ahead of this.
             if lockstep || drained.is_multiple_of(20) {
-                member.status(status_state::RUNNING, drained, k);
+                member.status(Life::Running, drained, k);
             }
         }
         if stop || rec.err.is_some() {
@@ -299,7 +299,7 @@ fn run(args: Args) -> Result<(), ProcError> {
         rep.bytes = bytes;
     }
     report::write(&out, "recorder.json", &rep)?;
-    member.status(status_state::EXITED, 0, 0);
+    member.status(Life::Exited, 0, 0);
     match err {
         Some(e) => Err(e),
         None => Ok(()),

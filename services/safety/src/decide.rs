@@ -26,15 +26,17 @@ pub trait Io {
     fn now(&self) -> u64;
 }
 
-/// The launcher's status for an alarm, and whether it names the controller
-/// in charge; None for the alarms a swap event reports itself (one
-/// exhaustive match: a new alarm must choose).
-fn alarm_state(kind: AlarmKind) -> Option<(u32, bool)> {
+/// The stage event an alarm reports (`active` = the controller in charge);
+/// None for the alarms a swap event reports itself (one exhaustive match:
+/// a new alarm must choose).
+fn alarm_event(kind: AlarmKind, active: u32, cycle: u64) -> Option<StageEvent> {
     match kind {
-        AlarmKind::ControllerSilent => Some((status_state::CONTROLLER_SILENT, true)),
-        AlarmKind::ControllerRecovered => Some((status_state::CONTROLLER_RECOVERED, true)),
-        AlarmKind::ObserverSilent => Some((status_state::OBSERVER_SILENT, false)),
-        AlarmKind::ObserverRecovered => Some((status_state::OBSERVER_RECOVERED, false)),
+        AlarmKind::ControllerSilent => Some(StageEvent::ControllerSilent { id: active, cycle }),
+        AlarmKind::ControllerRecovered => {
+            Some(StageEvent::ControllerRecovered { id: active, cycle })
+        }
+        AlarmKind::ObserverSilent => Some(StageEvent::ObserverSilent { cycle }),
+        AlarmKind::ObserverRecovered => Some(StageEvent::ObserverRecovered { cycle }),
         AlarmKind::SwapDone | AlarmKind::SwapRefused => None,
     }
 }
@@ -141,29 +143,28 @@ impl<I: Io> Fx<I> {
         self.n.propagated += d.propagated as u64;
         // Report what the launcher acts on.
         if let Some(ev) = d.swap {
-            let state = match ev.outcome {
-                SwapOutcome::Switched => status_state::SWITCHED,
-                _ => status_state::SWAP_REFUSED,
+            let e = match ev.outcome {
+                SwapOutcome::Switched => StageEvent::Switched {
+                    from: before,
+                    to: ev.to,
+                    du: ev.du,
+                    cycle: ev.cycle,
+                },
+                SwapOutcome::RefusedInvalid | SwapOutcome::RefusedSilent => {
+                    StageEvent::SwapRefused {
+                        to: ev.to,
+                        active: before,
+                        cycle: ev.cycle,
+                    }
+                }
             };
-            self.io.report(Status {
-                state,
-                id: ev.to,
-                prev_id: before,
-                du: ev.du,
-                last_seq: ev.cycle,
-                ..Default::default()
-            });
+            self.io.report(Status::event(e));
         }
         let mut new_alarms = 0;
         for a in self.gate.alarms.iter().skip(self.alarms_seen) {
             new_alarms += 1;
-            if let Some((state, names_active)) = alarm_state(a.kind) {
-                self.io.report(Status {
-                    state,
-                    id: if names_active { self.gate.active() } else { 0 },
-                    last_seq: a.cycle,
-                    ..Default::default()
-                });
+            if let Some(e) = alarm_event(a.kind, self.gate.active(), a.cycle) {
+                self.io.report(Status::event(e));
             }
         }
         self.alarms_seen += new_alarms;
@@ -184,13 +185,11 @@ impl<I: Io> Fx<I> {
             control_kind::BRAKE => self.gate.brake(),
             control_kind::CANCEL_SWAP => {
                 if let Some(ev) = self.gate.cancel_swap(c.arg as u32, next_k) {
-                    self.io.report(Status {
-                        state: status_state::SWAP_REFUSED,
-                        id: ev.to,
-                        prev_id: ev.from,
-                        last_seq: next_k,
-                        ..Default::default()
-                    });
+                    self.io.report(Status::event(StageEvent::SwapRefused {
+                        to: ev.to,
+                        active: ev.from,
+                        cycle: next_k,
+                    }));
                 }
             }
             _ => {}

@@ -9,6 +9,7 @@ use iceoryx2::sample::Sample;
 use crate::stats::Latency;
 use slosh_wire::samples::*;
 use slosh_wire::services::{Member, Sub, WireError};
+use slosh_wire::{Life, Status};
 
 /// A process failure: bad input or a refused connection (exit 2), or a
 /// failure while running (exit 1).
@@ -199,7 +200,7 @@ pub fn wait_trajectory(
 pub fn ready_realtime(member: &Member) -> Result<(), String> {
     let locked = crate::clock::prepare_realtime();
     member.report(Status {
-        state: status_state::READY,
+        state: Life::Ready.code(),
         id: member.id(),
         memory_locked: locked.is_ok() as u32,
         ..Default::default()
@@ -279,7 +280,7 @@ impl Heartbeat {
             self.p99_ns = compute.p99_ns();
         }
         member.report(Status {
-            state: status_state::RUNNING,
+            state: Life::Running.code(),
             id: member.id(),
             cycles,
             last_seq,

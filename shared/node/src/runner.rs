@@ -5,8 +5,9 @@
 //! EXITED once the stage has written its report. A stage says only what
 //! it waits on and what one wake does.
 
-use slosh_wire::samples::{control_kind, status_state, Control};
+use slosh_wire::samples::{control_kind, Control};
 use slosh_wire::services::Member;
+use slosh_wire::Life;
 
 use crate::clock::now_ns;
 use crate::process::Heartbeat;
@@ -86,6 +87,6 @@ pub fn run<L: Looped>(
     }
     let loop_allocations = crate::alloc::allocations() - alloc0;
     let (cycles, last_seq) = stage.finish(loop_allocations)?;
-    member.status(status_state::EXITED, cycles, last_seq);
+    member.status(Life::Exited, cycles, last_seq);
     Ok(())
 }

@@ -19,4 +19,4 @@ mod sample;
 pub use csv_export::{export_csv, Exported, CSV_FILES};
 pub use frame::{write_log, End, Reader, RecordError, Writer, CHUNK_BYTES};
 pub use mcap_export::{export_mcap, schema};
-pub use sample::{Header, PlanRecord, Record, ReplanRecord, Sample, FORMAT_VERSION, MAGIC};
+pub use sample::{Header, PlanRecord, Record, ReplanMessage, Sample, FORMAT_VERSION, MAGIC};

@@ -58,7 +58,7 @@ pub enum Sample {
     /// A plan (the first one, or a replan) and its epoch.
     Plan(PlanRecord),
     /// A replan request or its answer.
-    Replan(ReplanRecord),
+    Replan(ReplanMessage),
 }
 
 impl Sample {
@@ -180,7 +180,7 @@ impl PlanRecord {
 
 /// A replan request or answer, with its reason as text.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct ReplanRecord {
+pub struct ReplanMessage {
     /// Sender's counter.
     pub seq: u64,
     /// When it was sent (ns).
@@ -207,7 +207,7 @@ pub struct ReplanRecord {
     pub reason: String,
 }
 
-impl From<&ReplanMsg> for ReplanRecord {
+impl From<&ReplanMsg> for ReplanMessage {
     fn from(m: &ReplanMsg) -> Self {
         let n = (m.n_obstacles as usize).min(m.obstacles.len());
         Self {

@@ -1,8 +1,10 @@
 //! Fixed-size zero-copy samples and service names of the slosh loop.
 //!
 //! * [`samples`]: the `#[repr(C)]` samples exchanged through iceoryx2 shared
-//!   memory (Measurement, Estimate, Command, Actuation, Trajectory, Status,
+//!   memory (Measurement, Estimate, Command, Actuation, Trajectory,
 //!   Control), each with `seq` and CLOCK_MONOTONIC stamps.
+//! * [`status`]: the Status sample, and what it says (life cycle, stage
+//!   event, reply), decoded and encoded in one place.
 //! * [`tag`]: the layout/version tag every service carries as an attribute.
 //! * [`services`]: service names derived from a run name, the services'
 //!   settings, and opening them with the tag check (the loop contract).
@@ -21,6 +23,7 @@ pub mod mode;
 pub mod samples;
 pub mod services;
 pub mod stamp;
+pub mod status;
 pub mod tag;
 pub mod variant;
 
@@ -30,5 +33,6 @@ pub use services::{
     clear_run, explain, release_run, run_files, Member, Pub, RunName, SendError, Stack, Sub, Topic,
     WireError,
 };
+pub use status::*;
 pub use tag::{wire_tag, LAYOUT_TAG};
 pub use variant::Slosh;

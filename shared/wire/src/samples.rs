@@ -225,7 +225,7 @@ pub mod actuation_flags {
     pub const SILENT: u32 = 8;
 }
 
-/// Which process a [`Status`] or a [`Control`] target refers to.
+/// Which process a [`Status`](crate::Status) or a [`Control`] target refers to.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 #[repr(u32)]
 pub enum ProcessKind {
@@ -272,101 +272,6 @@ impl ProcessKind {
             ProcessKind::Recorder => "recorder",
         }
     }
-}
-
-/// Life-cycle states carried in [`Status::state`].
-pub mod status_state {
-    /// Ports open, inputs present (trajectory received): ready for START.
-    pub const READY: u32 = 1;
-    /// Periodic heartbeat while running.
-    pub const RUNNING: u32 = 2;
-    /// The plant finished the requested cycles.
-    pub const DONE: u32 = 3;
-    /// Leaving after STOP or a signal; statistics written.
-    pub const EXITED: u32 = 4;
-    /// A fatal error; the process exits non-zero.
-    pub const FAILED: u32 = 5;
-    /// Safety filter: a swap took effect (`id` = new active controller,
-    /// `prev_id` = the previous one, `du` = |Δu| at the switch,
-    /// `last_seq` = the cycle of the switch).
-    pub const SWITCHED: u32 = 6;
-    /// Safety filter: a swap was refused (`id` = the refused controller,
-    /// `prev_id` = the one that stays active, `last_seq` = the cycle).
-    pub const SWAP_REFUSED: u32 = 7;
-    /// Safety filter: the active controller is silent (`id` = its id,
-    /// `last_seq` = the cycle); the fallback law drives the plant.
-    pub const CONTROLLER_SILENT: u32 = 8;
-    /// Safety filter: the observer is silent (`last_seq` = the cycle).
-    pub const OBSERVER_SILENT: u32 = 9;
-    /// Plant: the bridge entered its own safe stop (`last_seq` = the cycle).
-    pub const SAFE_STOP: u32 = 10;
-    /// Launcher: answer to a swap request (`id` = the new controller id,
-    /// 0 if it could not be started; `cycles` = request seq).
-    pub const SWAP_STARTED: u32 = 11;
-    /// Safety filter: the active controller answers again (`id`, `last_seq`).
-    pub const CONTROLLER_RECOVERED: u32 = 12;
-    /// Safety filter: estimates arrive again (`last_seq` = the cycle).
-    pub const OBSERVER_RECOVERED: u32 = 13;
-    /// Launcher: a requested swap ended before it switched because the new
-    /// controller exited (`id` = its id, `last_seq` = the cycle; the reason
-    /// is the run's last alarm).
-    pub const SWAP_ABORTED: u32 = 14;
-
-    /// A state's name (exports, logs), None for a code not listed here.
-    pub fn name(code: u32) -> Option<&'static str> {
-        Some(match code {
-            READY => "ready",
-            RUNNING => "running",
-            DONE => "done",
-            EXITED => "exited",
-            FAILED => "failed",
-            SWITCHED => "switched",
-            SWAP_REFUSED => "swap_refused",
-            CONTROLLER_SILENT => "controller_silent",
-            OBSERVER_SILENT => "observer_silent",
-            SAFE_STOP => "safe_stop",
-            SWAP_STARTED => "swap_started",
-            CONTROLLER_RECOVERED => "controller_recovered",
-            OBSERVER_RECOVERED => "observer_recovered",
-            SWAP_ABORTED => "swap_aborted",
-            _ => return None,
-        })
-    }
-}
-
-/// Status/heartbeat of a process, read by the launcher.
-#[derive(
-    Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, serde::Serialize, serde::Deserialize,
-)]
-#[repr(C)]
-#[type_name("slosh::Status")]
-pub struct Status {
-    /// Monotonic counter of this process' status samples.
-    pub seq: u64,
-    /// When it was published (ns).
-    pub stamp_ns: u64,
-    /// [`ProcessKind`] as u32.
-    pub process: u32,
-    /// OS process id.
-    pub pid: u32,
-    /// [`status_state`] value.
-    pub state: u32,
-    /// Controller id (controllers), else 0.
-    pub id: u32,
-    /// Cycles processed so far.
-    pub cycles: u64,
-    /// Last cycle index handled.
-    pub last_seq: u64,
-    /// SWITCHED / SWAP_REFUSED: the controller id active before; else 0.
-    pub prev_id: u32,
-    /// 1 if the process locked its memory (mlockall) and pre-faulted its
-    /// stack, 0 if not (or not a real-time process).
-    pub memory_locked: u32,
-    /// SWITCHED: |u_new − u_old| at the switch (m/s²); else 0.
-    pub du: f64,
-    /// p99 of this stage's per-cycle compute time so far (ns); in READY of
-    /// a controller, of its dry run. 0 = not known.
-    pub compute_p99_ns: u64,
 }
 
 /// Codes carried in [`ReplanMsg::kind`].
@@ -562,17 +467,12 @@ pub mod control_kind {
     /// warm-up, then the switch at a cycle boundary); `arg` = 0 or the
     /// active id is ignored (a warm-up is dropped by [`CANCEL_SWAP`]).
     pub const SWAP: u32 = 3;
-    /// Reserved: inject a fault (`arg` = fault code) into `target`.
-    pub const INJECT: u32 = 4;
     /// To the launcher (from `slosh swap`): start a controller of law
     /// `arg` ([`Law`](super::Law) code) in shadow and swap to it; `arg_f64`
     /// unused. With `--gains`, `slosh swap` first writes them to the user's
     /// runtime directory as `<run>.swap-<seq>.toml`, where the launcher
     /// looks for request `seq`'s.
     pub const SWAP_REQUEST: u32 = 5;
-    /// To the plant: enter the bridge's own safe stop now. Nothing sends it
-    /// today: policy `stop` brakes through the safety filter ([`BRAKE`]).
-    pub const SAFE_STOP: u32 = 6;
     /// To the safety filter: controller `arg` is gone (its process died):
     /// drop its scheduled warm-up and abort the one under way if it is its.
     pub const CANCEL_SWAP: u32 = 7;
@@ -580,15 +480,17 @@ pub mod control_kind {
     /// to rest instead of following the reference (policy `stop`).
     pub const BRAKE: u32 = 8;
 
+    /// Every code, for the layout tag (4 and 6 were INJECT and SAFE_STOP,
+    /// which nothing sent).
+    pub const ALL: [u32; 6] = [START, STOP, SWAP, SWAP_REQUEST, CANCEL_SWAP, BRAKE];
+
     /// A kind's name (exports, logs), None for a code not listed here.
     pub fn name(code: u32) -> Option<&'static str> {
         Some(match code {
             START => "start",
             STOP => "stop",
             SWAP => "swap",
-            INJECT => "inject",
             SWAP_REQUEST => "swap_request",
-            SAFE_STOP => "safe_stop",
             CANCEL_SWAP => "cancel_swap",
             BRAKE => "brake",
             _ => return None,
@@ -659,21 +561,24 @@ unsafe impl ZeroCopySend for TrajectorySample {
 mod tests {
     use super::*;
 
-    /// Every code from 1 to `last` has its own name, and none outside.
-    fn names_cover(name: fn(u32) -> Option<&'static str>, last: u32) {
-        let mut seen: Vec<&str> = (1..=last)
-            .map(|c| name(c).unwrap_or_else(|| panic!("code {c} has no name")))
+    /// Every code of `codes` has its own name, and no other code below 64.
+    fn names_cover(name: fn(u32) -> Option<&'static str>, codes: &[u32]) {
+        let mut seen: Vec<&str> = codes
+            .iter()
+            .map(|&c| name(c).unwrap_or_else(|| panic!("code {c} has no name")))
             .collect();
         seen.sort_unstable();
         seen.dedup();
-        assert_eq!(seen.len(), last as usize, "a name used twice");
-        assert_eq!((name(0), name(last + 1)), (None, None));
+        assert_eq!(seen.len(), codes.len(), "a name used twice");
+        for c in (0..64).filter(|c| !codes.contains(c)) {
+            assert_eq!(name(c), None, "code {c} is not listed but named");
+        }
     }
 
     #[test]
     fn every_state_control_and_replan_code_has_one_name() {
-        names_cover(status_state::name, status_state::SWAP_ABORTED);
-        names_cover(control_kind::name, control_kind::BRAKE);
-        names_cover(replan_kind::name, replan_kind::CANCEL);
+        names_cover(crate::status_state::name, &crate::status_state::ALL);
+        names_cover(control_kind::name, &control_kind::ALL);
+        names_cover(replan_kind::name, &[1, 2, 3, 4]);
     }
 }

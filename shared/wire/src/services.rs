@@ -37,6 +37,7 @@ use iceoryx2::service::builder::publish_subscribe::{
 use iceoryx2::service::port_factory::{event as event_pf, publish_subscribe as pubsub_pf};
 
 use crate::samples::*;
+use crate::status::*;
 use crate::tag::{wire_tag, TAG_KEY};
 
 mod explain;

@@ -12,6 +12,7 @@
 use core::mem::{align_of, offset_of, size_of};
 
 use crate::samples::*;
+use crate::status::{status_state, Status};
 
 /// Attribute key under which every slosh service stores its tag.
 pub const TAG_KEY: &str = "slosh.wire.tag";
@@ -197,14 +198,6 @@ pub const LAYOUT_TAG: u64 = {
     // The codes carried in the samples: two builds that disagree on one
     // must not connect.
     let codes = [
-        control_kind::START,
-        control_kind::STOP,
-        control_kind::SWAP,
-        control_kind::INJECT,
-        control_kind::SWAP_REQUEST,
-        control_kind::SAFE_STOP,
-        control_kind::CANCEL_SWAP,
-        control_kind::BRAKE,
         replan_kind::REQUEST,
         replan_kind::ACCEPTED,
         replan_kind::REFUSED,
@@ -213,28 +206,21 @@ pub const LAYOUT_TAG: u64 = {
         Law::Smc as u32,
         Law::Lqr as u32,
         Law::Lmpc as u32,
-        status_state::READY,
-        status_state::RUNNING,
-        status_state::DONE,
-        status_state::EXITED,
-        status_state::FAILED,
-        status_state::SWITCHED,
-        status_state::SWAP_REFUSED,
-        status_state::CONTROLLER_SILENT,
-        status_state::OBSERVER_SILENT,
-        status_state::SAFE_STOP,
-        status_state::SWAP_STARTED,
-        status_state::CONTROLLER_RECOVERED,
-        status_state::OBSERVER_RECOVERED,
-        status_state::SWAP_ABORTED,
     ];
+    h = fnv_codes(h, &codes);
+    h = fnv_codes(h, &control_kind::ALL);
+    h = fnv_codes(h, &status_state::ALL);
+    h
+};
+
+const fn fnv_codes(mut h: u64, codes: &[u32]) -> u64 {
     let mut i = 0;
     while i < codes.len() {
         h = fnv_u64(h, codes[i] as u64);
         i += 1;
     }
     h
-};
+}
 
 /// The tag this process presents: [`LAYOUT_TAG`] in hex, or the value of
 /// the hidden [`TAG_OVERRIDE_ENV`] test hook.

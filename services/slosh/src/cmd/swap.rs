@@ -14,7 +14,9 @@ use std::time::{Duration, Instant};
 use serde_json::json;
 use slosh_control::Law;
 use slosh_node::clock::now_ns;
-use slosh_wire::{control_kind, status_state, Control, ProcessKind, RunName, Stack, Status};
+use slosh_wire::{
+    control_kind, Control, ProcessKind, Reply, RunName, Said, Stack, StageEvent, Status,
+};
 
 use super::run::{check_gains, live_status, rundir, swap_gains_path, RequestTurn, RunLock};
 use super::seconds;
@@ -90,50 +92,66 @@ pub fn run(a: Args) -> Result<(), CliError> {
     let result = loop {
         let mut done = None;
         while let Some(s) = status.next() {
-            match (id, s.state) {
-                (None, status_state::SWAP_STARTED) if s.cycles == seq => {
-                    if s.id == 0 {
+            let Some(said) = s.said() else { continue };
+            match (id, said) {
+                (None, Said::Reply(Reply::SwapStarted { request, id: new })) if request == seq => {
+                    if new == 0 {
                         done = Some(Err(CliError::Failed(
                             "the launcher could not start the controller".into(),
                         )));
                         break;
                     }
-                    id = Some(s.id);
+                    id = Some(new);
                 }
-                (Some(i), status_state::SWITCHED) if s.id == i => {
+                (
+                    Some(i),
+                    Said::Event(StageEvent::Switched {
+                        from,
+                        to,
+                        du,
+                        cycle,
+                    }),
+                ) if to == i => {
                     done = Some(Ok(json!({
                         "schema": 1, "violations": [],
                         "run": run.as_str(), "to": a.to.name(), "id": i, "outcome": "switched",
-                        "cycle": s.last_seq, "from_id": s.prev_id, "du": s.du,
+                        "cycle": cycle, "from_id": from, "du": du,
                     })));
                     break;
                 }
-                (Some(i), status_state::SWAP_ABORTED) if s.id == i => {
+                (
+                    Some(i),
+                    Said::Reply(Reply::SwapAborted {
+                        id: gone,
+                        active,
+                        cycle,
+                    }),
+                ) if gone == i => {
                     let text = format!(
-                        "swap to {} aborted: {}; controller {} stays active",
+                        "swap to {} aborted: {}; controller {active} stays active",
                         a.to.name(),
                         abort_reason(&run, i),
-                        s.prev_id
                     );
                     done = Some(Ok(json!({
                         "schema": 1, "violations": [{"kind": "swap_aborted", "text": text}],
                         "run": run.as_str(), "to": a.to.name(), "id": i, "outcome": "aborted",
-                        "cycle": s.last_seq, "active_id": s.prev_id,
+                        "cycle": cycle, "active_id": active,
                     })));
                     break;
                 }
                 // The safety filter also refuses a shadow whose process died:
                 // the launcher's abort, sent first, says why.
-                (Some(i), status_state::SWAP_REFUSED) if s.id == i && done.is_none() => {
+                (Some(i), Said::Event(StageEvent::SwapRefused { to, active, cycle }))
+                    if to == i && done.is_none() =>
+                {
                     let text = format!(
-                        "swap to {} refused by the safety filter: controller {} stays active",
+                        "swap to {} refused by the safety filter: controller {active} stays active",
                         a.to.name(),
-                        s.prev_id
                     );
                     done = Some(Ok(json!({
                         "schema": 1, "violations": [{"kind": "swap_refused", "text": text}],
                         "run": run.as_str(), "to": a.to.name(), "id": i, "outcome": "refused",
-                        "cycle": s.last_seq, "active_id": s.prev_id,
+                        "cycle": cycle, "active_id": active,
                     })));
                 }
                 _ => {}

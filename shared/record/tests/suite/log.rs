@@ -109,7 +109,7 @@ pub(crate) fn records(n: u64) -> Vec<Record> {
     }
     v.push(Record {
         recv_ns: 7,
-        sample: Sample::Replan(ReplanRecord {
+        sample: Sample::Replan(ReplanMessage {
             seq: 1,
             stamp_ns: 2,
             request: 3,

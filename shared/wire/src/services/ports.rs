@@ -185,17 +185,11 @@ impl Member {
         self.control.warm();
     }
 
-    /// Publish a status sample.
-    pub fn status(&self, state: u32, cycles: u64, last_seq: u64) {
-        self.status_with(state, self.id, cycles, last_seq);
-    }
-
-    /// Publish a status sample carrying another id (the safety filter
-    /// reports controller ids in swaps and alarms).
-    pub fn status_with(&self, state: u32, id: u32, cycles: u64, last_seq: u64) {
+    /// Publish a step of this process' life cycle.
+    pub fn status(&self, life: Life, cycles: u64, last_seq: u64) {
         self.report(Status {
-            state,
-            id,
+            state: life.code(),
+            id: self.id,
             cycles,
             last_seq,
             ..Default::default()

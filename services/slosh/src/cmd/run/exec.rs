@@ -7,7 +7,9 @@ use std::collections::BTreeMap;
 
 use slosh_node::clock::now_ns;
 use slosh_node::report::AlarmRecord;
-use slosh_wire::{control_kind, status_state, Control, ProcessKind, Pub, Status};
+use slosh_wire::{
+    control_kind, Control, Life, ProcessKind, Pub, Reply, SafeStopCause, Said, StageEvent, Status,
+};
 
 use super::children::{spawn, Spawned};
 use super::supervise::{Launch, CHAIN_BUDGET, LAW_BUDGET};
@@ -148,13 +150,11 @@ impl Exec<'_> {
                         ),
                     );
                     // Answered as the safety filter answers a refusal.
-                    self.publish(Status {
-                        state: status_state::SWAP_REFUSED,
-                        id,
-                        prev_id: self.sup.active(),
-                        last_seq: cycle,
-                        ..Default::default()
-                    });
+                    self.publish(Status::event(StageEvent::SwapRefused {
+                        to: id,
+                        active: self.sup.active(),
+                        cycle,
+                    }));
                     return self.sup.step(now_ns(), Event::Refused { to: id, cycle });
                 }
                 let (cpu, fifo) = (self.l.placement.off_chain_cpu(), self.l.fifo);
@@ -176,13 +176,11 @@ impl Exec<'_> {
             Action::AbortSwap { id } => {
                 // The requester hears first, from here (the safety filter's
                 // refusal of the cancelled shadow follows).
-                self.publish(Status {
-                    state: status_state::SWAP_ABORTED,
+                self.publish(Status::reply(Reply::SwapAborted {
                     id,
-                    prev_id: self.sup.active(),
-                    last_seq: self.last_cycle,
-                    ..Default::default()
-                });
+                    active: self.sup.active(),
+                    cycle: self.last_cycle,
+                }));
                 self.send(control_kind::CANCEL_SWAP, ProcessKind::Safety, id as u64);
                 Vec::new()
             }
@@ -233,12 +231,7 @@ impl Exec<'_> {
                 Vec::new()
             }
             Action::Reply { seq, id } => {
-                self.publish(Status {
-                    state: status_state::SWAP_STARTED,
-                    id,
-                    cycles: seq,
-                    ..Default::default()
-                });
+                self.publish(Status::reply(Reply::SwapStarted { request: seq, id }));
                 Vec::new()
             }
         }
@@ -290,48 +283,34 @@ impl Exec<'_> {
             self.p99.insert(s.pid, s.compute_p99_ns);
         }
         self.last_cycle = self.last_cycle.max(s.last_seq);
-        let from_safety = s.process == ProcessKind::Safety as u32;
-        let ev = match s.state {
-            status_state::READY if s.process == ProcessKind::Controller as u32 => {
+        // A code this build does not know cannot come: the layout tag
+        // refuses a process built with other codes.
+        let Some(said) = s.said() else { return };
+        let ev = match (said, ProcessKind::from_u32(s.process)) {
+            (Said::Life(Life::Ready), Some(ProcessKind::Controller)) => {
                 self.locked.insert(s.pid, s.memory_locked != 0);
                 Some(Event::Ready {
                     id: s.id,
                     compute_p99_ns: s.compute_p99_ns,
                 })
             }
-            status_state::READY => {
+            (Said::Life(Life::Ready), kind) => {
                 self.locked.insert(s.pid, s.memory_locked != 0);
                 // Only a restarted observer reports READY during the run.
-                (s.process == ProcessKind::Eso as u32).then_some(Event::ObserverReady)
+                (kind == Some(ProcessKind::Eso)).then_some(Event::ObserverReady)
             }
-            status_state::SWITCHED if from_safety => Some(Event::Switched {
-                from: s.prev_id,
-                to: s.id,
-                cycle: s.last_seq,
-            }),
-            status_state::SWAP_REFUSED if from_safety => Some(Event::Refused {
-                to: s.id,
-                cycle: s.last_seq,
-            }),
-            status_state::CONTROLLER_SILENT if from_safety => Some(Event::Silent {
-                id: s.id,
-                cycle: s.last_seq,
-            }),
-            status_state::CONTROLLER_RECOVERED if from_safety => {
-                Some(Event::Recovered { id: s.id })
-            }
-            status_state::OBSERVER_RECOVERED if from_safety => {
-                Some(Event::ObserverRecovered { cycle: s.last_seq })
-            }
-            status_state::SAFE_STOP if s.process == ProcessKind::Plant as u32 => {
-                self.alarm(
-                    s.last_seq,
-                    "plant",
-                    "safety filter silent: plant safe stop".into(),
-                );
+            (Said::Life(Life::Running | Life::Done | Life::Exited), _) => None,
+            (Said::Event(e), Some(ProcessKind::Safety)) => of_safety(e),
+            (Said::Event(StageEvent::SafeStop { cause, cycle }), Some(ProcessKind::Plant)) => {
+                let why = match cause {
+                    SafeStopCause::SafetySilent => "safety filter silent",
+                    SafeStopCause::BridgeFault => "servo bridge fault",
+                };
+                self.alarm(cycle, "plant", format!("{why}: plant safe stop"));
                 None
             }
-            _ => None,
+            // The launcher's own refusals and replies, for `slosh swap`.
+            (Said::Event(_) | Said::Reply(_), _) => None,
         };
         if let Some(ev) = ev {
             self.step(ev);
@@ -414,5 +393,21 @@ impl Exec<'_> {
             }
         }
         Ok(false)
+    }
+}
+
+/// The supervisor's event for a safety-filter event (one exhaustive match).
+fn of_safety(e: StageEvent) -> Option<Event> {
+    match e {
+        StageEvent::Switched {
+            from, to, cycle, ..
+        } => Some(Event::Switched { from, to, cycle }),
+        StageEvent::SwapRefused { to, cycle, .. } => Some(Event::Refused { to, cycle }),
+        StageEvent::ControllerSilent { id, cycle } => Some(Event::Silent { id, cycle }),
+        StageEvent::ControllerRecovered { id, .. } => Some(Event::Recovered { id }),
+        StageEvent::ObserverSilent { cycle } => Some(Event::ObserverSilent { cycle }),
+        StageEvent::ObserverRecovered { cycle } => Some(Event::ObserverRecovered { cycle }),
+        // The plant's; the safety filter never sends it.
+        StageEvent::SafeStop { .. } => None,
     }
 }

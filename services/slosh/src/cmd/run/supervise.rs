@@ -16,8 +16,7 @@ use slosh_model::Reference;
 use slosh_node::clock::now_ns;
 use slosh_scenario::Scenario;
 use slosh_wire::{
-    control_kind, status_state, Control, Member, ProcessKind, RunName, Status, Sub,
-    TrajectorySample,
+    control_kind, Control, Life, Member, ProcessKind, RunName, Said, Status, Sub, TrajectorySample,
 };
 
 use super::args::{Args, Mode, Placement};
@@ -292,7 +291,7 @@ pub fn supervise(l: &Launch) -> Result<Outcome, CliError> {
     let t_ready = Instant::now();
     while !ready.iter().all(|r| *r) {
         while let Some(s) = status.next() {
-            if s.state == status_state::READY {
+            if s.said() == Some(Said::Life(Life::Ready)) {
                 if let Some(i) = x.children.iter().position(|c| c.pid() == s.pid) {
                     ready[i] = true;
                     x.locked.insert(s.pid, s.memory_locked != 0);
@@ -479,13 +478,10 @@ pub fn supervise(l: &Launch) -> Result<Outcome, CliError> {
         }
         let mut plant_done = false;
         for s in &got {
-            if s.pid == plant_pid
-                && (s.state == status_state::EXITED || s.state == status_state::DONE)
-            {
-                plant_done = true;
-            }
-            if s.pid == plant_pid && s.state == status_state::RUNNING {
-                bar.set_position(s.last_seq.min(cycles));
+            match (s.pid == plant_pid, s.said()) {
+                (true, Some(Said::Life(Life::Exited | Life::Done))) => plant_done = true,
+                (true, Some(Said::Life(Life::Running))) => bar.set_position(s.last_seq.min(cycles)),
+                _ => {}
             }
             x.on_status(s);
         }

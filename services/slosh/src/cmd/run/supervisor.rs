@@ -67,6 +67,9 @@ pub enum Event {
     ObserverExited { code: Option<i32>, cycle: u64 },
     /// A restarted observer is warmed up (READY).
     ObserverReady,
+    /// The safety filter receives no estimates (the observer is alive but
+    /// silent, or lost).
+    ObserverSilent { cycle: u64 },
     /// The safety filter receives estimates again.
     ObserverRecovered { cycle: u64 },
     /// Time passed (nothing else happened).
@@ -153,8 +156,10 @@ pub struct Supervisor {
     last_cycle: u64,
     /// The observer is lost and being replaced: restarts started.
     observer_lost: Option<u32>,
-    /// A controller silence reported while the observer was lost (held
-    /// back: its grace starts when the observer is back).
+    /// The safety filter reports no estimates since this cycle.
+    observer_silent: Option<u64>,
+    /// A controller silence reported while the observer was lost or silent
+    /// (held back: its grace starts when the observer is back).
     starved: Option<(u32, u64)>,
 }
 
@@ -174,6 +179,7 @@ impl Supervisor {
             retired: Vec::new(),
             last_cycle: 0,
             observer_lost: None,
+            observer_silent: None,
             starved: None,
         }
     }
@@ -256,7 +262,7 @@ impl Supervisor {
             }
             Event::Silent { id, cycle } => {
                 self.last_cycle = cycle;
-                if self.observer_lost.is_some() {
+                if self.observer_lost.is_some() || self.observer_silent.is_some() {
                     self.starved = Some((id, cycle));
                 } else if id == self.active && self.silent.is_none() {
                     self.silent = Some((id, cycle, now_ns));
@@ -279,7 +285,17 @@ impl Supervisor {
                     out.push(Action::PlaceObserver);
                 }
             }
+            Event::ObserverSilent { cycle } => {
+                self.last_cycle = self.last_cycle.max(cycle);
+                self.observer_silent = Some(cycle);
+                // A controller woken by estimates goes silent with them:
+                // not its own fault.
+                if let Some((id, c, _)) = self.silent.take() {
+                    self.starved = Some((id, c));
+                }
+            }
             Event::ObserverRecovered { cycle } => {
+                self.observer_silent = None;
                 if self.observer_lost.take().is_some() {
                     out.push(Action::Alarm {
                         cycle,

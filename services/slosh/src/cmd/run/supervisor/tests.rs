@@ -373,3 +373,34 @@ fn observer_restarts_are_bounded() {
         assert_eq!(a.contains(&Action::SpawnObserver), i < 3, "{i}: {a:?}");
     }
 }
+
+#[test]
+fn a_silent_observer_starves_the_controller_and_nothing_is_restarted() {
+    // The observer stalls (alive, no estimates): the filter reports the
+    // controller silent first in one order and second in the other.
+    for controller_first in [true, false] {
+        let mut s = sup(SilencePolicy::Restart);
+        let silent = Event::Silent { id: 1, cycle: 2005 };
+        let observer = Event::ObserverSilent { cycle: 2003 };
+        let (a, b) = if controller_first {
+            (silent, observer)
+        } else {
+            (observer, silent)
+        };
+        assert!(s.step(0, a).is_empty());
+        assert!(s.step(MS, b).is_empty());
+        // Far past the grace: nothing to restart, the observer is alive.
+        assert!(s.step(900 * MS, Event::Tick).is_empty());
+        // Estimates again, but the controller stays silent: its own grace
+        // starts now and then it is restarted.
+        assert!(s
+            .step(1000 * MS, Event::ObserverRecovered { cycle: 3000 })
+            .is_empty());
+        assert!(s.step(1100 * MS, Event::Tick).is_empty());
+        let a = s.step(1201 * MS, Event::Tick);
+        assert!(
+            a.iter().any(|x| matches!(x, Action::Spawn { id: 2, .. })),
+            "controller first {controller_first}: {a:?}"
+        );
+    }
+}
