@@ -17,6 +17,7 @@ mod args;
 pub mod canary;
 mod children;
 mod exec;
+mod human;
 pub mod live_status;
 mod lock;
 mod probe;
