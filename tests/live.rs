@@ -145,6 +145,17 @@ fn a_foxglove_client_watches_a_running_move() {
         assert_eq!(b[0], 0x01, "messageData opcode");
         t0.get_or_insert_with(Instant::now);
         let sub = u32::from_le_bytes(b[1..5].try_into().unwrap());
+        // Log time in Unix time, as an exported recording's: within a
+        // second of the wall clock when it arrives.
+        let log_time = u64::from_le_bytes(b[5..13].try_into().unwrap());
+        let now = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .unwrap()
+            .as_nanos() as u64;
+        assert!(
+            now.abs_diff(log_time) < 1_000_000_000,
+            "log time {log_time} ns, wall clock {now} ns"
+        );
         let v: Value = serde_json::from_slice(&b[13..]).unwrap();
         match sub {
             1 => {

@@ -45,6 +45,13 @@ fn a_lockstep_recording_equals_the_in_process_loop_cycle_for_cycle() {
     let run = run_name("reclock");
     let out = scratch("reclock");
     let log = out.join("lockstep.slog");
+    let unix_ns = || {
+        std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .unwrap()
+            .as_nanos() as u64
+    };
+    let started = unix_ns();
     let r = slosh_run_json(
         &[
             &sec43(),
@@ -61,6 +68,7 @@ fn a_lockstep_recording_equals_the_in_process_loop_cycle_for_cycle() {
         Duration::from_secs(120),
     );
     assert_nothing_lost(&r);
+    let ended = unix_ns();
     let sim_log = out.join("sim.slog");
     let o = Command::new(bin("slosh"))
         .args(["sim", &sec43(), "--controller", "tsmc", "--record"])
@@ -151,7 +159,8 @@ fn a_lockstep_recording_equals_the_in_process_loop_cycle_for_cycle() {
 
     // Its MCAP export, read by an independent reader (Python's mcap):
     // every record of every topic is one message, in order, at its
-    // receive time, with the log's values to the bit.
+    // receive time in Unix time, with the log's values to the bit; the
+    // live view's topics have a message per cycle.
     let mcap = out.join("run.mcap");
     let o = Command::new(bin("slosh"))
         .arg("export")
@@ -185,7 +194,13 @@ fn a_lockstep_recording_equals_the_in_process_loop_cycle_for_cycle() {
             .and_then(|v| v.get(*i))
             .unwrap_or_else(|| panic!("{topic}: message {i} missing"));
         *i += 1;
-        assert_eq!(m["log_time"].as_u64(), Some(rec.recv_ns), "{topic} {i}");
+        let log_time = m["log_time"].as_u64().unwrap();
+        assert_eq!(log_time, head_a.unix_ns(rec.recv_ns), "{topic} {i}");
+        // The wall clock of the recording, within a second.
+        assert!(
+            log_time + 1_000_000_000 > started && log_time < ended + 1_000_000_000,
+            "{topic} {i}: log time {log_time} ns outside the run {started}..{ended}"
+        );
         assert_eq!(
             m["msg"]["recv_ns"].as_u64(),
             Some(rec.recv_ns),
@@ -224,6 +239,28 @@ fn a_lockstep_recording_equals_the_in_process_loop_cycle_for_cycle() {
             }
             _ => {}
         }
+    }
+    // The view: cycle k's measurement and actuation, at the actuation's
+    // log time, against the plan.
+    let acts: Vec<&Record> = a
+        .iter()
+        .filter(|r| matches!(r.sample, Sample::Actuation(_)))
+        .collect();
+    let view = |t: &str| by_topic.get(t).map(Vec::as_slice).unwrap_or_default();
+    for t in ["/container", "/sloshing", "/input", "/safety", "/latency"] {
+        assert_eq!(view(t).len(), ma.len(), "{t}: one message per cycle");
+        next.insert(t.to_string(), ma.len());
+    }
+    for (k, m) in view("/container").iter().enumerate() {
+        let x0 = m["msg"]["x0"].as_f64().map(f64::to_bits);
+        assert_eq!(x0, Some(ma[k].q[2].to_bits()), "/container {k}");
+        assert!(m["msg"]["x_ref"].is_f64(), "/container {k}: a reference");
+        let at = head_a.unix_ns(acts[k].recv_ns);
+        assert_eq!(m["log_time"].as_u64(), Some(at), "/container {k}");
+    }
+    for (k, m) in view("/input").iter().enumerate() {
+        let ux = m["msg"]["ux"].as_f64().map(f64::to_bits);
+        assert_eq!(ux, Some(aa[k].u[0].to_bits()), "/input {k}");
     }
     for (topic, msgs) in &by_topic {
         assert_eq!(

@@ -225,6 +225,7 @@ fn run(args: Args) -> Result<(), ProcError> {
         controller: args.controller.clone(),
         cbf: args.cbf.clone(),
         created_unix_ms: slosh_node::clock::unix_ms(),
+        created_monotonic_ns: now_ns(),
     };
     let log = match &args.file {
         Some(f) => Some(Writer::create(f, &header).map_err(|e| ProcError::Input(e.to_string()))?),

@@ -285,17 +285,22 @@ impl Reader {
             return Err(fmt("not a slosh log (no SLOSHLOG magic)".into()));
         }
         let mut buf = Vec::new();
-        let header: Header = match read_frame(&mut input, &mut buf).map_err(io)? {
-            Frame::Whole(p) => decode(&p).map_err(|e| fmt(format!("header: {e}")))?,
+        let payload = match read_frame(&mut input, &mut buf).map_err(io)? {
+            Frame::Whole(p) => p,
             Frame::Partial | Frame::Eof => return Err(fmt("header: truncated".into())),
             Frame::Bad(e) => return Err(fmt(format!("header: {e}"))),
         };
-        if header.format != FORMAT_VERSION {
+        // The version leads the header: read it alone first, so a log of
+        // another version is named as such, not as an unreadable header.
+        let format = bincode::serde::decode_from_slice::<u32, _>(&payload, config())
+            .map_err(|e| fmt(format!("header: {e}")))?
+            .0;
+        if format != FORMAT_VERSION {
             return Err(fmt(format!(
-                "format version {} (this build reads {FORMAT_VERSION})",
-                header.format
+                "format version {format} (this build reads {FORMAT_VERSION})"
             )));
         }
+        let header: Header = decode(&payload).map_err(|e| fmt(format!("header: {e}")))?;
         let offset = input.stream_position_lossy();
         Ok(Self {
             input,

@@ -15,6 +15,7 @@ mod csv_export;
 mod frame;
 mod mcap_export;
 mod sample;
+pub mod view;
 
 pub use csv_export::{export_csv, Exported, CSV_FILES};
 pub use frame::{write_log, End, Reader, RecordError, Writer, CHUNK_BYTES};

@@ -2,6 +2,10 @@
 //! JSON-encoded messages with a JSON Schema each (Foxglove and PlotJuggler
 //! open it). A message carries the same named columns, in the same units,
 //! as the topic's CSV ([`crate::CSV_FILES`]): one definition for both.
+//! Beside the recorded topics are the live view's ([`crate::view`]), one
+//! message each per cycle, so one Foxglove layout opens a recording and a
+//! live run. Log times are Unix time, as the live view's: the monotonic
+//! stamps stay in the messages (`recv_ns`).
 
 use std::collections::BTreeMap;
 use std::io::{BufWriter, Write};
@@ -11,6 +15,8 @@ use serde_json::{json, Map, Value};
 
 use crate::csv_export::{cells, columns, Exported};
 use crate::frame::{End, Reader, RecordError};
+use crate::sample::Sample;
+use crate::view::{self, View};
 
 /// Columns holding text, not numbers.
 const TEXT: &[&str] = &["reason", "obstacles"];
@@ -88,8 +94,52 @@ pub fn export_mcap(reader: Reader, path: &Path) -> Result<Exported, RecordError>
             metadata: meta,
         })
         .map_err(|e| fail(e.to_string()))?;
+        let scenario =
+            slosh_scenario::Scenario::from_toml(&header.scenario_text, &header.scenario_path)
+                .map_err(|e| {
+                    fail(format!(
+                        "header scenario_text: {e} (the view topics need it)"
+                    ))
+                })?;
+        let mut view = View::new(&scenario).map_err(&fail)?;
+        let mut views = Vec::new();
+        for (topic, name, fields) in view::TOPICS {
+            let sid = w
+                .add_schema(name, "jsonschema", view::schema(fields).as_bytes())
+                .map_err(|e| fail(e.to_string()))?;
+            let cid = w
+                .add_channel(sid, topic, "json", &BTreeMap::new())
+                .map_err(|e| fail(e.to_string()))?;
+            views.push((topic, cid, 0u32, 0u64));
+        }
         let mut channels: BTreeMap<&'static str, (u16, u32, u64)> = BTreeMap::new();
         for r in reader.by_ref() {
+            let log_time = header.unix_ns(r.recv_ns);
+            let derived = match &r.sample {
+                Sample::Plan(p) => {
+                    view.on_plan(p);
+                    None
+                }
+                Sample::Measurement(m) => {
+                    view.on_measurement(m);
+                    None
+                }
+                Sample::Actuation(a) => view.on_actuation(a),
+                _ => None,
+            };
+            for (msg, (_, cid, seq, n)) in derived.into_iter().flatten().zip(views.iter_mut()) {
+                let data = serde_json::to_vec(&msg).map_err(|e| fail(e.to_string()))?;
+                let head = mcap::records::MessageHeader {
+                    channel_id: *cid,
+                    sequence: *seq,
+                    log_time,
+                    publish_time: log_time,
+                };
+                w.write_to_known_channel(&head, &data)
+                    .map_err(|e| fail(e.to_string()))?;
+                *seq = seq.wrapping_add(1);
+                *n += 1;
+            }
             let topic = r.sample.topic();
             if !channels.contains_key(topic) {
                 let s = serde_json::to_vec(&schema(topic)).map_err(|e| fail(e.to_string()))?;
@@ -110,8 +160,8 @@ pub fn export_mcap(reader: Reader, path: &Path) -> Result<Exported, RecordError>
                 &mcap::records::MessageHeader {
                     channel_id: *cid,
                     sequence: *seq,
-                    log_time: r.recv_ns,
-                    publish_time: r.recv_ns,
+                    log_time,
+                    publish_time: log_time,
                 },
                 &data,
             )
@@ -124,6 +174,7 @@ pub fn export_mcap(reader: Reader, path: &Path) -> Result<Exported, RecordError>
         Ok(channels
             .iter()
             .map(|(t, (_, _, n))| (PathBuf::from(format!("/{t}")), *n))
+            .chain(views.iter().map(|(t, _, _, n)| (PathBuf::from(t), *n)))
             .collect())
     })();
     // On an error the partial file is dropped, and so removed.

@@ -9,8 +9,9 @@ use slosh_wire::{
 /// First bytes of every log.
 pub const MAGIC: &[u8; 8] = b"SLOSHLOG";
 /// Version of the frame and record layout; a reader refuses others
-/// (4: a log that was finished ends with an empty frame, the end marker).
-pub const FORMAT_VERSION: u32 = 4;
+/// (4: a log that was finished ends with an empty frame, the end marker;
+/// 5: the header has the monotonic instant of its wall-clock start).
+pub const FORMAT_VERSION: u32 = 5;
 
 /// Where a log came from.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -38,6 +39,23 @@ pub struct Header {
     pub cbf: String,
     /// Wall-clock start, ms since the Unix epoch.
     pub created_unix_ms: u64,
+    /// CLOCK_MONOTONIC (ns) at `created_unix_ms`: a record's `recv_ns`
+    /// is at `created_unix_ms` + (`recv_ns` − this). 0 in a log without a
+    /// clock, whose `recv_ns` are plan times.
+    pub created_monotonic_ns: u64,
+}
+
+impl Header {
+    /// When a record received at `recv_ns` was received, in ns since the
+    /// Unix epoch (a log without a clock: its start plus the plan time).
+    pub fn unix_ns(&self, recv_ns: u64) -> u64 {
+        let start = self.created_unix_ms.saturating_mul(1_000_000);
+        if self.created_monotonic_ns == 0 {
+            return start.saturating_add(recv_ns);
+        }
+        let since = recv_ns as i128 - self.created_monotonic_ns as i128;
+        (start as i128 + since).clamp(0, u64::MAX as i128) as u64
+    }
 }
 
 /// One sample as it travelled on its topic.

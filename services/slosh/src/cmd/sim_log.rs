@@ -53,6 +53,8 @@ pub fn write(
         controller: run.law.name().into(),
         cbf: run.cbf.into(),
         created_unix_ms: slosh_node::clock::unix_ms(),
+        // No clock: the records are stamped with their plan time.
+        created_monotonic_ns: 0,
     };
     let dt = 1.0 / run.rate_hz;
     let push = |w: &mut Writer, t: f64, sample: Sample| w.push(&Record::at_plan_time(t, sample));

@@ -21,6 +21,7 @@ pub(crate) fn header() -> Header {
         controller: "tsmc".into(),
         cbf: "closed-form".into(),
         created_unix_ms: 1,
+        created_monotonic_ns: 0,
     }
 }
 
@@ -364,4 +365,48 @@ fn the_csv_export_parses_back_to_the_recorded_values() {
         let n = f.unwrap().file_name().to_string_lossy().into_owned();
         assert!(n.ends_with(".csv"), "{n}");
     }
+}
+
+/// A log of format 4 (before the header kept its monotonic start) is
+/// refused naming its version, not as an unreadable header.
+#[test]
+fn a_log_of_another_format_version_is_refused_naming_it() {
+    #[derive(serde::Serialize)]
+    struct HeaderV4 {
+        format: u32,
+        slosh_version: String,
+        git_rev: String,
+        layout_tag: String,
+        run: String,
+        mode: String,
+        scenario_path: String,
+        scenario_text: String,
+        controller: String,
+        cbf: String,
+        created_unix_ms: u64,
+    }
+    let h = header();
+    let old = HeaderV4 {
+        format: 4,
+        slosh_version: h.slosh_version,
+        git_rev: h.git_rev,
+        layout_tag: h.layout_tag,
+        run: h.run,
+        mode: h.mode,
+        scenario_path: h.scenario_path,
+        scenario_text: h.scenario_text,
+        controller: h.controller,
+        cbf: h.cbf,
+        created_unix_ms: h.created_unix_ms,
+    };
+    let payload = bincode::serde::encode_to_vec(&old, bincode::config::standard()).unwrap();
+    let mut bytes = MAGIC.to_vec();
+    bytes.extend((payload.len() as u32).to_le_bytes());
+    bytes.extend(crc32fast::hash(&payload).to_le_bytes());
+    bytes.extend(&payload);
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("v4.slog");
+    std::fs::write(&path, bytes).unwrap();
+    let e = Reader::open(&path).err().expect("refused").to_string();
+    assert!(e.contains("format version 4 (this build reads 5)"), "{e}");
 }

@@ -95,6 +95,7 @@ pub fn write_log(dir: &Path, run: &Run) -> PathBuf {
         controller: run.controller.into(),
         cbf: "closed-form".into(),
         created_unix_ms: 0,
+        created_monotonic_ns: 0,
     };
     let mut w = Writer::create(&path, &header).unwrap();
     let push = |w: &mut Writer, t: f64, sample| {
