@@ -1,7 +1,7 @@
 //! Golden outputs: the planner, the in-process loop and the gated loop give
 //! bit for bit what they gave when the files in tests/golden/ were recorded
 //! (before the stage/runner redesign, commit d68e2d7). Lockstep and replay
-//! are held equal to these loops by stack.rs and replay.rs, so a refactor
+//! are held equal to these loops by tests/stack and replay.rs, so a refactor
 //! that keeps this test green changes no output anywhere.
 //!
 //! Each file holds the number of cycles, a 64-bit digest of every 100

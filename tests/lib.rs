@@ -1,4 +1,4 @@
-//! Helpers of the cross-process integration tests (see stack.rs): locate the
+//! Helpers of the cross-process integration tests (see stack/): locate the
 //! real binaries, run them with a timeout, read /proc.
 
 use std::path::{Path, PathBuf};

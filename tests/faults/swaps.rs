@@ -229,7 +229,7 @@ fn a_refused_swap_leaves_the_old_controller_active() {
     // The shadow's commands were never applied: TSMC drove to the end and
     // reached the goal as it does alone. (Realtime: a release lockstep run
     // ends before a shadow process is up; the lockstep equality with the
-    // in-process loop is tests/stack.rs'.)
+    // in-process loop is checked in tests/stack.)
     assert_eq!(r["active_last"].as_u64(), Some(1));
     assert!(
         f(&r["final_error"]) < 1e-3,

@@ -45,7 +45,7 @@ fn fifty_ms_of_dropped_frames_latch_lost_process_data_exit_3() {
     );
     // 50 ms is inside the drive's 100 ms watchdog: the link comes back and
     // the plant's safe stop brakes through CSV, then holds with u = -v/1 s
-    // (as faults.rs judges a safe stop: below 0.02 m/s).
+    // (as tests/faults judges a safe stop: below 0.02 m/s).
     let v = f(&drive["v0"]);
     assert!(v.abs() < 0.005, "the axis is at rest: {v} m/s");
     // The loss begins at full speed (1.76 m/s): 50 ms coasting, then the

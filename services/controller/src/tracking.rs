@@ -70,7 +70,7 @@ pub fn prepare(
         tracing::warn!("slosh-controller: {e} (memory not locked)");
     }
     member.report(Status {
-        state: status_state::READY,
+        state: Life::Ready.code(),
         id: how.id,
         memory_locked: locked.is_ok() as u32,
         compute_p99_ns: dry_p99_ns,

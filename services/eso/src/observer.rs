@@ -96,7 +96,7 @@ impl<'m> Observer<'m> {
         if w.left == 0 {
             self.warmup = None;
             self.io.member.report(Status {
-                state: status_state::READY,
+                state: Life::Ready.code(),
                 memory_locked: self.locked.is_ok() as u32,
                 ..Default::default()
             });

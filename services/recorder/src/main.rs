@@ -250,7 +250,7 @@ fn run(args: Args) -> Result<(), ProcError> {
         err: None,
     };
     member.report(Status {
-        state: status_state::READY,
+        state: Life::Ready.code(),
         ..Default::default()
     });
 

@@ -146,7 +146,7 @@ fn bound_realtime_runaway() {
 
 /// Make every file this process creates owner-only (umask 077). iceoryx2
 /// 0.10 already creates its shm segments 0600, service files 0400 and
-/// sockets 0600 whatever the umask (tests/faults.rs checks under umask 000);
+/// sockets 0600 whatever the umask (tests/faults checks under umask 000);
 /// this also covers its directories and our statistics.
 pub fn owner_only() {
     // SAFETY: umask only sets the process' file creation mask.

@@ -101,7 +101,7 @@ impl View {
     /// cycles are dropped: their actuations are not coming.
     pub fn on_actuation(&mut self, a: &Actuation) -> Option<[Value; 5]> {
         let m = self.pending.remove(&a.seq);
-        self.pending = self.pending.split_off(&a.seq);
+        self.pending.retain(|&k, _| k > a.seq);
         let m = m?;
         let t = m.t;
         let [x1, y1, x0, y0] = m.q;

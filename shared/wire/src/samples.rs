@@ -579,6 +579,7 @@ mod tests {
     fn every_state_control_and_replan_code_has_one_name() {
         names_cover(crate::status_state::name, &crate::status_state::ALL);
         names_cover(control_kind::name, &control_kind::ALL);
-        names_cover(replan_kind::name, &[1, 2, 3, 4]);
+        use replan_kind::{ACCEPTED, CANCEL, REFUSED, REQUEST};
+        names_cover(replan_kind::name, &[REQUEST, ACCEPTED, REFUSED, CANCEL]);
     }
 }

@@ -1,7 +1,7 @@
 //! A scenario's moves on the command line (Section 4.2, sec42): `slosh sim`
 //! reports each phase's end, `slosh compare` each phase's sloshing, `slosh
 //! plan` each phase's plan; `slosh sim` and `slosh run` refuse `--retarget`
-//! with them (exit 2, one line; tests/stack.rs runs the stack on them).
+//! with them (exit 2, one line; tests/stack runs the stack on them).
 
 use std::path::PathBuf;
 use std::process::{Command, Output};
