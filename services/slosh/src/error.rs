@@ -42,3 +42,30 @@ impl fmt::Display for CliError {
 }
 
 impl std::error::Error for CliError {}
+
+/// A launch's failure as the command line reports it: a process that
+/// refused its input at start-up (exit 2) is the caller's input, a planner
+/// that refused an infeasible plan (exit 3) broke a limit.
+impl From<slosh_launch::LaunchError> for CliError {
+    fn from(e: slosh_launch::LaunchError) -> Self {
+        use slosh_launch::{Failure, LaunchError as L};
+        use slosh_wire::ProcessKind;
+        match e {
+            L::Input(m) => CliError::Input(m),
+            L::Failed(m) => CliError::Failed(m),
+            L::Busy(m) => CliError::Violated(m),
+            L::Interrupted(m) => CliError::Interrupted(m),
+            L::Ended(f @ Failure::StartupExit { code: Some(2), .. }) => {
+                CliError::Input(f.to_string())
+            }
+            L::Ended(Failure::StartupExit {
+                kind: ProcessKind::Planner,
+                code: Some(3),
+                ..
+            }) => CliError::Violated(
+                "the planner refused an infeasible plan (its reasons are above; --allow-infeasible runs it anyway)".into(),
+            ),
+            L::Ended(f) => CliError::Failed(f.to_string()),
+        }
+    }
+}

@@ -226,7 +226,7 @@ pub mod actuation_flags {
 }
 
 /// Which process a [`Status`](crate::Status) or a [`Control`] target refers to.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 #[repr(u32)]
 pub enum ProcessKind {
     /// The plant / servo bridge.

@@ -16,9 +16,9 @@ use slosh_node::clock::cpus;
 use slosh_node::process::WIRE_TAG_FLAG;
 use slosh_wire::LAYOUT_TAG;
 
-use super::run::canary::Canary;
 use super::run::{DEFAULT_FIFO, PROCESS_BINARIES};
 use crate::CliError;
+use slosh_launch::canary::Canary;
 use system::*;
 
 /// Memory a real-time process may lock: 17-18 MiB measured per process of

@@ -8,9 +8,9 @@ use std::time::Duration;
 use slosh_wire::RunName;
 
 use super::run::live_status::{self, RunStatus};
-use super::run::rundir::runtime_dir;
 use super::run::RunLock;
 use crate::CliError;
+use slosh_launch::rundir::runtime_dir;
 
 /// Arguments of `slosh ps`.
 #[derive(clap::Args)]

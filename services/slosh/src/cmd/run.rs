@@ -6,39 +6,31 @@
 //! prepared off the chain's core at normal priority and placed (`--affinity`,
 //! `--fifo`) once it reported READY; measures the event wake-up floor on the
 //! chain's core, starts the canary, sends START, supervises the run (swaps,
-//! restarts, faults: [`supervisor`], the pure policy, and [`supervise`], which
-//! executes it) until the plant finished the move plus settle (or
+//! restarts, faults: the launcher library, slosh-launch) until the plant
+//! finished the move plus settle (or
 //! `--duration`; with `[[moves]]`, the last phase plus settle), sends STOP,
 //! collects every process' statistics and prints the result and the
 //! latency table ([`report`]). Ctrl-C stops the children
 //! cleanly; afterwards no iceoryx2 file of the run is left in /dev/shm.
 
 mod args;
-pub mod canary;
-mod children;
-mod exec;
 mod human;
-pub mod live_status;
-mod lock;
-mod probe;
 pub mod profile;
 mod report;
-pub mod rundir;
-pub mod supervise;
-pub mod supervisor;
-mod virtual_rig;
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::time::Instant;
 
-use serde_json::Value;
 use slosh_control::Law;
+use slosh_launch::{parse_affinity, schedule, supervise, virtual_rig, Spec};
 use slosh_node::clock::set_affinity;
 use slosh_scenario::Scenario;
 use slosh_wire::RunName;
 
-use args::{bin_dir, parse_affinity};
+use args::bin_dir;
 pub use args::{parse_swap, Args, Mode, DEFAULT_FIFO};
+pub use slosh_launch::rundir::swap_gains_path;
+pub use slosh_launch::{live_status, rundir, Outcome};
 
 /// The process binaries a run starts (next to `slosh`, or in `--bin-dir`).
 pub const PROCESS_BINARIES: [&str; 5] = [
@@ -48,8 +40,8 @@ pub const PROCESS_BINARIES: [&str; 5] = [
     "slosh-safety",
     "slosh-planner",
 ];
-pub use lock::{RequestTurn, RunLock};
 use report::{report, shm_leftovers};
+pub use slosh_launch::{RequestTurn, RunLock};
 
 use crate::CliError;
 
@@ -104,7 +96,7 @@ pub fn run(mut a: Args) -> Result<(), CliError> {
             a.scenario.display()
         )));
     }
-    let scheduled = supervise::schedule(&a.swap, &scenario)?;
+    let scheduled = schedule(&a.swap, &scenario)?;
     stages_would_start(&a, &scenario)?;
     for i in a.inject.iter().chain(&a.inject_swap) {
         slosh_scenario::Inject::parse(i).map_err(|e| CliError::Input(format!("--inject: {e}")))?;
@@ -223,17 +215,44 @@ pub fn run(mut a: Args) -> Result<(), CliError> {
     }
 
     let started = Instant::now();
-    let launch = supervise::Launch {
-        a: &a,
-        scenario: &scenario,
-        run: &run,
-        out: &out,
-        bins: &bins,
-        placement: &placement,
+    let spec = Spec {
+        scenario: scenario.clone(),
+        scenario_file: a.scenario_run.clone(),
+        scenario_shown: a.scenario.display().to_string(),
+        set_shown: crate::cmd::scenario_set::echo(&a.set),
+        run: run.clone(),
+        out: out.clone(),
+        bins: bins.clone(),
+        placement,
         fifo,
+        mode: a.mode,
+        controller: a.controller,
+        cbf: a.cbf,
+        seed: a.seed.unwrap_or(scenario.disturbance.seed),
+        spin_us: a.spin_us,
+        bridge: a.bridge,
+        bridge_profile: a.bridge_profile.clone(),
+        plant_rows: a.plant_rows,
+        record: a.record.clone(),
+        live: a.live.clone(),
+        gains: a.gains.clone(),
+        inject: a.inject.clone(),
+        inject_swap: a.inject_swap.clone(),
+        allow_infeasible: a.allow_infeasible,
+        retarget: a.retarget.clone(),
+        duration: a.duration,
+        hold: a.hold,
+        probe: !a.no_probe,
         scheduled,
+        git_rev: env!("SLOSH_GIT_REV").into(),
     };
-    let outcome = supervise::supervise(&launch);
+    // The move's progress (cycles the plant has run) on a terminal.
+    let bar = crate::cmd::progress::bar(0, "cycles", a.json || a.hold);
+    let outcome = supervise(&spec, &mut |done, of| {
+        bar.set_length(of);
+        bar.set_position(done);
+    });
+    bar.finish_and_clear();
     let wall_s = started.elapsed().as_secs_f64();
     // Also after a failure: a SIGKILLed child's node and segments go too.
     if let Err(e) = slosh_wire::release_run(&run) {
@@ -264,24 +283,6 @@ pub fn plot_note(log: &Path, dir: &Path) {
     }
 }
 
-/// What the supervised run produced, before reading the files.
-pub struct Outcome {
-    processes: Vec<(String, u32, Option<i32>)>,
-    /// Law of every controller id started.
-    laws: std::collections::BTreeMap<u32, Law>,
-    /// The launcher's own alarms (process exits, policy actions).
-    alarms: Vec<slosh_node::report::AlarmRecord>,
-    /// Health of every process (heartbeats, last state, exit).
-    health: Value,
-    /// Where each process ran and why.
-    placement: Value,
-    canary: Option<canary::CanaryLog>,
-    probe: Option<slosh_node::stats::Summary>,
-    probe_error: Option<String>,
-    period_ns: u64,
-    interrupted: bool,
-}
-
 /// Read a gains file and build every law with it, so bad values are
 /// refused before anything starts (`path: controller.law.field: reason`).
 pub fn check_gains(path: &Path, scenario: &Scenario) -> Result<(), CliError> {
@@ -295,12 +296,6 @@ pub fn check_gains(path: &Path, scenario: &Scenario) -> Result<(), CliError> {
             .map_err(|e| CliError::Input(format!("{}: {e}", path.display())))?;
     }
     Ok(())
-}
-
-/// Where `slosh swap --gains` puts the gains of request `seq` of `run`
-/// (the user's runtime directory, see [`rundir`]).
-pub fn swap_gains_path(run: &RunName, seq: u64) -> Result<PathBuf, CliError> {
-    Ok(rundir::runtime_dir()?.join(format!("{}.swap-{seq}.toml", run.as_str())))
 }
 
 /// Build every stage the processes will build (observer, safety filter,

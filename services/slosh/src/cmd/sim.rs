@@ -191,7 +191,7 @@ fn run_gated(
     replans: &[ReplanOutcome],
     phases: Option<&[Phase]>,
 ) -> Result<(), CliError> {
-    crate::cmd::run::supervise::schedule(&a.swap, s)?;
+    slosh_launch::schedule(&a.swap, s)?;
     let mut events: Vec<LoopEvent> = a
         .swap
         .iter()

@@ -1,18 +1,12 @@
 //! `slosh run`'s arguments and where each process is placed.
 
-use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use slosh_control::{CbfForm, Law};
-use slosh_node::clock::cpus;
 
 use crate::CliError;
 
-/// The placement measured best on the 2-core machine (docs/results.md, "Loop latency"):
-/// the whole chain and the canary on CPU 1 (a wake-up on the same core
-/// costs a few µs, across cores tens), planner and launcher on CPU 0.
-pub const DEFAULT_AFFINITY: &str =
-    "plant=1,eso=1,controller=1,safety=1,canary=1,planner=0,launcher=0";
+pub use slosh_launch::placement::DEFAULT_AFFINITY;
 /// Default SCHED_FIFO priority of the chain and the canary (0 = off): it
 /// removed every stack-attributed miss in the measurements; where it is not
 /// permitted the run goes on and says so.
@@ -166,54 +160,6 @@ pub fn parse_swap(s: &str) -> Result<(Law, f64), String> {
     Ok((law, t))
 }
 
-/// Where each process goes.
-#[derive(Debug, Clone, Default)]
-pub struct Placement {
-    /// CPU per process name.
-    pub cpu: BTreeMap<String, usize>,
-}
-
-const PLACEABLE: [&str; 7] = [
-    "plant",
-    "eso",
-    "controller",
-    "safety",
-    "planner",
-    "canary",
-    "launcher",
-];
-
-pub fn parse_affinity(s: &str) -> Result<Placement, CliError> {
-    let mut p = Placement::default();
-    let n = cpus();
-    // The default needs two CPUs; on one, leave placement to the kernel.
-    if s.trim().is_empty() || s == "none" || (s == DEFAULT_AFFINITY && n < 2) {
-        return Ok(p);
-    }
-    for item in s.split(',') {
-        let (k, v) = item
-            .split_once('=')
-            .ok_or_else(|| CliError::Input(format!("--affinity: '{item}' is not NAME=CPU")))?;
-        let k = k.trim();
-        if !PLACEABLE.contains(&k) {
-            return Err(CliError::Input(format!(
-                "--affinity: unknown process '{k}', expected one of {}",
-                PLACEABLE.join(", ")
-            )));
-        }
-        let cpu: usize = v.trim().parse().map_err(|_| {
-            CliError::Input(format!("--affinity: CPU '{v}' of {k} is not a number"))
-        })?;
-        if cpu >= n {
-            return Err(CliError::Input(format!(
-                "--affinity: CPU {cpu} of {k} does not exist (this machine has {n})"
-            )));
-        }
-        p.cpu.insert(k.to_string(), cpu);
-    }
-    Ok(p)
-}
-
 pub fn bin_dir(a: &Args) -> Result<PathBuf, CliError> {
     if let Some(d) = &a.bin_dir {
         return Ok(d.clone());
@@ -224,23 +170,4 @@ pub fn bin_dir(a: &Args) -> Result<PathBuf, CliError> {
         .parent()
         .map(Path::to_path_buf)
         .unwrap_or_else(|| PathBuf::from(".")))
-}
-
-impl Placement {
-    /// The CPU that carries the chain (the plant's), if placed.
-    pub fn chain_cpu(&self) -> Option<usize> {
-        self.cpu.get("plant").copied()
-    }
-
-    /// The CPU that does not carry the chain: where processes are prepared
-    /// (the launcher's, else the planner's, else any other than the chain's).
-    pub fn off_chain_cpu(&self) -> Option<usize> {
-        let chain = self.chain_cpu()?;
-        self.cpu
-            .get("launcher")
-            .or_else(|| self.cpu.get("planner"))
-            .copied()
-            .filter(|c| *c != chain)
-            .or_else(|| (0..cpus()).find(|c| *c != chain))
-    }
 }

@@ -12,10 +12,11 @@ use std::path::Path;
 use serde::Deserialize;
 use slosh_bridge::{BridgeKind, BridgeSection};
 
-use super::virtual_rig::VirtualRigSection;
+use slosh_launch::virtual_rig::VirtualRigSection;
 
-use super::args::{parse_affinity, Args};
+use super::args::Args;
 use crate::CliError;
+use slosh_launch::parse_affinity;
 
 /// A launch profile.
 #[derive(Debug, Clone, Default, Deserialize)]

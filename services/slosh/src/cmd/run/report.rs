@@ -17,13 +17,13 @@ use slosh_node::report::{
 use slosh_node::stats::Summary;
 use slosh_wire::RunName;
 
-use super::canary;
 use super::{Args, Mode, Outcome};
 use crate::cmd::verdict::{
     phase_end_violations, reasons, replan_refused, verdict, verdict_line, violations, RunEnd,
     Violation,
 };
 use crate::CliError;
+use slosh_launch::canary;
 use slosh_scenario::Scenario;
 
 /// iceoryx2 files of this run still present (the test of a clean stop).
@@ -317,10 +317,10 @@ pub fn report(
         processes: o
             .processes
             .iter()
-            .map(|(name, pid, exit_code)| ProcessEnd {
-                name: name.clone(),
-                pid: *pid,
-                exit_code: *exit_code,
+            .map(|r| ProcessEnd {
+                name: r.kind.name().into(),
+                pid: r.pid,
+                exit_code: r.code,
             })
             .collect(),
         cycles: plant.cycles,
@@ -445,8 +445,8 @@ fn recorder_end(o: &Outcome, report: Option<&Value>) -> crate::cmd::verdict::Rec
     let exit_code = o
         .processes
         .iter()
-        .find(|(name, _, _)| name == "recorder")
-        .and_then(|(_, _, code)| *code);
+        .find(|r| r.kind == slosh_wire::ProcessKind::Recorder)
+        .and_then(|r| r.code);
     let lost = report
         .and_then(|r| r["lost"].as_object())
         .map_or(0, |m| m.values().filter_map(Value::as_u64).sum());

@@ -13,10 +13,10 @@ use std::time::{Duration, Instant};
 use serde::Serialize;
 use slosh_node::clock::{now_ns, set_affinity, set_fifo, set_normal};
 use slosh_node::process::LAUNCHER_PID_ENV;
-use slosh_wire::{control_kind, Control, Pub};
+use slosh_wire::{control_kind, Control, ProcessKind, Pub};
 
-use super::args::Placement;
-use crate::CliError;
+use crate::supervisor::Role;
+use crate::{LaunchError, Placement};
 
 /// One placement decision, kept for the report ("where each process ran
 /// and why").
@@ -36,8 +36,8 @@ pub struct Placed {
 
 /// A started child.
 pub struct Spawned {
-    /// Role: plant, eso, controller, safety, planner.
-    pub name: &'static str,
+    /// What it is.
+    pub kind: ProcessKind,
     /// The process.
     pub child: Child,
     /// Controller id (controllers), else 0.
@@ -54,6 +54,32 @@ impl Spawned {
     /// OS pid.
     pub fn pid(&self) -> u32 {
         self.child.id()
+    }
+
+    /// Whether it is process (`kind`, `id`) and still running.
+    pub fn is(&self, kind: ProcessKind, id: u32) -> bool {
+        self.kind == kind && self.id == id && self.exited.is_none()
+    }
+
+    /// Its name in reports: `controller-<id>` for controllers.
+    pub fn key(&self) -> String {
+        match self.kind {
+            ProcessKind::Controller => format!("controller-{}", self.id),
+            k => k.name().to_string(),
+        }
+    }
+
+    /// Give it the placement of `role`.
+    pub fn place_as(
+        &mut self,
+        at: &'static str,
+        role: Role,
+        p: &Placement,
+        fifo: Option<i32>,
+        why: String,
+    ) {
+        let (cpu, fifo) = p.of_role(role, self.kind, fifo);
+        self.place(at, cpu, fifo, why);
     }
 
     /// Pin to `cpu` with SCHED_FIFO `fifo` (None: normal priority).
@@ -73,7 +99,7 @@ impl Spawned {
             errors.push(e);
         }
         for e in &errors {
-            tracing::warn!("placement of {} ({at}) not applied: {e}", self.name);
+            tracing::warn!("placement of {} ({at}) not applied: {e}", self.key());
         }
         self.placed.push(Placed {
             at,
@@ -85,15 +111,15 @@ impl Spawned {
     }
 }
 
-/// Start `bins/slosh-<name>` with `args`, off the chain at normal priority.
+/// Start `bins/slosh-<kind>` with `args`, off the chain at normal priority.
 pub fn spawn(
     bins: &Path,
-    name: &'static str,
+    kind: ProcessKind,
     id: u32,
     args: &[String],
     placement: &Placement,
-) -> Result<Spawned, CliError> {
-    let exe = bins.join(format!("slosh-{name}"));
+) -> Result<Spawned, LaunchError> {
+    let exe = bins.join(format!("slosh-{}", kind.name()));
     let mut cmd = Proc::new(&exe);
     // No pre_exec hook: std then starts the child with posix_spawn (vfork),
     // which does not copy the launcher's page tables; the child sets its own
@@ -105,17 +131,17 @@ pub fn spawn(
         .stdout(Stdio::null())
         .stderr(Stdio::inherit())
         .spawn()
-        .map_err(|e| CliError::Failed(format!("cannot start {}: {e}", exe.display())))?;
+        .map_err(|e| LaunchError::Failed(format!("cannot start {}: {e}", exe.display())))?;
     let mut s = Spawned {
-        name,
+        kind,
         child,
         id,
         faulted: false,
         exited: None,
         placed: Vec::new(),
     };
-    let cpu = if name == "planner" {
-        placement.cpu.get("planner").copied()
+    let cpu = if kind == ProcessKind::Planner {
+        placement.cpu_of(kind)
     } else {
         placement.off_chain_cpu()
     };
@@ -139,9 +165,18 @@ pub fn stop_all(control: &Pub<Control>, seq: &mut u64) {
     });
 }
 
-/// Wait for every child (SIGTERM at half the timeout, SIGKILL at the end);
-/// (name, pid, exit code).
-pub fn reap(children: &mut [Spawned], timeout: Duration) -> Vec<(String, u32, Option<i32>)> {
+/// How a child ended.
+#[derive(Debug, Clone)]
+pub struct Reaped {
+    pub kind: ProcessKind,
+    pub id: u32,
+    pub pid: u32,
+    /// None: killed by a signal.
+    pub code: Option<i32>,
+}
+
+/// Wait for every child (SIGTERM at half the timeout, SIGKILL at the end).
+pub fn reap(children: &mut [Spawned], timeout: Duration) -> Vec<Reaped> {
     let t0 = Instant::now();
     let mut codes: Vec<Option<Option<i32>>> = vec![None; children.len()];
     let mut termed = false;
@@ -174,7 +209,7 @@ pub fn reap(children: &mut [Spawned], timeout: Duration) -> Vec<(String, u32, Op
     }
     for (i, c) in children.iter_mut().enumerate() {
         if codes[i].is_none() {
-            tracing::warn!("{} did not stop, killing it", c.name);
+            tracing::warn!("{} did not stop, killing it", c.key());
             let _ = c.child.kill();
             codes[i] = Some(c.child.wait().ok().and_then(|s| s.code()));
         }
@@ -182,6 +217,11 @@ pub fn reap(children: &mut [Spawned], timeout: Duration) -> Vec<(String, u32, Op
     children
         .iter()
         .zip(codes)
-        .map(|(c, code)| (c.name.to_string(), c.child.id(), code.flatten()))
+        .map(|(c, code)| Reaped {
+            kind: c.kind,
+            id: c.id,
+            pid: c.child.id(),
+            code: code.flatten(),
+        })
         .collect()
 }

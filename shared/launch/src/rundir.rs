@@ -13,10 +13,12 @@ use std::fs::{File, OpenOptions};
 use std::os::unix::fs::{DirBuilderExt, MetadataExt, OpenOptionsExt};
 use std::path::{Path, PathBuf};
 
-use crate::CliError;
+use slosh_wire::RunName;
+
+use crate::LaunchError;
 
 /// The runtime directory of this user (created, checked).
-pub fn runtime_dir() -> Result<PathBuf, CliError> {
+pub fn runtime_dir() -> Result<PathBuf, LaunchError> {
     let dir = match (
         std::env::var_os("RUNTIME_DIRECTORY"),
         std::env::var_os("XDG_RUNTIME_DIR"),
@@ -36,14 +38,14 @@ pub fn runtime_dir() -> Result<PathBuf, CliError> {
 
 /// Create `dir` 0700 if missing; refuse it unless it is a directory of
 /// this user that only this user can enter.
-pub fn private_dir(dir: &Path) -> Result<(), CliError> {
+pub fn private_dir(dir: &Path) -> Result<(), LaunchError> {
     match std::fs::DirBuilder::new().mode(0o700).create(dir) {
         Ok(()) => {}
         Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {}
-        Err(e) => return Err(CliError::Failed(format!("{}: {e}", dir.display()))),
+        Err(e) => return Err(LaunchError::Failed(format!("{}: {e}", dir.display()))),
     }
     let refuse = |why: String| {
-        CliError::Failed(format!(
+        LaunchError::Failed(format!(
             "{}: {why}; refusing to keep run files there (remove it, or set XDG_RUNTIME_DIR)",
             dir.display()
         ))
@@ -67,7 +69,7 @@ pub fn private_dir(dir: &Path) -> Result<(), CliError> {
 }
 
 /// Open (creating 0600) `path` for writing without following a symlink.
-pub fn open_private(path: &Path, create_new: bool) -> Result<File, CliError> {
+pub fn open_private(path: &Path, create_new: bool) -> Result<File, LaunchError> {
     let mut o = OpenOptions::new();
     o.write(true)
         .mode(0o600)
@@ -78,7 +80,7 @@ pub fn open_private(path: &Path, create_new: bool) -> Result<File, CliError> {
         o.create(true).truncate(false);
     }
     o.open(path)
-        .map_err(|e| CliError::Failed(format!("{}: {e}", path.display())))
+        .map_err(|e| LaunchError::Failed(format!("{}: {e}", path.display())))
 }
 
 /// Read `path` if it is a regular file of this user (no symlink followed).
@@ -97,6 +99,11 @@ pub fn read_private(path: &Path) -> Option<String> {
     let mut s = String::new();
     f.read_to_string(&mut s).ok()?;
     Some(s)
+}
+
+/// Where `slosh swap --gains` puts the gains of request `seq` of `run`.
+pub fn swap_gains_path(run: &RunName, seq: u64) -> Result<PathBuf, LaunchError> {
+    Ok(runtime_dir()?.join(format!("{}.swap-{seq}.toml", run.as_str())))
 }
 
 #[cfg(test)]

@@ -1,20 +1,31 @@
-//! The launcher's swap, restart and fault policy as a pure state machine.
+//! The launcher's start-up, swap, restart, placement and fault policy as a
+//! pure state machine.
 //!
 //! It is stepped by events (a status sample turned into an [`Event`], a
 //! child's exit, a tick) with the time as an argument and returns the
-//! [`Action`]s the launcher executes: spawn a controller off the chain,
-//! start its shadow warm-up, give it the chain's placement, retire the old
-//! one, raise an alarm, answer a `slosh swap` request. It holds no process,
-//! no clock and no I/O, so it is tested by stepping (below), like
+//! [`Action`]s the launcher executes: place a prepared process, spawn a
+//! controller off the chain, start its shadow warm-up, give it the chain's
+//! core if its compute fits the budget, retire the old one, raise an alarm,
+//! answer a `slosh swap` request, end the run. It holds no process, no
+//! clock and no I/O, so it is tested by stepping (below), like
 //! `slosh_control::gate::Gate`.
+//!
+//! Start-up: every process the launcher starts is expected
+//! ([`Supervisor::expect`]); once all reported READY each gets its role's
+//! placement and the run may begin ([`Action::Proceed`]). A process that
+//! exits first, or one that is not ready in time, fails the start-up with a
+//! typed [`Failure`].
 //!
 //! The protocol of one swap (ros2_control's configure → activate):
 //! request → `Spawn` (the new process starts at normal priority on the core
 //! that does not carry the chain, joins, loads the trajectory, locks and
-//! pre-faults its memory) → its READY → `Shadow` (the safety filter starts
-//! the warm-up) → the filter's SWITCHED → `Promote` the new id and `Retire`
-//! the old one (moved off the chain, then stopped). One swap runs at a time;
-//! further requests wait in a queue, in order.
+//! pre-faults its memory) → its READY with its dry-run compute p99 (over
+//! [`LAW_BUDGET`] of the period: refused) → `Shadow` (the safety filter
+//! starts the warm-up) → the filter's SWITCHED → the new id is placed on
+//! the chain's core if the chain's compute stays within [`CHAIN_BUDGET`],
+//! else beside it, and the old one is retired (moved off the chain, then
+//! stopped). One swap runs at a time; further requests wait in a queue, in
+//! order.
 //!
 //! A lost observer (its process exited) is restarted the same way: spawned
 //! off the chain, it warms up on the live measurements and reports READY,
@@ -28,6 +39,16 @@ use std::path::PathBuf;
 
 use slosh_control::Law;
 use slosh_scenario::SilencePolicy;
+use slosh_wire::ProcessKind;
+
+/// Share of the period the chain's core may spend computing (sum of the
+/// stages' compute p99): a controller whose p99 would push the chain past
+/// it stays on the other core (cross-core hops instead of a late chain).
+pub const CHAIN_BUDGET: f64 = 0.5;
+
+/// Share of the period a controller's own compute p99 may take at all: a
+/// law slower than this fits on no core and its swap is refused.
+pub const LAW_BUDGET: f64 = 0.9;
 
 /// Where a swap request came from (for the reply and the alarm text).
 #[derive(Debug, Clone, PartialEq)]
@@ -41,8 +62,19 @@ pub enum Origin {
 /// Something the launcher observed.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Event {
-    /// Controller `id` is prepared (READY); its dry-run compute p99 (ns).
-    Ready { id: u32, compute_p99_ns: u64 },
+    /// A process is prepared (READY), with its compute p99 (ns; a
+    /// controller's from its dry run, 0 if it has none).
+    Ready {
+        kind: ProcessKind,
+        id: u32,
+        compute_p99_ns: u64,
+    },
+    /// A heartbeat's compute p99 (ns) of a running process.
+    Compute {
+        kind: ProcessKind,
+        id: u32,
+        compute_p99_ns: u64,
+    },
     /// The safety filter made `to` active at `cycle`.
     Switched { from: u32, to: u32, cycle: u64 },
     /// The safety filter refused the swap to `to` at `cycle`.
@@ -51,8 +83,9 @@ pub enum Event {
     Silent { id: u32, cycle: u64 },
     /// ... and back.
     Recovered { id: u32 },
-    /// Controller process `id` exited (`code` None: killed by a signal).
+    /// A child process exited (`code` None: killed by a signal).
     Exited {
+        kind: ProcessKind,
         id: u32,
         code: Option<i32>,
         cycle: u64,
@@ -63,10 +96,6 @@ pub enum Event {
         gains: Option<PathBuf>,
         origin: Origin,
     },
-    /// The observer process exited (`code` None: killed by a signal).
-    ObserverExited { code: Option<i32>, cycle: u64 },
-    /// A restarted observer is warmed up (READY).
-    ObserverReady,
     /// The safety filter receives no estimates (the observer is alive but
     /// silent, or lost).
     ObserverSilent { cycle: u64 },
@@ -76,21 +105,79 @@ pub enum Event {
     Tick,
 }
 
+/// Where a process runs; the executor turns it into a CPU and a priority.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Role {
+    /// A chain stage: its own CPU (`--affinity`) at the chain's priority.
+    Chain,
+    /// Beside the chain: the other core at the chain's priority.
+    Beside,
+    /// Off the chain at normal priority.
+    Off,
+}
+
+/// Why the run cannot go on.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum Failure {
+    /// A process exited before it reported READY.
+    #[error("{} exited during startup ({}); see its message above", kind.name(), how(*code))]
+    StartupExit {
+        kind: ProcessKind,
+        id: u32,
+        code: Option<i32>,
+    },
+    /// Processes still not READY when start-up timed out.
+    #[error("not ready after {after_s} s: {}", names(missing))]
+    NotReady {
+        missing: Vec<ProcessKind>,
+        after_s: u64,
+    },
+    /// The plant stopped with an error during the run.
+    #[error("plant stopped during the run ({}); see its message above", how(*code))]
+    PlantStopped { code: Option<i32> },
+}
+
+/// "exit code N" or "killed".
+pub fn how(code: Option<i32>) -> String {
+    code.map_or_else(|| "killed".to_string(), |c| format!("exit code {c}"))
+}
+
+fn names(kinds: &[ProcessKind]) -> String {
+    kinds
+        .iter()
+        .map(|k| k.name())
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
 /// What the launcher must do, in order.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Action {
+    /// Every expected process is prepared and placed: start the loop.
+    Proceed,
+    /// Give process (`kind`, `id`) the placement of `role` (`at`: the
+    /// step of its life, `why`: for the report).
+    Place {
+        kind: ProcessKind,
+        id: u32,
+        at: &'static str,
+        role: Role,
+        why: String,
+    },
     /// Start controller `id` (`law`) off the chain, at normal priority.
     Spawn {
         id: u32,
         law: Law,
         gains: Option<PathBuf>,
     },
-    /// Ask the safety filter to warm up shadow `id` (place it by the budget).
+    /// Place shadow `id` beside the chain and ask the safety filter to warm
+    /// it up.
     Shadow { id: u32 },
+    /// Tell `slosh swap` the swap to `id` was refused (as the safety
+    /// filter tells a refusal).
+    AnnounceRefusal { id: u32 },
     /// Cancel the warm-up of `id` in the safety filter (its process died).
     AbortSwap { id: u32 },
-    /// `id` is active now: give it the chain's placement if it fits.
-    Promote { id: u32 },
     /// Move `id` off the chain and below the chain's priority, then stop it.
     Retire { id: u32 },
     /// Tell the safety filter's fallback to brake to rest (no controller
@@ -98,12 +185,19 @@ pub enum Action {
     Brake,
     /// Start a replacement observer off the chain, at normal priority.
     SpawnObserver,
-    /// Give the restarted observer the chain's placement.
-    PlaceObserver,
+    /// Start the planner again (late joiners need its plan).
+    SpawnPlanner,
+    /// This process's exit is a fault the run goes on without: it does not
+    /// fail the run's final exit check.
+    Faulted { kind: ProcessKind, id: u32 },
     /// Report.
     Alarm { cycle: u64, text: String },
     /// Answer `slosh swap` request `seq` with the id started (0: refused).
     Reply { seq: u64, id: u32 },
+    /// The plant finished the move: the run ends.
+    Finish,
+    /// The run cannot go on.
+    Fail(Failure),
 }
 
 /// A swap under way.
@@ -135,6 +229,10 @@ pub struct Policy {
     pub gains: Option<PathBuf>,
     /// Start attempts of a policy replacement before giving up.
     pub max_attempts: u32,
+    /// The loop's period (ns): the compute budgets are shares of it.
+    pub period_ns: u64,
+    /// How long start-up may take until every process is READY (ns).
+    pub startup_ns: u64,
 }
 
 /// The supervisor.
@@ -161,6 +259,13 @@ pub struct Supervisor {
     /// A controller silence reported while the observer was lost or silent
     /// (held back: its grace starts when the observer is back).
     starved: Option<(u32, u64)>,
+    /// The processes of the start-up and whether each is READY; None once
+    /// the run proceeded.
+    starting: Option<Vec<(ProcessKind, u32, bool)>>,
+    /// When the first process was expected (ns).
+    starting_since: Option<u64>,
+    /// Compute p99 (ns) of each process, from READY and heartbeats.
+    compute: BTreeMap<(ProcessKind, u32), u64>,
 }
 
 impl Supervisor {
@@ -181,6 +286,18 @@ impl Supervisor {
             observer_lost: None,
             observer_silent: None,
             starved: None,
+            starting: Some(Vec::new()),
+            starting_since: None,
+            compute: BTreeMap::new(),
+        }
+    }
+
+    /// Expect process (`kind`, `id`), started at `now_ns`, to report READY
+    /// before the run proceeds.
+    pub fn expect(&mut self, now_ns: u64, kind: ProcessKind, id: u32) {
+        if let Some(v) = &mut self.starting {
+            v.push((kind, id, false));
+            self.starting_since.get_or_insert(now_ns);
         }
     }
 
@@ -205,7 +322,6 @@ impl Supervisor {
     }
 
     /// Id of the swap under way.
-    #[cfg_attr(not(test), allow(dead_code))]
     pub fn swapping(&self) -> Option<u32> {
         self.swap.as_ref().map(|s| s.id)
     }
@@ -218,13 +334,47 @@ impl Supervisor {
     /// Step with `ev` at `now_ns`.
     pub fn step(&mut self, now_ns: u64, ev: Event) -> Vec<Action> {
         let mut out = Vec::new();
+        if let Event::Ready {
+            kind,
+            id,
+            compute_p99_ns,
+        }
+        | Event::Compute {
+            kind,
+            id,
+            compute_p99_ns,
+        } = ev
+        {
+            if compute_p99_ns > 0 {
+                self.compute.insert((kind, id), compute_p99_ns);
+            }
+        }
+        if self.starting.is_some() {
+            self.start_up(now_ns, ev, &mut out);
+            return out;
+        }
         match ev {
-            Event::Ready { id, .. } => {
-                if let Some(s) = self.swap.as_mut().filter(|s| s.id == id && !s.shadowing) {
-                    s.shadowing = true;
-                    out.push(Action::Shadow { id });
+            Event::Ready {
+                kind: ProcessKind::Controller,
+                id,
+                compute_p99_ns,
+            } => self.controller_ready(id, compute_p99_ns, &mut out),
+            Event::Ready {
+                kind: ProcessKind::Eso,
+                ..
+            } => {
+                if self.observer_lost.is_some() {
+                    out.push(Action::Place {
+                        kind: ProcessKind::Eso,
+                        id: 0,
+                        at: "ready",
+                        role: Role::Chain,
+                        why: "restarted observer, warmed up: chain stage".into(),
+                    });
                 }
             }
+            // Only controllers and a restarted observer report READY late.
+            Event::Ready { .. } | Event::Compute { .. } => {}
             Event::Switched { from, to, cycle } => {
                 self.last_cycle = cycle;
                 if self.swap.as_ref().is_some_and(|s| s.id == to) {
@@ -233,7 +383,7 @@ impl Supervisor {
                 self.active = to;
                 self.silent = None;
                 self.lost = None;
-                out.push(Action::Promote { id: to });
+                out.push(self.promote(to));
                 if from != to && from != 0 {
                     self.retired.push(from);
                     out.push(Action::Retire { id: from });
@@ -242,23 +392,7 @@ impl Supervisor {
             }
             Event::Refused { to, cycle } => {
                 self.last_cycle = cycle;
-                if self.swap.as_ref().is_some_and(|s| s.id == to) {
-                    self.swap = None;
-                }
-                self.retired.push(to);
-                out.push(Action::Retire { id: to });
-                out.push(Action::Alarm {
-                    cycle,
-                    text: format!(
-                        "swap to controller {to} ({}) refused; {} stays active",
-                        self.law_name(to),
-                        self.active
-                    ),
-                });
-                if self.lost.is_some() {
-                    self.replace_lost(cycle, &mut out);
-                }
-                self.next_request(&mut out);
+                self.refused(to, cycle, &mut out);
             }
             Event::Silent { id, cycle } => {
                 self.last_cycle = cycle;
@@ -274,15 +408,6 @@ impl Supervisor {
                 }
                 if self.starved.is_some_and(|s| s.0 == id) {
                     self.starved = None;
-                }
-            }
-            Event::ObserverExited { code, cycle } => {
-                self.last_cycle = self.last_cycle.max(cycle);
-                self.observer_exited(code, cycle, &mut out);
-            }
-            Event::ObserverReady => {
-                if self.observer_lost.is_some() {
-                    out.push(Action::PlaceObserver);
                 }
             }
             Event::ObserverSilent { cycle } => {
@@ -309,9 +434,14 @@ impl Supervisor {
                     }
                 }
             }
-            Event::Exited { id, code, cycle } => {
+            Event::Exited {
+                kind,
+                id,
+                code,
+                cycle,
+            } => {
                 self.last_cycle = self.last_cycle.max(cycle);
-                self.on_exit(id, code, cycle, &mut out);
+                self.exited(kind, id, code, cycle, &mut out);
             }
             Event::Request { law, gains, origin } => {
                 let p = Pending { law, gains, origin };
@@ -333,8 +463,194 @@ impl Supervisor {
         out
     }
 
+    /// The start-up phase: READY reports until every process is prepared.
+    fn start_up(&mut self, now_ns: u64, ev: Event, out: &mut Vec<Action>) {
+        let Some(expected) = &mut self.starting else {
+            return;
+        };
+        match ev {
+            Event::Ready { kind, id, .. } => {
+                if let Some(e) = expected.iter_mut().find(|e| (e.0, e.1) == (kind, id)) {
+                    e.2 = true;
+                }
+            }
+            Event::Exited { kind, id, code, .. } => {
+                out.push(Action::Fail(Failure::StartupExit { kind, id, code }));
+                return;
+            }
+            _ => {}
+        }
+        if !expected.is_empty() && expected.iter().all(|e| e.2) {
+            for &(kind, id, _) in expected.iter() {
+                let (role, why) = match kind {
+                    // Off the chain at normal priority, where they were started.
+                    ProcessKind::Planner | ProcessKind::Recorder | ProcessKind::Launcher => {
+                        continue
+                    }
+                    ProcessKind::Controller if id != 1 => (
+                        Role::Beside,
+                        "prepared for a scheduled swap: shadows on the other core at the chain's priority",
+                    ),
+                    _ => (Role::Chain, "chain stage"),
+                };
+                out.push(Action::Place {
+                    kind,
+                    id,
+                    at: "ready",
+                    role,
+                    why: why.into(),
+                });
+            }
+            self.starting = None;
+            out.push(Action::Proceed);
+            return;
+        }
+        let since = self.starting_since.unwrap_or(now_ns);
+        if now_ns.saturating_sub(since) > self.policy.startup_ns {
+            out.push(Action::Fail(Failure::NotReady {
+                missing: expected.iter().filter(|e| !e.2).map(|e| e.0).collect(),
+                after_s: self.policy.startup_ns / 1_000_000_000,
+            }));
+        }
+    }
+
+    /// Controller `id` is prepared: a swap's shadow starts if its dry-run
+    /// compute fits the period.
+    fn controller_ready(&mut self, id: u32, dry_ns: u64, out: &mut Vec<Action>) {
+        if !self
+            .swap
+            .as_ref()
+            .is_some_and(|s| s.id == id && !s.shadowing)
+        {
+            return;
+        }
+        let period = self.policy.period_ns;
+        let limit = (LAW_BUDGET * period as f64) as u64;
+        if dry_ns > limit {
+            let cycle = self.last_cycle;
+            out.push(Action::Alarm {
+                cycle,
+                text: format!(
+                    "controller {id}: dry-run compute p99 {:.0} µs exceeds {:.0} µs of the {:.0} µs period: swap refused",
+                    us(dry_ns),
+                    us(limit),
+                    us(period)
+                ),
+            });
+            out.push(Action::AnnounceRefusal { id });
+            self.refused(id, cycle, out);
+            return;
+        }
+        if let Some(s) = &mut self.swap {
+            s.shadowing = true;
+        }
+        out.push(Action::Shadow { id });
+    }
+
+    /// Where the newly active controller `id` runs: on the chain's core if
+    /// its compute fits the budget beside the other stages, else beside.
+    fn promote(&self, id: u32) -> Action {
+        let of = |kind, id| self.compute.get(&(kind, id)).copied().unwrap_or(0);
+        let own = of(ProcessKind::Controller, id);
+        let others: u64 = [ProcessKind::Plant, ProcessKind::Eso, ProcessKind::Safety]
+            .into_iter()
+            .map(|k| of(k, 0))
+            .sum();
+        let budget = (CHAIN_BUDGET * self.policy.period_ns as f64) as u64;
+        let (role, verdict) = if others + own <= budget {
+            (Role::Chain, "on the chain's core")
+        } else {
+            (Role::Beside, "stays on the other core")
+        };
+        let cmp = if role == Role::Chain {
+            "within the budget"
+        } else {
+            "> budget"
+        };
+        Action::Place {
+            kind: ProcessKind::Controller,
+            id,
+            at: "promote",
+            role,
+            why: format!(
+                "active: {verdict} (chain compute p99 {:.0} + {:.0} µs {cmp} {:.0} µs)",
+                us(others),
+                us(own),
+                us(budget)
+            ),
+        }
+    }
+
+    fn refused(&mut self, to: u32, cycle: u64, out: &mut Vec<Action>) {
+        if self.swap.as_ref().is_some_and(|s| s.id == to) {
+            self.swap = None;
+        }
+        self.retired.push(to);
+        out.push(Action::Retire { id: to });
+        out.push(Action::Alarm {
+            cycle,
+            text: format!(
+                "swap to controller {to} ({}) refused; {} stays active",
+                self.law_name(to),
+                self.active
+            ),
+        });
+        if self.lost.is_some() {
+            self.replace_lost(cycle, out);
+        }
+        self.next_request(out);
+    }
+
+    /// A child exited during the run: the policy of its kind.
+    fn exited(
+        &mut self,
+        kind: ProcessKind,
+        id: u32,
+        code: Option<i32>,
+        cycle: u64,
+        out: &mut Vec<Action>,
+    ) {
+        let how = how(code);
+        let alarm = |text: String| Action::Alarm { cycle, text };
+        match kind {
+            ProcessKind::Plant if code == Some(0) => out.push(Action::Finish),
+            ProcessKind::Plant => out.push(Action::Fail(Failure::PlantStopped { code })),
+            // A controller we stopped.
+            ProcessKind::Controller if self.was_retired(id) && code == Some(0) => {}
+            ProcessKind::Controller => {
+                out.push(Action::Faulted { kind, id });
+                self.on_exit(id, code, cycle, out);
+            }
+            ProcessKind::Eso => {
+                out.push(Action::Faulted { kind, id });
+                self.observer_exited(code, cycle, out);
+            }
+            ProcessKind::Safety => {
+                out.push(Action::Faulted { kind, id });
+                out.push(alarm(format!(
+                    "safety filter exited ({how}): the plant runs its safe stop"
+                )));
+            }
+            ProcessKind::Planner => {
+                out.push(Action::Faulted { kind, id });
+                out.push(alarm(format!(
+                    "planner exited ({how}) after publishing: restarted for late joiners"
+                )));
+                out.push(Action::SpawnPlanner);
+            }
+            ProcessKind::Recorder => {
+                out.push(Action::Faulted { kind, id });
+                out.push(alarm(format!(
+                    "recorder exited ({how}): the log ends at its last whole chunk"
+                )));
+            }
+            // The launcher is not its own child.
+            ProcessKind::Launcher => {}
+        }
+    }
+
     fn observer_exited(&mut self, code: Option<i32>, cycle: u64, out: &mut Vec<Action>) {
-        let how = code.map_or_else(|| "killed".to_string(), |c| format!("exit code {c}"));
+        let how = how(code);
         let attempts = self.observer_lost.unwrap_or(0);
         if attempts >= self.policy.max_attempts {
             out.push(Action::Alarm {
@@ -364,7 +680,7 @@ impl Supervisor {
     }
 
     fn on_exit(&mut self, id: u32, code: Option<i32>, cycle: u64, out: &mut Vec<Action>) {
-        let how = code.map_or_else(|| "killed".to_string(), |c| format!("exit code {c}"));
+        let how = how(code);
         if self.retired.contains(&id) && id != self.active {
             return;
         }
@@ -507,6 +823,10 @@ impl Supervisor {
         self.next_request(&mut out);
         out
     }
+}
+
+fn us(ns: u64) -> f64 {
+    ns as f64 * 1e-3
 }
 
 fn policy_name(p: &SilencePolicy) -> String {

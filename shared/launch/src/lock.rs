@@ -5,8 +5,8 @@ use std::time::{Duration, Instant};
 
 use slosh_wire::RunName;
 
-use super::rundir::{open_private, runtime_dir};
-use crate::CliError;
+use crate::rundir::{open_private, runtime_dir};
+use crate::LaunchError;
 
 /// refused. flock(2) is released by the kernel when the holder dies, even
 /// by SIGKILL, so a crash never blocks the next run. The holder removes the
@@ -19,7 +19,7 @@ pub struct RunLock {
 
 impl RunLock {
     /// Take the lock of `run` or fail with a one-line reason.
-    pub fn take(run: &RunName) -> Result<Self, CliError> {
+    pub fn take(run: &RunName) -> Result<Self, LaunchError> {
         use std::os::unix::fs::MetadataExt;
         use std::os::unix::io::AsRawFd;
         let path = runtime_dir()?.join(format!("{}.lock", run.as_str()));
@@ -34,7 +34,7 @@ impl RunLock {
                     std::thread::sleep(std::time::Duration::from_millis(5));
                     continue;
                 }
-                return Err(CliError::Input(format!(
+                return Err(LaunchError::Input(format!(
                     "run '{}' is already running (another launcher holds {}); pick another --run name",
                     run.as_str(),
                     path.display()
@@ -96,7 +96,7 @@ pub struct RequestTurn {
 
 impl RequestTurn {
     /// Wait for the turn on `run` at most `within`; refused (exit 3) after.
-    pub fn wait(run: &RunName, within: Duration) -> Result<Self, CliError> {
+    pub fn wait(run: &RunName, within: Duration) -> Result<Self, LaunchError> {
         use std::os::unix::io::AsRawFd;
         let path = runtime_dir()?.join(format!("{}.requests.lock", run.as_str()));
         let file = open_private(&path, false)?;
@@ -104,7 +104,7 @@ impl RequestTurn {
         // SAFETY: plain syscall on an fd we own; closing it unlocks.
         while unsafe { libc::flock(file.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) } != 0 {
             if t0.elapsed() >= within {
-                return Err(CliError::Violated(format!(
+                return Err(LaunchError::Busy(format!(
                     "run '{}': other requests kept it busy for {:.1} s (--timeout); nothing was sent",
                     run.as_str(),
                     within.as_secs_f64()
@@ -129,7 +129,7 @@ mod tests {
             .err()
             .unwrap();
         assert!(t0.elapsed() >= Duration::from_millis(100));
-        assert_eq!(e.exit_code(), 3);
+        assert!(matches!(e, LaunchError::Busy(_)), "{e}");
         drop(first);
         let _second = RequestTurn::wait(&run, Duration::from_millis(100)).unwrap();
         // The launcher's end removes the file.

@@ -12,7 +12,7 @@ use std::time::{Duration, Instant};
 use serde::Deserialize;
 use slosh_bridge::ethercat::EthercatConfig;
 
-use crate::CliError;
+use crate::LaunchError;
 
 /// `[virtual_rig]`.
 #[derive(Debug, Clone, Deserialize)]
@@ -104,17 +104,17 @@ impl VirtualRig {
         bins: &Path,
         out: &Path,
         inject: &[String],
-    ) -> Result<Self, CliError> {
-        let fail = |e: String| CliError::Failed(format!("virtual rig: {e}"));
+    ) -> Result<Self, LaunchError> {
+        let fail = |e: String| LaunchError::Failed(format!("virtual rig: {e}"));
         if Path::new("/sys/class/net").join(&ec.interface).exists() {
-            return Err(CliError::Input(format!(
+            return Err(LaunchError::Input(format!(
                 "virtual rig: interface {} exists already (another virtual rig? `ip link del {}`)",
                 ec.interface, ec.interface
             )));
         }
         let drive_bin = bins.join("slosh-drive-sim");
         if !drive_bin.is_file() {
-            return Err(CliError::Input(format!(
+            return Err(LaunchError::Input(format!(
                 "{}: missing; build the workspace first (cargo build --workspace --release)",
                 drive_bin.display()
             )));

@@ -11,9 +11,9 @@ use serde::{Deserialize, Serialize};
 pub use slosh_node::clock::unix_ms;
 use slosh_wire::RunName;
 
-use super::rundir::{open_private, read_private, runtime_dir};
-use super::RunLock;
-use crate::CliError;
+use crate::rundir::{open_private, read_private, runtime_dir};
+use crate::LaunchError;
+use crate::RunLock;
 
 /// How often the launcher rewrites the file (ms).
 pub const EVERY_MS: u64 = 250;
@@ -67,20 +67,20 @@ pub struct RunStatus {
 }
 
 /// `<runtime dir>/<run>.status.json`.
-pub fn path(run: &RunName) -> Result<PathBuf, CliError> {
+pub fn path(run: &RunName) -> Result<PathBuf, LaunchError> {
     Ok(runtime_dir()?.join(format!("{}.status.json", run.as_str())))
 }
 
 /// Replace the file with `s` (the launcher; a failure is not the run's).
-pub fn write(run: &RunName, s: &RunStatus) -> Result<(), CliError> {
+pub fn write(run: &RunName, s: &RunStatus) -> Result<(), LaunchError> {
     let dst = path(run)?;
     let tmp = dst.with_extension("json.tmp");
     let _ = std::fs::remove_file(&tmp);
     let mut f = open_private(&tmp, true)?;
-    let text = serde_json::to_vec(s).map_err(|e| CliError::Failed(e.to_string()))?;
+    let text = serde_json::to_vec(s).map_err(|e| LaunchError::Failed(e.to_string()))?;
     f.write_all(&text)
-        .map_err(|e| CliError::Failed(format!("{}: {e}", tmp.display())))?;
-    std::fs::rename(&tmp, &dst).map_err(|e| CliError::Failed(format!("{}: {e}", dst.display())))
+        .map_err(|e| LaunchError::Failed(format!("{}: {e}", tmp.display())))?;
+    std::fs::rename(&tmp, &dst).map_err(|e| LaunchError::Failed(format!("{}: {e}", dst.display())))
 }
 
 /// The run's status, if its launcher wrote one.
@@ -92,7 +92,7 @@ pub fn read(run: &RunName) -> Option<RunStatus> {
 /// supervises: it has written its status), at most `timeout`. A tool
 /// started together with its run (`slosh run ... & slosh swap ...`) thus
 /// waits for it instead of being told it is not running.
-pub fn wait_running(run: &RunName, timeout: Duration) -> Result<(), CliError> {
+pub fn wait_running(run: &RunName, timeout: Duration) -> Result<(), LaunchError> {
     let t0 = Instant::now();
     loop {
         let held = RunLock::is_held(run);
@@ -101,13 +101,13 @@ pub fn wait_running(run: &RunName, timeout: Duration) -> Result<(), CliError> {
         }
         if t0.elapsed() >= timeout {
             return Err(if held {
-                CliError::Failed(format!(
+                LaunchError::Failed(format!(
                     "run '{}' is still starting after {:.1} s (--timeout)",
                     run.as_str(),
                     timeout.as_secs_f64()
                 ))
             } else {
-                CliError::Input(format!(
+                LaunchError::Input(format!(
                     "run '{}' is not running (waited {:.1} s; start it with slosh run --run {})",
                     run.as_str(),
                     timeout.as_secs_f64(),
