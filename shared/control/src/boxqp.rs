@@ -12,10 +12,12 @@
 //! violated inactive one. The active set of the previous solve is the warm
 //! start: consecutive cycles of the loop rarely change it. When the
 //! iterations run out [`BoxRowQp::solve`] says so and the caller uses its
-//! general solver.
+//! general solver. The Cholesky is `crate::dense`'s.
 
 // Dense index loops read like the algebra they implement.
 #![allow(clippy::needless_range_loop)]
+
+use crate::dense::{chol_solve, cholesky};
 
 /// Which bound a variable sits on.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -266,45 +268,6 @@ impl BoxRowQp {
             }
         }
         true
-    }
-}
-
-/// In-place Cholesky of the leading m × m block (lower triangle, row stride
-/// `ld`); false if not positive definite.
-pub(crate) fn cholesky(l: &mut [f64], ld: usize, m: usize) -> bool {
-    for i in 0..m {
-        // Row i against the finished rows j < i (slices: no bounds checks
-        // in the dot products).
-        let (done, rest) = l.split_at_mut(i * ld);
-        let ri = &mut rest[..=i];
-        for j in 0..i {
-            let rj = &done[j * ld..j * ld + j + 1];
-            let dot: f64 = ri[..j].iter().zip(&rj[..j]).map(|(a, b)| a * b).sum();
-            ri[j] = (ri[j] - dot) / rj[j];
-        }
-        let d = ri[i] - ri[..i].iter().map(|a| a * a).sum::<f64>();
-        if d <= 0.0 || !d.is_finite() {
-            return false;
-        }
-        ri[i] = d.sqrt();
-    }
-    true
-}
-
-/// Solve L Lᵀ y = b in place.
-pub(crate) fn chol_solve(l: &[f64], ld: usize, m: usize, b: &mut [f64]) {
-    let b = &mut b[..m];
-    for i in 0..m {
-        let row = &l[i * ld..i * ld + i + 1];
-        let dot: f64 = row[..i].iter().zip(&b[..i]).map(|(a, c)| a * c).sum();
-        b[i] = (b[i] - dot) / row[i];
-    }
-    for i in (0..m).rev() {
-        let mut s = b[i];
-        for k in i + 1..m {
-            s -= l[k * ld + i] * b[k];
-        }
-        b[i] = s / l[i * ld + i];
     }
 }
 

@@ -11,12 +11,15 @@
 //! answer is accepted only if it is the optimum of the whole problem (every
 //! multiplier of the right sign, every other constraint met); otherwise the
 //! caller runs [`crate::coneqp`]. ½(‖p‖² − r²) ≤ 0 is the cone ‖p‖ ≤ r as a
-//! smooth convex constraint, so these KKT conditions are the cone's.
+//! smooth convex constraint, so these KKT conditions are the cone's. The
+//! cones' maps are laid out as `crate::soc` says; the Cholesky is
+//! `crate::dense`'s.
 
 // Dense index loops read like the algebra they implement.
 #![allow(clippy::needless_range_loop)]
 
-use crate::boxqp::{chol_solve, cholesky};
+use crate::dense::{chol_solve, cholesky};
+use crate::soc;
 
 /// Most cones held at once.
 pub const MAX_HELD: usize = 8;
@@ -149,7 +152,7 @@ impl ConeNewton {
                     let j = self.free[b];
                     let mut v = self.p[i * n + j];
                     for (c, &cj) in held.iter().enumerate() {
-                        let (r1, r2_) = cone_rows(data, cj, n);
+                        let (r1, r2_) = soc::map_rows(data.gp, n, cj);
                         // A negative multiplier (a cone about to be released)
                         // would make K indefinite: its curvature is left out.
                         v += self.lam[c].max(0.0) * (r1[i] * r1[j] + r2_[i] * r2_[j]);
@@ -167,7 +170,7 @@ impl ConeNewton {
                 let pj = cone_point(data, cj, &self.x, n);
                 cval[c] = 0.5 * (pj[0] * pj[0] + pj[1] * pj[1] - r2);
                 cscale[c] = r2;
-                let (r1, r2_) = cone_rows(data, cj, n);
+                let (r1, r2_) = soc::map_rows(data.gp, n, cj);
                 for a in 0..m {
                     let i = self.free[a];
                     self.a[c * n + a] = r1[i] * pj[0] + r2_[i] * pj[1];
@@ -365,7 +368,7 @@ impl ConeNewton {
             let mut s = self.grad[i];
             for (c, &cj) in held.iter().enumerate() {
                 let pj = cone_point(data, cj, &self.x, n);
-                let (r1, r2) = cone_rows(data, cj, n);
+                let (r1, r2) = soc::map_rows(data.gp, n, cj);
                 s += self.lam[c] * (r1[i] * pj[0] + r2[i] * pj[1]);
             }
             if row && i < 2 {
@@ -438,15 +441,8 @@ impl Data<'_> {
     }
 }
 
-fn cone_rows<'a>(data: &'a Data, j: usize, n: usize) -> (&'a [f64], &'a [f64]) {
-    (
-        &data.gp[2 * j * n..(2 * j + 1) * n],
-        &data.gp[(2 * j + 1) * n..(2 * j + 2) * n],
-    )
-}
-
 fn cone_point(data: &Data, j: usize, x: &[f64], n: usize) -> [f64; 2] {
-    let (r1, r2) = cone_rows(data, j, n);
+    let (r1, r2) = soc::map_rows(data.gp, n, j);
     let dot = |r: &[f64]| r.iter().zip(x).map(|(a, b)| a * b).sum::<f64>();
     [data.b[j][0] + dot(r1), data.b[j][1] + dot(r2)]
 }

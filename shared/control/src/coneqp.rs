@@ -9,13 +9,15 @@
 //! rows, and the cones of the predicted steps that the cone-free optimum
 //! violates (the cones' first rows carry no x, the radius is a constant).
 //! Each iteration forms P + Gᵀ W⁻² G (box rows only touch the diagonal),
-//! factors it once and solves twice. clarabel remains the reference and the
-//! fallback when this one does not converge (tests/lmpc_solvers.rs).
+//! factors it once and solves twice (`crate::dense`); the cone algebra
+//! and the NT scaling are `crate::soc`'s. clarabel remains the reference
+//! and the fallback when this one does not converge (tests/lmpc_solvers.rs).
 
 // Dense index loops read like the algebra they implement.
 #![allow(clippy::needless_range_loop)]
 
-use crate::boxqp::{chol_solve, cholesky};
+use crate::dense::{chol_solve, cholesky};
+use crate::soc::{self, NtScaling};
 
 /// A linear row g_iᵀx ≤ h with at most two nonzeros.
 #[derive(Debug, Clone, Copy)]
@@ -23,27 +25,6 @@ struct Row {
     idx: [usize; 2],
     val: [f64; 2],
     h: f64,
-}
-
-/// NT scaling of one 3-D cone: W = η W̄, W̄ from the scaling point a.
-#[derive(Debug, Clone, Copy, Default)]
-struct SocScale {
-    eta: f64,
-    a: [f64; 3],
-}
-
-impl SocScale {
-    /// W v (or W⁻¹ v when `inv`).
-    fn apply(&self, v: &[f64; 3], inv: bool) -> [f64; 3] {
-        let a = self.a;
-        let sgn = if inv { -1.0 } else { 1.0 };
-        // W̄ = [a0, a1ᵀ; a1, I + a1a1ᵀ/(1+a0)], W̄⁻¹ = J W̄ J.
-        let a1v = a[1] * v[1] + a[2] * v[2];
-        let r0 = a[0] * v[0] + sgn * a1v;
-        let k = sgn * v[0] + a1v / (1.0 + a[0]);
-        let e = if inv { 1.0 / self.eta } else { self.eta };
-        [e * r0, e * (v[1] + k * a[1]), e * (v[2] + k * a[2])]
-    }
 }
 
 /// The solver and its workspace.
@@ -63,7 +44,7 @@ pub struct ConeQp {
     lz: Vec<f64>,
     cs: Vec<[f64; 3]>,
     cz: Vec<[f64; 3]>,
-    scale: Vec<SocScale>,
+    scale: Vec<NtScaling>,
     lam_l: Vec<f64>,
     lam_c: Vec<[f64; 3]>,
     /// Linear rows' scaling w = √(s/z).
@@ -179,8 +160,7 @@ impl ConeQp {
     /// How far the solution is inside the i-th cone added, as a fraction of
     /// its radius (0: on its boundary).
     pub fn cone_margin(&self, i: usize) -> f64 {
-        let s = self.cs[i];
-        s[0] - s[1].hypot(s[2])
+        soc::margin(&self.cs[i])
     }
 
     /// Solve the problem set up since [`ConeQp::begin`].
@@ -212,7 +192,7 @@ impl ConeQp {
             v.resize(nc, [0.0; 3]);
         }
         self.scale.clear();
-        self.scale.resize(nc, SocScale::default());
+        self.scale.resize(nc, NtScaling::default());
         self.iterations = 0;
         self.start()?;
         let degree = (nl + nc) as f64;
@@ -296,10 +276,10 @@ impl ConeQp {
                 let a = sc.apply(&self.dcs[j], true);
                 let b = sc.apply(&self.dcz[j], false);
                 let l = self.lam_c[j];
-                let ll = jordan(&l, &l);
-                let ab = jordan(&a, &b);
+                let ll = soc::jordan(&l, &l);
+                let ab = soc::jordan(&a, &b);
                 let d = [-ll[0] - ab[0] + sigma * mu, -ll[1] - ab[1], -ll[2] - ab[2]];
-                self.ds_c[j] = jordan_div(&l, &d);
+                self.ds_c[j] = soc::jordan_div(&l, &d);
             }
             self.newton();
             let alpha = (0.99 * self.max_step()).min(1.0);
@@ -392,10 +372,7 @@ impl ConeQp {
             self.lw[i] = 1.0;
         }
         for j in 0..nc {
-            self.scale[j] = SocScale {
-                eta: 1.0,
-                a: [1.0, 0.0, 0.0],
-            };
+            self.scale[j] = NtScaling::IDENTITY;
         }
         self.factor()?;
         for i in 0..n {
@@ -467,23 +444,7 @@ impl ConeQp {
         }
         for j in 0..self.ch.len() {
             let (s, z) = (self.cs[j], self.cz[j]);
-            let sn = jnorm(&s);
-            let zn = jnorm(&z);
-            if !(sn > 0.0 && zn > 0.0) {
-                return Err(ConeQpFailure::Numerical);
-            }
-            let sb = [s[0] / sn, s[1] / sn, s[2] / sn];
-            let zb = [z[0] / zn, z[1] / zn, z[2] / zn];
-            let gamma = (0.5 * (1.0 + sb[0] * zb[0] + sb[1] * zb[1] + sb[2] * zb[2])).sqrt();
-            let a = [
-                (sb[0] + zb[0]) / (2.0 * gamma),
-                (sb[1] - zb[1]) / (2.0 * gamma),
-                (sb[2] - zb[2]) / (2.0 * gamma),
-            ];
-            let sc = SocScale {
-                eta: (sn / zn).sqrt(),
-                a,
-            };
+            let sc = NtScaling::of(&s, &z).ok_or(ConeQpFailure::Numerical)?;
             self.scale[j] = sc;
             self.lam_c[j] = sc.apply(&z, false);
         }
@@ -604,104 +565,16 @@ impl ConeQp {
             }
         }
         for j in 0..self.ch.len() {
-            alpha = alpha.min(soc_step(&self.cs[j], &self.dcs[j]));
-            alpha = alpha.min(soc_step(&self.cz[j], &self.dcz[j]));
+            alpha = alpha.min(soc::max_step(&self.cs[j], &self.dcs[j]));
+            alpha = alpha.min(soc::max_step(&self.cz[j], &self.dcz[j]));
         }
         alpha
     }
 }
 
-/// √(xᵀJx) for x in the cone's interior.
-fn jnorm(x: &[f64; 3]) -> f64 {
-    ((x[0] - x[1].hypot(x[2])) * (x[0] + x[1].hypot(x[2])))
-        .max(0.0)
-        .sqrt()
-}
-
-/// u ∘ v = (uᵀv, u₀v₁ + v₀u₁).
-fn jordan(u: &[f64; 3], v: &[f64; 3]) -> [f64; 3] {
-    [
-        u[0] * v[0] + u[1] * v[1] + u[2] * v[2],
-        u[0] * v[1] + v[0] * u[1],
-        u[0] * v[2] + v[0] * u[2],
-    ]
-}
-
-/// x with l ∘ x = w.
-fn jordan_div(l: &[f64; 3], w: &[f64; 3]) -> [f64; 3] {
-    let det = l[0] * l[0] - l[1] * l[1] - l[2] * l[2];
-    let x0 = (l[0] * w[0] - l[1] * w[1] - l[2] * w[2]) / det;
-    [x0, (w[1] - x0 * l[1]) / l[0], (w[2] - x0 * l[2]) / l[0]]
-}
-
-/// Largest α ≤ 1 with x + αd in the second-order cone (x in its interior).
-fn soc_step(x: &[f64; 3], d: &[f64; 3]) -> f64 {
-    // (x0 + αd0)² − ‖x1 + αd1‖² = a α² + 2bα + c ≥ 0 and x0 + αd0 ≥ 0.
-    let a = d[0] * d[0] - d[1] * d[1] - d[2] * d[2];
-    let b = x[0] * d[0] - x[1] * d[1] - x[2] * d[2];
-    let c = (x[0] * x[0] - x[1] * x[1] - x[2] * x[2]).max(0.0);
-    let mut alpha = f64::INFINITY;
-    if d[0] < 0.0 {
-        alpha = -x[0] / d[0];
-    }
-    // Smallest positive root of aα² + 2bα + c.
-    let root = if a.abs() < 1e-300 {
-        if b < 0.0 {
-            -c / (2.0 * b)
-        } else {
-            f64::INFINITY
-        }
-    } else {
-        let disc = b * b - a * c;
-        if disc < 0.0 {
-            f64::INFINITY // no real root: the quadratic keeps c's sign
-        } else {
-            let sq = disc.sqrt();
-            // Roots (−b ± √disc)/a, computed without cancellation.
-            let qq = -(b + b.signum() * sq);
-            let (r1, r2) = (qq / a, if qq != 0.0 { c / qq } else { f64::INFINITY });
-            let mut best = f64::INFINITY;
-            for r in [r1, r2] {
-                if r > 0.0 && r < best {
-                    best = r;
-                }
-            }
-            best
-        }
-    };
-    alpha.min(root).min(1.0)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn scaling_maps_z_and_s_to_the_same_point() {
-        let s = [2.0, 0.3, -1.1];
-        let z = [1.5, -0.7, 0.4];
-        let (sn, zn) = (jnorm(&s), jnorm(&z));
-        let sb = s.map(|v| v / sn);
-        let zb = z.map(|v| v / zn);
-        let gamma = (0.5 * (1.0 + sb[0] * zb[0] + sb[1] * zb[1] + sb[2] * zb[2])).sqrt();
-        let sc = SocScale {
-            eta: (sn / zn).sqrt(),
-            a: [
-                (sb[0] + zb[0]) / (2.0 * gamma),
-                (sb[1] - zb[1]) / (2.0 * gamma),
-                (sb[2] - zb[2]) / (2.0 * gamma),
-            ],
-        };
-        let wz = sc.apply(&z, false);
-        let winv_s = sc.apply(&s, true);
-        for c in 0..3 {
-            assert!((wz[c] - winv_s[c]).abs() < 1e-12, "{wz:?} vs {winv_s:?}");
-        }
-        let back = sc.apply(&sc.apply(&[0.3, -0.2, 0.9], true), false);
-        for (c, v) in [0.3, -0.2, 0.9].iter().enumerate() {
-            assert!((back[c] - v).abs() < 1e-12);
-        }
-    }
 
     #[test]
     fn projection_onto_a_disc_inside_a_box() {

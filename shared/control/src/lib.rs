@@ -15,6 +15,9 @@
 //! * [`gated`]: the in-process loop through the gate, with scheduled swaps
 //!   and kills (`slosh sim --swap`), equal to the lockstep stack.
 //! * [`indices`]: ISE/ITSE/IAE/ITAE and the sloshing figures.
+//! * [`boxqp`], [`conenewton`], [`coneqp`]: the LMPC's structured QP
+//!   solvers, on the dense Cholesky (`dense`) and the second-order cone
+//!   algebra (`soc`) they share.
 //!
 //! Per-cycle methods are allocation-free (LMPC and the CBF-QP reuse one
 //! clarabel solver and only overwrite its data), never panic and do no I/O.
@@ -25,6 +28,7 @@ pub mod cbf;
 mod common;
 pub mod conenewton;
 pub mod coneqp;
+mod dense;
 pub mod eso;
 pub mod flatref;
 pub mod gate;
@@ -35,6 +39,7 @@ pub mod lqr;
 pub mod mj;
 pub mod sim;
 pub mod smc;
+mod soc;
 pub mod stage;
 pub mod stages;
 pub mod tsmc;
