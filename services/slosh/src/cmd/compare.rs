@@ -129,8 +129,8 @@ fn print_phases(s: &Scenario, c: &Comparison) {
     }
 }
 
-/// Run `slosh compare`.
-pub fn run(a: Args) -> Result<(), CliError> {
+/// The comparison (and its figures with `--plot`).
+fn compare(a: &Args) -> Result<(Scenario, Comparison), CliError> {
     if !(a.window.is_finite() && a.window > 0.0) {
         return Err(CliError::Input(format!(
             "--window: must be finite and > 0, got {}",
@@ -145,33 +145,49 @@ pub fn run(a: Args) -> Result<(), CliError> {
             .map_err(|e| CliError::Failed(format!("--plot: {e}")))?;
         tracing::info!("{} figures in {}", files.len(), dir.display());
     }
+    Ok((s, c))
+}
+
+/// `slosh compare --json`'s object (also `slosh report`'s Section 4.1).
+pub fn result(a: &Args) -> Result<Value, CliError> {
+    let (s, c) = compare(a)?;
+    Ok(json_of(&s, &c))
+}
+
+fn json_of(s: &Scenario, c: &Comparison) -> Value {
+    let mut m = Map::new();
+    // A comparison judges nothing: every method gets the same T, so a
+    // baseline (or r2r at the time-optimal T) above η̄ max is the finding.
+    m.insert("schema".into(), json!(1));
+    m.insert("violations".into(), json!([]));
+    m.insert("scenario".into(), json!(s.name));
+    m.insert("t_f".into(), json!(c.t_f));
+    m.insert("distance".into(), json!(c.distance));
+    m.insert("window_s".into(), json!(c.window));
+    m.insert("a_212".into(), json!(c.a_212));
+    m.insert("to_limits_relaxed".into(), json!(c.to_limits_relaxed));
+    for r in &c.rows {
+        m.insert(
+            r.key.into(),
+            json!({
+                "max_eta_mm": r.max_eta * 1e3,
+                "residual_eta_mm": r.residual_eta * 1e3,
+                "peak_u": r.peak_u,
+                "peak_v": r.peak_v,
+            }),
+        );
+    }
+    if !s.moves.is_empty() {
+        m.insert("phases".into(), phases_json(c));
+    }
+    Value::Object(m)
+}
+
+/// Run `slosh compare`.
+pub fn run(a: Args) -> Result<(), CliError> {
+    let (s, c) = compare(&a)?;
     if a.json {
-        let mut m = Map::new();
-        // A comparison judges nothing: every method gets the same T, so a
-        // baseline (or r2r at the time-optimal T) above η̄ max is the finding.
-        m.insert("schema".into(), json!(1));
-        m.insert("violations".into(), json!([]));
-        m.insert("scenario".into(), json!(s.name));
-        m.insert("t_f".into(), json!(c.t_f));
-        m.insert("distance".into(), json!(c.distance));
-        m.insert("window_s".into(), json!(c.window));
-        m.insert("a_212".into(), json!(c.a_212));
-        m.insert("to_limits_relaxed".into(), json!(c.to_limits_relaxed));
-        for r in &c.rows {
-            m.insert(
-                r.key.into(),
-                json!({
-                    "max_eta_mm": r.max_eta * 1e3,
-                    "residual_eta_mm": r.residual_eta * 1e3,
-                    "peak_u": r.peak_u,
-                    "peak_v": r.peak_v,
-                }),
-            );
-        }
-        if !s.moves.is_empty() {
-            m.insert("phases".into(), phases_json(&c));
-        }
-        println!("{}", Value::Object(m));
+        println!("{}", json_of(&s, &c));
         return Ok(());
     }
     if !s.moves.is_empty() {

@@ -3,11 +3,13 @@
 //! comparison (sec41), Table 4.2 (sec43: the four controllers) and Table
 //! 4.3 (sec44: TSMC with and without the CBF, LMPC), as Markdown and JSON
 //! tables with their figures. Every number is a `slosh sim --json` (or
-//! `slosh compare --json`) run made now by this binary; each run's log is
-//! kept under DIR/logs for replay, export and plots.
+//! `slosh compare --json`) run made now, in this process, with the
+//! arguments listed in [`TABLES`]; each run's log is kept under DIR/logs
+//! for replay, export and plots.
 
 use std::path::{Path, PathBuf};
-use std::process::Command;
+
+use clap::{Args as _, FromArgMatches};
 
 use serde_json::{json, Value};
 
@@ -104,25 +106,46 @@ fn mm(v: &Value, digits: usize) -> String {
         .map_or("–".into(), |x| format!("{:.*}", digits, x * 1e3))
 }
 
-/// Run this binary with `args`; its one JSON object (exit 0, or 3: a
-/// broken limit is a result for the table).
+/// The `--json` object of `slosh <args>` (sim or compare), run in this
+/// process; a broken limit (exit 3) is a result for the table.
 fn slosh_json(args: &[&str]) -> Result<Value, CliError> {
-    let exe = std::env::current_exe().map_err(|e| CliError::Failed(format!("slosh: {e}")))?;
-    let o = Command::new(exe)
-        .args(args)
-        .arg("--json")
-        .output()
-        .map_err(|e| CliError::Failed(format!("slosh {}: {e}", args.join(" "))))?;
-    if !matches!(o.status.code(), Some(0 | 3)) {
-        let err = String::from_utf8_lossy(&o.stderr);
-        return Err(CliError::Failed(format!(
-            "slosh {}: {}",
-            args.join(" "),
-            err.trim()
-        )));
+    let shown = || format!("slosh {}", args.join(" "));
+    let (name, rest) = args
+        .split_first()
+        .ok_or_else(|| CliError::Failed("no command".into()))?;
+    let argv = std::iter::once(*name)
+        .chain(rest.iter().copied())
+        .chain(["--json"]);
+    let parse = |cmd: clap::Command| {
+        cmd.try_get_matches_from(argv.clone())
+            .map_err(|e| CliError::Failed(format!("{}: {e}", shown())))
+    };
+    let failed = |e: clap::Error| CliError::Failed(format!("{}: {e}", shown()));
+    match *name {
+        "sim" => {
+            let m = parse(crate::cmd::sim::Args::augment_args(clap::Command::new(
+                "sim",
+            )))?;
+            let a = crate::cmd::sim::Args::from_arg_matches(&m).map_err(failed)?;
+            let mut kept = None;
+            match crate::cmd::sim::run_to(a, crate::cmd::sim::Sink::Keep(&mut kept)) {
+                Ok(()) | Err(CliError::Violated(_)) => {}
+                Err(e) => return Err(CliError::Failed(format!("{}: {e}", shown()))),
+            }
+            kept.ok_or_else(|| CliError::Failed(format!("{}: no result", shown())))
+        }
+        "compare" => {
+            let m = parse(crate::cmd::compare::Args::augment_args(clap::Command::new(
+                "compare",
+            )))?;
+            let a = crate::cmd::compare::Args::from_arg_matches(&m).map_err(failed)?;
+            crate::cmd::compare::result(&a)
+                .map_err(|e| CliError::Failed(format!("{}: {e}", shown())))
+        }
+        other => Err(CliError::Failed(format!(
+            "slosh report: no command {other}"
+        ))),
     }
-    serde_json::from_slice(&o.stdout)
-        .map_err(|e| CliError::Failed(format!("slosh {}: no JSON ({e})", args.join(" "))))
 }
 
 /// Run `slosh report`.

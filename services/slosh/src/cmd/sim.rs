@@ -181,16 +181,29 @@ fn write_csv(path: &Path, res: &SimResult) -> Result<(), CliError> {
     })
 }
 
+/// What the gated loop follows: the plan, its schedule with the replans,
+/// and the moves' phases.
+struct Planned<'a> {
+    plan: &'a slosh_plan::Plan,
+    schedule: &'a Schedule<Box<Trajectory>>,
+    replans: &'a [ReplanOutcome],
+    phases: Option<&'a [Phase]>,
+}
+
 /// `slosh sim` with swaps or kills: the gated loop.
 fn run_gated(
     a: &Args,
     s: &Scenario,
-    plan: &slosh_plan::Plan,
     seed: u64,
-    schedule: &Schedule<Box<Trajectory>>,
-    replans: &[ReplanOutcome],
-    phases: Option<&[Phase]>,
+    planned: Planned,
+    mut sink: Sink,
 ) -> Result<(), CliError> {
+    let Planned {
+        plan,
+        schedule,
+        replans,
+        phases,
+    } = planned;
     slosh_launch::schedule(&a.swap, s)?;
     let mut events: Vec<LoopEvent> = a
         .swap
@@ -255,7 +268,7 @@ fn run_gated(
         "wall_ms": wall_ms,
     });
     if a.json {
-        println!("{v}");
+        sink.emit(&v)?;
         return verdict(&broken);
     }
     println!(
@@ -351,7 +364,35 @@ fn end_of(i: &slosh_control::IndicesSummary) -> RunEnd {
 }
 
 /// Run `slosh sim`.
-pub fn run(mut a: Args) -> Result<(), CliError> {
+/// Where `slosh sim --json`'s object goes.
+pub enum Sink<'a> {
+    /// Printed on stdout.
+    Stdout,
+    /// Kept for the caller (`slosh report`).
+    Keep(&'a mut Option<serde_json::Value>),
+}
+
+impl Sink<'_> {
+    fn emit<T: serde::Serialize>(&mut self, v: &T) -> Result<(), CliError> {
+        let failed = |e: serde_json::Error| CliError::Failed(e.to_string());
+        match self {
+            Sink::Stdout => {
+                let text = serde_json::to_string(v).map_err(failed)?;
+                let _ = writeln!(std::io::stdout().lock(), "{text}");
+            }
+            Sink::Keep(slot) => **slot = Some(serde_json::to_value(v).map_err(failed)?),
+        }
+        Ok(())
+    }
+}
+
+/// Run `slosh sim`.
+pub fn run(a: Args) -> Result<(), CliError> {
+    run_to(a, Sink::Stdout)
+}
+
+/// Run `slosh sim`, its `--json` object going to `sink`.
+pub fn run_to(mut a: Args, mut sink: Sink) -> Result<(), CliError> {
     let loaded = crate::cmd::scenario_set::load(&a.scenario, &a.set)?;
     let s = loaded.scenario;
     a.controller = a.controller_arg.unwrap_or(s.controller.law);
@@ -385,7 +426,13 @@ pub fn run(mut a: Args) -> Result<(), CliError> {
                     .into(),
             ));
         }
-        return run_gated(&a, &s, &plan, seed, &schedule, &replans, phases.as_deref());
+        let planned = Planned {
+            plan: &plan,
+            schedule: &schedule,
+            replans: &replans,
+            phases: phases.as_deref(),
+        };
+        return run_gated(&a, &s, seed, planned, sink);
     }
     let t0 = Instant::now();
     let res = sim::run(&s, &schedule, a.controller, a.cbf, seed)
@@ -467,8 +514,7 @@ pub fn run(mut a: Args) -> Result<(), CliError> {
         lmpc_clarabel_solves: res.solver.map(|s| s.clarabel_solves),
     };
     if a.json {
-        let text = serde_json::to_string(&r).map_err(|e| CliError::Failed(e.to_string()))?;
-        let _ = writeln!(std::io::stdout().lock(), "{text}");
+        sink.emit(&r)?;
         return verdict(&broken);
     }
     let mut o = std::io::stdout().lock();
