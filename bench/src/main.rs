@@ -17,6 +17,12 @@ use slosh_bench::{floor, hop, loopbench};
 struct Cli {
     #[command(subcommand)]
     cmd: Cmd,
+    /// More detail on stderr (-v debug, -vv trace; iceoryx2's own log from -v on).
+    #[arg(short, long, global = true, action = clap::ArgAction::Count)]
+    verbose: u8,
+    /// Errors only on stderr.
+    #[arg(short, long, global = true, conflicts_with = "verbose")]
+    quiet: bool,
 }
 
 #[derive(Subcommand)]
@@ -39,7 +45,13 @@ enum Cmd {
 }
 
 fn main() {
-    let r = match Cli::parse().cmd {
+    let cli = Cli::parse();
+    match cli.cmd {
+        // The children log at their parent's level (it set the variable).
+        Cmd::Stage(_) | Cmd::HopRx(_) | Cmd::FloorMember(_) => slosh_node::log::init_from_env(),
+        _ => slosh_node::log::init(slosh_node::log::level_of(cli.verbose, cli.quiet)),
+    }
+    let r = match cli.cmd {
         Cmd::Loop(a) => {
             let json = a.json;
             loopbench::run(a).map(|v| print(&v, json, slosh_bench::table::loop_table))

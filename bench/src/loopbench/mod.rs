@@ -57,8 +57,8 @@ pub struct LoopArgs {
     /// Scenario of the move.
     #[arg(long, default_value = "deploy/scenarios/sec43.toml")]
     pub scenario: PathBuf,
-    /// Controller law.
-    #[arg(long, default_value = "tsmc")]
+    /// Controller law (`slosh run --controller`'s name; `--law` still works).
+    #[arg(long = "controller", alias = "law", default_value = "tsmc")]
     pub law: Law,
     /// CBF form.
     #[arg(long, default_value = "closed-form")]
@@ -457,7 +457,7 @@ pub fn run(a: LoopArgs) -> Result<Value, String> {
     let hog = a.hog.then(|| crate::place::hog(a.hog_cpu, stop.clone()));
     let refused = rung(&a, None).apply();
     for r in &refused {
-        eprintln!("slosh-bench: placement refused: {r}");
+        tracing::warn!("slosh-bench: placement refused: {r}");
     }
     let rate = setup.scenario.loop_.rate_hz;
     let block_cycles = (a.block * rate).round().max(1.0) as u64;

@@ -127,7 +127,7 @@ impl fmt::Display for Refusal {
             Refusal::OutOfBounds { magnitude, bound } => {
                 write!(
                     f,
-                    "command {magnitude:.3} m/s^2 beyond the bound {bound:.3} m/s^2"
+                    "command {magnitude:.3} m/s² beyond the bound {bound:.3} m/s²"
                 )
             }
         }

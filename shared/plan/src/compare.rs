@@ -12,6 +12,21 @@ use crate::sim::{eta_metrics, simulate_open_loop, Sample};
 use crate::timeopt::{self, ToOptions, ToProblem};
 use crate::{FlatModel, PlanError, Trajectory};
 
+/// Every compared method in table order: its key (JSON, file names) and
+/// its name (tables, legends).
+pub const METHODS: [(&str, &str); 5] = [
+    ("212", "2-1-2"),
+    ("zv", "ZV shaper"),
+    ("zvd", "ZVD shaper"),
+    ("r2r", "rest-to-rest"),
+    ("to", "time-optimal"),
+];
+
+/// The name of method `key` (the key itself if it is none of [`METHODS`]).
+pub fn method_name(key: &str) -> &str {
+    METHODS.iter().find(|m| m.0 == key).map_or(key, |m| m.1)
+}
+
 /// One row of the comparison.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Row {

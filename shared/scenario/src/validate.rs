@@ -320,7 +320,7 @@ pub(crate) fn validate_rest(s: &Scenario, _p: &slosh_model::Params) -> Result<()
         return Err(bad(
             "limits.u_hard",
             format!(
-                "must be 0 (= 4 x u_max) or >= u_max {u_plan} m/s^2, else the safety filter vetoes the plan, got {}",
+                "must be 0 (= 4 x u_max) or >= u_max {u_plan} m/s², else the safety filter vetoes the plan, got {}",
                 l.u_hard
             ),
         ));

@@ -7,7 +7,7 @@
 use std::path::PathBuf;
 
 use serde_json::{json, Map, Value};
-use slosh_plan::compare::{section41, Comparison, Row};
+use slosh_plan::compare::{method_name, section41, Comparison, Row};
 use slosh_plot::{open_loop_figures, Scene, Series};
 use slosh_scenario::Scenario;
 
@@ -36,23 +36,13 @@ pub struct Args {
 /// A method's open-loop run as a plot series.
 fn series_of(r: &Row) -> Series {
     let t: Vec<f64> = r.run.iter().map(|s| s.t).collect();
-    let mut series = Series::new(label_of(r.key), t);
+    let mut series = Series::new(method_name(r.key), t);
     let col = |i: usize| r.run.iter().map(|s| s.x[i]).collect::<Vec<f64>>();
     series.q = [0, 1, 2, 3].map(col);
     series.dq = [4, 5, 6, 7].map(col);
     series.eta = r.run.iter().map(|s| s.eta).collect();
     series.u = [0, 1].map(|a| r.u.iter().map(|u| u[a]).collect());
     series
-}
-
-fn label_of(key: &str) -> &'static str {
-    match key {
-        "212" => "2-1-2",
-        "zv" => "ZV shaper",
-        "zvd" => "ZVD shaper",
-        "r2r" => "rest-to-rest",
-        _ => "time-optimal",
-    }
 }
 
 /// Each phase of a scenario's moves: per method the peak η̄ of the move and
@@ -94,7 +84,7 @@ fn print_phases(s: &Scenario, c: &Comparison) {
     );
     for (i, p) in c.phases.iter().enumerate() {
         println!(
-            "phase {}: ({}, {}) -> ({}, {}), {:.3} m in T = {:.4} s from t = {:.4} s; 2-1-2 at {:.3} m/s2, cruise {:.3} m/s",
+            "phase {}: ({}, {}) -> ({}, {}), {:.3} m in T = {:.4} s from t = {:.4} s; 2-1-2 at {:.3} m/s², cruise {:.3} m/s",
             i + 1,
             p.from[0],
             p.from[1],
@@ -111,7 +101,12 @@ fn print_phases(s: &Scenario, c: &Comparison) {
             "method", "max eta (mm)", "residual eta (mm)"
         );
         for &(key, during, after) in &p.eta {
-            println!("  {key:<6} {:>14.4} {:>18.5}", during * 1e3, after * 1e3);
+            println!(
+                "  {:<12} {:>14.4} {:>18.5}",
+                method_name(key),
+                during * 1e3,
+                after * 1e3
+            );
         }
         println!(
             "  residual = max eta after the arrival at {:.4} s up to {:.4} s{}",
@@ -170,6 +165,7 @@ fn json_of(s: &Scenario, c: &Comparison) -> Value {
         m.insert(
             r.key.into(),
             json!({
+                "name": method_name(r.key),
                 "max_eta_mm": r.max_eta * 1e3,
                 "residual_eta_mm": r.residual_eta * 1e3,
                 "peak_u": r.peak_u,
@@ -199,13 +195,13 @@ pub fn run(a: Args) -> Result<(), CliError> {
         s.name, c.distance, c.t_f
     );
     println!(
-        "{:<6} {:>14} {:>18} {:>16} {:>14}",
-        "method", "max eta (mm)", "residual eta (mm)", "peak |u| (m/s2)", "peak |v| (m/s)"
+        "{:<12} {:>14} {:>18} {:>16} {:>14}",
+        "method", "max eta (mm)", "residual eta (mm)", "peak |u| (m/s²)", "peak |v| (m/s)"
     );
     for r in &c.rows {
         println!(
-            "{:<6} {:>14.4} {:>18.5} {:>16.3} {:>14.3}",
-            r.key,
+            "{:<12} {:>14.4} {:>18.5} {:>16.3} {:>14.3}",
+            method_name(r.key),
             r.max_eta * 1e3,
             r.residual_eta * 1e3,
             r.peak_u[0].max(r.peak_u[1]),
@@ -213,7 +209,7 @@ pub fn run(a: Args) -> Result<(), CliError> {
         );
     }
     println!(
-        "residual = max eta over {:.1} s after arrival; 2-1-2 peak line acceleration {:.3} m/s2{}",
+        "residual = max eta over {:.1} s after arrival; 2-1-2 peak line acceleration {:.3} m/s²{}",
         c.window,
         c.a_212,
         if c.to_limits_relaxed {

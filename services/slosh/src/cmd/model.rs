@@ -97,7 +97,7 @@ pub fn run(a: Args) -> Result<(), CliError> {
     let rows: [(&str, f64, &str, &str); 16] = [
         ("R", r.radius, "m", "container radius"),
         ("h", r.fill_height, "m", "fill height"),
-        ("g", r.g, "m/s^2", ""),
+        ("g", r.g, "m/s²", ""),
         ("m_F", r.m_f, "kg", "liquid mass rho pi R^2 h"),
         ("m1", r.m1, "kg", "sloshing mass (2.2)"),
         ("m1/m_F", r.m1_over_mf, "-", ""),

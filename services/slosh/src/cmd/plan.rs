@@ -272,7 +272,7 @@ fn print_report(o: &mut impl Write, s: &Scenario, r: &Report) {
     );
     let _ = writeln!(
         o,
-        "  max |u|          {:.4}, {:.4} m/s^2",
+        "  max |u|          {:.4}, {:.4} m/s²",
         r.max_abs_u[0], r.max_abs_u[1]
     );
     let _ = writeln!(

@@ -258,13 +258,7 @@ fn section41_md(c: &Value) -> String {
         c["t_f"].as_f64().unwrap_or(f64::NAN)
     );
     s.push_str("| method | max η̄ (mm) | residual η̄ (mm) |\n|---|---|---|\n");
-    for (key, name) in [
-        ("212", "2-1-2"),
-        ("zv", "ZV shaper"),
-        ("zvd", "ZVD shaper"),
-        ("r2r", "rest-to-rest"),
-        ("to", "time-optimal"),
-    ] {
+    for (key, name) in slosh_plan::compare::METHODS {
         let r = &c[key];
         s.push_str(&format!(
             "| {name} | {:.3} | {:.4} |\n",

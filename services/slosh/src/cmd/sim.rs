@@ -283,7 +283,7 @@ fn run_gated(
     print_replans(replans);
     for w in &res.swaps {
         println!(
-            "  swap at cycle {:>6}: controller {} -> {} {:?}, |du| {:.2e} m/s^2",
+            "  swap at cycle {:>6}: controller {} -> {} {:?}, |du| {:.2e} m/s²",
             w.cycle, w.from, w.to, w.outcome, w.du
         );
     }

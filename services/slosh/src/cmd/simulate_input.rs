@@ -30,7 +30,7 @@ pub struct Args {
     pub scenario: PathBuf,
     #[arg(long = "set", value_name = "FIELD=VALUE", help = crate::cmd::scenario_set::HELP, value_parser = slosh_scenario::Override::parse)]
     pub set: Vec<slosh_scenario::Override>,
-    /// Input CSV with header row and columns t,ux,uy (s, m/s^2); t strictly
+    /// Input CSV with header row and columns t,ux,uy (s, m/s²); t strictly
     /// increasing; u is linearly interpolated between rows.
     #[arg(long)]
     pub input: PathBuf,

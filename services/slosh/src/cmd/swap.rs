@@ -190,7 +190,7 @@ pub fn run(a: Args) -> Result<(), CliError> {
         println!("{v}");
     } else if v["outcome"] == "switched" {
         println!(
-            "swapped to {} (controller {}) at cycle {}, |du| {:.4} m/s^2",
+            "swapped to {} (controller {}) at cycle {}, |du| {:.4} m/s²",
             a.to.name(),
             v["id"],
             v["cycle"],

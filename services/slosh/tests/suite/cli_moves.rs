@@ -77,6 +77,20 @@ fn sim_reports_each_phase_and_compare_each_phase_of_sec42() {
         .to_string();
     let c = json_ok(&slosh(&["compare", &one, "--json"]));
     assert!(c.get("phases").is_none(), "{c}");
+    // Keys for machines, the report's names for people.
+    assert_eq!(c["212"]["name"], "2-1-2", "{c}");
+    let table = slosh(&["compare", &one]);
+    let table = String::from_utf8_lossy(&table.stdout);
+    for name in [
+        "2-1-2",
+        "ZV shaper",
+        "ZVD shaper",
+        "rest-to-rest",
+        "time-optimal",
+        "m/s²",
+    ] {
+        assert!(table.contains(name), "{name} missing: {table}");
+    }
 
     let c = json_ok(&slosh(&["compare", &path, "--json"]));
     let phases = c["phases"].as_array().expect("phases");

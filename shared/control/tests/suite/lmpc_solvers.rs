@@ -115,7 +115,7 @@ fn compare(name: &str) -> Counts {
     }
     assert_eq!(fast.failures(), 0);
     println!(
-        "{name}: {} solves, {} by the cone-free path, {} by the conic path ({} of them by Newton on the binding set), worst relative objective difference {worst_rel:.1e}, worst u0 difference {worst_du:.1e} m/s^2, worst clarabel violation {worst_vc:.1e}, clarabel worse by > 1e-6 rel + 1e-8 in {clarabel_worse}, clarabel failed in {reference_failed}, {} slack cycles",
+        "{name}: {} solves, {} by the cone-free path, {} by the conic path ({} of them by Newton on the binding set), worst relative objective difference {worst_rel:.1e}, worst u0 difference {worst_du:.1e} m/s², worst clarabel violation {worst_vc:.1e}, clarabel worse by > 1e-6 rel + 1e-8 in {clarabel_worse}, clarabel failed in {reference_failed}, {} slack cycles",
         fast.solves(),
         fast.fast_solves(),
         fast.cone_solves(),

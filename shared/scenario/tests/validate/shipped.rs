@@ -78,7 +78,7 @@ fn shipped_scenarios_match_the_thesis() {
     assert!(s44.disturbance.sigma > 0.0 && s44.disturbance.mismatch);
     assert_eq!(s44.limits.eta_max, 0.01);
     // Section 4.2: 0 -> 0.8 -> 0 m on x, 1 s each, R = 60 mm, h = 160 / 240 mm,
-    // a_max = 8.1 m/s^2, rest-to-rest.
+    // a_max = 8.1 m/s², rest-to-rest.
     for (f, h) in [("sec42.toml", 0.16), ("sec42-h240.toml", 0.24)] {
         let s = load(f);
         let goals: Vec<_> = s.moves.iter().map(|m| (m.goal.x, m.goal.y)).collect();

@@ -146,7 +146,7 @@ pub(super) fn print_human(
         );
     }
     if let Some(sw) = r["swaps"].as_array().filter(|v| !v.is_empty()) {
-        println!("\nswaps (cycle, from -> to, |du| m/s^2, outcome):");
+        println!("\nswaps (cycle, from -> to, |du| m/s², outcome):");
         for w in sw {
             println!(
                 "  {:>6}  {} -> {}  {:.4}  {}",
@@ -171,7 +171,7 @@ pub(super) fn print_human(
         println!("vetoes by reason:\n{}", vetoes.join("\n"));
     }
     println!(
-        "fallback cycles {}  max |u| applied {:.3} m/s^2",
+        "fallback cycles {}  max |u| applied {:.3} m/s²",
         r["fallback_cycles"],
         f(&r["max_abs_u_applied"])
     );
