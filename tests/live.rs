@@ -350,3 +350,64 @@ fn a_live_client_that_never_reads_does_not_fail_a_lockstep_run() {
     assert!(out_dir.join("run.json").exists(), "run.json written");
     drop(ws);
 }
+
+#[test]
+fn the_live_view_stays_open_for_its_grace_after_the_run() {
+    let _serial = serial();
+    let port = free_port();
+    let run = run_name("livegrace");
+    let out_dir = scratch("livegrace");
+    let out = out_dir.display().to_string();
+    let sec43 = scenario("sec43").display().to_string();
+    let addr = format!("127.0.0.1:{port}");
+    let grace = 4.0;
+    let child = spawn_slosh_run(&[
+        &sec43,
+        "--mode",
+        "lockstep",
+        "--duration",
+        "0.5",
+        "--run",
+        &run,
+        "--out",
+        &out,
+        "--live",
+        &addr,
+        "--live-grace",
+        &grace.to_string(),
+        "--no-probe",
+        "--json",
+    ]);
+    // The plant writes its report when the run is over.
+    let t0 = Instant::now();
+    while !out_dir.join("plant.json").is_file() {
+        assert!(
+            t0.elapsed() < Duration::from_secs(120),
+            "the run never ended"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let ended = Instant::now();
+    // After the run a client still connects and is served.
+    let (mut ws, _) = connect(port);
+    assert_eq!(text(&mut ws)["op"], "serverInfo");
+    assert!(
+        ended.elapsed() < Duration::from_secs_f64(grace),
+        "connected only {:?} after the run",
+        ended.elapsed()
+    );
+    drop(ws);
+    let o = wait_output(child, Duration::from_secs(60), "slosh run");
+    let open = ended.elapsed();
+    let r = finished(&o, &[]).expect("the run's JSON");
+    assert_eq!(o.status.code(), Some(0), "{r}");
+    assert_eq!(r["cycles"], 500, "{r}");
+    // Open for the grace, and closed soon after it.
+    assert!(
+        open >= Duration::from_secs_f64(grace - 0.5) && open < Duration::from_secs_f64(grace + 5.0),
+        "the run ended {open:?} after its loop"
+    );
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("stays open 4 s after the run"), "{err}");
+    let _ = std::fs::remove_dir_all(&out_dir);
+}

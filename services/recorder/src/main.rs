@@ -48,6 +48,10 @@ struct Args {
     /// Serve the live view (Foxglove WebSocket) on HOST:PORT.
     #[arg(long)]
     live: Option<String>,
+    /// Keep the live view open this long after the run (s), showing its
+    /// last state; SIGINT or SIGTERM closes it sooner.
+    #[arg(long, default_value_t = 0.0)]
+    live_grace: f64,
     /// Git revision of the launcher (the log's header).
     #[arg(long, default_value = "unknown")]
     git_rev: String,
@@ -290,14 +294,21 @@ fn run(args: Args) -> Result<(), ProcError> {
         err,
     } = rec;
     rep.gaps = gaps.iter().map(|(t, g)| (*t, g.lost)).collect();
-    if let Some(live) = live {
-        rep.live_published = Some(live.published);
-        rep.live_clients_cut = Some(live.stop());
-    }
     if let Some(log) = log {
         rep.records = log.records();
         let (_, bytes) = log.finish().map_err(|e| ProcError::Failed(e.to_string()))?;
         rep.bytes = bytes;
+    }
+    if let Some(live) = live {
+        if args.live_grace > 0.0 {
+            // The log is whole already; the view shows the run's end.
+            let until = now_ns() + (args.live_grace * 1e9) as u64;
+            while now_ns() < until && !slosh_node::process::interrupted_by_termination() {
+                std::thread::sleep(Duration::from_millis(20));
+            }
+        }
+        rep.live_published = Some(live.published);
+        rep.live_clients_cut = Some(live.stop());
     }
     report::write(&out, "recorder.json", &rep)?;
     member.status(Life::Exited, 0, 0);

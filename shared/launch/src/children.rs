@@ -175,8 +175,10 @@ pub struct Reaped {
     pub code: Option<i32>,
 }
 
-/// Wait for every child (SIGTERM at half the timeout, SIGKILL at the end).
-pub fn reap(children: &mut [Spawned], timeout: Duration) -> Vec<Reaped> {
+/// Wait for every child: SIGTERM to those left after `term_after`,
+/// SIGKILL after twice that.
+pub fn reap(children: &mut [Spawned], term_after: Duration) -> Vec<Reaped> {
+    let timeout = 2 * term_after;
     let t0 = Instant::now();
     let mut codes: Vec<Option<Option<i32>>> = vec![None; children.len()];
     let mut termed = false;
@@ -196,7 +198,7 @@ pub fn reap(children: &mut [Spawned], timeout: Duration) -> Vec<Reaped> {
         // A process started just before STOP (a late swap) may have missed
         // it: SIGTERM is a termination request iceoryx2 turns into a clean
         // stop.
-        if !termed && t0.elapsed() > timeout / 2 {
+        if !termed && t0.elapsed() > term_after {
             termed = true;
             for (i, c) in children.iter().enumerate() {
                 if codes[i].is_none() {

@@ -81,6 +81,8 @@ pub struct Spec {
     pub record: Option<PathBuf>,
     /// Live view address.
     pub live: Option<String>,
+    /// How long the live view stays open after the run (s).
+    pub live_grace_s: f64,
     /// Gains file of every controller.
     pub gains: Option<PathBuf>,
     /// `--inject` of controller 1, and of every swapped-in one.

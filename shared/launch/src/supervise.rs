@@ -127,6 +127,7 @@ fn processes(l: &Spec, sup: &mut Supervisor) -> Vec<(ProcessKind, u32, Vec<Strin
         }
         if let Some(addr) = &l.live {
             v.extend(["--live".into(), addr.clone()]);
+            v.extend(["--live-grace".into(), l.live_grace_s.to_string()]);
             tracing::info!("live view on ws://{addr} (Foxglove: Open connection)");
         }
         v.extend([
@@ -201,7 +202,7 @@ pub fn supervise(l: &Spec, progress: &mut dyn FnMut(u64, u64)) -> Result<Outcome
     // Stops and reaps what was started, then `e`.
     let fail_early = |x: &mut Exec, e: LaunchError| -> Result<Outcome, LaunchError> {
         stop_all(x.control, &mut x.control_seq);
-        reap(&mut x.children, Duration::from_secs(3));
+        reap(&mut x.children, Duration::from_millis(1500));
         Err(e)
     };
     for (kind, id, args) in &plan {
@@ -398,7 +399,19 @@ pub fn supervise(l: &Spec, progress: &mut dyn FnMut(u64, u64)) -> Result<Outcome
         }
     }
     stop_all(x.control, &mut x.control_seq);
-    let processes = reap(&mut x.children, Duration::from_secs(5));
+    let grace = Duration::from_secs_f64(if l.live.is_some() {
+        l.live_grace_s
+    } else {
+        0.0
+    });
+    if !grace.is_zero() && !interrupted {
+        tracing::info!(
+            "the live view stays open {:.0} s after the run (Ctrl-C closes it)",
+            grace.as_secs_f64()
+        );
+    }
+    // The recorder is not asked to stop before its grace is over.
+    let processes = reap(&mut x.children, Duration::from_millis(2500) + grace);
     let canary = canary.map(|c| c.finish());
     if let Some(f) = failure {
         return Err(f);

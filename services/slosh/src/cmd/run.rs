@@ -66,6 +66,12 @@ pub fn run(mut a: Args) -> Result<(), CliError> {
             )));
         }
     }
+    if !(a.live_grace.is_finite() && (0.0..=3600.0).contains(&a.live_grace)) {
+        return Err(CliError::Input(format!(
+            "--live-grace: must be 0 to 3600 seconds, got {}",
+            a.live_grace
+        )));
+    }
     if a.hold && a.duration.is_some() {
         return Err(CliError::Input(
             "--hold: runs until stopped, not for a --duration".into(),
@@ -235,6 +241,7 @@ pub fn run(mut a: Args) -> Result<(), CliError> {
         plant_rows: a.plant_rows,
         record: a.record.clone(),
         live: a.live.clone(),
+        live_grace_s: a.live_grace,
         gains: a.gains.clone(),
         inject: a.inject.clone(),
         inject_swap: a.inject_swap.clone(),

@@ -207,6 +207,34 @@ fn bad_arguments_exit_2() {
 }
 
 #[test]
+fn a_bad_live_address_is_refused_before_anything_starts() {
+    let sec43 = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../../deploy/scenarios/sec43.toml")
+        .display()
+        .to_string();
+    for (args, part) in [
+        // A bare --live before the scenario took its path as the address.
+        (
+            vec!["--live", sec43.as_str()],
+            "is not HOST:PORT (a bare --live goes after the scenario",
+        ),
+        (
+            vec![sec43.as_str(), "--live", "127.0.0.1:99999"],
+            "the port must be 0-65535",
+        ),
+    ] {
+        let mut v = vec!["run"];
+        v.extend(args);
+        v.extend(["--run", "live-refused"]);
+        let out = slosh(&v);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{err}");
+        assert!(err.contains(part) && err.contains("--live"), "{err}");
+        assert!(!err.contains("live view on"), "{err}");
+    }
+}
+
+#[test]
 fn control_plane_times_and_swap_gains_are_bounded_and_checked_before_anything() {
     // None of these reaches the run (there is none): each is refused by
     // its own check first, exit 2 with one line naming the flag.

@@ -111,8 +111,13 @@ pub struct Args {
     /// Serve the live view from the recorder process: Foxglove WebSocket on
     /// ADDR (default 127.0.0.1:8765; 0.0.0.0:8765 for the rig's network),
     /// 50 Hz: container path and errors, η̄ and its limit, u, vetoes, latency.
-    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = "127.0.0.1:8765")]
+    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = "127.0.0.1:8765", value_parser = clap::builder::ValueParser::new(parse_live))]
     pub live: Option<String>,
+    /// Keep the live view open this long after the run ends (s, at most
+    /// 3600), showing its last state; Ctrl-C closes it sooner. The result
+    /// is printed once it closed.
+    #[arg(long, value_name = "SECONDS", default_value_t = 0.0, requires = "live")]
+    pub live_grace: f64,
     /// Draw the run's figures (PNG and SVG) into DIR when it ends; records
     /// to <out>/flight.slog unless --record names a log.
     #[arg(long, value_name = "DIR")]
@@ -144,6 +149,22 @@ pub struct Args {
     /// `slosh retarget`.
     #[arg(long = "retarget", value_parser = clap::builder::ValueParser::new(|s: &str| s.parse::<slosh_plan::replan::Retarget>()))]
     pub retarget: Vec<slosh_plan::replan::Retarget>,
+}
+
+/// `--live`'s HOST:PORT, checked before anything starts (a bare `--live`
+/// before the scenario would take the scenario's path as its address).
+pub fn parse_live(s: &str) -> Result<String, String> {
+    let port = s
+        .rsplit_once(':')
+        .filter(|(host, _)| !host.is_empty())
+        .map(|(_, p)| p);
+    match port.map(str::parse::<u16>) {
+        Some(Ok(_)) => Ok(s.to_string()),
+        Some(Err(_)) => Err(format!("'{s}': the port must be 0-65535")),
+        None => Err(format!(
+            "'{s}' is not HOST:PORT (a bare --live goes after the scenario: slosh run SCENARIO --live)"
+        )),
+    }
 }
 
 pub fn parse_swap(s: &str) -> Result<(Law, f64), String> {
