@@ -10,7 +10,7 @@ mod processes;
 mod realtime;
 
 use std::process::{Command, Stdio};
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use serde_json::Value;
 use slosh_control::sim;

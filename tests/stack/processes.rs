@@ -153,6 +153,81 @@ fn two_stacks_side_by_side_do_not_cross_talk() {
 }
 
 #[test]
+fn a_second_realtime_stack_takes_the_free_core_and_says_so() {
+    let _serial = serial();
+    let (ra, rb) = (run_name("firstrt"), run_name("secondrt"));
+    let (oa, ob) = (scratch("firstrt"), scratch("secondrt"));
+    let (oa_s, ob_s) = (oa.display().to_string(), ob.display().to_string());
+    let s = sec43();
+    let a = spawn_slosh_run(&[
+        &s,
+        "--duration",
+        "8",
+        "--run",
+        &ra,
+        "--out",
+        &oa_s,
+        "--no-probe",
+        "--json",
+    ]);
+    // The first one supervises (its status file names its chain's core).
+    let t0 = Instant::now();
+    loop {
+        let ps = Command::new(bin("slosh"))
+            .args(["ps", "--json"])
+            .output()
+            .unwrap();
+        let v: serde_json::Value = serde_json::from_slice(&ps.stdout).unwrap_or_default();
+        let supervising = v["runs"].as_array().is_some_and(|r| {
+            r.iter()
+                .any(|r| r["run"] == ra.as_str() && r.get("starting").is_none())
+        });
+        if supervising {
+            break;
+        }
+        assert!(
+            t0.elapsed() < Duration::from_secs(60),
+            "{ra} never ran: {v}"
+        );
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    let b = spawn_slosh_run(&[
+        &s,
+        "--duration",
+        "1",
+        "--run",
+        &rb,
+        "--out",
+        &ob_s,
+        "--no-probe",
+        "--json",
+    ]);
+    let ob_out = wait_output(b, Duration::from_secs(120), "the second stack");
+    let jb = finished(&ob_out, &[]).expect("the second run's JSON");
+    let err = String::from_utf8_lossy(&ob_out.stderr);
+    assert!(
+        err.contains(&format!(
+            "run {ra} runs its chain on CPU 1 at SCHED_FIFO too: this run's chain goes to CPU 0"
+        )),
+        "{err}"
+    );
+    for stage in ["plant", "eso", "controller-1", "safety"] {
+        assert_eq!(
+            jb["placement"][stage]["cpu"], 0,
+            "{stage}: {}",
+            jb["placement"][stage]
+        );
+    }
+    assert_eq!(jb["cycles"], 1000, "{jb}");
+    // The first one kept its core and completed its run.
+    let oa_out = wait_output(a, Duration::from_secs(120), "the first stack");
+    let ja = finished(&oa_out, &[]).expect("the first run's JSON");
+    assert_eq!(ja["placement"]["plant"]["cpu"], 1, "{}", ja["placement"]);
+    assert_eq!(ja["cycles"], 8000, "{ja}");
+    assert!(!String::from_utf8_lossy(&oa_out.stderr).contains("SCHED_FIFO too"));
+}
+
+#[test]
 fn a_process_with_another_layout_tag_is_refused() {
     let _serial = serial();
     let run = run_name("tag");

@@ -56,6 +56,12 @@ pub struct RunStatus {
     pub hold: bool,
     /// The loop rate (Hz): cycles to plan time.
     pub rate_hz: f64,
+    /// The chain's CPU and SCHED_FIFO priority (another run's launcher
+    /// reads them to keep off this run's core).
+    #[serde(default)]
+    pub chain_cpu: Option<usize>,
+    #[serde(default)]
+    pub fifo: Option<i32>,
     pub processes: Vec<ProcessState>,
     /// Alarms raised so far (the safety filter's and the launcher's), the
     /// newest one's text. Peak sloshing and final error are judged when
@@ -81,6 +87,25 @@ pub fn write(run: &RunName, s: &RunStatus) -> Result<(), LaunchError> {
     f.write_all(&text)
         .map_err(|e| LaunchError::Failed(format!("{}: {e}", tmp.display())))?;
     std::fs::rename(&tmp, &dst).map_err(|e| LaunchError::Failed(format!("{}: {e}", dst.display())))
+}
+
+/// Every run whose launcher holds its lock, by name, with what its
+/// launcher last wrote (None while it is still starting).
+pub fn running() -> Result<Vec<(RunName, Option<RunStatus>)>, LaunchError> {
+    let dir = runtime_dir()?;
+    let mut runs: Vec<(RunName, Option<RunStatus>)> = std::fs::read_dir(&dir)
+        .map_err(|e| LaunchError::Failed(format!("{}: {e}", dir.display())))?
+        .flatten()
+        .filter_map(|e| {
+            let name = e.file_name().to_string_lossy().into_owned();
+            let stem = name.strip_suffix(".lock")?;
+            // `<run>.requests.lock` is the tools' turn, not a run.
+            let run = RunName::new(stem).ok()?;
+            RunLock::is_held(&run).then(|| (run.clone(), read(&run)))
+        })
+        .collect();
+    runs.sort_by(|a, b| a.0.as_str().cmp(b.0.as_str()));
+    Ok(runs)
 }
 
 /// The run's status, if its launcher wrote one.

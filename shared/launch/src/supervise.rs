@@ -515,6 +515,8 @@ fn run_status(x: &Exec, cycles: u64, started_ms: u64) -> live_status::RunStatus 
         cycles,
         hold: l.hold,
         rate_hz: l.scenario.loop_.rate_hz,
+        chain_cpu: l.placement.chain_cpu(),
+        fifo: l.fifo,
         processes: x
             .children
             .iter()

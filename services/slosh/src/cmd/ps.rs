@@ -10,7 +10,6 @@ use slosh_wire::RunName;
 use super::run::live_status::{self, RunStatus};
 use super::run::RunLock;
 use crate::CliError;
-use slosh_launch::rundir::runtime_dir;
 
 /// Arguments of `slosh ps`.
 #[derive(clap::Args)]
@@ -40,23 +39,10 @@ struct Running {
 
 /// Every run whose launcher holds its lock, by name.
 fn running() -> Result<Vec<Running>, CliError> {
-    let dir = runtime_dir()?;
-    let mut runs: Vec<Running> = std::fs::read_dir(&dir)
-        .map_err(|e| CliError::Failed(format!("{}: {e}", dir.display())))?
-        .flatten()
-        .filter_map(|e| {
-            let name = e.file_name().to_string_lossy().into_owned();
-            let stem = name.strip_suffix(".lock")?;
-            // `<run>.requests.lock` is the tools' turn, not a run.
-            let run = RunName::new(stem).ok()?;
-            RunLock::is_held(&run).then(|| Running {
-                status: live_status::read(&run),
-                run,
-            })
-        })
-        .collect();
-    runs.sort_by(|a, b| a.run.as_str().cmp(b.run.as_str()));
-    Ok(runs)
+    Ok(live_status::running()?
+        .into_iter()
+        .map(|(run, status)| Running { run, status })
+        .collect())
 }
 
 /// Progress as a human reads it: `4.20 / 12.15 s` at the loop rate.

@@ -88,7 +88,7 @@ pub fn run(mut a: Args) -> Result<(), CliError> {
             a.fifo
         )));
     }
-    let placement = parse_affinity(&a.affinity)?;
+    let mut placement = parse_affinity(&a.affinity)?;
     let loaded = crate::cmd::scenario_set::load(&a.scenario, &a.set)?;
     let scenario = loaded.scenario;
     a.scenario_run = a.scenario.clone();
@@ -214,6 +214,16 @@ pub fn run(mut a: Args) -> Result<(), CliError> {
         None => None,
     };
     let fifo = (a.fifo > 0).then_some(a.fifo);
+    // Another stack already running on this machine.
+    let others: Vec<(String, Option<usize>, Option<i32>)> = live_status::running()?
+        .into_iter()
+        .filter(|(r, _)| *r != run)
+        .filter_map(|(r, s)| s.map(|s| (r.as_str().to_string(), s.chain_cpu, s.fifo)))
+        .collect();
+    let movable = a.affinity == args::DEFAULT_AFFINITY;
+    if let Some(note) = placement.beside_other_runs(fifo, movable, &others) {
+        tracing::warn!("{note}");
+    }
     if let Some(&c) = placement.cpu.get("launcher") {
         if let Err(e) = set_affinity(0, c) {
             tracing::warn!("launcher: {e}");
