@@ -164,7 +164,7 @@ pub fn run(a: Args) -> Result<(), CliError> {
             json!(read(
                 "/sys/devices/system/cpu/cpu0/cpufreq/scaling_governor"
             )),
-            "performance avoids frequency ramps (null: no cpufreq, e.g. a VM)",
+            "performance avoids frequency ramps (none: no cpufreq, e.g. a VM)",
         ),
     ));
     checks.push((
@@ -331,11 +331,52 @@ fn canary_check(secs: f64, n: usize, fifo: Option<i32>) -> Check {
     )
 }
 
+/// What to do about a failed check.
+fn hint(name: &str) -> &'static str {
+    match name {
+        "cpus" => "run on a machine with two cores or more (the chain needs one to itself)",
+        "rt_priority" => "run as root, or give the user CAP_SYS_NICE or an rtprio limit of 50 (deploy/README.md)",
+        "memlock" => "raise the memlock limit (ulimit -l, or memlock in /etc/security/limits.conf) or run as root",
+        "shm" => "give /dev/shm more room: mount -o remount,size=256M /dev/shm",
+        "clock_resolution" => "boot a kernel with high-resolution timers (CONFIG_HIGH_RES_TIMERS)",
+        "layout_tag" => "build the workspace again: cargo build --workspace --release",
+        "canary" => "the machine wakes this core late: stop what else runs on it, isolate a core and use the performance governor (deploy/README.md), then check again",
+        _ => "see deploy/README.md for what the rig's profile needs",
+    }
+}
+
+/// A finding for people: numbers rounded, objects as `key value` pairs.
+fn shown(v: &Value) -> String {
+    match v {
+        Value::Null => "none".into(),
+        Value::Number(n) if n.is_f64() => {
+            let x = n.as_f64().unwrap_or(f64::NAN);
+            if x.abs() >= 100.0 {
+                format!("{x:.0}")
+            } else {
+                format!("{x:.1}")
+            }
+        }
+        Value::String(t) => t.clone(),
+        Value::Array(a) if a.is_empty() => "none".into(),
+        Value::Array(a) => a.iter().map(shown).collect::<Vec<_>>().join(", "),
+        Value::Object(m) => m
+            .iter()
+            .map(|(k, v)| match v {
+                Value::Object(_) => format!("{k} [{}]", shown(v)),
+                _ => format!("{k} {}", shown(v)),
+            })
+            .collect::<Vec<_>>()
+            .join(", "),
+        other => other.to_string(),
+    }
+}
+
 fn report(as_json: bool, checks: &[(&str, Check)]) -> Result<(), CliError> {
     let failed: Vec<String> = checks
         .iter()
         .filter(|(_, c)| c.required && !c.ok)
-        .map(|(name, c)| format!("{name}: found {}, need {}", c.found, c.need))
+        .map(|(name, c)| format!("{name}: found {}, need {}", shown(&c.found), c.need))
         .collect();
     if as_json {
         let map: serde_json::Map<String, Value> = checks
@@ -358,7 +399,10 @@ fn report(as_json: bool, checks: &[(&str, Check)]) -> Result<(), CliError> {
                 (true, true) => "ok",
                 (true, false) => "FAIL",
             };
-            println!("{mark:<4}  {name:<16} {}  ({})", c.found, c.need);
+            println!("{mark:<4}  {name:<18} {}  ({})", shown(&c.found), c.need);
+            if c.required && !c.ok {
+                println!("      {:<18} what to do: {}", "", hint(name));
+            }
         }
     }
     for f in &failed {

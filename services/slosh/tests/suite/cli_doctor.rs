@@ -155,6 +155,44 @@ fn binaries_of_another_build_fail_the_layout_tag_requirement() {
 }
 
 #[test]
+fn the_human_table_is_rounded_and_says_what_to_do_about_a_failure() {
+    let exe = Path::new(env!("CARGO_BIN_EXE_slosh"));
+    let bins = exe.parent().unwrap().display().to_string();
+    let o = Command::new(exe)
+        .env("SLOSH_WIRE_TAG_OVERRIDE", "00000000deadbeef")
+        .args(["doctor", "--canary-s", "0.2", "--bin-dir", &bins])
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(o.status.code(), Some(3), "{text}");
+    // No raw JSON, no 15-digit floats.
+    assert!(!text.contains('{') && !text.contains('"'), "{text}");
+    let canary = text
+        .lines()
+        .find(|l| l.contains(" canary "))
+        .expect("canary line");
+    let mean = canary
+        .split("mean ")
+        .nth(1)
+        .and_then(|r| r.split([',', ']']).next())
+        .unwrap();
+    assert!(
+        mean.split('.').nth(1).is_none_or(|d| d.len() <= 1),
+        "{canary}"
+    );
+    // The failed check is followed by what to do about it.
+    let lines: Vec<&str> = text.lines().collect();
+    let at = lines
+        .iter()
+        .position(|l| l.starts_with("FAIL  layout_tag"))
+        .expect("FAIL line");
+    assert!(
+        lines[at + 1].contains("what to do: build the workspace again"),
+        "{text}"
+    );
+}
+
+#[test]
 fn a_drive_profile_whose_interface_is_missing_fails_naming_it() {
     let dir = std::env::temp_dir().join(format!("slosh-doctor-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
