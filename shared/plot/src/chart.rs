@@ -115,6 +115,9 @@ pub(crate) struct Panel {
     pub hlines: Vec<HLine>,
     /// Same scale on both axes (a path in the plane).
     pub equal_aspect: bool,
+    /// The least span of the y axis (data units): round-off around zero
+    /// (an error of 1e-22 m) is drawn flat, not as the axis' whole height.
+    pub min_span: f64,
 }
 
 /// A titled figure: rows of panels, each row split evenly.
@@ -165,6 +168,10 @@ fn ranges(p: &Panel) -> ((f64, f64), (f64, f64)) {
     for h in &p.hlines {
         y = (y.0.min(h.y), y.1.max(h.y));
     }
+    if y.0 <= y.1 && y.1 - y.0 < p.min_span {
+        let c = 0.5 * (y.0 + y.1);
+        y = (c - 0.5 * p.min_span, c + 0.5 * p.min_span);
+    }
     (pad(x, 0.02), pad(y, 0.06))
 }
 
@@ -196,7 +203,8 @@ fn equalise(x: (f64, f64), y: (f64, f64), w: f64, h: f64) -> ((f64, f64), (f64, 
 
 /// Tick label with as many digits as the axis' span needs.
 pub(crate) fn tick(v: f64, span: f64) -> String {
-    if v == 0.0 {
+    // A tick a billionth of the span from zero is zero (a sum of steps).
+    if v.abs() <= 1e-9 * span {
         return "0".into();
     }
     if span < 1e-3 || v.abs() >= 1e5 {
@@ -315,6 +323,36 @@ mod tests {
         assert_eq!(tick(2.0, 10.0), "2");
         assert_eq!(tick(0.5, 2.0), "0.5");
         assert_eq!(tick(2e-5, 1e-4), "2.0e-5");
+        assert_eq!(tick(-1.1e-19, 8e-4), "0");
+    }
+
+    #[test]
+    fn round_off_is_drawn_within_the_least_span() {
+        let line = |ys: &[f64]| Line {
+            label: None,
+            style: Style {
+                color: RGBColor(0, 0, 0),
+                width: 1,
+                dashed: false,
+                dots: false,
+                faint: false,
+            },
+            segments: vec![ys.iter().enumerate().map(|(i, y)| (i as f64, *y)).collect()],
+        };
+        let mut p = Panel {
+            lines: vec![line(&[-4.7e-22, 3.1e-22, 0.0])],
+            min_span: 1e-6,
+            ..Panel::default()
+        };
+        let (_, y) = ranges(&p);
+        assert!((y.1 - y.0 - 1.12e-6).abs() < 1e-12, "{y:?}");
+        // Data wider than the least span keeps its own range.
+        p.lines = vec![line(&[-2e-6, 3e-6])];
+        let (_, y) = ranges(&p);
+        assert!(
+            (y.0 + 2.3e-6).abs() < 1e-12 && (y.1 - 3.3e-6).abs() < 1e-12,
+            "{y:?}"
+        );
     }
 
     #[test]

@@ -218,7 +218,9 @@ pub fn control_input(
 }
 
 /// Estimation errors of the observer per coordinate: position q̂ − q
-/// (top) and velocity, q̂̇ minus differences of q (bottom, Fig. 4.13).
+/// (top) and velocity, q̂̇ minus the measured q's difference quotient
+/// (q_k − q_{k−1})/dt (bottom, Fig. 4.13). An axis spans at least 1 µm
+/// (1 µm/s), so an exact estimate draws flat.
 pub fn estimation_error(
     out: &Path,
     title: &str,
@@ -228,11 +230,17 @@ pub fn estimation_error(
     let names = ["x1", "y1", "x0", "y0"];
     let pos = |i: usize| {
         let l = lines(series, move |s| (&s.t, &s.q_err[i]));
-        panel(&format!("{}: est. − meas.", names[i]), "m", l)
+        Panel {
+            min_span: 1e-6,
+            ..panel(&format!("{}: estimate − measured", names[i]), "m", l)
+        }
     };
     let vel = |i: usize| {
         let l = lines(series, move |s| (&s.t, &s.dq_err[i]));
-        panel(&format!("d{}/dt: est. − diff.", names[i]), "m/s", l)
+        Panel {
+            min_span: 1e-6,
+            ..panel(&format!("d{}/dt: estimate − Δq/Δt", names[i]), "m/s", l)
+        }
     };
     let mut rows = vec![(0..4).map(pos).collect::<Vec<_>>()];
     if series.iter().any(|s| !s.dq_err[0].is_empty()) {

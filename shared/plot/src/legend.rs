@@ -15,13 +15,19 @@ pub(crate) enum Key {
     Fill(RGBAColor),
 }
 
+/// `text` as the label font draws it: the font renderer places no
+/// combining marks, so η̄ (η and a combining macron) would show as "ηJ".
+pub(crate) fn drawable(text: &str) -> String {
+    text.replace("η\u{304}", "η max")
+}
+
 /// Legend entries of every panel, each label once, in drawing order.
 pub(crate) fn entries(fig: &Figure) -> Vec<(String, Key)> {
     let mut v: Vec<(String, Key)> = Vec::new();
     let mut add = |l: &Option<String>, k: Key| {
-        if let Some(l) = l {
-            if !v.iter().any(|(x, _)| x == l) {
-                v.push((l.clone(), k));
+        if let Some(l) = l.as_deref().map(drawable) {
+            if !v.iter().any(|(x, _)| *x == l) {
+                v.push((l, k));
             }
         }
     };
@@ -101,4 +107,13 @@ pub(crate) fn draw<DB: DrawingBackend>(
             .ctx()?;
     }
     Ok(rest)
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn eta_bar_is_spelled_out_for_the_font() {
+        assert_eq!(super::drawable("LMPC (hard η\u{304})"), "LMPC (hard η max)");
+        assert_eq!(super::drawable("TSMC (no CBF)"), "TSMC (no CBF)");
+    }
 }
