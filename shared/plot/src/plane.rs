@@ -5,15 +5,16 @@ use std::path::{Path, PathBuf};
 use plotters::style::{Color, RGBColor, BLACK};
 use slosh_scenario::Obstacle;
 
-use crate::chart::{Panel, Shape, Style};
-use crate::curves::{line, lines, references};
+use crate::chart::{color, Line, Panel, Shape, Style};
+use crate::curves::{line, lines, panel, references};
 use crate::figures::draw;
 use crate::series::{Series, X0, Y0};
 use crate::{PlotError, Scene};
 
 /// The container's path in the plane with the reference path, obstacles
 /// (filled) and the obstacles grown by R + margin (dashed), the workspace,
-/// start, via and goal (Fig. 4.6, 4.14).
+/// start, via and goal (Fig. 4.6, 4.14); with several series, each one's
+/// distance to its reference path over time below it.
 pub fn path(
     out: &Path,
     title: &str,
@@ -69,7 +70,26 @@ pub fn path(
         equal_aspect: true,
         ..Panel::default()
     };
-    draw(out, title, series, vec![vec![p]])
+    let mut rows = vec![vec![p]];
+    // Several controllers' paths lie within millimetres of each other:
+    // their distance to the reference tells them apart.
+    let apart: Vec<Line> = series
+        .iter()
+        .enumerate()
+        .filter_map(|(i, s)| {
+            let [ex, ey] = s.tracking_error();
+            let d: Vec<f64> = ex.iter().zip(&ey).map(|(x, y)| x.hypot(*y) * 1e3).collect();
+            (!d.is_empty()).then(|| line(Some(s.label.clone()), &s.t, &d, Style::solid(color(i))))
+        })
+        .collect();
+    if apart.len() > 1 {
+        rows.push(vec![panel(
+            "distance to the reference path",
+            "|q0 − q0,ref| (mm)",
+            apart,
+        )]);
+    }
+    draw(out, title, series, rows)
 }
 
 fn rect(x0: f64, x1: f64, y0: f64, y1: f64) -> Vec<(f64, f64)> {

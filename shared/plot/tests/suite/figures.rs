@@ -55,6 +55,11 @@ fn every_figure_is_a_png_and_an_svg_naming_every_overlaid_run() {
     for l in ["obstacle", "grown by R + margin", "workspace", "reference"] {
         assert!(path_svg.contains(l), "path.svg: no {l}");
     }
+    // Two runs: each one's distance to its reference tells them apart.
+    assert!(path_svg.contains("distance to the reference path"));
+    let one = tmp.path().join("one");
+    all_figures(&series[..1], &scene, &one).unwrap();
+    assert!(!svg_text(&one.join("path.svg")).contains("distance to the reference path"));
     assert!(svg_text(&out.join("sloshing_height.svg")).contains("η max = 0.01 m"));
     let u = svg_text(&out.join("control_input.svg"));
     assert!(u.contains("tsmc + CBF closed-form nominal") && u.contains("veto (fallback)"));
