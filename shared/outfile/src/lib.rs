@@ -47,6 +47,31 @@ fn euid() -> u32 {
     unsafe { libc::geteuid() }
 }
 
+/// File types a command writes ([`output_dir`] refuses them as directory
+/// names).
+const FILE_TYPES: [&str; 7] = ["csv", "json", "slog", "mcap", "toml", "png", "svg"];
+
+/// [`prepare_dir`] for a command's `--out` that names a directory (`run`,
+/// `report`, `plot`): a name that looks like a file (`x.csv`) is refused,
+/// not made a directory. The rule across commands: `--out` names a file
+/// where a command writes one (`sim`, `plan`, `simulate-input`, `replay`)
+/// and a directory where it writes several.
+pub fn output_dir(dir: &Path) -> Result<(), OutError> {
+    let ext = dir
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(str::to_ascii_lowercase);
+    if let Some(e) = ext.filter(|e| FILE_TYPES.contains(&e.as_str())) {
+        if !dir.is_dir() {
+            return Err(OutError::new(
+                dir,
+                format!("a .{e} file name, but this command writes a directory of files here"),
+            ));
+        }
+    }
+    prepare_dir(dir)
+}
+
 /// Create `dir` (and missing parents) with mode 0700, or check the existing
 /// one with [`check_dir`].
 pub fn prepare_dir(dir: &Path) -> Result<(), OutError> {

@@ -4,7 +4,7 @@
 use std::os::unix::fs::{symlink, MetadataExt, PermissionsExt};
 use std::path::Path;
 
-use slosh_outfile::{check_dir, create_fresh, prepare_dir, write, Partial};
+use slosh_outfile::{check_dir, create_fresh, output_dir, prepare_dir, write, Partial};
 
 fn is_root() -> bool {
     // SAFETY: geteuid has no preconditions.
@@ -33,6 +33,27 @@ fn a_new_output_directory_is_owner_only() {
     }
     // Prepared again: it is ours and fit.
     prepare_dir(&d).unwrap();
+}
+
+#[test]
+fn an_output_directory_named_like_a_file_is_refused_and_not_made() {
+    let t = tempfile::tempdir().unwrap();
+    let d = t.path().join("stats.CSV");
+    let e = output_dir(&d).unwrap_err().to_string();
+    assert!(
+        e.contains("a .csv file name, but this command writes a directory"),
+        "{e}"
+    );
+    assert!(!d.exists());
+    // A plain name, or such a directory that already exists, is fine.
+    output_dir(&t.path().join("stats")).unwrap();
+    std::fs::create_dir(t.path().join("old.json")).unwrap();
+    std::fs::set_permissions(
+        t.path().join("old.json"),
+        std::fs::Permissions::from_mode(0o700),
+    )
+    .unwrap();
+    output_dir(&t.path().join("old.json")).unwrap();
 }
 
 #[test]

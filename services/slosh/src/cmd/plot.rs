@@ -131,7 +131,7 @@ pub fn run(a: Args) -> Result<(), CliError> {
             .iter()
             .map(|(n, p)| (n.as_str(), p.as_slice()))
             .collect();
-        slosh_outfile::prepare_dir(&a.out).map_err(|e| CliError::Input(format!("--out {e}")))?;
+        slosh_outfile::output_dir(&a.out).map_err(|e| CliError::Input(format!("--out {e}")))?;
         files.extend(
             hgrm_percentiles(&a.out.join("latency"), "Latency by percentile", &curves)
                 .map_err(plot_error)?,

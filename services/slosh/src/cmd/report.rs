@@ -160,7 +160,7 @@ pub fn run(a: Args) -> Result<(), CliError> {
         }
     }
     let logs = a.out.join("logs");
-    slosh_outfile::prepare_dir(&a.out)
+    slosh_outfile::output_dir(&a.out)
         .and_then(|()| slosh_outfile::prepare_dir(&logs))
         .map_err(|e| CliError::Input(format!("--out {e}")))?;
     let total = 1 + TABLES.iter().map(|t| t.runs.len() as u64).sum::<u64>();

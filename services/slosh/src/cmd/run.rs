@@ -154,7 +154,7 @@ pub fn run(mut a: Args) -> Result<(), CliError> {
         }
     }
     let flag = if a.out.is_some() { "--out " } else { "" };
-    slosh_outfile::prepare_dir(&out).map_err(|e| CliError::Input(format!("{flag}{e}")))?;
+    slosh_outfile::output_dir(&out).map_err(|e| CliError::Input(format!("{flag}{e}")))?;
     if !a.set.is_empty() {
         // Every process reads the scenario the overrides made, and the
         // run directory keeps it beside the figures it explains.

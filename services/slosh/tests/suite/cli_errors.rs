@@ -207,6 +207,27 @@ fn bad_arguments_exit_2() {
 }
 
 #[test]
+fn an_out_directory_named_like_a_file_is_refused() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("report.json");
+    let scenarios = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../deploy/scenarios");
+    let o = slosh(&[
+        "report",
+        "--out",
+        out.to_str().unwrap(),
+        "--scenarios",
+        scenarios.to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("--out") && err.contains("a .json file name"),
+        "{err}"
+    );
+    assert!(!out.exists());
+}
+
+#[test]
 fn a_bad_live_address_is_refused_before_anything_starts() {
     let sec43 = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
         .join("../../deploy/scenarios/sec43.toml")
