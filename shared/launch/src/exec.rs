@@ -122,7 +122,9 @@ impl Exec<'_> {
 
     fn execute_one(&mut self, a: Action) -> Vec<Action> {
         let cycle = self.last_cycle;
-        let (placement, fifo) = (&self.spec.placement, self.spec.fifo);
+        // The spec outlives `self`'s borrow: a child can be placed by it.
+        let spec: &Spec = self.spec;
+        let (placement, fifo) = (&spec.placement, spec.fifo);
         match a {
             Action::Proceed => self.proceed = true,
             Action::Place {
@@ -132,9 +134,8 @@ impl Exec<'_> {
                 role,
                 why,
             } => {
-                let placement = placement.clone();
                 if let Some(c) = self.child(kind, id) {
-                    c.place_as(at, role, &placement, fifo, why);
+                    c.place_as(at, role, placement, fifo, why);
                 }
             }
             Action::Spawn { id, law, gains } => {
@@ -146,12 +147,11 @@ impl Exec<'_> {
                 }
             }
             Action::Shadow { id } => {
-                let placement = placement.clone();
                 if let Some(c) = self.child(ProcessKind::Controller, id) {
                     c.place_as(
                         "shadow",
                         Role::Beside,
-                        &placement,
+                        placement,
                         fifo,
                         "shadow: beside the chain on the other core, at the chain's priority (never delays the active stages)".into(),
                     );
@@ -178,12 +178,11 @@ impl Exec<'_> {
                 self.send(control_kind::CANCEL_SWAP, ProcessKind::Safety, id as u64);
             }
             Action::Retire { id } => {
-                let placement = placement.clone();
                 if let Some(c) = self.child(ProcessKind::Controller, id) {
                     c.place_as(
                         "retire",
                         Role::Off,
-                        &placement,
+                        placement,
                         fifo,
                         "retired: stopped off the chain's core at normal priority".into(),
                     );
