@@ -12,7 +12,7 @@
 //! target/release/slosh*), so a rebuild during the runs cannot mix versions.
 //!
 //! Prints one markdown table (stack end-to-end percentiles, misses split
-//! into the stack's and the machine's, the canary's lateness, the floor)
+//! into the stack's and the machine's, the canary's lateness, the probe estimate)
 //! and writes every run's `run.json` and `.hgrm` files under
 //! `target/stack_latency/<config>-<idle|hog>/`.
 
@@ -146,7 +146,7 @@ fn main() {
     );
     let scenario = slosh_bench::scenario_path("sec43.toml");
     println!("stack latency: sec43, TSMC + closed-form CBF, realtime 1 kHz, {secs} s per run\n");
-    println!("| config | load | cycles | misses stack / machine | e2e p50 | p90 | p99 | p99.9 | p99.99 | max | canary p50 | p99 | p99.99 | max | floor | p99/floor |");
+    println!("| config | load | cycles | misses stack / machine | e2e p50 | p90 | p99 | p99.9 | p99.99 | max | canary p50 | p99 | p99.99 | max | probe estimate | p99/estimate |");
     println!("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |");
     let loads: &[&str] = if hog_too { &["idle", "hog"] } else { &["idle"] };
     for c in CONFIGS {
@@ -201,8 +201,8 @@ fn main() {
                 g(&r, &["canary_us", "p99"]),
                 g(&r, &["canary_us", "p9999"]),
                 g(&r, &["canary_us", "max"]),
-                g(&r, &["floor_us"]),
-                g(&r, &["latency_us", "p99"]) / g(&r, &["floor_us"]),
+                g(&r, &["probe_estimate_us"]),
+                g(&r, &["latency_us", "p99"]) / g(&r, &["probe_estimate_us"]),
             );
         }
     }

@@ -12,7 +12,12 @@ pub fn percentiles(
     title: &str,
     series: &[(&str, &Histogram<u64>)],
 ) -> Result<(), String> {
-    slosh_plot::latency_percentiles(&path.with_extension(""), title, series)
-        .map(|_| ())
-        .map_err(|e| e.to_string())
+    slosh_plot::latency_percentiles(
+        &path.with_extension(""),
+        title,
+        series,
+        &slosh_plot::Canvas::default(),
+    )
+    .map(|_| ())
+    .map_err(|e| e.to_string())
 }

@@ -47,6 +47,17 @@ fn realtime_run_completes_with_statistics() {
         assert!(v > 0.0, "latency_us.{k} = {v}");
         assert!(f(&r["canary_us"][k]) >= 0.0);
     }
+    // The probe estimate is four probe wake-ups plus the compute p50s.
+    let compute: f64 = ["plant", "eso", "controller", "safety"]
+        .iter()
+        .map(|s| f(&r["compute_us"][s]["p50"]))
+        .sum();
+    let est = f(&r["probe_estimate_us"]);
+    let want = 4.0 * f(&r["wake_probe_us"]["p50"]) + compute;
+    assert!(
+        (est - want).abs() < 1e-6,
+        "probe estimate {est}, want {want}"
+    );
     // Percentiles are ordered (no timing is asserted: that is bench/'s job).
     assert!(f(&r["latency_us"]["p50"]) <= f(&r["latency_us"]["p99"]));
     assert!(f(&r["latency_us"]["p99"]) <= f(&r["latency_us"]["max"]));

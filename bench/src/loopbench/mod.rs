@@ -462,27 +462,54 @@ pub fn run(a: LoopArgs) -> Result<Value, String> {
     let rate = setup.scenario.loop_.rate_hz;
     let block_cycles = (a.block * rate).round().max(1.0) as u64;
     let mut timers: Vec<Latency> = (0..lanes.len()).map(|_| Latency::new()).collect();
+    let rounds = ((a.secs / a.block / lanes.len() as f64).round() as usize).max(1);
+    // One step per block: the warm-up, the timed rounds, the counted
+    // blocks, and the payload sweep as one.
+    let n = lanes.len() as u64;
+    let steps = n * (rounds as u64 + 2) + u64::from(!a.no_sweep);
+    tracing::info!(
+        "{rounds} rounds of a {} s block per lane ({}), then one counted block per lane{}",
+        a.block,
+        lanes
+            .iter()
+            .map(|l| l.transport.key())
+            .collect::<Vec<_>>()
+            .join(", "),
+        if a.no_sweep {
+            ""
+        } else {
+            ", then the payload sweep (--no-sweep skips it)"
+        }
+    );
+    let bar = slosh_progress::bar(steps, "blocks", a.json);
     // Warm-up: half a block each, not timed.
+    bar.set_message("warm-up");
     for (lane, timer) in lanes.iter_mut().zip(&mut timers) {
         run_block(lane, &setup, block_cycles / 2, false, timer)?;
+        bar.inc(1);
     }
-    let rounds = ((a.secs / a.block / lanes.len() as f64).round() as usize).max(1);
-    for _ in 0..rounds {
+    for round in 0..rounds {
+        bar.set_message(format!("round {} of {rounds}", round + 1));
         for (lane, timer) in lanes.iter_mut().zip(&mut timers) {
             run_block(lane, &setup, block_cycles, true, timer)?;
+            bar.inc(1);
         }
     }
+    bar.set_message("syscalls and context switches (perf stat)");
     let mut counts = Vec::new();
     for ((lane, timer), pids) in lanes.iter_mut().zip(&mut timers).zip(&lane_pids) {
         counts.push(counters::per_cycle(pids, COUNTED_CYCLES, || {
             run_block(lane, &setup, COUNTED_CYCLES, false, timer)
         })?);
+        bar.inc(1);
     }
     let sweep = if a.no_sweep {
         Value::Null
     } else {
+        bar.set_message("payload sweep (--no-sweep skips it)");
         crate::hop::payload_sweep(&name, a.place)?
     };
+    bar.finish_and_clear();
     stop.store(true, std::sync::atomic::Ordering::Relaxed);
     if let Some(h) = hog {
         let _ = h.join();

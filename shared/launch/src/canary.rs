@@ -10,6 +10,8 @@ use slosh_node::clock::{set_affinity, set_fifo, SleepMode};
 use slosh_node::pace::Pacer;
 use slosh_node::stats::Latency;
 
+use crate::placement::Placement;
+
 /// What the canary saw.
 pub struct CanaryLog {
     /// Lateness of every wake-up (ns).
@@ -75,6 +77,26 @@ impl Canary {
             log
         });
         Self { stop, handle }
+    }
+
+    /// The canary of a run (and of `slosh doctor`, so the two agree): at
+    /// `placement`'s canary CPU and SCHED_FIFO `fifo`; wake-ups later than
+    /// a quarter period kept as spans for attributing misses.
+    pub fn beside_chain(
+        t0_ns: u64,
+        period_ns: u64,
+        placement: &Placement,
+        fifo: Option<i32>,
+        capacity: usize,
+    ) -> Self {
+        Self::start(
+            t0_ns,
+            period_ns,
+            placement.canary_cpu(),
+            fifo,
+            period_ns / 4,
+            capacity,
+        )
     }
 
     /// Stop and return the log.

@@ -70,6 +70,11 @@ impl Placement {
         self.cpu.get("plant").copied()
     }
 
+    /// The canary's CPU: where placed, else the chain's.
+    pub fn canary_cpu(&self) -> Option<usize> {
+        self.cpu.get("canary").copied().or(self.chain_cpu())
+    }
+
     /// The CPU that does not carry the chain: where processes are prepared
     /// (the launcher's, else the planner's, else any other than the chain's).
     pub fn off_chain_cpu(&self) -> Option<usize> {

@@ -276,12 +276,11 @@ pub fn supervise(l: &Spec, progress: &mut dyn FnMut(u64, u64)) -> Result<Outcome
     // START: period 0 begins 20 ms from now (every process is idle by then).
     let t0 = now_ns() + 20_000_000;
     let canary = realtime.then(|| {
-        canary::Canary::start(
+        canary::Canary::beside_chain(
             t0,
             period_ns,
-            l.placement.cpu.get("canary").copied().or(chain_cpu),
+            &l.placement,
             l.fifo,
-            period_ns / 4,
             (cycles_kept as usize).min(10_000_000) + 1000,
         )
     });

@@ -39,14 +39,22 @@ pub fn parse_point(s: &str) -> Result<[f64; 2], String> {
     Ok([v[0], v[1]])
 }
 
-/// Parse `rect:x_min,x_max,y_min,y_max` or `circle:x,y,r` (m).
+/// The fields of each obstacle kind, named and ordered as in the scenario
+/// TOML (`[[obstacles]]`).
+const RECT_FIELDS: [&str; 4] = ["x_min", "x_max", "y_min", "y_max"];
+const CIRCLE_FIELDS: [&str; 3] = ["cx", "cy", "r"];
+const OBSTACLE_FORMS: &str =
+    "rect:x_min,x_max,y_min,y_max or circle:cx,cy,r (values in that order, or named as in the scenario: circle:cx=0.4,cy=0.1,r=0.05)";
+
+/// Parse an obstacle (m): `rect:x_min,x_max,y_min,y_max` or `circle:cx,cy,r`,
+/// the values in the scenario's field order or named by its fields.
 pub fn parse_obstacle(s: &str) -> Result<Obstacle, String> {
-    let (kind, nums) = s
+    let (kind, values) = s
         .split_once(':')
-        .ok_or_else(|| format!("'{s}': expected rect:x_min,x_max,y_min,y_max or circle:x,y,r"))?;
+        .ok_or_else(|| format!("'{s}': expected {OBSTACLE_FORMS}"))?;
     let o = match kind.trim() {
         "rect" => {
-            let v = parse_numbers(nums, 4).map_err(|e| format!("'{s}': {e}"))?;
+            let v = parse_fields(values, &RECT_FIELDS).map_err(|e| format!("'{s}': {e}"))?;
             if !(v[0] < v[1] && v[2] < v[3]) {
                 return Err(format!("'{s}': needs x_min < x_max and y_min < y_max"));
             }
@@ -58,9 +66,9 @@ pub fn parse_obstacle(s: &str) -> Result<Obstacle, String> {
             }
         }
         "circle" => {
-            let v = parse_numbers(nums, 3).map_err(|e| format!("'{s}': {e}"))?;
+            let v = parse_fields(values, &CIRCLE_FIELDS).map_err(|e| format!("'{s}': {e}"))?;
             if v[2] <= 0.0 {
-                return Err(format!("'{s}': radius must be > 0"));
+                return Err(format!("'{s}': radius r must be > 0"));
             }
             Obstacle::Circle {
                 cx: v[0],
@@ -75,6 +83,34 @@ pub fn parse_obstacle(s: &str) -> Result<Obstacle, String> {
         }
     };
     Ok(o)
+}
+
+/// The values of `fields`, in their order: given positionally (`1,2,3`) or
+/// each named once (`r=3,cx=1,cy=2`).
+fn parse_fields(s: &str, fields: &[&str]) -> Result<Vec<f64>, String> {
+    if !s.contains('=') {
+        return parse_numbers(s, fields.len()).map_err(|e| format!("{e} ({})", fields.join(", ")));
+    }
+    let mut v = vec![None; fields.len()];
+    for item in s.split(',') {
+        let (name, value) = item
+            .split_once('=')
+            .ok_or_else(|| format!("'{}': name every value or none", item.trim()))?;
+        let name = name.trim();
+        let i = fields
+            .iter()
+            .position(|f| *f == name)
+            .ok_or_else(|| format!("unknown field '{name}', expected {}", fields.join(", ")))?;
+        if v[i].is_some() {
+            return Err(format!("field '{name}' given twice"));
+        }
+        v[i] = Some(parse_numbers(value, 1).map_err(|e| format!("{name}: {e}"))?[0]);
+    }
+    fields
+        .iter()
+        .zip(v)
+        .map(|(f, x)| x.ok_or_else(|| format!("missing field '{f}'")))
+        .collect()
 }
 
 fn parse_numbers(s: &str, n: usize) -> Result<Vec<f64>, String> {

@@ -5,7 +5,7 @@ use plotters::coord::types::RangedCoordf64;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
-use crate::files::{Ctx, Draw};
+use crate::files::{Ctx, Draw, Pen};
 use crate::legend;
 
 /// Colours of overlaid series (matplotlib's tab10, in order).
@@ -57,10 +57,10 @@ impl Style {
         }
     }
 
-    /// The plotters style.
-    pub(crate) fn shape(&self) -> ShapeStyle {
+    /// The plotters style, its width at the pen's scale.
+    pub(crate) fn shape(&self, pen: Pen) -> ShapeStyle {
         let alpha = if self.faint { 0.45 } else { 1.0 };
-        ShapeStyle::from(self.color.mix(alpha)).stroke_width(self.width)
+        ShapeStyle::from(self.color.mix(alpha)).stroke_width(pen.px(self.width))
     }
 
     pub fn dashed(color: RGBColor) -> Self {
@@ -136,16 +136,16 @@ impl Draw for Figure {
     fn draw<DB: DrawingBackend>(
         &self,
         root: &DrawingArea<DB, Shift>,
-        raster: bool,
+        pen: Pen,
     ) -> Result<(), String> {
         root.fill(&WHITE).ctx()?;
-        let area = root.titled(&self.title, ("sans-serif", 18)).ctx()?;
-        let area = legend::draw(&area, &legend::entries(self))?;
+        let area = root.titled(&self.title, pen.font(18)).ctx()?;
+        let area = legend::draw(&area, &legend::entries(self), pen)?;
         let rows = area.split_evenly((self.rows.len().max(1), 1));
         for (row, row_area) in self.rows.iter().zip(&rows) {
             let cells = row_area.split_evenly((1, row.len().max(1)));
             for (panel, cell) in row.iter().zip(&cells) {
-                draw_panel(panel, cell, raster)?;
+                draw_panel(panel, cell, pen)?;
             }
         }
         Ok(())
@@ -217,15 +217,17 @@ pub(crate) fn tick(v: f64, span: f64) -> String {
 fn draw_panel<DB: DrawingBackend>(
     p: &Panel,
     area: &DrawingArea<DB, Shift>,
-    raster: bool,
+    pen: Pen,
 ) -> Result<(), String> {
     let ((x0, x1), (y0, y1)) = {
         let (x, y) = ranges(p);
         if p.equal_aspect {
             let (w, h) = area.dim_in_pixel();
-            let pw = w.saturating_sub(Y_LABELS + 2 * MARGIN).max(1) as f64;
+            let pw = w.saturating_sub(pen.px(Y_LABELS + 2 * MARGIN)).max(1) as f64;
             let caption = if p.title.is_empty() { 0 } else { CAPTION };
-            let ph = h.saturating_sub(X_LABELS + caption + 2 * MARGIN).max(1) as f64;
+            let ph = h
+                .saturating_sub(pen.px(X_LABELS + caption + 2 * MARGIN))
+                .max(1) as f64;
             equalise(x, y, pw, ph)
         } else {
             (x, y)
@@ -233,11 +235,11 @@ fn draw_panel<DB: DrawingBackend>(
     };
     let mut builder = ChartBuilder::on(area);
     builder
-        .margin(MARGIN)
-        .x_label_area_size(X_LABELS)
-        .y_label_area_size(Y_LABELS);
+        .margin(pen.px(MARGIN))
+        .x_label_area_size(pen.px(X_LABELS))
+        .y_label_area_size(pen.px(Y_LABELS));
     if !p.title.is_empty() {
-        builder.caption(&p.title, ("sans-serif", 14));
+        builder.caption(&p.title, pen.font(14));
     }
     let mut chart = builder.build_cartesian_2d(x0..x1, y0..y1).ctx()?;
     let (xs, ys) = (x1 - x0, y1 - y0);
@@ -245,8 +247,8 @@ fn draw_panel<DB: DrawingBackend>(
         .configure_mesh()
         .x_desc(&p.x_desc)
         .y_desc(&p.y_desc)
-        .label_style(("sans-serif", 11))
-        .axis_desc_style(("sans-serif", 12))
+        .label_style(pen.font(11))
+        .axis_desc_style(pen.font(12))
         .light_line_style(RGBColor(235, 235, 235))
         .bold_line_style(RGBColor(210, 210, 210))
         .x_labels(6)
@@ -264,16 +266,16 @@ fn draw_panel<DB: DrawingBackend>(
         if let Some(edge) = s.edge {
             let mut ring = s.pts.clone();
             ring.extend(s.pts.first().copied());
-            stroke(&mut chart, ring, edge, raster)?;
+            stroke(&mut chart, ring, edge, pen)?;
         }
     }
     for h in &p.hlines {
-        stroke(&mut chart, vec![(x0, h.y), (x1, h.y)], h.style, raster)?;
+        stroke(&mut chart, vec![(x0, h.y), (x1, h.y)], h.style, pen)?;
     }
     // Last first: the first series (and the reference, listed first) on top.
     for l in p.lines.iter().rev() {
         for seg in &l.segments {
-            stroke(&mut chart, seg.clone(), l.style, raster)?;
+            stroke(&mut chart, seg.clone(), l.style, pen)?;
         }
     }
     Ok(())
@@ -286,19 +288,19 @@ fn stroke<DB: DrawingBackend>(
     chart: &mut Chart<'_, DB>,
     pts: Vec<(f64, f64)>,
     st: Style,
-    raster: bool,
+    pen: Pen,
 ) -> Result<(), String> {
-    let shape = st.shape();
+    let shape = st.shape(pen);
     if st.dots {
         let dot = st.color.filled();
         chart
-            .draw_series(pts.into_iter().map(|p| Circle::new(p, 3, dot)))
+            .draw_series(pts.into_iter().map(|p| Circle::new(p, pen.px(3), dot)))
             .ctx()?;
     } else if st.dashed {
         chart
-            .draw_series(DashedLineSeries::new(pts, 6, 4, shape))
+            .draw_series(DashedLineSeries::new(pts, pen.px(6), pen.px(4), shape))
             .ctx()?;
-    } else if raster && st.width > 1 {
+    } else if pen.raster && pen.px(st.width) > 1 {
         // plotters' bitmap strokes a wide polyline by intersecting the
         // offset edges at each joint, without a limit on the inner side: a
         // sharp reversal (a chattering input) throws a spike across the

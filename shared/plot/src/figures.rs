@@ -8,7 +8,7 @@ use slosh_wire::actuation_flags;
 
 use crate::chart::{color, Figure, HLine, Panel, Style};
 use crate::curves::{line, lines, panel, references};
-use crate::files::write_figure;
+use crate::files::{write_figure, Canvas};
 use crate::plane::path;
 use crate::series::{Series, X0, X1, Y1};
 use crate::{PlotError, Scene};
@@ -38,13 +38,14 @@ pub(crate) fn draw(
     title: &str,
     series: &[Series],
     rows: Vec<Vec<Panel>>,
+    canvas: &Canvas,
 ) -> Result<Vec<PathBuf>, PlotError> {
     series.iter().try_for_each(Series::check)?;
     let fig = Figure {
         title: title.into(),
         rows,
     };
-    write_figure(out, &fig)
+    write_figure(out, &fig, canvas)
 }
 
 /// Container position x0, y0 with the reference, and the tracking errors
@@ -54,6 +55,7 @@ pub fn position(
     title: &str,
     series: &[Series],
     _scene: &Scene,
+    canvas: &Canvas,
 ) -> Result<Vec<PathBuf>, PlotError> {
     let axis = |a: usize, name: &str| {
         let mut l = references(series, move |s| (&s.t, &s.q_ref[a]));
@@ -79,7 +81,7 @@ pub fn position(
         };
         rows.push(vec![e(0, "x0"), e(1, "y0")]);
     }
-    draw(out, title, series, rows)
+    draw(out, title, series, rows, canvas)
 }
 
 /// Container velocity with the reference, and the sloshing mass' velocity
@@ -89,6 +91,7 @@ pub fn velocity(
     title: &str,
     series: &[Series],
     _scene: &Scene,
+    canvas: &Canvas,
 ) -> Result<Vec<PathBuf>, PlotError> {
     let container = |a: usize, name: &str| {
         let mut l = references(series, move |s| (&s.t, &s.dq_ref[a]));
@@ -106,7 +109,7 @@ pub fn velocity(
         };
         rows.push(vec![slosh(X1, "ẋ1"), slosh(Y1, "ẏ1")]);
     }
-    draw(out, title, series, rows)
+    draw(out, title, series, rows, canvas)
 }
 
 /// Sloshing mass displacement x1, y1 and the sloshing height η̄ with the
@@ -116,6 +119,7 @@ pub fn sloshing_height(
     title: &str,
     series: &[Series],
     scene: &Scene,
+    canvas: &Canvas,
 ) -> Result<Vec<PathBuf>, PlotError> {
     let mut eta = panel(
         "maximum sloshing height η (2.16)",
@@ -140,7 +144,7 @@ pub fn sloshing_height(
     if series.iter().any(|s| !s.q[X1].is_empty()) {
         rows.insert(0, vec![slosh(X1, "x1"), slosh(Y1, "y1")]);
     }
-    draw(out, title, series, rows)
+    draw(out, title, series, rows, canvas)
 }
 
 /// Applied input u (solid), the controller's nominal input where the
@@ -151,6 +155,7 @@ pub fn control_input(
     title: &str,
     series: &[Series],
     scene: &Scene,
+    canvas: &Canvas,
 ) -> Result<Vec<PathBuf>, PlotError> {
     let axis = |a: usize, name: &str| {
         let mut l = Vec::new();
@@ -214,6 +219,7 @@ pub fn control_input(
         title,
         series,
         vec![vec![axis(0, "ux")], vec![axis(1, "uy")]],
+        canvas,
     )
 }
 
@@ -226,6 +232,7 @@ pub fn estimation_error(
     title: &str,
     series: &[Series],
     _scene: &Scene,
+    canvas: &Canvas,
 ) -> Result<Vec<PathBuf>, PlotError> {
     let names = ["x1", "y1", "x0", "y0"];
     let pos = |i: usize| {
@@ -246,17 +253,18 @@ pub fn estimation_error(
     if series.iter().any(|s| !s.dq_err[0].is_empty()) {
         rows.push((0..4).map(vel).collect());
     }
-    draw(out, title, series, rows)
+    draw(out, title, series, rows, canvas)
 }
 
-type FigureFn = fn(&Path, &str, &[Series], &Scene) -> Result<Vec<PathBuf>, PlotError>;
+type FigureFn = fn(&Path, &str, &[Series], &Scene, &Canvas) -> Result<Vec<PathBuf>, PlotError>;
 
 /// Every figure of [`FIGURES`] that some series has data for, in `dir`
-/// (created); returns the files written.
+/// (created), on `canvas`; returns the files written.
 pub fn all_figures(
     series: &[Series],
     scene: &Scene,
     dir: &Path,
+    canvas: &Canvas,
 ) -> Result<Vec<PathBuf>, PlotError> {
     let any = |f: fn(&Series) -> bool| series.iter().any(f);
     let figs: [(FigureFn, bool); 6] = [
@@ -267,7 +275,7 @@ pub fn all_figures(
         (control_input, any(|s| !s.u[0].is_empty())),
         (estimation_error, any(|s| !s.q_err[0].is_empty())),
     ];
-    write_set(series, scene, dir, FIGURES.iter().zip(figs))
+    write_set(series, scene, dir, canvas, FIGURES.iter().zip(figs))
 }
 
 /// The open-loop comparison of Section 4.1, several methods overlaid:
@@ -276,6 +284,7 @@ pub fn open_loop_figures(
     series: &[Series],
     scene: &Scene,
     dir: &Path,
+    canvas: &Canvas,
 ) -> Result<Vec<PathBuf>, PlotError> {
     let any = |f: fn(&Series) -> bool| series.iter().any(f);
     let figs: [(FigureFn, bool); 4] = [
@@ -293,13 +302,14 @@ pub fn open_loop_figures(
             "Sloshing height in open-loop control",
         ),
     ];
-    write_set(series, scene, dir, names.iter().zip(figs))
+    write_set(series, scene, dir, canvas, names.iter().zip(figs))
 }
 
 fn write_set<'a>(
     series: &[Series],
     scene: &Scene,
     dir: &Path,
+    canvas: &Canvas,
     figs: impl Iterator<Item = (&'a (&'a str, &'a str), (FigureFn, bool))>,
 ) -> Result<Vec<PathBuf>, PlotError> {
     series.iter().try_for_each(Series::check)?;
@@ -307,7 +317,7 @@ fn write_set<'a>(
     let mut written = Vec::new();
     for ((name, title), (f, has_data)) in figs {
         if has_data {
-            written.extend(f(&dir.join(name), title, series, scene)?);
+            written.extend(f(&dir.join(name), title, series, scene, canvas)?);
         }
     }
     Ok(written)

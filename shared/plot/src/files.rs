@@ -12,8 +12,102 @@ use image::{ColorType, ImageEncoder};
 
 use crate::PlotError;
 
-/// Figure size in pixels: small enough for three in a README.
-pub const SIZE: (u32, u32) = (800, 500);
+/// What a figure is drawn on: its size at scale 1 and the scale. The
+/// scale is the dpi over 96: at 2, every pixel size doubles (the image,
+/// fonts, lines, margins), for print or a high-density screen.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Canvas {
+    /// Width at scale 1 (px).
+    pub width: u32,
+    /// Height at scale 1 (px).
+    pub height: u32,
+    /// Pixels per pixel of scale 1.
+    pub scale: f64,
+}
+
+impl Default for Canvas {
+    /// 800 × 500 at scale 1: small enough for three in a README.
+    fn default() -> Self {
+        Self {
+            width: 800,
+            height: 500,
+            scale: 1.0,
+        }
+    }
+}
+
+impl Canvas {
+    /// The largest scale and side accepted.
+    pub const MAX_SCALE: f64 = 8.0;
+    /// The largest side at scale 1 (px).
+    pub const MAX_SIDE: u32 = 8000;
+    /// The smallest side at scale 1 (px): room for the axes and a legend.
+    pub const MIN_SIDE: u32 = 200;
+
+    /// A canvas `width` × `height` at `scale`, or why not (naming the value).
+    pub fn new(width: u32, height: u32, scale: f64) -> Result<Self, String> {
+        for (name, v) in [("width", width), ("height", height)] {
+            if !(Self::MIN_SIDE..=Self::MAX_SIDE).contains(&v) {
+                return Err(format!(
+                    "{name} {v} px: must be in {}..={}",
+                    Self::MIN_SIDE,
+                    Self::MAX_SIDE
+                ));
+            }
+        }
+        if !(scale.is_finite() && (0.5..=Self::MAX_SCALE).contains(&scale)) {
+            return Err(format!(
+                "scale {scale}: must be in 0.5..={}",
+                Self::MAX_SCALE
+            ));
+        }
+        Ok(Self {
+            width,
+            height,
+            scale,
+        })
+    }
+
+    /// The image's size in pixels.
+    pub fn pixels(&self) -> (u32, u32) {
+        (
+            self.pen(false).px(self.width),
+            self.pen(false).px(self.height),
+        )
+    }
+
+    pub(crate) fn pen(&self, raster: bool) -> Pen {
+        Pen {
+            raster,
+            scale: self.scale,
+        }
+    }
+}
+
+/// How a figure is being drawn: on the bitmap (`raster`) or not, and the
+/// canvas' scale every pixel size is multiplied by.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Pen {
+    pub raster: bool,
+    pub scale: f64,
+}
+
+impl Pen {
+    /// `n` pixels of scale 1 at this pen's scale (at least 1).
+    pub fn px(&self, n: u32) -> u32 {
+        ((n as f64 * self.scale).round() as u32).max(1)
+    }
+
+    /// [`Pen::px`] for signed offsets.
+    pub fn off(&self, n: i32) -> i32 {
+        (n as f64 * self.scale).round() as i32
+    }
+
+    /// A font of `size` px at scale 1.
+    pub fn font(&self, size: u32) -> (&'static str, u32) {
+        ("sans-serif", self.px(size))
+    }
+}
 
 /// Fonts tried for the labels (plotters draws text with ab_glyph from a
 /// font file; DejaVu ships with Debian).
@@ -43,13 +137,12 @@ pub(crate) fn font() -> Result<(), PlotError> {
     .map_err(PlotError::Font)
 }
 
-/// A figure that can be drawn on any plotters backend; `raster` says the
-/// backend is the bitmap.
+/// A figure that can be drawn on any plotters backend with a [`Pen`].
 pub(crate) trait Draw {
     fn draw<DB: DrawingBackend>(
         &self,
         root: &DrawingArea<DB, Shift>,
-        raster: bool,
+        pen: Pen,
     ) -> Result<(), String>;
 }
 
@@ -64,19 +157,23 @@ impl<T, E: std::fmt::Display> Ctx<T> for Result<T, E> {
     }
 }
 
-/// Draw `fig` to `<out>.png` and `<out>.svg`; returns both paths.
-pub(crate) fn write_figure(out: &Path, fig: &impl Draw) -> Result<Vec<PathBuf>, PlotError> {
+/// Draw `fig` on `canvas` to `<out>.png` and `<out>.svg`; returns both paths.
+pub(crate) fn write_figure(
+    out: &Path,
+    fig: &impl Draw,
+    canvas: &Canvas,
+) -> Result<Vec<PathBuf>, PlotError> {
     font()?;
     let png_path = with_ext(out, "png");
     let svg_path = with_ext(out, "svg");
     if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
         slosh_outfile::prepare_dir(dir).map_err(|e| PlotError::write(dir, e.reason))?;
     }
-    let (w, h) = SIZE;
+    let (w, h) = canvas.pixels();
     let mut rgb = vec![255u8; 3 * (w * h) as usize];
     {
-        let root = BitMapBackend::with_buffer(&mut rgb, SIZE).into_drawing_area();
-        fig.draw(&root, true)
+        let root = BitMapBackend::with_buffer(&mut rgb, (w, h)).into_drawing_area();
+        fig.draw(&root, canvas.pen(true))
             .and_then(|_| root.present().ctx())
             .map_err(|e| PlotError::write(&png_path, e))?;
     }
@@ -87,8 +184,8 @@ pub(crate) fn write_figure(out: &Path, fig: &impl Draw) -> Result<Vec<PathBuf>, 
     write_atomic(&png_path, &png)?;
     let mut svg = String::new();
     {
-        let root = SVGBackend::with_string(&mut svg, SIZE).into_drawing_area();
-        fig.draw(&root, false)
+        let root = SVGBackend::with_string(&mut svg, (w, h)).into_drawing_area();
+        fig.draw(&root, canvas.pen(false))
             .and_then(|_| root.present().ctx())
             .map_err(|e| PlotError::write(&svg_path, e))?;
     }

@@ -10,7 +10,7 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 
 use crate::chart::color;
-use crate::files::{write_figure, Ctx, Draw};
+use crate::files::{write_figure, Canvas, Ctx, Draw, Pen};
 use crate::PlotError;
 
 /// One line of a percentile distribution.
@@ -79,11 +79,12 @@ pub fn read_hgrm(path: &Path) -> Result<Vec<HgrmPoint>, PlotError> {
 }
 
 /// Draw the percentile distributions of histograms in ns (plotted in µs)
-/// to `<out>.png` and `<out>.svg`.
+/// to `<out>.png` and `<out>.svg` on `canvas`.
 pub fn latency_percentiles(
     out: &Path,
     title: &str,
     series: &[(&str, &Histogram<u64>)],
+    canvas: &Canvas,
 ) -> Result<Vec<PathBuf>, PlotError> {
     let curves = series
         .iter()
@@ -101,7 +102,7 @@ pub fn latency_percentiles(
             (name.to_string(), pts)
         })
         .collect();
-    write_figure(out, &Percentiles { title, curves })
+    write_figure(out, &Percentiles { title, curves }, canvas)
 }
 
 /// Draw percentile distributions read from `.hgrm` files (values in µs)
@@ -110,6 +111,7 @@ pub fn hgrm_percentiles(
     out: &Path,
     title: &str,
     series: &[(&str, &[HgrmPoint])],
+    canvas: &Canvas,
 ) -> Result<Vec<PathBuf>, PlotError> {
     let curves = series
         .iter()
@@ -122,7 +124,7 @@ pub fn hgrm_percentiles(
             (name.to_string(), pts)
         })
         .collect();
-    write_figure(out, &Percentiles { title, curves })
+    write_figure(out, &Percentiles { title, curves }, canvas)
 }
 
 /// Curves of (log10(1/(1 − q)), latency µs).
@@ -138,11 +140,43 @@ fn percent(x: f64) -> String {
     format!("{q:.digits$}%")
 }
 
+/// Ticks of a log axis over `lo..hi` (µs, both > 0), as log10: 1, 2, 5
+/// in each decade, or every digit where the span holds fewer than three.
+fn log_ticks(lo: f64, hi: f64) -> Vec<f64> {
+    let decades = lo.log10().floor() as i32..=hi.log10().ceil() as i32;
+    let at = |digits: &[f64]| -> Vec<f64> {
+        decades
+            .clone()
+            .flat_map(|d| digits.iter().map(move |m| m * 10f64.powi(d)))
+            .filter(|v| (lo..=hi).contains(v))
+            .map(f64::log10)
+            .collect()
+    };
+    let ticks = at(&[1.0, 2.0, 5.0]);
+    if ticks.len() >= 3 {
+        ticks
+    } else {
+        at(&[1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0])
+    }
+}
+
+/// A tick's label: the value 10^y (µs) with the digits it has.
+fn log_label(y: f64) -> String {
+    let v = 10f64.powf(y);
+    let digits = (1 - v.log10().floor() as i32).clamp(0, 3) as usize;
+    let s = format!("{v:.digits$}");
+    if s.contains('.') {
+        s.trim_end_matches('0').trim_end_matches('.').to_string()
+    } else {
+        s
+    }
+}
+
 impl Draw for Percentiles<'_> {
     fn draw<DB: DrawingBackend>(
         &self,
         root: &DrawingArea<DB, Shift>,
-        _raster: bool,
+        pen: Pen,
     ) -> Result<(), String> {
         let x_max = self
             .curves
@@ -160,41 +194,55 @@ impl Draw for Percentiles<'_> {
         keys.extend((1..=x_max.floor() as usize).map(|d| d as f64));
 
         root.fill(&WHITE).ctx()?;
+        // y is drawn as log10(µs) on a linear axis, so that its ticks are
+        // chosen here (plotters' log axis crowds one decade and skips others).
         let mut chart = ChartBuilder::on(root)
-            .caption(self.title, ("sans-serif", 18))
-            .margin(12)
-            .x_label_area_size(40)
-            .y_label_area_size(60)
+            .caption(self.title, pen.font(18))
+            .margin(pen.px(12))
+            .x_label_area_size(pen.px(40))
+            .y_label_area_size(pen.px(60))
             .build_cartesian_2d(
                 Keyed {
                     inner: (0.0..x_max).into(),
                     keys,
                 },
-                (lo..hi).log_scale(),
+                Keyed {
+                    inner: (lo.log10()..hi.log10()).into(),
+                    keys: log_ticks(lo, hi),
+                },
             )
             .ctx()?;
         chart
             .configure_mesh()
             .x_desc("percentile")
             .y_desc("latency (µs)")
-            .label_style(("sans-serif", 12))
+            .label_style(pen.font(12))
+            .axis_desc_style(pen.font(12))
             .light_line_style(RGBColor(235, 235, 235))
             .bold_line_style(RGBColor(210, 210, 210))
             .x_label_formatter(&|x| percent(*x))
-            .y_label_formatter(&|y| format!("{y}"))
+            .y_label_formatter(&|y| log_label(*y))
             .draw()
             .ctx()?;
+        let width = pen.px(2);
         for (i, (name, pts)) in self.curves.iter().enumerate() {
             let c = color(i);
+            let pts = pts
+                .iter()
+                .filter(|p| p.1 > 0.0)
+                .map(|&(x, y)| (x, y.log10()));
+            let sample = pen.off(16);
             chart
-                .draw_series(LineSeries::new(pts.iter().copied(), c.stroke_width(2)))
+                .draw_series(LineSeries::new(pts, c.stroke_width(width)))
                 .ctx()?
                 .label(name)
-                .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], c.stroke_width(2)));
+                .legend(move |(x, y)| {
+                    PathElement::new([(x, y), (x + sample, y)], c.stroke_width(width))
+                });
         }
         chart
             .configure_series_labels()
-            .label_font(("sans-serif", 12))
+            .label_font(pen.font(12))
             .background_style(WHITE.mix(0.8))
             .border_style(BLACK)
             .position(SeriesLabelPosition::UpperLeft)
@@ -240,6 +288,19 @@ mod tests {
     fn percent_labels_name_the_percentiles() {
         let got: Vec<String> = [0.0, 2f64.log10(), 1.0, 2.0, 3.0, 4.0].map(percent).into();
         assert_eq!(got, ["0%", "50%", "90%", "99%", "99.9%", "99.99%"]);
+    }
+
+    #[test]
+    fn latency_ticks_reach_below_100_us_and_do_not_crowd() {
+        let label =
+            |lo, hi| -> Vec<String> { log_ticks(lo, hi).into_iter().map(log_label).collect() };
+        assert_eq!(
+            label(8.0, 1250.0),
+            ["10", "20", "50", "100", "200", "500", "1000"]
+        );
+        assert_eq!(label(0.5, 30.0), ["0.5", "1", "2", "5", "10", "20"]);
+        // A span within one decade gets every digit.
+        assert_eq!(label(650.0, 1050.0), ["700", "800", "900", "1000"]);
     }
 
     #[test]

@@ -6,7 +6,7 @@ use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 
 use crate::chart::{Figure, Style, MARGIN, Y_LABELS};
-use crate::files::Ctx;
+use crate::files::{Ctx, Pen};
 
 /// What a legend entry shows next to its label.
 #[derive(Debug, Clone, Copy)]
@@ -57,39 +57,43 @@ const LEGEND_FONT: u32 = 12;
 pub(crate) fn draw<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
     entries: &[(String, Key)],
+    pen: Pen,
 ) -> Result<DrawingArea<DB, Shift>, String> {
     if entries.is_empty() {
         return Ok(area.clone());
     }
-    let font = TextStyle::from(("sans-serif", LEGEND_FONT).into_font())
-        .pos(Pos::new(HPos::Left, VPos::Center));
+    let font =
+        TextStyle::from(pen.font(LEGEND_FONT).into_font()).pos(Pos::new(HPos::Left, VPos::Center));
     let width = area.dim_in_pixel().0 as i32;
+    let row = pen.off(LEGEND_ROW);
+    let left = pen.off(MARGIN as i32 + Y_LABELS as i32);
     // Lay out: sample 22 px, label, 16 px gap; wrap at the width.
     let mut at = Vec::with_capacity(entries.len());
-    let (mut x, mut y) = (MARGIN as i32 + Y_LABELS as i32, 0);
+    let (mut x, mut y) = (left, 0);
     for (label, _) in entries {
-        let w = 22 + area.estimate_text_size(label, &font).ctx()?.0 as i32 + 16;
-        if x + w > width && x > MARGIN as i32 + Y_LABELS as i32 {
-            (x, y) = (MARGIN as i32 + Y_LABELS as i32, y + LEGEND_ROW);
+        let w = pen.off(22) + area.estimate_text_size(label, &font).ctx()?.0 as i32 + pen.off(16);
+        if x + w > width && x > left {
+            (x, y) = (left, y + row);
         }
         at.push((x, y));
         x += w;
     }
-    let (strip, rest) = area.split_vertically(y + LEGEND_ROW + 4);
+    let (strip, rest) = area.split_vertically(y + row + pen.off(4));
+    let o = |n: i32| pen.off(n);
     for ((label, key), &(x, y)) in entries.iter().zip(&at) {
-        let mid = y + LEGEND_ROW / 2;
+        let mid = y + row / 2;
         match *key {
             Key::Fill(c) => strip
                 .draw(&Rectangle::new(
-                    [(x, mid - 5), (x + 18, mid + 5)],
+                    [(x, mid - o(5)), (x + o(18), mid + o(5))],
                     c.filled(),
                 ))
                 .ctx()?,
             Key::Stroke(st) if st.dots => strip
-                .draw(&Circle::new((x + 9, mid), 3, st.color.filled()))
+                .draw(&Circle::new((x + o(9), mid), pen.px(3), st.color.filled()))
                 .ctx()?,
             Key::Stroke(st) => {
-                let shape = st.shape().stroke_width(st.width.max(2));
+                let shape = st.shape(pen).stroke_width(pen.px(st.width.max(2)));
                 let pieces: &[(i32, i32)] = if st.dashed {
                     &[(0, 7), (11, 18)]
                 } else {
@@ -97,13 +101,16 @@ pub(crate) fn draw<DB: DrawingBackend>(
                 };
                 for &(a, b) in pieces {
                     strip
-                        .draw(&PathElement::new(vec![(x + a, mid), (x + b, mid)], shape))
+                        .draw(&PathElement::new(
+                            vec![(x + o(a), mid), (x + o(b), mid)],
+                            shape,
+                        ))
                         .ctx()?;
                 }
             }
         }
         strip
-            .draw(&Text::new(label.as_str(), (x + 22, mid), font.clone()))
+            .draw(&Text::new(label.as_str(), (x + o(22), mid), font.clone()))
             .ctx()?;
     }
     Ok(rest)

@@ -31,7 +31,7 @@ pub use figures::{
     all_figures, control_input, estimation_error, open_loop_figures, position, sloshing_height,
     velocity, FIGURES,
 };
-pub use files::SIZE;
+pub use files::Canvas;
 pub use latency::{hgrm_percentiles, latency_percentiles, parse_hgrm, read_hgrm, HgrmPoint};
 pub use plane::path;
 pub use scene::Scene;

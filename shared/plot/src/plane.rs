@@ -8,6 +8,7 @@ use slosh_scenario::Obstacle;
 use crate::chart::{color, Line, Panel, Shape, Style};
 use crate::curves::{line, lines, panel, references};
 use crate::figures::draw;
+use crate::files::Canvas;
 use crate::series::{Series, X0, Y0};
 use crate::{PlotError, Scene};
 
@@ -20,6 +21,7 @@ pub fn path(
     title: &str,
     series: &[Series],
     scene: &Scene,
+    canvas: &Canvas,
 ) -> Result<Vec<PathBuf>, PlotError> {
     let grey = RGBColor(150, 150, 150);
     let mut shapes = Vec::new();
@@ -89,7 +91,7 @@ pub fn path(
             apart,
         )]);
     }
-    draw(out, title, series, rows)
+    draw(out, title, series, rows, canvas)
 }
 
 fn rect(x0: f64, x1: f64, y0: f64, y1: f64) -> Vec<(f64, f64)> {

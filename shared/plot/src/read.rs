@@ -85,6 +85,13 @@ impl Series {
         } else {
             format!("{} + CBF {}", header.controller, header.cbf)
         };
+        // A replay's states are the log's: said in the legend, so that
+        // identical state panels are not read as identical control.
+        let label = if header.is_replay() {
+            format!("{label} (replay: recorded states)")
+        } else {
+            label
+        };
         let plans = (!plans.0.is_empty()).then_some(&plans);
         Ok(assemble(label, &cycles, &params, plans))
     }

@@ -45,7 +45,27 @@ pub struct Header {
     pub created_monotonic_ns: u64,
 }
 
+/// What a replay's run name adds to the recorded run's.
+const REPLAY_MARK: &str = " (replay: ";
+
 impl Header {
+    /// The header of a replay of this log under `controller` and `cbf`:
+    /// the same scenario and clock, the run named as a replay of this one.
+    pub fn replayed(&self, controller: &str, cbf: &str) -> Self {
+        Self {
+            run: format!("{}{REPLAY_MARK}{controller}, cbf {cbf})", self.run),
+            controller: controller.into(),
+            cbf: cbf.into(),
+            ..self.clone()
+        }
+    }
+
+    /// A replay's log ([`Header::replayed`]): its measurements are the
+    /// recorded run's, only what the stages computed from them differs.
+    pub fn is_replay(&self) -> bool {
+        self.run.contains(REPLAY_MARK)
+    }
+
     /// When a record received at `recv_ns` was received, in ns since the
     /// Unix epoch (a log without a clock: its start plus the plan time).
     pub fn unix_ns(&self, recv_ns: u64) -> u64 {

@@ -31,6 +31,8 @@ pub struct Args {
     /// height of every method overlaid; PNG and SVG) into DIR.
     #[arg(long, value_name = "DIR")]
     pub plot: Option<PathBuf>,
+    #[command(flatten)]
+    pub canvas: crate::cmd::plot::CanvasArgs,
 }
 
 /// A method's open-loop run as a plot series.
@@ -133,10 +135,11 @@ fn compare(a: &Args) -> Result<(Scenario, Comparison), CliError> {
         )));
     }
     let s = crate::cmd::scenario_set::load(&a.scenario, &a.set)?.scenario;
+    let canvas = a.canvas.canvas()?;
     let c = section41(&s, a.window).map_err(|e| plan_error(&a.scenario, e))?;
     if let Some(dir) = &a.plot {
         let series: Vec<Series> = c.rows.iter().map(series_of).collect();
-        let files = open_loop_figures(&series, &Scene::from_scenario(&s), dir)
+        let files = open_loop_figures(&series, &Scene::from_scenario(&s), dir, &canvas)
             .map_err(|e| CliError::Failed(format!("--plot: {e}")))?;
         tracing::info!("{} figures in {}", files.len(), dir.display());
     }

@@ -1,6 +1,6 @@
 //! `slosh doctor [--json]`: can this machine run the 1 kHz loop? Checks the
 //! requirements (CPUs, real-time priority, memory locking, /dev/shm, clock
-//! resolution, the installed binaries' layout tag, a 2 s canary on the
+//! resolution, the installed binaries' layout tag, the runs' canary on the
 //! chain's core) and reports what matters for latency without being
 //! required (kernel and preemption model, governor, isolated cores, SMT).
 //! Exit 0 when every requirement holds, 3 with each failed one on its own
@@ -19,6 +19,7 @@ use slosh_wire::LAYOUT_TAG;
 use super::run::{DEFAULT_FIFO, PROCESS_BINARIES};
 use crate::CliError;
 use slosh_launch::canary::Canary;
+use slosh_launch::placement::{parse_affinity, DEFAULT_AFFINITY};
 use system::*;
 
 /// Memory a real-time process may lock: 17-18 MiB measured per process of
@@ -35,8 +36,10 @@ pub struct Args {
     /// Print one JSON object.
     #[arg(long)]
     pub json: bool,
-    /// Length of the canary measurement (s).
-    #[arg(long, default_value_t = 2.0)]
+    /// Length of the canary measurement (s). The default is about a sec43
+    /// run: the runs' canary lasts the run, and a shorter one sees too few
+    /// of the machine's rare late wake-ups to agree with it.
+    #[arg(long, default_value_t = 12.0)]
     pub canary_s: f64,
     /// Where the process binaries are (default: next to this executable).
     #[arg(long)]
@@ -149,7 +152,7 @@ pub fn run(a: Args) -> Result<(), CliError> {
     ));
     checks.push(("layout_tag", layout_check(&bins)));
     let canary_fifo = fifo.is_ok().then_some(DEFAULT_FIFO);
-    checks.push(("canary", canary_check(a.canary_s, n, canary_fifo)));
+    checks.push(("canary", canary_check(a.canary_s, canary_fifo)));
     let (release, version) = kernel();
     checks.push((
         "kernel",
@@ -313,19 +316,21 @@ fn layout_check(bins: &std::path::Path) -> Check {
     )
 }
 
-/// A 1 kHz canary on the chain's core for `secs` (at `fifo` where the
-/// rt_priority check found it permitted): the machine's own floor.
-fn canary_check(secs: f64, n: usize, fifo: Option<i32>) -> Check {
+/// The runs' canary (the same placement, priority and late threshold, see
+/// `Canary::beside_chain`) for `secs`, at `fifo` where the rt_priority
+/// check found it permitted: the machine's own floor.
+fn canary_check(secs: f64, fifo: Option<i32>) -> Check {
     let period = 1_000_000;
-    let cpu = (n >= 2).then_some(1);
+    // The run's default placement (left to the kernel on one CPU).
+    let placement = parse_affinity(DEFAULT_AFFINITY).unwrap_or_default();
     let t0 = slosh_node::clock::now_ns() + 10 * period;
-    let c = Canary::start(t0, period, cpu, fifo, period / 2, 1024);
+    let c = Canary::beside_chain(t0, period, &placement, fifo, 1024);
     std::thread::sleep(std::time::Duration::from_secs_f64(secs + 0.01));
     let log = c.finish();
     let s = log.lateness.summary();
     requirement(
         s.count > 0 && s.p99 <= CANARY_P99_MAX_US,
-        json!({"cpu": cpu, "fifo": fifo, "seconds": secs, "lateness_us": s,
+        json!({"cpu": placement.canary_cpu(), "fifo": fifo, "seconds": secs, "lateness_us": s,
                "rephased_periods": log.rephased, "errors": log.errors}),
         format!("1 kHz wake-up lateness p99 <= {CANARY_P99_MAX_US} µs on the chain's core"),
     )

@@ -8,7 +8,6 @@ pub mod gains;
 pub mod model;
 pub mod plan;
 pub mod plot;
-pub mod progress;
 pub mod ps;
 pub mod replay;
 pub mod report;

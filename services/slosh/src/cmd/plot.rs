@@ -8,7 +8,7 @@
 use std::path::{Path, PathBuf};
 
 use serde_json::json;
-use slosh_plot::{all_figures, hgrm_percentiles, read_hgrm, Scene, Series};
+use slosh_plot::{all_figures, hgrm_percentiles, read_hgrm, Canvas, Scene, Series};
 use slosh_scenario::Scenario;
 
 use crate::CliError;
@@ -31,6 +31,49 @@ pub struct Args {
     /// Print one JSON object (the files written) instead of their names.
     #[arg(long)]
     pub json: bool,
+    #[command(flatten)]
+    pub canvas: CanvasArgs,
+}
+
+/// The figures' size, for every command that draws them.
+#[derive(Debug, Clone, clap::Args)]
+pub struct CanvasArgs {
+    /// Figure size in pixels at scale 1.
+    #[arg(long, value_name = "WIDTHxHEIGHT", default_value = "800x500")]
+    pub size: String,
+    /// Every pixel size times this (the image, fonts and lines; the dpi
+    /// over 96): 2 for print or a high-density screen.
+    #[arg(long, value_name = "F", default_value_t = 1.0)]
+    pub scale: f64,
+}
+
+impl CanvasArgs {
+    /// The canvas, or a one-line error naming the option.
+    pub fn canvas(&self) -> Result<Canvas, CliError> {
+        let bad = |e: String| CliError::Input(format!("--size {}: {e}", self.size));
+        let (w, h) = self
+            .size
+            .split_once(['x', 'X'])
+            .ok_or_else(|| bad("expected WIDTHxHEIGHT, like 800x500".into()))?;
+        let side = |v: &str| {
+            v.trim()
+                .parse::<u32>()
+                .map_err(|_| bad(format!("'{v}' is not a whole number of pixels")))
+        };
+        let (w, h) = (side(w)?, side(h)?);
+        Canvas::new(w, h, 1.0).map_err(bad)?;
+        Canvas::new(w, h, self.scale).map_err(|e| CliError::Input(format!("--scale: {e}")))
+    }
+
+    /// The options as `slosh` arguments (for a command run in-process).
+    pub fn to_args(&self) -> [String; 4] {
+        [
+            "--size".into(),
+            self.size.clone(),
+            "--scale".into(),
+            self.scale.to_string(),
+        ]
+    }
 }
 
 fn plot_error(e: slosh_plot::PlotError) -> CliError {
@@ -50,6 +93,7 @@ fn is_hgrm(p: &Path) -> bool {
 pub fn figures_of_logs(
     logs: &[(&Path, Option<&str>)],
     dir: &Path,
+    canvas: &Canvas,
 ) -> Result<Vec<PathBuf>, CliError> {
     let mut series = Vec::new();
     for (log, label) in logs {
@@ -63,11 +107,12 @@ pub fn figures_of_logs(
         Some((log, _)) => Scene::from_log(log).map_err(plot_error)?,
         None => Scene::default(),
     };
-    all_figures(&series, &scene, dir).map_err(plot_error)
+    all_figures(&series, &scene, dir, canvas).map_err(plot_error)
 }
 
 /// Run `slosh plot`.
 pub fn run(a: Args) -> Result<(), CliError> {
+    let canvas = a.canvas.canvas()?;
     if !a.labels.is_empty() && a.labels.len() != a.inputs.len() {
         return Err(CliError::Input(format!(
             "--label: {} labels for {} inputs",
@@ -82,15 +127,16 @@ pub fn run(a: Args) -> Result<(), CliError> {
         .transpose()?;
     let mut series = Vec::new();
     let mut hgrms = Vec::new();
+    let mut stems = Vec::new();
     let mut scene = scenario.as_ref().map(Scene::from_scenario);
     for (i, input) in a.inputs.iter().enumerate() {
         let label = a.labels.get(i).cloned();
         if is_hgrm(input) {
-            let name = label.unwrap_or_else(|| {
-                input
-                    .file_stem()
-                    .map_or("?".into(), |s| s.to_string_lossy().into_owned())
-            });
+            let stem = input
+                .file_stem()
+                .map_or("?".into(), |s| s.to_string_lossy().into_owned());
+            let name = label.unwrap_or_else(|| latency_kind(&stem).0);
+            stems.push(stem);
             hgrms.push((name, read_hgrm(input).map_err(plot_error)?));
             continue;
         }
@@ -124,7 +170,8 @@ pub fn run(a: Args) -> Result<(), CliError> {
     }
     let mut files = Vec::new();
     if !series.is_empty() {
-        files = all_figures(&series, &scene.unwrap_or_default(), &a.out).map_err(plot_error)?;
+        files = all_figures(&series, &scene.unwrap_or_default(), &a.out, &canvas)
+            .map_err(plot_error)?;
     }
     if !hgrms.is_empty() {
         let curves: Vec<(&str, &[slosh_plot::HgrmPoint])> = hgrms
@@ -133,12 +180,43 @@ pub fn run(a: Args) -> Result<(), CliError> {
             .collect();
         slosh_outfile::output_dir(&a.out).map_err(|e| CliError::Input(format!("--out {e}")))?;
         files.extend(
-            hgrm_percentiles(&a.out.join("latency"), "Latency by percentile", &curves)
-                .map_err(plot_error)?,
+            hgrm_percentiles(
+                &a.out.join("latency"),
+                &latency_title(&stems),
+                &curves,
+                &canvas,
+            )
+            .map_err(plot_error)?,
         );
     }
     print_files(&files, a.json);
     Ok(())
+}
+
+/// A run's latency histogram by its file's stem (`e2e`, `hop_plant_to_eso`,
+/// `eso_compute`, ...): its short label and what it measures.
+fn latency_kind(stem: &str) -> (String, String) {
+    if let Some(h) = crate::cmd::run::HISTOGRAMS.iter().find(|h| h.1 == stem) {
+        return (h.0.to_string(), h.2.to_string());
+    }
+    match stem.strip_suffix("_compute") {
+        Some(process) => (
+            format!("compute {process}"),
+            format!("The compute time of {process}"),
+        ),
+        None => (stem.to_string(), stem.to_string()),
+    }
+}
+
+/// A latency plot's title: what its histograms measure, when they all
+/// measure one thing (otherwise the legend names each).
+fn latency_title(stems: &[String]) -> String {
+    let mut what: Vec<String> = stems.iter().map(|s| latency_kind(s).1).collect();
+    what.dedup();
+    match what.as_slice() {
+        [one] => format!("{one}, by percentile"),
+        _ => "Latency by percentile".into(),
+    }
 }
 
 /// The files written, one per line or as JSON.

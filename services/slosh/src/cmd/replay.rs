@@ -265,16 +265,7 @@ pub fn run(a: Args) -> Result<(), CliError> {
     let what = commanded(&log, &r, through);
     let law_name = law.unwrap_or(log.law).name();
     if let Some(out) = &a.out {
-        let header = Header {
-            run: format!(
-                "{} (replay: {law_name}, cbf {})",
-                log.header.run,
-                filter_name(cbf)
-            ),
-            controller: law_name.into(),
-            cbf: filter_name(cbf).into(),
-            ..log.header.clone()
-        };
+        let header = log.header.replayed(law_name, filter_name(cbf));
         write_replay_log(out, &log, header, &r)?;
     }
     let bit_for_bit = cmp.estimates.exact() && cmp.commands.exact() && cmp.actuations.exact();

@@ -28,6 +28,8 @@ pub struct Args {
     /// Print report.json's object on stdout instead of the summary (no progress bar).
     #[arg(long)]
     pub json: bool,
+    #[command(flatten)]
+    pub canvas: crate::cmd::plot::CanvasArgs,
 }
 
 /// One table of the report: a scenario and the strategies run on it.
@@ -163,15 +165,18 @@ pub fn run(a: Args) -> Result<(), CliError> {
     slosh_outfile::output_dir(&a.out)
         .and_then(|()| slosh_outfile::prepare_dir(&logs))
         .map_err(|e| CliError::Input(format!("--out {e}")))?;
+    let canvas = a.canvas.canvas()?;
     let total = 1 + TABLES.iter().map(|t| t.runs.len() as u64).sum::<u64>();
-    let bar = crate::cmd::progress::bar(total, "runs", a.json);
+    let bar = slosh_progress::bar(total, "runs", a.json);
     let path = |p: &Path| p.display().to_string();
 
     // Section 4.1: the open-loop comparison and its figures.
     bar.set_message("sec41 open loop");
     let sec41 = path(&scenario("sec41"));
     let fig41 = a.out.join("sec41");
-    let compare = slosh_json(&["compare", &sec41, "--plot", &path(&fig41)])?;
+    let mut args = vec!["compare".to_string(), sec41, "--plot".into(), path(&fig41)];
+    args.extend(a.canvas.to_args());
+    let compare = slosh_json(&args.iter().map(String::as_str).collect::<Vec<_>>())?;
     bar.inc(1);
 
     let mut md = String::from("# slosh report: the thesis' Chapter 4, regenerated\n\n");
@@ -202,7 +207,7 @@ pub fn run(a: Args) -> Result<(), CliError> {
             .iter()
             .map(|(l, n)| (l.as_path(), Some(*n)))
             .collect();
-        let figures = figures_of_logs(&overlay, &dir)?;
+        let figures = figures_of_logs(&overlay, &dir, &canvas)?;
         md.push_str(&table_md(t, &results));
         md.push_str(&format!(
             "Figures: {}\n\n",

@@ -36,8 +36,9 @@ pub struct Args {
     /// on); refused if none is pending.
     #[arg(long, conflicts_with_all = ["goal", "obstacles", "lead"])]
     pub cancel: bool,
-    /// Obstacle to add: rect:x_min,x_max,y_min,y_max or circle:x,y,r (m),
-    /// repeatable (at most 8).
+    /// Obstacle to add (m): rect:x_min,x_max,y_min,y_max or circle:cx,cy,r,
+    /// values in that order or named as in the scenario
+    /// (circle:cx=0.4,cy=0.1,r=0.05); repeatable (at most 8).
     #[arg(long = "obstacle", value_parser = clap::builder::ValueParser::new(parse_obstacle))]
     pub obstacles: Vec<Obstacle>,
     /// Switch this many seconds after the loop's time at the request

@@ -4,7 +4,7 @@
 //! Starts slosh-planner, slosh-plant, slosh-eso, slosh-controller and
 //! slosh-safety as children (binaries next to this executable), every one
 //! prepared off the chain's core at normal priority and placed (`--affinity`,
-//! `--fifo`) once it reported READY; measures the event wake-up floor on the
+//! `--fifo`) once it reported READY; measures the event wake-up cost on the
 //! chain's core, starts the canary, sends START, supervises the run (swaps,
 //! restarts, faults: the launcher library, slosh-launch) until the plant
 //! finished the move plus settle (or
@@ -15,6 +15,7 @@
 
 mod args;
 mod human;
+pub use human::HISTOGRAMS;
 pub mod profile;
 mod report;
 
@@ -54,6 +55,7 @@ pub fn run(mut a: Args) -> Result<(), CliError> {
     if let Some(p) = &a.profile {
         profile::Profile::load(p)?.apply(&mut a);
     }
+    a.canvas.canvas()?;
     if a.no_mlock {
         // Inherited by every process the launcher starts (before any
         // thread of the launcher exists).
@@ -264,7 +266,7 @@ pub fn run(mut a: Args) -> Result<(), CliError> {
         git_rev: env!("SLOSH_GIT_REV").into(),
     };
     // The move's progress (cycles the plant has run) on a terminal.
-    let bar = crate::cmd::progress::bar(0, "cycles", a.json || a.hold);
+    let bar = slosh_progress::bar(0, "cycles", a.json || a.hold);
     let outcome = supervise(&spec, &mut |done, of| {
         bar.set_length(of);
         bar.set_position(done);
@@ -277,7 +279,7 @@ pub fn run(mut a: Args) -> Result<(), CliError> {
     }
     let outcome = outcome?;
     if let (Some(dir), Some(log)) = (&a.plot, &a.record) {
-        plot_note(log, dir);
+        plot_note(log, dir, &a.canvas);
     }
     // A `slosh swap` client still waiting when the run ended lets go of
     // the run's files within its next poll: give it that long.
@@ -293,8 +295,11 @@ pub fn run(mut a: Args) -> Result<(), CliError> {
 
 /// Draw the figures of `log` into `dir`; the outcome on one stderr line
 /// (the run's own result and exit code stay what the run decided).
-pub fn plot_note(log: &Path, dir: &Path) {
-    match crate::cmd::plot::figures_of_logs(&[(log, None)], dir) {
+pub fn plot_note(log: &Path, dir: &Path, canvas: &crate::cmd::plot::CanvasArgs) {
+    let figures = canvas
+        .canvas()
+        .and_then(|c| crate::cmd::plot::figures_of_logs(&[(log, None)], dir, &c));
+    match figures {
         Ok(files) => tracing::info!("{} figures in {}", files.len(), dir.display()),
         Err(e) => tracing::warn!("--plot: {e}"),
     }

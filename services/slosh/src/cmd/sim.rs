@@ -60,6 +60,8 @@ pub struct Args {
     /// drawn from is --record's, or DIR/<scenario>.slog.
     #[arg(long, value_name = "DIR")]
     pub plot: Option<PathBuf>,
+    #[command(flatten)]
+    pub canvas: crate::cmd::plot::CanvasArgs,
     /// Live swap so that LAW is active from plan time SECONDS (repeatable):
     /// the loop then runs through the safety gate exactly as
     /// `slosh run --mode lockstep --swap` does.
@@ -70,7 +72,7 @@ pub struct Args {
     #[arg(long = "kill")]
     pub kill: Vec<f64>,
     /// Replan at plan time T to goal X,Y, adding obstacles
-    /// (`X,Y@T[;rect:x_min,x_max,y_min,y_max][;circle:x,y,r]`, repeatable):
+    /// (`X,Y@T[;rect:x_min,x_max,y_min,y_max][;circle:cx,cy,r]`, repeatable):
     /// time-optimal from the reference state at the switch; a request
     /// that cannot be planned leaves the old plan (exit 3, `replan`).
     #[arg(long = "retarget", value_parser = clap::builder::ValueParser::new(|s: &str| s.parse::<Retarget>()))]
@@ -394,6 +396,7 @@ pub fn run(a: Args) -> Result<(), CliError> {
 /// Run `slosh sim`, its `--json` object going to `sink`.
 pub fn run_to(mut a: Args, mut sink: Sink) -> Result<(), CliError> {
     let loaded = crate::cmd::scenario_set::load(&a.scenario, &a.set)?;
+    a.canvas.canvas()?;
     let s = loaded.scenario;
     a.controller = a.controller_arg.unwrap_or(s.controller.law);
     let seed = a.seed.unwrap_or(s.disturbance.seed);
@@ -460,7 +463,7 @@ pub fn run_to(mut a: Args, mut sink: Sink) -> Result<(), CliError> {
         };
         crate::cmd::sim_log::write(file, &run, &schedule, &res)?;
         if let Some(dir) = &a.plot {
-            crate::cmd::run::plot_note(file, dir);
+            crate::cmd::run::plot_note(file, dir, &a.canvas);
         }
     }
     let i = res.indices;

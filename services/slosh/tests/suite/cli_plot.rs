@@ -174,7 +174,29 @@ fn plot_overlays_logs_csv_exports_and_latency_files() {
     std::fs::write(&hgrm, h).unwrap();
     let lat = t.join("lat");
     ok(&slosh(&["plot", s(&hgrm), "--out", s(&lat)]));
-    assert_figures(&lat, &["latency"], &["e2e"]);
+    // Named for what a run's e2e.hgrm measures, in the title and legend.
+    assert_figures(
+        &lat,
+        &["latency"],
+        &[
+            "End-to-end: measurement sent to actuation received",
+            "end-to-end",
+        ],
+    );
+    // --size and --scale: the image's pixels.
+    let big = t.join("big");
+    ok(&slosh(&[
+        "plot",
+        s(&hgrm),
+        "--out",
+        s(&big),
+        "--size",
+        "600x400",
+        "--scale",
+        "2",
+    ]));
+    let img = image::open(big.join("latency.png")).unwrap();
+    assert_eq!((img.width(), img.height()), (1200, 800));
 
     // Bad input: one line naming what is wrong, exit 2.
     for (args, says) in [
@@ -195,6 +217,29 @@ fn plot_overlays_logs_csv_exports_and_latency_files() {
                 "y",
             ],
             "--label",
+        ),
+        (
+            vec!["plot", s(&hgrm), "--out", s(&big), "--size", "800"],
+            "--size 800: expected WIDTHxHEIGHT",
+        ),
+        (
+            vec!["plot", s(&hgrm), "--out", s(&big), "--size", "50x500"],
+            "--size 50x500: width 50 px",
+        ),
+        (
+            vec!["plot", s(&hgrm), "--out", s(&big), "--scale", "0"],
+            "--scale: scale 0: must be in",
+        ),
+        (
+            vec![
+                "sim",
+                &scenario("sec43"),
+                "--plot",
+                s(&big),
+                "--scale",
+                "20",
+            ],
+            "--scale: scale 20",
         ),
     ] {
         let o = slosh(&args);

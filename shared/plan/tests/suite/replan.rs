@@ -4,7 +4,7 @@
 use crate::common;
 
 use slosh_model::Reference;
-use slosh_plan::replan::{plan_retargets, replan, switch_time, Retarget};
+use slosh_plan::replan::{parse_obstacle, plan_retargets, replan, switch_time, Retarget};
 use slosh_plan::{plan_scenario, Trajectory};
 use slosh_scenario::Obstacle;
 
@@ -151,6 +151,40 @@ fn retarget_specs_parse_or_name_the_problem() {
         ("9,4@-1", ">= 0"),
     ] {
         let e = bad.parse::<Retarget>().unwrap_err();
+        assert!(e.contains(says), "{bad}: {e}");
+    }
+}
+
+#[test]
+fn obstacles_on_the_command_line_read_as_in_the_scenario() {
+    // The same obstacle positionally, named as in the TOML, and from TOML.
+    let toml: Obstacle = toml::from_str("kind = \"circle\"\ncx = 0.4\ncy = 0.1\nr = 0.05").unwrap();
+    for s in [
+        "circle:0.4,0.1,0.05",
+        "circle:cx=0.4,cy=0.1,r=0.05",
+        "circle: r=0.05, cx=0.4, cy=0.1",
+    ] {
+        assert_eq!(parse_obstacle(s).unwrap(), toml, "{s}");
+    }
+    let toml: Obstacle =
+        toml::from_str("kind = \"rect\"\nx_min = 1\nx_max = 2\ny_min = 3\ny_max = 4").unwrap();
+    for s in ["rect:1,2,3,4", "rect:y_max=4,x_min=1,y_min=3,x_max=2"] {
+        assert_eq!(parse_obstacle(s).unwrap(), toml, "{s}");
+    }
+    for (bad, says) in [
+        ("circle:cx=1,cy=2", "missing field 'r'"),
+        (
+            "circle:cx=1,cy=2,r=1,x=3",
+            "unknown field 'x', expected cx, cy, r",
+        ),
+        ("circle:cx=1,cy=2,cx=3", "field 'cx' given twice"),
+        ("circle:cx=1,2,r=1", "name every value or none"),
+        ("circle:cx=1,cy=2,r=0", "radius r must be > 0"),
+        ("circle:1,2", "2 numbers, expected 3 (cx, cy, r)"),
+        ("circle:cx=a,cy=2,r=1", "cx: 'a' is not a number"),
+        ("rect:x_min=2,x_max=1,y_min=0,y_max=1", "x_min < x_max"),
+    ] {
+        let e = parse_obstacle(bad).unwrap_err();
         assert!(e.contains(says), "{bad}: {e}");
     }
 }

@@ -4,7 +4,7 @@
 use crate::common;
 
 use common::{png_size, svg_text};
-use slosh_plot::{hgrm_percentiles, latency_percentiles, parse_hgrm, read_hgrm};
+use slosh_plot::{hgrm_percentiles, latency_percentiles, parse_hgrm, read_hgrm, Canvas};
 
 /// hdr-histogram-js' `outputPercentileDistribution()` of 25, 50, 75 (its
 /// documented output, the Java format).
@@ -89,13 +89,18 @@ fn latency_plots_from_histograms_and_files_name_each_curve() {
     let a = histogram((1..=10_000).map(|i| 20_000 + i * 3));
     let b = histogram((1..=10_000).map(|i| 30_000 + i * i / 50));
     let out = tmp.path().join("loop_percentiles");
-    let files =
-        latency_percentiles(&out, "loop latency", &[("iceoryx2", &a), ("uds", &b)]).unwrap();
+    let files = latency_percentiles(
+        &out,
+        "loop latency",
+        &[("iceoryx2", &a), ("uds", &b)],
+        &Canvas::default(),
+    )
+    .unwrap();
     assert_eq!(
         files,
         [out.with_extension("png"), out.with_extension("svg")]
     );
-    assert_eq!(png_size(&files[0]), slosh_plot::SIZE);
+    assert_eq!(png_size(&files[0]), (800, 500));
     let text = svg_text(&files[1]);
     for l in [
         "iceoryx2",
@@ -111,7 +116,13 @@ fn latency_plots_from_histograms_and_files_name_each_curve() {
 
     let pts = parse_hgrm(JS_25_50_75).unwrap();
     let out = tmp.path().join("from_files");
-    let files = hgrm_percentiles(&out, "files", &[("js", &pts), ("again", &pts)]).unwrap();
+    let files = hgrm_percentiles(
+        &out,
+        "files",
+        &[("js", &pts), ("again", &pts)],
+        &Canvas::default(),
+    )
+    .unwrap();
     let text = svg_text(&files[1]);
     assert!(text.contains("js") && text.contains("again"));
     let e = read_hgrm(&tmp.path().join("none.hgrm"))

@@ -39,6 +39,22 @@ fn the_csv_export_reads_back_to_the_same_series_as_the_log() {
 }
 
 #[test]
+fn a_replay_says_in_its_label_that_its_states_are_the_recorded_ones() {
+    let tmp = tempfile::tempdir().unwrap();
+    let recorded = Series::from_log(&write_log(tmp.path(), &Run::new("tsmc", 0.0))).unwrap();
+    assert_eq!(recorded.label, "tsmc + CBF closed-form");
+    let replay_dir = tmp.path().join("replay");
+    std::fs::create_dir(&replay_dir).unwrap();
+    let mut run = Run::new("lqr", 0.0);
+    run.replay = true;
+    let replay = Series::from_log(&write_log(&replay_dir, &run)).unwrap();
+    assert_eq!(
+        replay.label,
+        "lqr + CBF closed-form (replay: recorded states)"
+    );
+}
+
+#[test]
 fn a_replan_is_the_reference_from_its_t0_on() {
     let tmp = tempfile::tempdir().unwrap();
     let mut run = Run::new("lqr", 0.0);

@@ -122,7 +122,9 @@ pub struct Args {
     /// to <out>/flight.slog unless --record names a log.
     #[arg(long, value_name = "DIR")]
     pub plot: Option<PathBuf>,
-    /// Skip the wake-up probe (the floor is then not reported).
+    #[command(flatten)]
+    pub canvas: crate::cmd::plot::CanvasArgs,
+    /// Skip the wake-up probe (the probe estimate is then not reported).
     #[arg(long)]
     pub no_probe: bool,
     /// Directory holding the slosh-* process binaries (default: next to slosh).
@@ -144,7 +146,7 @@ pub struct Args {
     #[arg(long = "inject-swap")]
     pub inject_swap: Vec<String>,
     /// Replan at plan time T to goal X,Y, adding obstacles
-    /// (`X,Y@T[;rect:x_min,x_max,y_min,y_max][;circle:x,y,r]`, repeatable),
+    /// (`X,Y@T[;rect:x_min,x_max,y_min,y_max][;circle:cx,cy,r]`, repeatable),
     /// planned before the loop starts, as `slosh sim --retarget`; live:
     /// `slosh retarget`.
     #[arg(long = "retarget", value_parser = clap::builder::ValueParser::new(|s: &str| s.parse::<slosh_plan::replan::Retarget>()))]

@@ -6,6 +6,59 @@ use slosh_node::stats::{table_header, table_row, Summary};
 
 use super::report::summary_of;
 
+/// The run's latency histograms (`runs/<run>/<key>.hgrm`): the summary's
+/// label, the file's stem, and what it measures (a plot's title).
+pub const HISTOGRAMS: [(&str, &str, &str); 12] = [
+    (
+        "end-to-end",
+        "e2e",
+        "End-to-end: measurement sent to actuation received",
+    ),
+    ("hop plant->eso", "hop_plant_to_eso", "Hop plant → observer"),
+    (
+        "hop eso->controller",
+        "hop_eso_to_controller",
+        "Hop observer → controller",
+    ),
+    (
+        "hop controller->safety",
+        "hop_controller_to_safety",
+        "Hop controller → safety filter",
+    ),
+    (
+        "hop safety->plant",
+        "hop_safety_to_plant",
+        "Hop safety filter → plant",
+    ),
+    ("compute plant", "compute_plant", "The plant's compute time"),
+    ("compute eso", "compute_eso", "The observer's compute time"),
+    (
+        "compute controller",
+        "compute_controller",
+        "The controller's compute time",
+    ),
+    (
+        "compute safety",
+        "compute_safety",
+        "The safety filter's compute time",
+    ),
+    (
+        "plant wake lateness",
+        "plant_wake_late",
+        "The plant's timer lateness",
+    ),
+    (
+        "bridge exchange",
+        "bridge_exchange",
+        "The servo bridge's exchange time",
+    ),
+    (
+        "canary lateness",
+        "canary",
+        "The canary's lateness (the machine's own)",
+    ),
+];
+
 pub(super) fn print_human(
     r: &Value,
     hist: &Value,
@@ -111,19 +164,8 @@ pub(super) fn print_human(
     }
     println!();
     println!("{}", table_header());
-    for (label, key) in [
-        ("end-to-end", "e2e"),
-        ("hop plant->eso", "hop_plant_to_eso"),
-        ("hop eso->controller", "hop_eso_to_controller"),
-        ("hop controller->safety", "hop_controller_to_safety"),
-        ("hop safety->plant", "hop_safety_to_plant"),
-        ("compute plant", "compute_plant"),
-        ("compute eso", "compute_eso"),
-        ("compute controller", "compute_controller"),
-        ("compute safety", "compute_safety"),
-        ("plant wake lateness", "plant_wake_late"),
-        ("bridge exchange", "bridge_exchange"),
-    ] {
+    // The canary's row comes from its own summary, below.
+    for (label, key, _) in HISTOGRAMS.iter().filter(|h| h.1 != "canary") {
         let Some(h) = hist.get(key) else { continue };
         let s = summary_of(h);
         if s.count > 0 {
@@ -136,13 +178,13 @@ pub(super) fn print_human(
     if let Some(p) = probe {
         println!("{}", table_row("wake-up probe", p));
     }
-    if let Some(fl) = r["floor_us"].as_f64() {
+    if let Some(est) = r["probe_estimate_us"].as_f64() {
         let p99 = f(&r["latency_us"]["p99"]);
         println!(
-            "\nfloor (4 wake-ups + compute, p50) {:.1} µs; end-to-end p99 {:.1} µs = {:.2} x floor",
-            fl,
+            "\nprobe estimate (4 probe wake-ups + compute, p50s; not a bound) {:.1} µs; end-to-end p99 {:.1} µs = {:.2} x estimate",
+            est,
             p99,
-            p99 / fl
+            p99 / est
         );
     }
     if let Some(sw) = r["swaps"].as_array().filter(|v| !v.is_empty()) {

@@ -96,7 +96,10 @@ pub struct RunReport {
     pub plant_rephased_periods: u64,
     pub wake_probe_us: Option<Summary>,
     pub wake_probe_error: Option<String>,
-    pub floor_us: Option<f64>,
+    /// Four probe wake-ups plus the stages' compute, p50s: an estimate of
+    /// the chain's cost, not a bound (the loop's hot wake-ups can beat the
+    /// probe's). The measured floor is `slosh-bench floor`'s.
+    pub probe_estimate_us: Option<f64>,
     pub vetoes: Option<u64>,
     pub modified_cycles: Option<u64>,
     pub max_eta: f64,
@@ -233,9 +236,9 @@ pub fn report(
     };
     let hops_us = pick("hop_");
     let compute_us = pick("compute_");
-    // Floor: four wake-ups on the chain's core plus the stages' compute
-    // time, medians, both from this run.
-    let floor = o
+    // Four wake-ups on the chain's core plus the stages' compute time,
+    // medians, both from this run.
+    let estimate = o
         .probe
         .map(|p| 4.0 * p.p50 + compute_us.values().map(|v| v.p50).sum::<f64>());
     let get = |k: &str| hist.get(k).copied().unwrap_or_default();
@@ -338,7 +341,7 @@ pub fn report(
         plant_rephased_periods: plant.rephased_periods,
         wake_probe_us: o.probe,
         wake_probe_error: o.probe_error.clone(),
-        floor_us: floor,
+        probe_estimate_us: estimate,
         vetoes: safety.as_ref().map(|s| s.vetoes),
         modified_cycles: safety.as_ref().map(|s| s.modified),
         max_eta: ind.max_eta,

@@ -62,6 +62,8 @@ pub struct Run {
     pub offset: f64,
     pub estimates: bool,
     pub plans: Vec<Box<Trajectory>>,
+    /// Written as `slosh replay --out` writes a replay of the run.
+    pub replay: bool,
 }
 
 impl Run {
@@ -71,6 +73,7 @@ impl Run {
             offset,
             estimates: true,
             plans: vec![plan([0.0, 3.0], [10.0, 5.0], 4.0, 0.0)],
+            replay: false,
         }
     }
 }
@@ -96,6 +99,11 @@ pub fn write_log(dir: &Path, run: &Run) -> PathBuf {
         cbf: "closed-form".into(),
         created_unix_ms: 0,
         created_monotonic_ns: 0,
+    };
+    let header = if run.replay {
+        header.replayed(run.controller, "closed-form")
+    } else {
+        header
     };
     let mut w = Writer::create(&path, &header).unwrap();
     let push = |w: &mut Writer, t: f64, sample| {

@@ -1,5 +1,6 @@
-//! Progress bars for commands that take more than a second: drawn on
-//! stderr only when it is a terminal, and not with `--json` or `-q`.
+//! slosh-progress: progress bars for the commands that take more than a
+//! second (slosh, slosh-bench): drawn on stderr only when it is a
+//! terminal, and not with `--json` or `-q`.
 
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 
