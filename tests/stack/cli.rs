@@ -241,3 +241,71 @@ fn a_run_with_set_drives_the_overridden_scenario() {
     assert!(!out.join("scenario.toml").exists());
     let _ = std::fs::remove_dir_all(&out);
 }
+
+/// A run whose plant stops making progress (SIGSTOP: a process stuck in a
+/// wait, as issue 28's unreproduced hang looked) is ended by the
+/// launcher's wall-clock limit, which says how far the loop got and who
+/// still ran, and the stuck process is killed, leaving nothing behind.
+#[test]
+fn a_stalled_plant_ends_the_run_naming_how_far_it_got() {
+    let _serial = serial();
+    let run = run_name("stall");
+    let out = scratch("stall").display().to_string();
+    let args = [
+        sec43().as_str(),
+        "--run",
+        &run,
+        "--out",
+        &out,
+        "--duration",
+        "1",
+    ]
+    .map(String::from);
+    let args: Vec<&str> = args.iter().map(String::as_str).collect();
+    let child = spawn_slosh_run(&args);
+    let launcher = child.id();
+    // The plant is the launcher's child running slosh-plant, once started.
+    let t0 = std::time::Instant::now();
+    let plant = loop {
+        let found = children_of(launcher)
+            .into_iter()
+            .find(|p| exe_name(*p).as_deref() == Some("slosh-plant"));
+        match found {
+            Some(p) => break p,
+            None if t0.elapsed() < Duration::from_secs(30) => {
+                std::thread::sleep(Duration::from_millis(20))
+            }
+            None => panic!("no slosh-plant child"),
+        }
+    };
+    // Into the loop (start-up takes ~1 s), then freeze the plant.
+    std::thread::sleep(Duration::from_millis(1500));
+    // SAFETY: plain kill(2) of our own grandchild.
+    assert_eq!(unsafe { libc::kill(plant as i32, libc::SIGSTOP) }, 0);
+    // The limit is the run's cycles plus 30 s.
+    let o = wait_output(child, Duration::from_secs(90), "slosh run, stalled plant");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    let line = err
+        .lines()
+        .find(|l| l.contains("the run did not finish within 31 s"))
+        .unwrap_or_else(|| panic!("no limit message: {err}"));
+    // How far it got: somewhere in the 1000 cycles, not at the end.
+    let newest: u64 = line
+        .split("newest cycle reported ")
+        .nth(1)
+        .and_then(|r| r.split(' ').next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("no cycle in: {line}"));
+    assert!(newest < 1000, "{line}");
+    assert!(
+        line.contains("of 1000") && line.contains("still running: ") && line.contains("plant"),
+        "{line}"
+    );
+    // The frozen plant was killed and the run's files are gone.
+    assert!(
+        !std::path::Path::new(&format!("/proc/{plant}")).exists(),
+        "plant {plant} left running"
+    );
+    assert!(shm_files(&run).is_empty(), "{:?}", shm_files(&run));
+}

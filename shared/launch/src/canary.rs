@@ -2,6 +2,7 @@
 //! chain's core, at the loop period. Its lateness is the machine's floor; a
 //! stack deadline miss while the canary was also late is the machine's.
 
+use std::collections::VecDeque;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::thread::JoinHandle;
@@ -24,10 +25,17 @@ pub struct CanaryLog {
     pub errors: Vec<String>,
 }
 
-/// A running canary thread.
+/// Wake-ups held back from the histogram until the canary is finished,
+/// so that those after the run's last period can be left out: the
+/// children exiting at the end of a run stall the chain's core for
+/// milliseconds, which is not the machine the run ran on.
+const HELD: usize = 512;
+
+/// A running canary thread: its log and its newest (scheduled, lateness)
+/// wake-ups, not yet in the log's histogram.
 pub struct Canary {
     stop: Arc<AtomicBool>,
-    handle: JoinHandle<CanaryLog>,
+    handle: JoinHandle<(CanaryLog, VecDeque<(u64, u64)>)>,
 }
 
 impl Canary {
@@ -61,20 +69,27 @@ impl Canary {
                 rephased: 0,
                 errors,
             };
+            let mut held = VecDeque::with_capacity(HELD + 1);
             let mut pacer = Pacer::new(t0_ns, period_ns, SleepMode::Sleep);
             let mut k = 0u64;
             while !s.load(Ordering::Relaxed) {
                 if let Some(tick) = pacer.wait(k) {
-                    log.lateness.record(tick.late.max(1));
+                    // Against the schedule before re-phasing.
+                    let at = tick.woke - tick.late;
+                    held.push_back((at, tick.late.max(1)));
+                    if held.len() > HELD {
+                        if let Some((_, late)) = held.pop_front() {
+                            log.lateness.record(late);
+                        }
+                    }
                     if tick.late > late_ns && log.late_spans.len() < log.late_spans.capacity() {
-                        // Spans against the schedule before re-phasing.
-                        log.late_spans.push((tick.woke - tick.late, tick.woke));
+                        log.late_spans.push((at, tick.woke));
                     }
                 }
                 log.rephased = pacer.rephased;
                 k += 1;
             }
-            log
+            (log, held)
         });
         Self { stop, handle }
     }
@@ -99,15 +114,32 @@ impl Canary {
         )
     }
 
-    /// Stop and return the log.
+    /// Stop and return the log of every wake-up.
     pub fn finish(self) -> CanaryLog {
+        self.finish_before(u64::MAX)
+    }
+
+    /// Stop and return the log of the wake-ups scheduled before `end_ns`
+    /// (the end of the run's last period).
+    pub fn finish_before(self, end_ns: u64) -> CanaryLog {
         self.stop.store(true, Ordering::Relaxed);
-        self.handle.join().unwrap_or_else(|_| CanaryLog {
-            lateness: Latency::new(),
-            late_spans: Vec::new(),
-            rephased: 0,
-            errors: vec!["canary thread panicked".into()],
-        })
+        match self.handle.join() {
+            Ok((mut log, held)) => {
+                for (at, late) in held {
+                    if at < end_ns {
+                        log.lateness.record(late);
+                    }
+                }
+                log.late_spans.retain(|(at, _)| *at < end_ns);
+                log
+            }
+            Err(_) => CanaryLog {
+                lateness: Latency::new(),
+                late_spans: Vec::new(),
+                rephased: 0,
+                errors: vec!["canary thread panicked".into()],
+            },
+        }
     }
 }
 
@@ -144,5 +176,22 @@ mod tests {
         let (m, s) = attribute(&[12_000_000, 14_000_000, 16_000_000, 21_000_000], &spans, t);
         assert_eq!((m, s), (3, 1));
         assert_eq!(attribute(&[5_000_000], &[], t), (0, 1));
+    }
+
+    #[test]
+    fn wake_ups_after_the_end_are_left_out() {
+        let period = 1_000_000;
+        let t0 = slosh_node::clock::now_ns() + 2 * period;
+        // Every wake-up counts as a late span (late_ns 0).
+        let c = Canary::start(t0, period, None, None, 0, 1000);
+        std::thread::sleep(std::time::Duration::from_millis(60));
+        let log = c.finish_before(t0 + 20 * period);
+        assert_eq!(log.lateness.summary().count, 20);
+        assert_eq!(log.late_spans.len(), 20);
+        assert!(log.late_spans.iter().all(|(at, _)| *at < t0 + 20 * period));
+        // Without an end, every wake-up.
+        let c = Canary::start(slosh_node::clock::now_ns(), period, None, None, 0, 1000);
+        std::thread::sleep(std::time::Duration::from_millis(30));
+        assert!(c.finish().lateness.summary().count >= 20);
     }
 }

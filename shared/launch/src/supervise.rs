@@ -390,12 +390,42 @@ pub fn supervise(l: &Spec, progress: &mut dyn FnMut(u64, u64)) -> Result<Outcome
             }
         }
         if t_run.elapsed() > limit {
+            // What the launcher saw last, so that a stalled run says where.
+            let st = run_status(&x, cycles, started_ms);
+            let running: Vec<&str> = st
+                .processes
+                .iter()
+                .filter(|p| p.running)
+                .map(|p| p.name.as_str())
+                .collect();
             failure = Some(LaunchError::Failed(format!(
-                "the run did not finish within {} s",
-                limit.as_secs()
+                "the run did not finish within {} s: newest cycle reported {} of {}, still running: {}; alarms {}{}",
+                limit.as_secs(),
+                st.cycle,
+                st.cycles,
+                running.join(", "),
+                st.alarms,
+                st.last_alarm.map(|a| format!(", last: {a}")).unwrap_or_default()
             )));
             break;
         }
+    }
+    // The canary measures the loop's periods, not the teardown: the
+    // children exiting (unlocking and unmapping their memory) stall the
+    // chain's core for 6-13 ms just after the last period of every run.
+    // Up to the end of the last period a process reported (the plant's
+    // last cycle when it finished).
+    let end_ns = t0.saturating_add((x.last_cycle + 1).saturating_mul(period_ns));
+    let canary = canary.map(|c| c.finish_before(end_ns));
+    if let Some((at, woke)) = canary
+        .as_ref()
+        .and_then(|c| c.late_spans.iter().max_by_key(|(at, woke)| woke - at))
+    {
+        tracing::debug!(
+            "canary: latest wake-up {:.0} µs late, in period {} of {cycles}",
+            (woke - at) as f64 / 1e3,
+            at.saturating_sub(t0) / period_ns
+        );
     }
     stop_all(x.control, &mut x.control_seq);
     let grace = Duration::from_secs_f64(if l.live.is_some() {
@@ -411,7 +441,6 @@ pub fn supervise(l: &Spec, progress: &mut dyn FnMut(u64, u64)) -> Result<Outcome
     }
     // The recorder is not asked to stop before its grace is over.
     let processes = reap(&mut x.children, Duration::from_millis(2500) + grace);
-    let canary = canary.map(|c| c.finish());
     if let Some(f) = failure {
         return Err(f);
     }

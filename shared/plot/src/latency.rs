@@ -231,7 +231,7 @@ impl Draw for Percentiles<'_> {
                 .iter()
                 .filter(|p| p.1 > 0.0)
                 .map(|&(x, y)| (x, y.log10()));
-            let sample = pen.off(16);
+            let sample = pen.off(20);
             chart
                 .draw_series(LineSeries::new(pts, c.stroke_width(width)))
                 .ctx()?
@@ -243,6 +243,7 @@ impl Draw for Percentiles<'_> {
         chart
             .configure_series_labels()
             .label_font(pen.font(12))
+            .legend_area_size(pen.px(30))
             .background_style(WHITE.mix(0.8))
             .border_style(BLACK)
             .position(SeriesLabelPosition::UpperLeft)
