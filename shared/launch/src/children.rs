@@ -46,6 +46,9 @@ pub struct Spawned {
     pub faulted: bool,
     /// Exit code once reaped mid-run.
     pub exited: Option<Option<i32>>,
+    /// The cycle the launcher had seen when it found the process exited
+    /// mid-run.
+    pub exited_at: Option<u64>,
     /// Placement history.
     pub placed: Vec<Placed>,
 }
@@ -138,6 +141,7 @@ pub fn spawn(
         id,
         faulted: false,
         exited: None,
+        exited_at: None,
         placed: Vec::new(),
     };
     let cpu = if kind == ProcessKind::Planner {
@@ -173,6 +177,8 @@ pub struct Reaped {
     pub pid: u32,
     /// None: killed by a signal.
     pub code: Option<i32>,
+    /// Exited during the run, at this cycle (None: it ran to the end).
+    pub exited_at: Option<u64>,
 }
 
 /// Wait for every child: SIGTERM to those left after `term_after`,
@@ -224,6 +230,7 @@ pub fn reap(children: &mut [Spawned], term_after: Duration) -> Vec<Reaped> {
             id: c.id,
             pid: c.child.id(),
             code: code.flatten(),
+            exited_at: c.exited_at,
         })
         .collect()
 }

@@ -281,6 +281,7 @@ impl Exec<'_> {
             }
             if let Ok(Some(st)) = c.child.try_wait() {
                 c.exited = Some(st.code());
+                c.exited_at = Some(cycle);
                 exits.push(Event::Exited {
                     kind: c.kind,
                     id: c.id,

@@ -437,19 +437,15 @@ pub(super) fn summary_of(v: &Value) -> Summary {
     serde_json::from_value(v.clone()).unwrap_or_default()
 }
 
-/// How the recorder ended: its launcher alarm, its exit code, what the
-/// log lost (from [`recorder_report`]).
+/// How the recorder ended: the cycle it exited at mid-run, its exit code,
+/// what the log lost (from [`recorder_report`]).
 fn recorder_end(o: &Outcome, report: Option<&Value>) -> crate::cmd::verdict::RecorderEnd {
-    let stopped_at = o
-        .alarms
-        .iter()
-        .find(|a| a.source == "launcher" && a.text.starts_with("recorder exited"))
-        .map(|a| a.cycle);
-    let exit_code = o
+    let recorder = o
         .processes
         .iter()
-        .find(|r| r.kind == slosh_wire::ProcessKind::Recorder)
-        .and_then(|r| r.code);
+        .find(|r| r.kind == slosh_wire::ProcessKind::Recorder);
+    let stopped_at = recorder.and_then(|r| r.exited_at);
+    let exit_code = recorder.and_then(|r| r.code);
     let lost = report
         .and_then(|r| r["lost"].as_object())
         .map_or(0, |m| m.values().filter_map(Value::as_u64).sum());
