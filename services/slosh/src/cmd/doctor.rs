@@ -19,7 +19,7 @@ use slosh_wire::LAYOUT_TAG;
 use super::run::{DEFAULT_FIFO, PROCESS_BINARIES};
 use crate::CliError;
 use slosh_launch::canary::Canary;
-use slosh_launch::placement::{parse_affinity, DEFAULT_AFFINITY};
+use slosh_launch::placement::{parse_affinity, Placement, DEFAULT_AFFINITY};
 use system::*;
 
 /// Memory a real-time process may lock: 17-18 MiB measured per process of
@@ -46,7 +46,8 @@ pub struct Args {
     pub bin_dir: Option<PathBuf>,
     /// Also check what this launch profile needs: for an EtherCAT drive,
     /// its interface (there and up), raw sockets, io_uring where chosen,
-    /// interrupt coalescing; for a virtual rig, iproute2 and root.
+    /// interrupt coalescing; for a virtual rig, iproute2 and root. The
+    /// canary then runs where the profile puts a run's, at its priority.
     #[arg(long)]
     pub profile: Option<PathBuf>,
 }
@@ -151,8 +152,24 @@ pub fn run(a: Args) -> Result<(), CliError> {
         ),
     ));
     checks.push(("layout_tag", layout_check(&bins)));
-    let canary_fifo = fifo.is_ok().then_some(DEFAULT_FIFO);
-    checks.push(("canary", canary_check(a.canary_s, canary_fifo)));
+    let profile = a
+        .profile
+        .as_ref()
+        .map(|p| super::run::profile::Profile::load(p))
+        .transpose()?;
+    // The canary where a run (with this profile) puts it, at its priority
+    // where that is permitted.
+    let affinity = profile.as_ref().and_then(|p| p.placement.as_ref()).map_or(
+        DEFAULT_AFFINITY.to_string(),
+        super::run::profile::affinity_of,
+    );
+    let placement = parse_affinity(&affinity)?;
+    let want_fifo = profile
+        .as_ref()
+        .and_then(|p| p.fifo)
+        .unwrap_or(DEFAULT_FIFO);
+    let canary_fifo = (want_fifo > 0 && try_fifo(want_fifo).is_ok()).then_some(want_fifo);
+    checks.push(("canary", canary_check(a.canary_s, &placement, canary_fifo)));
     let (release, version) = kernel();
     checks.push((
         "kernel",
@@ -186,9 +203,8 @@ pub fn run(a: Args) -> Result<(), CliError> {
             "the chain's core should not share a physical core with a busy sibling",
         ),
     ));
-    if let Some(p) = &a.profile {
-        let profile = super::run::profile::Profile::load(p)?;
-        checks.extend(profile_checks(&profile));
+    if let Some(profile) = &profile {
+        checks.extend(profile_checks(profile));
     }
     report(a.json, &checks)
 }
@@ -317,14 +333,11 @@ fn layout_check(bins: &std::path::Path) -> Check {
 }
 
 /// The runs' canary (the same placement, priority and late threshold, see
-/// `Canary::beside_chain`) for `secs`, at `fifo` where the rt_priority
-/// check found it permitted: the machine's own floor.
-fn canary_check(secs: f64, fifo: Option<i32>) -> Check {
+/// `Canary::beside_chain`) for `secs`: the machine's own floor.
+fn canary_check(secs: f64, placement: &Placement, fifo: Option<i32>) -> Check {
     let period = 1_000_000;
-    // The run's default placement (left to the kernel on one CPU).
-    let placement = parse_affinity(DEFAULT_AFFINITY).unwrap_or_default();
     let t0 = slosh_node::clock::now_ns() + 10 * period;
-    let c = Canary::beside_chain(t0, period, &placement, fifo, 1024);
+    let c = Canary::beside_chain(t0, period, placement, fifo, 1024);
     std::thread::sleep(std::time::Duration::from_secs_f64(secs + 0.01));
     let log = c.finish();
     let s = log.lateness.summary();

@@ -22,10 +22,16 @@ const CHECKS: [&str; 11] = [
 ];
 
 fn doctor(cmd: &mut Command) -> (Output, Value) {
+    doctor_with(cmd, &[])
+}
+
+/// `slosh doctor --json` (a short canary) with `extra` arguments.
+fn doctor_with(cmd: &mut Command, extra: &[&std::ffi::OsStr]) -> (Output, Value) {
     let exe = Path::new(env!("CARGO_BIN_EXE_slosh"));
     let bins = exe.parent().unwrap().display().to_string();
     let o = cmd
         .args(["doctor", "--json", "--canary-s", "0.2", "--bin-dir", &bins])
+        .args(extra)
         .output()
         .expect("run slosh doctor");
     let v: Value = serde_json::from_slice(&o.stdout).unwrap_or_else(|e| {
@@ -68,6 +74,15 @@ fn the_report_has_every_check_and_its_exit_code_follows_it() {
             .unwrap()
             > 0
     );
+    // Where a run's canary goes by default: the chain's CPU, FIFO 50
+    // (CI runs as root; on one CPU the kernel places it).
+    let canary = &v["checks"]["canary"]["found"];
+    if v["checks"]["cpus"]["found"].as_u64().unwrap() >= 2 {
+        assert_eq!(canary["cpu"], 1, "{canary}");
+    }
+    if v["checks"]["rt_priority"]["ok"] == true {
+        assert_eq!(canary["fifo"], 50, "{canary}");
+    }
     // This build's own binaries carry its tag.
     assert_eq!(
         v["checks"]["layout_tag"]["ok"], true,
@@ -193,6 +208,30 @@ fn the_human_table_is_rounded_and_says_what_to_do_about_a_failure() {
 }
 
 #[test]
+fn the_canary_runs_where_the_profile_puts_a_runs_canary() {
+    let dir = std::env::temp_dir().join(format!("slosh-doctor-canary-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let profile = dir.join("placed.toml");
+    std::fs::write(
+        &profile,
+        "fifo = 0
+[placement]
+plant = 0
+canary = 0
+",
+    )
+    .unwrap();
+    let (_, v) = doctor_with(
+        &mut Command::new(env!("CARGO_BIN_EXE_slosh")),
+        &["--profile".as_ref(), profile.as_os_str()],
+    );
+    let canary = &v["checks"]["canary"]["found"];
+    assert_eq!(canary["cpu"], 0, "{canary}");
+    assert!(canary["fifo"].is_null(), "{canary}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
 fn a_drive_profile_whose_interface_is_missing_fails_naming_it() {
     let dir = std::env::temp_dir().join(format!("slosh-doctor-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
@@ -203,22 +242,10 @@ fn a_drive_profile_whose_interface_is_missing_fails_naming_it() {
          pulses_per_rev = 1048576\ntravel_per_rev = 0.1\nsoft_limits = [0.0, 0.8]\n",
     )
     .unwrap();
-    let exe = Path::new(env!("CARGO_BIN_EXE_slosh"));
-    let bins = exe.parent().unwrap().display().to_string();
-    let o = Command::new(exe)
-        .args([
-            "doctor",
-            "--json",
-            "--canary-s",
-            "0.2",
-            "--bin-dir",
-            &bins,
-            "--profile",
-        ])
-        .arg(&profile)
-        .output()
-        .expect("run slosh doctor");
-    let v: Value = serde_json::from_slice(&o.stdout).expect("doctor's JSON");
+    let (o, v) = doctor_with(
+        &mut Command::new(env!("CARGO_BIN_EXE_slosh")),
+        &["--profile".as_ref(), profile.as_os_str()],
+    );
     let c = &v["checks"]["ethercat_interface"];
     assert_eq!(c["required"], true, "{v}");
     assert_eq!(c["ok"], false, "{c}");

@@ -124,7 +124,7 @@ impl Profile {
 }
 
 /// A placement table as `--affinity` text (empty: leave it to the kernel).
-fn affinity_of(placement: &BTreeMap<String, usize>) -> String {
+pub fn affinity_of(placement: &BTreeMap<String, usize>) -> String {
     if placement.is_empty() {
         return "none".into();
     }
