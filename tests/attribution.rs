@@ -47,17 +47,7 @@ fn start(tag: &str) -> (Child, u32) {
         "--no-probe",
         "--json",
     ]);
-    let t0 = Instant::now();
-    let safety = loop {
-        let found = children_of(child.id())
-            .into_iter()
-            .find(|p| exe_name(*p).as_deref() == Some("slosh-safety"));
-        if let Some(p) = found {
-            break p;
-        }
-        assert!(t0.elapsed() < Duration::from_secs(60), "no safety filter");
-        std::thread::sleep(Duration::from_millis(20));
-    };
+    let safety = child_named(child.id(), "slosh-safety", Duration::from_secs(60));
     // Planning, READY, placement and START take about a second here.
     std::thread::sleep(Duration::from_millis(2500));
     (child, safety)

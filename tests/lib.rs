@@ -188,6 +188,22 @@ pub fn children_of(parent: u32) -> Vec<u32> {
     v
 }
 
+/// The first child of `parent` running the executable `exe`, waited for
+/// up to `timeout` (a panic naming it after that).
+pub fn child_named(parent: u32, exe: &str, timeout: Duration) -> u32 {
+    let t0 = std::time::Instant::now();
+    loop {
+        let found = children_of(parent)
+            .into_iter()
+            .find(|p| exe_name(*p).as_deref() == Some(exe));
+        if let Some(p) = found {
+            return p;
+        }
+        assert!(t0.elapsed() < timeout, "no {exe} child of {parent}");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
 /// The executable's file name of a process.
 pub fn exe_name(pid: u32) -> Option<String> {
     std::fs::read_link(format!("/proc/{pid}/exe"))

@@ -197,16 +197,7 @@ fn a_runaway_realtime_stage_dies_with_a_killed_launcher() {
     let t0 = std::time::Instant::now();
     // The loop's 1500th cycle is 1.5 s after START, which follows the
     // controller's start by well under a second.
-    let controller = loop {
-        let c = children_of(launcher)
-            .into_iter()
-            .find(|p| exe_name(*p).as_deref() == Some("slosh-controller"));
-        if let Some(c) = c {
-            break c;
-        }
-        assert!(t0.elapsed() < Duration::from_secs(60), "no controller");
-        std::thread::sleep(Duration::from_millis(20));
-    };
+    let controller = child_named(launcher, "slosh-controller", Duration::from_secs(60));
     let stages = children_of(launcher);
     // (CPU ticks, scheduling policy) of the controller, from /proc.
     let stat = || -> Option<(u64, String)> {

@@ -264,20 +264,7 @@ fn a_stalled_plant_ends_the_run_naming_how_far_it_got() {
     let args: Vec<&str> = args.iter().map(String::as_str).collect();
     let child = spawn_slosh_run(&args);
     let launcher = child.id();
-    // The plant is the launcher's child running slosh-plant, once started.
-    let t0 = std::time::Instant::now();
-    let plant = loop {
-        let found = children_of(launcher)
-            .into_iter()
-            .find(|p| exe_name(*p).as_deref() == Some("slosh-plant"));
-        match found {
-            Some(p) => break p,
-            None if t0.elapsed() < Duration::from_secs(30) => {
-                std::thread::sleep(Duration::from_millis(20))
-            }
-            None => panic!("no slosh-plant child"),
-        }
-    };
+    let plant = child_named(launcher, "slosh-plant", Duration::from_secs(30));
     // Into the loop (start-up takes ~1 s), then freeze the plant.
     std::thread::sleep(Duration::from_millis(1500));
     // SAFETY: plain kill(2) of our own grandchild.

@@ -44,11 +44,8 @@ pub struct Spawned {
     pub id: u32,
     /// Exited during the run (a fault): excluded from the final exit check.
     pub faulted: bool,
-    /// Exit code once reaped mid-run.
-    pub exited: Option<Option<i32>>,
-    /// The cycle the launcher had seen when it found the process exited
-    /// mid-run.
-    pub exited_at: Option<u64>,
+    /// How it ended, once reaped mid-run.
+    pub exited: Option<Exit>,
     /// Placement history.
     pub placed: Vec<Placed>,
 }
@@ -141,7 +138,6 @@ pub fn spawn(
         id,
         faulted: false,
         exited: None,
-        exited_at: None,
         placed: Vec::new(),
     };
     let cpu = if kind == ProcessKind::Planner {
@@ -181,6 +177,15 @@ pub struct Reaped {
     pub exited_at: Option<u64>,
 }
 
+/// A process that exited during the run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Exit {
+    /// Exit code (None: killed by a signal).
+    pub code: Option<i32>,
+    /// The cycle the launcher had seen when it found the process exited.
+    pub cycle: u64,
+}
+
 /// Wait for every child: SIGTERM to those left after `term_after`,
 /// SIGKILL after twice that.
 pub fn reap(children: &mut [Spawned], term_after: Duration) -> Vec<Reaped> {
@@ -191,8 +196,8 @@ pub fn reap(children: &mut [Spawned], term_after: Duration) -> Vec<Reaped> {
     loop {
         for (i, c) in children.iter_mut().enumerate() {
             if codes[i].is_none() {
-                if let Some(code) = c.exited {
-                    codes[i] = Some(code);
+                if let Some(e) = c.exited {
+                    codes[i] = Some(e.code);
                 } else if let Ok(Some(st)) = c.child.try_wait() {
                     codes[i] = Some(st.code());
                 }
@@ -230,7 +235,7 @@ pub fn reap(children: &mut [Spawned], term_after: Duration) -> Vec<Reaped> {
             id: c.id,
             pid: c.child.id(),
             code: code.flatten(),
-            exited_at: c.exited_at,
+            exited_at: c.exited.map(|e| e.cycle),
         })
         .collect()
 }

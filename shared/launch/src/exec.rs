@@ -11,7 +11,7 @@ use slosh_wire::{
     control_kind, Control, Life, ProcessKind, Pub, Reply, SafeStopCause, Said, StageEvent, Status,
 };
 
-use crate::children::{spawn, Spawned};
+use crate::children::{spawn, Exit, Spawned};
 use crate::supervisor::{Action, Event, Failure, Role, Supervisor};
 use crate::Spec;
 
@@ -280,8 +280,10 @@ impl Exec<'_> {
                 continue;
             }
             if let Ok(Some(st)) = c.child.try_wait() {
-                c.exited = Some(st.code());
-                c.exited_at = Some(cycle);
+                c.exited = Some(Exit {
+                    code: st.code(),
+                    cycle,
+                });
                 exits.push(Event::Exited {
                     kind: c.kind,
                     id: c.id,
