@@ -13,9 +13,10 @@ use std::time::Instant;
 use hdrhistogram::Histogram;
 use slosh_bench::scenario_path;
 use slosh_bench::step_hist;
-use slosh_control::sim::ClosedLoop;
+use slosh_control::make_controller;
+use slosh_control::stages::{make_eso, make_plant};
 use slosh_control::{CbfFilter, CbfForm, Law};
-use slosh_model::{Params, Reference};
+use slosh_model::{Input, Params, Reference};
 use slosh_plan::plan_scenario;
 use slosh_scenario::{EsoKind, Scenario};
 
@@ -67,10 +68,12 @@ fn main() {
         s_neso.eso.kind = EsoKind::Nonlinear;
         for (law, h) in ctl_h.iter_mut() {
             for _ in 0..reps {
-                let mut cl =
-                    ClosedLoop::new(&s, *law, None, s.disturbance.seed, r).expect("loop builds");
+                let mut axis = make_plant(&s, s.disturbance.seed, r).expect("plant").axis;
+                let mut eso = make_eso(&s).expect("observer");
+                let mut controller = make_controller(*law, &s, &p).expect("law");
+                let mut u_prev = Input::zeros();
                 let mut neso = slosh_control::Eso::new(&s_neso.eso, &p).expect("neso");
-                neso.reset(cl.plant.measure());
+                neso.reset(axis.plant.measure());
                 let mk = |f| {
                     CbfFilter::new(f, &s.cbf, &s.limits, &p)
                         .expect("cbf")
@@ -80,20 +83,20 @@ fn main() {
                 let mut qp = mk(CbfForm::Qp);
                 for k in 0..n {
                     let t = k as f64 * dt;
-                    let q = cl.plant.measure();
+                    let q = axis.plant.measure();
                     let t0 = Instant::now();
-                    let est = cl.eso.step(dt, q, cl.u_prev);
+                    let est = eso.step(dt, q, u_prev);
                     let _ = eso_h.record(t0.elapsed().as_nanos().max(1) as u64);
                     let t0 = Instant::now();
-                    let _ = std::hint::black_box(neso.step(dt, q, cl.u_prev));
+                    let _ = std::hint::black_box(neso.step(dt, q, u_prev));
                     let _ = neso_h.record(t0.elapsed().as_nanos().max(1) as u64);
                     let rp = r.at(t);
-                    let before = cl.controller.solver_stats();
+                    let before = controller.solver_stats();
                     let t0 = Instant::now();
-                    let u_nom = cl.controller.step(&est, &rp, dt);
+                    let u_nom = controller.step(&est, &rp, dt);
                     let el = t0.elapsed().as_nanos().max(1) as u64;
                     let _ = h.record(el);
-                    if let (Some(b), Some(a)) = (before, cl.controller.solver_stats()) {
+                    if let (Some(b), Some(a)) = (before, controller.solver_stats()) {
                         let path = if a.clarabel_solves > b.clarabel_solves {
                             2
                         } else if a.conic_solves > b.conic_solves {
@@ -114,9 +117,9 @@ fn main() {
                     if qp.qp_stats().0 > before {
                         let _ = qp_active_h.record(el);
                     }
-                    let d = cl.noise.sample(k as u64);
-                    cl.plant.step(o.u, d);
-                    cl.u_prev = o.u;
+                    let d = axis.noise.sample(k as u64);
+                    axis.plant.step(o.u, d);
+                    u_prev = o.u;
                 }
             }
         }

@@ -26,6 +26,7 @@ use std::time::Duration;
 
 use serde_json::{json, Value};
 use slosh_control::cbf::CbfForm;
+use slosh_control::chain::Stage as _;
 use slosh_control::sim::run_steps;
 use slosh_control::stages::{make_plant, PlantStage};
 use slosh_control::Law;
@@ -279,7 +280,7 @@ fn run_block(
         sleep_until(deadline, SleepMode::Sleep);
         let woke = now_ns();
         let k = lane.k;
-        let q = lane.plant.plant.measure();
+        let q = lane.plant.axis.plant.measure();
         let mut f = Frame {
             seq: k,
             flags: 0,
@@ -316,8 +317,7 @@ fn run_block(
                     }
                 }
                 let u = Input::new(b.a.u[0], b.a.u[1]);
-                let d = lane.plant.noise.sample(k);
-                lane.plant.plant.step(u, d);
+                let _ = lane.plant.axis.step(k, u);
                 lane.prev = b.a;
             }
             None => {
@@ -544,7 +544,7 @@ pub fn run(a: LoopArgs) -> Result<Value, String> {
                 }).collect::<serde_json::Map<_, _>>(),
                 // The plant after the same number of cycles on every
                 // transport: equal bit for bit when every frame arrived intact.
-                "x_final": lane.plant.plant.state().iter().copied().collect::<Vec<f64>>(),
+                "x_final": lane.plant.axis.plant.state().iter().copied().collect::<Vec<f64>>(),
             }),
         );
     }

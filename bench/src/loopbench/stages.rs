@@ -3,10 +3,11 @@
 //! benchmark moves real work, not empty messages.
 
 use slosh_control::cbf::CbfForm;
+use slosh_control::chain::{ControllerIn, Observer, ObserverIn, SafetyIn, Stage as _};
 use slosh_control::gate::{CommandIn, Gate};
 use slosh_control::stage::{Applied, ControllerStage, Phase};
-use slosh_control::stages::{make_eso, make_gate, make_stage};
-use slosh_control::{eso::Eso, Law};
+use slosh_control::stages::{make_gate, make_observer, make_stage};
+use slosh_control::Law;
 use slosh_model::{Input, Reference, Q4};
 use slosh_reference::Trajectory;
 use slosh_scenario::Scenario;
@@ -75,7 +76,7 @@ impl Setup {
 /// One stage, ready to step.
 pub enum Stage {
     /// Observer.
-    Eso(Box<Eso>),
+    Eso(Box<Observer>),
     /// Controller.
     Controller(Box<ControllerStage>),
     /// Safety filter.
@@ -87,7 +88,7 @@ impl Stage {
     pub fn new(role: Role, s: &Setup) -> Result<Self, String> {
         let e = |e: slosh_control::ControlError| e.to_string();
         Ok(match role {
-            Role::Eso => Stage::Eso(Box::new(make_eso(&s.scenario).map_err(e)?)),
+            Role::Eso => Stage::Eso(Box::new(make_observer(&s.scenario).map_err(e)?)),
             Role::Controller => Stage::Controller(Box::new(
                 make_stage(&s.scenario, s.law, 1, Phase::Active).map_err(e)?,
             )),
@@ -103,14 +104,14 @@ impl Stage {
     /// `recv_ns`) and stamp it.
     pub fn step(&mut self, f: &mut Frame, s: &Setup, recv_ns: u64) {
         let now_ns = recv_ns;
-        let dt = s.dt();
         let k = f.seq;
         let t = f.m.t;
         match self {
             Stage::Eso(eso) => {
                 let m = &f.m;
                 let q = Q4::new(m.q[0], m.q[1], m.q[2], m.q[3]);
-                let e = eso.step(dt, q, Input::new(m.u_applied[0], m.u_applied[1]));
+                let u_applied = Input::new(m.u_applied[0], m.u_applied[1]);
+                let e = eso.step(k, ObserverIn { q, u_applied });
                 f.e = Estimate {
                     seq: k,
                     t,
@@ -130,7 +131,12 @@ impl Stage {
                     active: f.a.active_controller,
                 });
                 let r = s.reference.at(t);
-                let (u, u_law) = match stage.step(&est, &r, dt, applied) {
+                let input = ControllerIn {
+                    est: &est,
+                    r: &r,
+                    applied,
+                };
+                let (u, u_law) = match stage.step(k, input) {
                     Some(o) => (o.u, o.u_law),
                     None => (Input::zeros(), Input::zeros()),
                 };
@@ -148,8 +154,6 @@ impl Stage {
                 f.c.chain.c_pub = slosh_node::clock::now_ns();
             }
             Stage::Safety(gate) => {
-                gate.on_estimate(k, estimate_of(&f.e));
-                gate.set_reference(s.reference.at(t));
                 let cmd = CommandIn {
                     controller_id: f.c.controller_id,
                     seq: k,
@@ -157,7 +161,15 @@ impl Stage {
                     u_law: Input::new(f.c.u_law[0], f.c.u_law[1]),
                     published_ns: f.c.chain.c_pub,
                 };
-                let d = gate.decide(k, now_ns, &[cmd]);
+                let d = gate.step(
+                    k,
+                    SafetyIn {
+                        estimate: Some((k, estimate_of(&f.e))),
+                        r: s.reference.at(t),
+                        now_ns,
+                        cmds: &[cmd],
+                    },
+                );
                 f.a = Actuation {
                     seq: k,
                     t,

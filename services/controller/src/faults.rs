@@ -1,6 +1,7 @@
 //! What the controller process does besides its law: the injected faults
 //! (`--inject`) and the dry run before READY.
 
+use slosh_control::chain::{ControllerIn, Stage};
 use slosh_control::stage::ControllerStage;
 use slosh_model::{Input, Reference, Q4};
 use slosh_node::clock::now_ns;
@@ -44,7 +45,12 @@ pub fn dry_run(mut stage: ControllerStage, reference: &impl Reference, dt: f64) 
             q3: Q4::zeros(),
         };
         let t0 = now_ns();
-        let _ = core::hint::black_box(stage.step(&est, &r, dt, None));
+        let input = ControllerIn {
+            est: &est,
+            r: &r,
+            applied: None,
+        };
+        let _ = core::hint::black_box(stage.step(i as u64, input));
         lat.record_span(t0, now_ns());
     }
     lat.p99_ns()

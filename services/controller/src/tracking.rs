@@ -4,6 +4,7 @@
 use std::path::PathBuf;
 use std::time::Duration;
 
+use slosh_control::chain::{ControllerIn, Stage};
 use slosh_control::stage::{Applied, ControllerStage, Phase};
 use slosh_control::stages::make_stage;
 use slosh_control::Law;
@@ -198,7 +199,12 @@ impl Looped for Tracker {
         let r = self.io.plans.schedule().at(t);
         // A shadow with no Actuation seen yet has nothing to be bumpless
         // to: it sends nothing.
-        let Some(o) = self.stage.step(&est, &r, dt, self.last_act) else {
+        let input = ControllerIn {
+            est: &est,
+            r: &r,
+            applied: self.last_act,
+        };
+        let Some(o) = self.stage.step(e.seq, input) else {
             return Ok(());
         };
         let fault = Inject::at(&self.set.inject, e.seq);

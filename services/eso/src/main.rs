@@ -2,8 +2,8 @@
 //!
 //! Sleeps on the Measurement listener (a silence longer than the plant's
 //! watchdog is counted); for every Measurement{k} it runs
-//! `est_k = eso.step(dt, q_k, u_{k−1})` with the observer built (and reset
-//! to q_0) by `stages::make_eso`, as the in-process loops build it, and
+//! `est_k = eso.step(dt, q_k, u_{k−1})` with the observer stage built (and
+//! reset to q_0) by `stages::make_observer`, as the in-process loops build it, and
 //! publishes Estimate{k}.
 //!
 //! `--restart` (a lost observer replaced mid-run, prepared off the chain):
@@ -18,7 +18,7 @@ mod observer;
 use std::time::Duration;
 
 use clap::Parser;
-use slosh_control::stages::make_eso;
+use slosh_control::stages::make_observer;
 use slosh_node::args::{Common, Start};
 use slosh_node::clock::prepare_realtime;
 use slosh_node::plans::PlanFeed;
@@ -49,7 +49,7 @@ fn main() {
 fn run(args: Args) -> Result<(), ProcError> {
     let Start { scenario, run, out } = args.common.start()?;
     // The stage exactly as the in-process loop builds it (reset to q_0).
-    let eso = make_eso(&scenario).map_err(|e| ProcError::Input(e.to_string()))?;
+    let eso = make_observer(&scenario).map_err(|e| ProcError::Input(e.to_string()))?;
     let member = Member::join(&run, ProcessKind::Eso, 0)?;
     let meas = member.stack().subscriber::<Measurement>()?;
     let est_pub = if args.restart {

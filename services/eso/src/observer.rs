@@ -4,7 +4,7 @@
 use std::path::PathBuf;
 use std::time::Duration;
 
-use slosh_control::eso::Eso;
+use slosh_control::chain::{Observer as Stage, ObserverIn, Stage as _};
 use slosh_model::{Input, Reference, Q4};
 use slosh_node::clock::now_ns;
 use slosh_node::plans::PlanFeed;
@@ -32,8 +32,7 @@ pub struct Ports<'m> {
 
 pub struct Observer<'m> {
     io: Ports<'m>,
-    eso: Eso,
-    dt: f64,
+    stage: Stage,
     /// No measurement for this long: the plant is silent (counted).
     silence_ns: u64,
     warmup: Option<Warmup>,
@@ -53,7 +52,7 @@ impl<'m> Observer<'m> {
     /// `warmup`: a restart's; `locked`: the memory lock's outcome.
     pub fn new(
         io: Ports<'m>,
-        eso: Eso,
+        stage: Stage,
         scenario: &slosh_scenario::Scenario,
         warmup: Option<Warmup>,
         locked: Result<(), String>,
@@ -62,8 +61,7 @@ impl<'m> Observer<'m> {
         let silence_s = (scenario.faults.observer_timeout_cycles.max(1) as f64 * dt).max(0.05);
         Self {
             io,
-            eso,
-            dt,
+            stage,
             silence_ns: (silence_s * 1e9) as u64,
             restart: warmup.is_some(),
             warmup,
@@ -85,11 +83,11 @@ impl<'m> Observer<'m> {
         if self.last_seq.is_none_or(|l| m.seq != l + 1) {
             w.plan.poll(m.t);
             let dq = w.plan.schedule().at(m.t).dq;
-            self.eso.reset_moving(q, dq);
+            self.stage.eso.reset_moving(q, dq);
             w.left = w.cycles;
         } else {
-            self.eso
-                .step(self.dt, q, Input::new(m.u_applied[0], m.u_applied[1]));
+            let u_applied = Input::new(m.u_applied[0], m.u_applied[1]);
+            self.stage.step(m.seq, ObserverIn { q, u_applied });
             w.left -= 1;
         }
         self.last_seq = Some(m.seq);
@@ -144,9 +142,8 @@ impl Looped for Observer<'_> {
             if let Some(l) = self.last_seq {
                 self.skipped += m.seq.saturating_sub(l + 1);
             }
-            let e = self
-                .eso
-                .step(self.dt, q, Input::new(m.u_applied[0], m.u_applied[1]));
+            let u_applied = Input::new(m.u_applied[0], m.u_applied[1]);
+            let e = self.stage.step(m.seq, ObserverIn { q, u_applied });
             let mut chain = m.chain;
             chain.e_recv = recv;
             chain.e_pub = now_ns();

@@ -107,11 +107,8 @@ impl<'m> Plant<'m> {
         let mut plans = PlanFeed::wait(member, traj_sub, Duration::from_secs(300))?;
         let rate = scenario.loop_.rate_hz;
         let bad = |e: slosh_control::ControlError| ProcError::Input(e.to_string());
-        let PlantStage {
-            plant,
-            noise,
-            mut indices,
-        } = make_plant(&scenario, seed, plans.schedule()).map_err(bad)?;
+        let PlantStage { axis, mut indices } =
+            make_plant(&scenario, seed, plans.schedule()).map_err(bad)?;
         let params = params_of(&scenario).map_err(bad)?;
         // With moves every plan is a phase (the planner refuses replans
         // then), judged as `slosh sim` judges it.
@@ -121,7 +118,7 @@ impl<'m> Plant<'m> {
             j
         });
         let mut bridge = Bridge::new(match args.bridge {
-            BridgeKind::Sim => Box::new(SimBridge::new(plant, noise)),
+            BridgeKind::Sim => Box::new(SimBridge::new(axis)),
             BridgeKind::Ethercat => {
                 let profile = args.bridge_profile.as_deref();
                 Box::new(ethercat_bridge(profile, &scenario, &params, &plans)?)

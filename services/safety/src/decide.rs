@@ -2,6 +2,7 @@
 //! (estimates, the reference) and outputs (Actuation, Status reports),
 //! reached through [`Io`] (shared memory in the process, a fake in tests).
 
+use slosh_control::chain::{SafetyIn, Stage};
 use slosh_control::gate::{AlarmKind, Gate, SwapOutcome, Veto};
 use slosh_control::CbfForm;
 use slosh_model::RefPoint;
@@ -122,17 +123,23 @@ impl<I: Io> Fx<I> {
         }
         // Feed each received estimate once (re-feeding an old one would
         // restart the gate's propagation from it).
+        let mut estimate = None;
         if let Some(e) = self.held_est {
             if e.seq <= p.k && self.fed_seq.is_none_or(|f| e.seq > f) {
-                self.gate.on_estimate(e.seq, estimate_of(&e));
+                estimate = Some((e.seq, estimate_of(&e)));
                 self.fed_seq = Some(e.seq);
             }
         }
         let t = p.k as f64 * self.dt;
         let r = self.io.reference(t);
-        self.gate.set_reference(r);
         let before = self.gate.active();
-        let d = self.gate.decide(p.k, now, &p.cmds[..p.n]);
+        let input = SafetyIn {
+            estimate,
+            r,
+            now_ns: now,
+            cmds: &p.cmds[..p.n],
+        };
+        let d = self.gate.step(p.k, input);
         let mut chain = p.chain;
         chain.a_recv = now;
         chain.a_pub = self.io.now();

@@ -69,3 +69,12 @@ impl From<slosh_launch::LaunchError> for CliError {
         }
     }
 }
+
+impl From<slosh_replay::ReplayError> for CliError {
+    fn from(e: slosh_replay::ReplayError) -> Self {
+        match e {
+            slosh_replay::ReplayError::Input(m) => CliError::Input(m),
+            slosh_replay::ReplayError::Failed(m) => CliError::Failed(m),
+        }
+    }
+}

@@ -3,7 +3,7 @@
 //! nonlinear model (2.19) driven by the applied container acceleration,
 //! with the container's own states taken from the encoders each cycle.
 
-use slosh_control::sim::actuator;
+use slosh_control::plant::actuator;
 use slosh_model::{integrate::rk4_substeps, Input, Params, Plant, State, Q4};
 
 /// The model-based sloshing estimate.

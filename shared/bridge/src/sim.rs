@@ -4,21 +4,21 @@
 
 use std::time::Duration;
 
-use slosh_control::{PlantSim, WhiteNoise};
+use slosh_control::chain::Stage;
+use slosh_control::SimAxis;
 use slosh_model::{Input, State, Q4};
 
 use crate::{BridgeError, BridgeKind, Fault, LiquidSource, ServoBridge};
 
 /// The simulation behind the bridge interface.
 pub struct SimBridge {
-    plant: PlantSim,
-    noise: WhiteNoise,
+    axis: SimAxis,
 }
 
 impl SimBridge {
-    /// From the plant and disturbance stages of `sim::ClosedLoop`.
-    pub fn new(plant: PlantSim, noise: WhiteNoise) -> Self {
-        Self { plant, noise }
+    /// The simulated axis the in-process chain steps.
+    pub fn new(axis: SimAxis) -> Self {
+        Self { axis }
     }
 }
 
@@ -42,25 +42,24 @@ impl ServoBridge for SimBridge {
     #[inline]
     fn measure(&mut self, _late: Option<Duration>) -> Q4 {
         // The model's periods are exact.
-        self.plant.measure()
+        self.axis.plant.measure()
     }
 
     #[inline]
     fn apply(&mut self, k: u64, u: Input) {
-        // Same order as sim::ClosedLoop::cycle: d_k from the seeded noise,
-        // then the RK4 sub-steps through the actuator saturation.
-        let d = self.noise.sample(k);
-        self.plant.step(u, d);
+        // The chain's plant stage: d_k from the seeded noise, then the RK4
+        // sub-steps through the actuator saturation.
+        let _ = self.axis.step(k, u);
     }
 
     #[inline]
     fn state(&self) -> State {
-        self.plant.state()
+        self.axis.plant.state()
     }
 
     #[inline]
     fn container_velocity(&self) -> [f64; 2] {
-        let x = self.plant.state();
+        let x = self.axis.plant.state();
         [x[6], x[7]]
     }
 

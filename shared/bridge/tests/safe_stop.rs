@@ -5,7 +5,8 @@
 //! K across each shipped scenario's move, for LQR and TSMC.
 
 use slosh_bridge::Latched;
-use slosh_control::sim::{actuator, ClosedLoop};
+use slosh_control::chain::Chain;
+use slosh_control::plant::actuator;
 use slosh_control::{CbfForm, Law};
 use slosh_model::height::eta_bar;
 use slosh_model::Reference;
@@ -27,7 +28,7 @@ fn scenario(name: &str) -> Scenario {
 fn silence_at(s: &Scenario, plan: &dyn Reference, law: Law, silent_from: u64) -> (f64, f64) {
     let params = slosh_control::stages::params_of(s).unwrap();
     let seed = s.disturbance.seed;
-    let mut cl = ClosedLoop::new(s, law, Some(CbfForm::ClosedForm), seed, plan).unwrap();
+    let mut cl = Chain::new(s, law, Some(CbfForm::ClosedForm), seed, plan).unwrap();
     let dt = 1.0 / s.loop_.rate_hz;
     let (lim, timeout) = (&s.limits, s.faults.safety_timeout_cycles as u64);
     let mut stop = Latched::new(
@@ -38,25 +39,27 @@ fn silence_at(s: &Scenario, plan: &dyn Reference, law: Law, silent_from: u64) ->
         params.eta_gain,
     );
     let mut peak: f64 = 0.0;
+    let mut last = cl.u_prev();
     let n = silent_from + timeout + 4000;
     for k in 0..n {
-        let x = cl.plant.state();
+        let x = cl.axis.plant.state();
         peak = peak.max(eta_bar(&params, x[0], x[1]));
         if k < silent_from {
             cl.cycle(plan);
+            last = cl.u_prev();
             continue;
         }
         // Silent: the held input, then the latched stop.
-        let held = cl.u_prev;
+        let held = last;
         if k >= silent_from + timeout {
             stop.enter(k, &x);
         }
         let u = stop.input(k, dt, [x[6], x[7]]).unwrap_or(held);
-        let d = cl.noise.sample(k);
-        cl.plant.step(u, d);
-        cl.u_prev = actuator(u, s.limits.u_hard());
+        let d = cl.axis.noise.sample(k);
+        cl.axis.plant.step(u, d);
+        last = actuator(u, s.limits.u_hard());
     }
-    let x = cl.plant.state();
+    let x = cl.axis.plant.state();
     (peak, x[6].hypot(x[7]))
 }
 

@@ -3,11 +3,7 @@
 //! processes, so `slosh run --mode lockstep --swap LAW@T` equals
 //! `slosh sim --swap LAW@T` bit for bit.
 //!
-//! One cycle k, as the processes do it (see [`crate::sim`] for the stages):
-//! the plant measures q_k; the observer steps with the input the plant
-//! applied, u_{k−1}; every live controller stage steps on the estimate with
-//! the newest actuation (u_{k−1} and the id it came from); the gate decides
-//! Actuation{k} from their commands; the plant applies it.
+//! Each cycle is one [`Chain::cycle`], in the processes' order.
 //!
 //! While the active controller is lost the gate's fallback follows the
 //! reference with LQR (on the observer's estimate; it brakes on a
@@ -24,11 +20,12 @@ use slosh_model::{Input, Reference};
 use slosh_scenario::Scenario;
 
 use crate::cbf::CbfForm;
-use crate::gate::{CommandIn, SwapEvent, VetoCounts};
+use crate::chain::{Chain, Slot};
+use crate::gate::{SwapEvent, VetoCounts};
 use crate::indices::IndicesSummary;
 use crate::sim::run_steps;
-use crate::stage::{Applied, ControllerStage, Phase};
-use crate::stages::{make_eso, make_gate, make_plant, make_stage, PlantStage};
+use crate::stage::Phase;
+use crate::stages::make_stage;
 use crate::{ControlError, Law};
 
 /// Something that happens to the controllers during a run.
@@ -82,13 +79,6 @@ pub struct GatedResult {
     pub solver: Option<crate::SolverStats>,
 }
 
-/// A stage that starts at a cycle (and may die at one).
-struct Slot {
-    stage: ControllerStage,
-    from: u64,
-    until: u64,
-}
-
 /// The cycle at which a plan time falls.
 pub fn cycle_of(t: f64, rate_hz: f64) -> u64 {
     (t * rate_hz).round().max(0.0) as u64
@@ -111,34 +101,21 @@ pub fn run(
     events: &[LoopEvent],
 ) -> Result<GatedResult, ControlError> {
     let rate = scenario.loop_.rate_hz;
-    let dt = 1.0 / rate;
-    let t_f = reference.duration();
-    let n = run_steps(scenario, t_f) as u64;
+    let n = run_steps(scenario, reference.duration()) as u64;
     let warmup = scenario.faults.swap_warmup_cycles.max(1);
-    let PlantStage {
-        mut plant,
-        mut noise,
-        mut indices,
-    } = make_plant(scenario, seed, reference)?;
-    let mut eso = make_eso(scenario)?;
-    let mut gate = make_gate(scenario, cbf, false)?;
+    let mut chain = Chain::new(scenario, law, cbf, seed, reference)?;
     // Plan the stages: who runs from which cycle to which.
-    let mut slots = vec![Slot {
-        stage: make_stage(scenario, law, 1, Phase::Active)?,
-        from: 0,
-        until: u64::MAX,
-    }];
     let mut current = (1u32, law);
     let mut sorted: Vec<LoopEvent> = events.to_vec();
     sorted.sort_by(|a, b| at(a).total_cmp(&at(b)));
-    // (controller id, first cycle, end cycle) of lost commands.
-    let mut lost: Vec<(u32, u64, u64)> = Vec::new();
     let mut next_id = 2u32;
     for ev in &sorted {
         let (new_law, k_switch, kill_at) = match *ev {
             LoopEvent::Silent { at, cycles } => {
                 let k = cycle_of(at, rate);
-                lost.push((current.0, k, k + cycles));
+                if let Some(s) = slot_of(&mut chain, current.0) {
+                    s.lost.push((k, k + cycles));
+                }
                 continue;
             }
             LoopEvent::Swap { law, at } => (law, cycle_of(at, rate), None),
@@ -154,71 +131,47 @@ pub fn run(
         let id = next_id;
         next_id += 1;
         let from = warmup_start(k_switch, warmup);
-        if let Some(s) = slots.iter_mut().find(|s| s.stage.id() == current.0) {
+        if let Some(s) = slot_of(&mut chain, current.0) {
             // The old one runs until the switch (or dies at the kill).
             s.until = kill_at.unwrap_or(k_switch + 1);
         }
-        slots.push(Slot {
-            stage: make_stage(scenario, new_law, id, Phase::Shadow)?,
-            from,
-            until: u64::MAX,
-        });
-        gate.schedule_swap(id, from);
+        let stage = make_stage(scenario, new_law, id, Phase::Shadow)?;
+        chain.slots.push(Slot::from(stage, from));
+        chain.gate.schedule_swap(id, from);
         current = (id, new_law);
     }
-    let mut cmds: Vec<CommandIn> = Vec::with_capacity(slots.len());
-    let mut u_prev = Input::zeros();
-    let mut applied: Option<Applied> = None;
+    chain.reserve_commands(chain.slots.len());
     let mut us = Vec::with_capacity(n as usize);
     let mut max_du_at_switch: f64 = 0.0;
-    for k in 0..n {
-        let t = k as f64 * dt;
-        let x = plant.state();
-        let est = eso.step(dt, plant.measure(), u_prev);
-        let r = reference.at(t);
-        cmds.clear();
-        for s in slots.iter_mut().filter(|s| s.from <= k && k < s.until) {
-            let id = s.stage.id();
-            let silent = lost.iter().any(|&(l, a, b)| l == id && a <= k && k < b);
-            if let Some(o) = s.stage.step(&est, &r, dt, applied).filter(|_| !silent) {
-                cmds.push(CommandIn {
-                    controller_id: s.stage.id(),
-                    seq: k,
-                    u: o.u,
-                    u_law: o.u_law,
-                    published_ns: 0,
-                });
-            }
-        }
-        gate.on_estimate(k, est);
-        gate.set_reference(r);
-        let d = gate.decide(k, 0, &cmds);
+    for _ in 0..n {
+        let u_prev = chain.u_prev();
+        let c = chain.cycle(reference);
+        let d = c.decision;
         if d.swap.is_some() {
             max_du_at_switch = max_du_at_switch.max((d.u - u_prev).norm());
         }
-        plant.step(d.u, noise.sample(k));
-        indices.push(t, &x, &r);
-        u_prev = d.u;
-        applied = Some(Applied {
-            u: d.u,
-            active: if d.fallback { 0 } else { d.active },
-        });
         us.push(d.u);
     }
-    let x_final = plant.state();
-    indices.set_final(&x_final);
+    let x_final = chain.axis.plant.state();
+    chain.indices.set_final(&x_final);
+    let gate = &chain.gate;
     Ok(GatedResult {
-        indices: indices.summary(),
+        indices: chain.indices.summary(),
         swaps: gate.swaps.iter().copied().collect(),
         vetoes: gate.vetoes,
         fallback_cycles: gate.fallback_cycles,
         u: us,
         x_final,
         max_du_at_switch,
-        solver: slots.iter().fold(None, |acc, s| {
+        solver: chain.slots.iter().fold(None, |acc, s| {
             crate::SolverStats::sum(acc, s.stage.solver_stats())
         }),
     })
+}
+
+/// The slot of controller `id`.
+fn slot_of(chain: &mut Chain, id: u32) -> Option<&mut Slot> {
+    chain.slots.iter_mut().find(|s| s.stage.id() == id)
 }
 
 fn at(e: &LoopEvent) -> f64 {

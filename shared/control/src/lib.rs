@@ -4,8 +4,11 @@
 //! * [`smc`], [`tsmc`], [`lqr`], [`lmpc`]: tracking controllers behind the
 //!   [`Controller`] trait, built by [`make_controller`].
 //! * [`cbf`]: the CBF safety filter (3.55)-(3.70), closed form and QP.
-//! * [`sim`]: the in-process closed loop; its stages are public so a process
-//!   can run exactly one of them.
+//! * [`chain`]: the [`chain::Stage`] trait every stage of the loop
+//!   implements, and the in-process chain that steps them in the
+//!   processes' order.
+//! * [`plant`]: the simulated plant, its disturbance and the actuator clamp.
+//! * [`sim`]: the in-process closed loop (`slosh sim`) and phase judging.
 //! * [`gate`]: the safety gate: veto, watchdogs, fallback and live swap,
 //!   stepped by cycle (the safety-filter process runs it).
 //! * [`stages`]: every stage built from a scenario, once (the in-process
@@ -25,6 +28,7 @@
 
 pub mod boxqp;
 pub mod cbf;
+pub mod chain;
 mod common;
 pub mod conenewton;
 pub mod coneqp;
@@ -37,6 +41,7 @@ pub mod indices;
 pub mod lmpc;
 pub mod lqr;
 pub mod mj;
+pub mod plant;
 pub mod sim;
 pub mod smc;
 mod soc;
@@ -47,7 +52,8 @@ pub mod tsmc;
 pub use cbf::{CbfFilter, CbfForm, CbfOutput, Refusal};
 pub use eso::{Eso, Estimate};
 pub use indices::{AxisIndices, Indices, IndicesSummary};
-pub use sim::{PlantSim, SimResult, SimRow, WhiteNoise};
+pub use plant::{PlantSim, SimAxis, WhiteNoise};
+pub use sim::{SimResult, SimRow};
 pub use slosh_model::{Input, Params, RefPoint, Reference, Q4};
 pub use slosh_scenario::Law;
 

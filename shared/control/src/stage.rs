@@ -19,9 +19,10 @@
 //! value the actuator never applies; a non-finite output stays non-finite
 //! and is vetoed by the gate.
 
-use slosh_model::{Input, RefPoint};
+use slosh_model::Input;
 
-use crate::{Controller, Estimate};
+use crate::chain::{ControllerIn, Stage};
+use crate::Controller;
 
 /// The input the plant applied last and which controller produced it
 /// (0: the safety filter's fallback).
@@ -67,6 +68,7 @@ pub struct ControllerStage {
     id: u32,
     phase: Phase,
     u_bound: f64,
+    dt: f64,
     /// Shadow: averaged applied input and own law output.
     avg: Option<(Input, Input)>,
 }
@@ -77,14 +79,22 @@ impl ControllerStage {
         self.law.solver_stats()
     }
 
-    /// A stage for controller `id` (≥ 1) whose outputs saturate at
-    /// ±`u_bound` per axis (the actuator bound, `limits.u_hard()`).
-    pub fn new(law: Box<dyn Controller + Send>, id: u32, phase: Phase, u_bound: f64) -> Self {
+    /// A stage for controller `id` (≥ 1) stepped every `dt` s whose
+    /// outputs saturate at ±`u_bound` per axis (the actuator bound,
+    /// `limits.u_hard()`).
+    pub fn new(
+        law: Box<dyn Controller + Send>,
+        id: u32,
+        phase: Phase,
+        u_bound: f64,
+        dt: f64,
+    ) -> Self {
         Self {
             law,
             id,
             phase,
             u_bound,
+            dt,
             avg: None,
         }
     }
@@ -103,21 +113,21 @@ impl ControllerStage {
     pub fn name(&self) -> &'static str {
         self.law.name()
     }
+}
 
-    /// One cycle on estimate `est` and reference `r`; `applied` is the
-    /// newest actuation the plant applied (None: none seen yet). Returns
-    /// None when there is nothing to publish (a shadow that has not seen an
-    /// actuation yet has nothing to be bumpless to).
-    pub fn step(
-        &mut self,
-        est: &Estimate,
-        r: &RefPoint,
-        dt: f64,
-        applied: Option<Applied>,
-    ) -> Option<StageOut> {
-        let u_law = saturate(self.law.step(est, r, dt), self.u_bound);
+impl Stage for ControllerStage {
+    type In<'a> = ControllerIn<'a>;
+    type Out = Option<StageOut>;
+
+    /// One cycle on the estimate and the reference; `applied` is the
+    /// newest actuation the plant applied. None when there is nothing to
+    /// publish (a shadow that has not seen an actuation yet has nothing to
+    /// be bumpless to).
+    fn step(&mut self, _k: u64, i: ControllerIn<'_>) -> Option<StageOut> {
+        let dt = self.dt;
+        let u_law = saturate(self.law.step(i.est, i.r, dt), self.u_bound);
         if self.phase == Phase::Shadow {
-            let a = applied?;
+            let a = i.applied?;
             if a.active != self.id {
                 // Average what the plant applied against what this law says.
                 let w = offset_weight(dt);
@@ -154,6 +164,8 @@ pub(crate) fn saturate(u: Input, bound: f64) -> Input {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::Estimate;
+    use slosh_model::RefPoint;
 
     struct Const(Input, Input);
     impl Controller for Const {
@@ -174,31 +186,44 @@ mod tests {
         Estimate::default()
     }
 
+    fn step(s: &mut ControllerStage, r: &RefPoint, applied: Option<Applied>) -> Option<StageOut> {
+        let est = est();
+        Stage::step(
+            s,
+            0,
+            ControllerIn {
+                est: &est,
+                r,
+                applied,
+            },
+        )
+    }
+
     #[test]
     fn a_shadow_sends_the_applied_input_until_it_is_made_active() {
         let law = Box::new(Const(Input::new(9.0, -0.3), Input::zeros()));
-        let mut s = ControllerStage::new(law, 2, Phase::Shadow, 2.0);
+        let mut s = ControllerStage::new(law, 2, Phase::Shadow, 2.0, 1e-3);
         let r = RefPoint::default();
-        assert_eq!(s.step(&est(), &r, 1e-3, None), None);
+        assert_eq!(step(&mut s, &r, None), None);
         let a = Applied {
             u: Input::new(0.1, 0.2),
             active: 1,
         };
-        let o = s.step(&est(), &r, 1e-3, Some(a)).unwrap();
+        let o = step(&mut s, &r, Some(a)).unwrap();
         assert_eq!(o.u, a.u);
         // Saturated at the bound, not judged on 9 m/s².
         assert_eq!(o.u_law, Input::new(2.0, -0.3));
         // Made active: the first command equals the applied input (the
         // averages of a constant are the constant).
         let mine = Applied { active: 2, ..a };
-        let o = s.step(&est(), &r, 1e-3, Some(mine)).unwrap();
+        let o = step(&mut s, &r, Some(mine)).unwrap();
         assert_eq!(s.phase(), Phase::Active);
         assert!((o.u - a.u).amax() < 1e-12, "{}", o.u);
         // The test double adds the offset to its next output once (a real
         // law fades it), saturated: then the law alone.
-        let o = s.step(&est(), &r, 1e-3, Some(mine)).unwrap();
+        let o = step(&mut s, &r, Some(mine)).unwrap();
         assert_eq!(o.u, Input::new(2.0, 0.2));
-        let o = s.step(&est(), &r, 1e-3, Some(mine)).unwrap();
+        let o = step(&mut s, &r, Some(mine)).unwrap();
         assert_eq!(o.u, Input::new(2.0, -0.3));
     }
 
@@ -229,20 +254,19 @@ mod tests {
             2,
             Phase::Shadow,
             2.0,
+            1e-3,
         );
         let r = RefPoint::default();
         let mut applied = None;
         for _ in 0..200 {
-            s.step(&est(), &r, 1e-3, applied);
+            step(&mut s, &r, applied);
             applied = Some(Applied {
                 u: old.step(&est(), &r, 1e-3),
                 active: 1,
             });
         }
         let a = applied.unwrap();
-        let o = s
-            .step(&est(), &r, 1e-3, Some(Applied { active: 2, ..a }))
-            .unwrap();
+        let o = step(&mut s, &r, Some(Applied { active: 2, ..a })).unwrap();
         assert!((o.u - o.u_law).amax() < 0.1, "offset {}", o.u - o.u_law);
     }
 

@@ -1,25 +1,25 @@
 //! Every stage of the loop built from a scenario, once: the in-process
-//! loops (`sim::ClosedLoop`, `gated::run`) and the stack's processes use
-//! these same constructors, so a process runs exactly the stage the
-//! in-process loop runs.
+//! chain ([`crate::chain::Chain`]), `slosh replay`, the loop benchmark and
+//! the stack's processes use these same constructors, so a process runs
+//! exactly the stage the in-process loop runs.
 
 use slosh_model::{Params, Reference};
 use slosh_scenario::{Law, Scenario};
 
 use crate::cbf::{CbfFilter, CbfForm};
+use crate::chain::Observer;
 use crate::eso::Eso;
 use crate::gate::{Gate, GateConfig};
 use crate::indices::Indices;
-use crate::sim::{PlantSim, WhiteNoise};
+use crate::plant::{PlantSim, SimAxis, WhiteNoise};
 use crate::stage::{ControllerStage, Phase};
 use crate::{make_controller, ControlError};
 
 /// The plant with its disturbance and the indices judged on its true state.
 pub struct PlantStage {
-    /// The simulated plant at the scenario's start.
-    pub plant: PlantSim,
-    /// The disturbance of `seed`.
-    pub noise: WhiteNoise,
+    /// The simulated plant at the scenario's start with the disturbance
+    /// of `seed`.
+    pub axis: SimAxis,
     /// Tables 4.2/4.3 indices for a plan arriving at `t_f`.
     pub indices: Indices,
 }
@@ -46,8 +46,10 @@ pub fn make_plant(
         ));
     }
     Ok(PlantStage {
-        plant: PlantSim::new(scenario, &params),
-        noise: WhiteNoise::new(&scenario.disturbance, rate, seed)?,
+        axis: SimAxis {
+            plant: PlantSim::new(scenario, &params),
+            noise: WhiteNoise::new(&scenario.disturbance, rate, seed)?,
+        },
         indices: Indices::new(&params, scenario.limits.eta_max, t_f, goal, 1.0 / rate),
     })
 }
@@ -117,6 +119,14 @@ pub fn make_eso(scenario: &Scenario) -> Result<Eso, ControlError> {
     Ok(eso)
 }
 
+/// The observer stage: [`make_eso`]'s observer at the loop period.
+pub fn make_observer(scenario: &Scenario) -> Result<Observer, ControlError> {
+    Ok(Observer::new(
+        make_eso(scenario)?,
+        1.0 / scenario.loop_.rate_hz,
+    ))
+}
+
 /// A controller stage of `law` with id `id` as the controller process
 /// builds it.
 pub fn make_stage(
@@ -131,5 +141,6 @@ pub fn make_stage(
         id,
         phase,
         scenario.limits.u_hard(),
+        1.0 / scenario.loop_.rate_hz,
     ))
 }

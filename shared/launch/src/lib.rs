@@ -17,6 +17,7 @@
 
 pub mod canary;
 pub mod children;
+pub mod doctor;
 mod exec;
 pub mod live_status;
 pub mod lock;

@@ -16,7 +16,6 @@ pub mod run;
 pub mod scenario_set;
 pub mod seconds;
 pub mod sim;
-pub mod sim_log;
 pub mod simulate_input;
 pub mod swap;
 pub mod values;

@@ -452,7 +452,7 @@ pub fn run_to(mut a: Args, mut sink: Sink) -> Result<(), CliError> {
         slosh_outfile::prepare_dir(dir).map_err(|e| CliError::Input(format!("--plot {e}")))?;
     }
     if let Some(file) = &record {
-        let run = crate::cmd::sim_log::SimRun {
+        let run = slosh_replay::sim_log::SimRun {
             scenario_path: &a.scenario,
             scenario_text: &loaded.text,
             name: &s.name,
@@ -460,8 +460,9 @@ pub fn run_to(mut a: Args, mut sink: Sink) -> Result<(), CliError> {
             cbf: slosh_control::cbf::filter_name(a.cbf),
             u_hard: s.limits.u_hard(),
             rate_hz: s.loop_.rate_hz,
+            git_rev: env!("SLOSH_GIT_REV"),
         };
-        crate::cmd::sim_log::write(file, &run, &schedule, &res)?;
+        slosh_replay::sim_log::write(file, &run, &schedule, &res)?;
         if let Some(dir) = &a.plot {
             crate::cmd::run::plot_note(file, dir, &a.canvas);
         }

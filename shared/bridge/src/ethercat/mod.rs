@@ -38,7 +38,7 @@ use std::time::{Duration, Instant};
 
 use ethercrab::{PduRx, PduTx};
 use serde::Serialize;
-use slosh_control::sim::actuator;
+use slosh_control::plant::actuator;
 use slosh_model::{Input, Params, State, Q4};
 
 use crate::liquid::VirtualLiquid;

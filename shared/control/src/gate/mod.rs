@@ -466,12 +466,20 @@ impl Gate {
                 if let Some(ev) = swap.as_mut().filter(|e| e.outcome == SwapOutcome::Switched) {
                     ev.du = (o.u - self.u_prev).norm();
                 }
-                self.finish(k, o.u, o.h, veto, false, swap, propagated)
+                let d = self.finish(k, o.u, o.h, veto, false, swap, propagated);
+                Decision {
+                    refused: o.refused.is_some(),
+                    ..d
+                }
             }
             (v, _) => {
                 let fb = self.fallback(k, &est, propagated);
                 let o = self.cbf.filter(fb, &est);
-                self.finish(k, o.u, o.h, v, true, swap, propagated)
+                let d = self.finish(k, o.u, o.h, v, true, swap, propagated);
+                Decision {
+                    refused: o.refused.is_some(),
+                    ..d
+                }
             }
         }
     }
@@ -586,7 +594,7 @@ impl Gate {
     ) -> Decision {
         // Last line of defence: the plant never sees a non-finite or
         // out-of-bounds value, whatever happened above.
-        let u = crate::sim::actuator(u, self.cbf.u_hard());
+        let u = crate::plant::actuator(u, self.cbf.u_hard());
         if let Some(v) = veto {
             self.vetoes.add(v);
         }
@@ -609,6 +617,7 @@ impl Gate {
             swap,
             propagated,
             shadow: None,
+            refused: false,
         }
     }
 }

@@ -235,6 +235,8 @@ pub struct Decision {
     pub propagated: bool,
     /// The shadow whose command this cycle judged (a swap under way).
     pub shadow: Option<u32>,
+    /// The CBF refused the command it filtered (its braking law drove).
+    pub refused: bool,
 }
 
 /// Fixed-capacity log (keeps the first `LOG` entries, counts the rest).

@@ -148,14 +148,14 @@ impl Cascade {
     /// clarabel's with `LmpcSolver::Clarabel`); None if none does.
     pub(super) fn solve(&mut self, pb: &Problem, solver: LmpcSolver, ur: Input) -> Option<Input> {
         self.last_price = 0.0;
-        if solver == LmpcSolver::Fast {
+        if solver != LmpcSolver::Clarabel {
             match self.solve_fast(pb) {
                 Fast::Solved => {
                     self.fast_solves += 1;
                     self.iterations += self.fast.iterations as u64;
                     return Some(Input::new(ur.x + self.fast.x[0], ur.y + self.fast.x[1]));
                 }
-                Fast::ConesViolated if self.solve_conic(pb) => {
+                Fast::ConesViolated if self.solve_conic(pb, solver == LmpcSolver::Fast) => {
                     self.cone_solves += 1;
                     return Some(Input::new(ur.x + self.last.0[0], ur.y + self.last.0[1]));
                 }
@@ -222,12 +222,12 @@ impl Cascade {
     /// box, Lyapunov row, σ ≥ 0 and the cones marked (with the slack, as in
     /// clarabel's problem), re-solved with every cone the answer violates
     /// added, until it meets them all.
-    fn solve_conic(&mut self, pb: &Problem) -> bool {
+    fn solve_conic(&mut self, pb: &Problem, interior_point: bool) -> bool {
         if self.solve_newton(pb) {
             self.newton_solves += 1;
             return true;
         }
-        let ok = self.solve_ipm_conic(pb);
+        let ok = interior_point && self.solve_ipm_conic(pb);
         if ok {
             // The next cycle's guess: what this answer holds (an interior
             // point is near its bounds only to its tolerance).

@@ -43,6 +43,10 @@ pub enum LmpcSolver {
     /// structured interior-point solver on the binding cones; clarabel when
     /// neither answers (η̄ slack needed, or no convergence).
     Fast,
+    /// The cascade without the structured interior point: when Newton on
+    /// the binding set does not answer, clarabel (to measure what the
+    /// interior point earns; `cargo bench --bench lmpc_solvers`).
+    FastNoConic,
     /// clarabel for every solve (the reference).
     Clarabel,
 }

@@ -9,7 +9,7 @@
 
 use slosh_control::cbf::{CbfFilter, CbfForm};
 use slosh_control::lmpc::{Lmpc, LmpcSolver};
-use slosh_control::sim::{PlantSim, WhiteNoise};
+use slosh_control::plant::{PlantSim, WhiteNoise};
 use slosh_control::{Controller, Eso};
 use slosh_model::{Params, Reference};
 use slosh_plan::plan_scenario;
@@ -111,7 +111,7 @@ fn compare(name: &str) -> Counts {
         }
         let o = cbf.filter(u, &est);
         plant.step(o.u, noise.sample(k));
-        u_prev = slosh_control::sim::actuator(o.u, s.limits.u_hard());
+        u_prev = slosh_control::plant::actuator(o.u, s.limits.u_hard());
     }
     assert_eq!(fast.failures(), 0);
     println!(

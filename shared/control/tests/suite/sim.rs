@@ -1,7 +1,7 @@
 //! Indices against closed forms, the white-noise generator, the plant stage.
 
 use slosh_control::indices::Indices;
-use slosh_control::sim::actuator;
+use slosh_control::plant::actuator;
 use slosh_control::{PlantSim, WhiteNoise};
 use slosh_model::{Input, ModelConfig, Params, RefPoint, State, Q4};
 

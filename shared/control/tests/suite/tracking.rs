@@ -5,7 +5,8 @@
 use std::path::PathBuf;
 use std::sync::OnceLock;
 
-use slosh_control::sim::{run, ClosedLoop};
+use slosh_control::chain::Chain;
+use slosh_control::sim::run;
 use slosh_control::{make_controller, Controller, Eso, Law, PlantSim};
 use slosh_model::reference::Hold;
 use slosh_model::{Input, Params, Reference, Q4};
@@ -144,13 +145,13 @@ fn bumpless_init_gives_the_applied_command() {
     let p = Params::from_config(&s.model).unwrap();
     let r = &*plan.trajectory;
     // Run TSMC for 3 s, then swap to each law with init_bumpless.
-    let mut cl = ClosedLoop::new(s, Law::Tsmc, None, 1, r).unwrap();
+    let mut cl = Chain::new(s, Law::Tsmc, None, 1, r).unwrap();
     for _ in 0..3000 {
         cl.cycle(r);
     }
-    let u_prev = cl.u_prev;
-    let t = cl.plant.time();
-    let est = cl.eso.step(1e-3, cl.plant.measure(), u_prev);
+    let u_prev = cl.u_prev();
+    let t = cl.axis.plant.time();
+    let est = cl.observer.eso.step(1e-3, cl.axis.plant.measure(), u_prev);
     for law in Law::ALL {
         let mut c = make_controller(law, s, &p).unwrap();
         let mut e = est;

@@ -11,7 +11,7 @@ use slosh_reference::{Schedule, Trajectory};
 use slosh_scenario::Scenario;
 use slosh_wire::{Actuation, Command, Estimate, Measurement};
 
-use crate::CliError;
+use crate::ReplayError;
 
 /// A log, read.
 pub struct Log {
@@ -19,13 +19,15 @@ pub struct Log {
     pub header: Header,
     /// The scenario the run used (the header's text).
     pub scenario: Scenario,
-    /// The run's law and CBF form.
+    /// The run's law.
     pub law: Law,
+    /// The run's CBF form.
     pub cbf: Option<CbfForm>,
     /// realtime (the gate judges commands by age) or lockstep/sim.
     pub realtime: bool,
-    /// Where reading stopped, and how many records were read.
+    /// Where reading stopped.
     pub end: End,
+    /// How many records were read.
     pub records: u64,
     /// Every Measurement, by cycle.
     pub measurements: BTreeMap<u64, Measurement>,
@@ -43,11 +45,11 @@ pub struct Log {
 
 impl Log {
     /// Read `path`; the header's scenario and settings must parse.
-    pub fn read(path: &Path) -> Result<Self, CliError> {
-        let mut reader = Reader::open(path).map_err(|e| CliError::Input(e.to_string()))?;
+    pub fn read(path: &Path) -> Result<Self, ReplayError> {
+        let mut reader = Reader::open(path).map_err(|e| ReplayError::Input(e.to_string()))?;
         let header = reader.header().clone();
         let field = |name: &str, why: String| {
-            CliError::Input(format!("{}: header {name}: {why}", path.display()))
+            ReplayError::Input(format!("{}: header {name}: {why}", path.display()))
         };
         let scenario = Scenario::from_toml(&header.scenario_text, &header.scenario_path)
             .map_err(|e| field("scenario_text", e.to_string()))?;
@@ -97,8 +99,9 @@ impl Log {
     }
 
     /// The plans as the stages followed them.
-    pub fn schedule(&self, path: &Path) -> Result<Schedule<Box<Trajectory>>, CliError> {
-        let bad = |why: &str| CliError::Input(format!("{}: plan records: {why}", path.display()));
+    pub fn schedule(&self, path: &Path) -> Result<Schedule<Box<Trajectory>>, ReplayError> {
+        let bad =
+            |why: &str| ReplayError::Input(format!("{}: plan records: {why}", path.display()));
         let mut plans = self.plans.iter().map(|p| {
             p.trajectory()
                 .filter(|t| t.validate().is_ok())
@@ -112,5 +115,12 @@ impl Log {
                 .map_err(|(_, e)| bad(&e.to_string()))?;
         }
         Ok(schedule)
+    }
+
+    /// A run with swaps has several laws: `--controller` of the first one
+    /// still replaces them all.
+    pub fn has_swaps(&self) -> bool {
+        let first = self.commands.first().map(|f| f.controller_id);
+        self.commands.iter().any(|c| Some(c.controller_id) != first)
     }
 }

@@ -5,7 +5,8 @@
 
 use std::path::Path;
 
-use slosh_control::sim::{actuator, SimResult};
+use slosh_control::plant::actuator;
+use slosh_control::sim::SimResult;
 use slosh_control::Law;
 use slosh_record::{write_log, Header, PlanRecord, Record, Sample, Writer, FORMAT_VERSION};
 use slosh_reference::{first_cycle_at, Schedule, Trajectory};
@@ -13,7 +14,7 @@ use slosh_wire::{
     actuation_flags, Actuation, Basis, Chain, Command, Estimate, Measurement, NO_ACTUATION,
 };
 
-use crate::CliError;
+use crate::ReplayError;
 
 /// What the log's header says about the run.
 pub struct SimRun<'a> {
@@ -31,6 +32,8 @@ pub struct SimRun<'a> {
     pub u_hard: f64,
     /// Loop rate (Hz).
     pub rate_hz: f64,
+    /// The build's git revision.
+    pub git_rev: &'a str,
 }
 
 /// Write `res` to `path` (nothing is left behind if that fails).
@@ -39,12 +42,12 @@ pub fn write(
     run: &SimRun,
     schedule: &Schedule<Box<Trajectory>>,
     res: &SimResult,
-) -> Result<(), CliError> {
-    let failed = |e: slosh_record::RecordError| CliError::Failed(e.to_string());
+) -> Result<(), ReplayError> {
+    let failed = |e: slosh_record::RecordError| ReplayError::Failed(e.to_string());
     let header = Header {
         format: FORMAT_VERSION,
         slosh_version: env!("CARGO_PKG_VERSION").into(),
-        git_rev: env!("SLOSH_GIT_REV").into(),
+        git_rev: run.git_rev.into(),
         layout_tag: slosh_wire::wire_tag(),
         run: run.name.into(),
         mode: "sim".into(),

@@ -21,30 +21,33 @@
 
 use std::collections::BTreeMap;
 
+use slosh_control::chain::{ControllerIn, ObserverIn, SafetyIn, Stage};
 use slosh_control::gate::CommandIn;
 use slosh_control::stage::{Applied, ControllerStage, Phase};
-use slosh_control::stages::{make_eso, make_gate, make_stage};
+use slosh_control::stages::{make_gate, make_observer, make_stage};
 use slosh_control::{CbfForm, Law};
 use slosh_model::{Input, Reference, Q4};
 use slosh_node::convert::{actuation_of, command_in, estimate_of};
 use slosh_reference::{Schedule, Trajectory};
 use slosh_wire::{Actuation, Command, Estimate, BASIS_COMMANDS, NO_ACTUATION, NO_ESTIMATE};
 
-use super::log::Log;
-use crate::CliError;
+use crate::log::Log;
+use crate::ReplayError;
 
 /// What the replay produced.
 pub struct Replayed {
+    /// The replayed estimates, by cycle.
     pub estimates: BTreeMap<u64, Estimate>,
     /// In the order the recorded ones came.
     pub commands: Vec<Command>,
+    /// The replayed actuations, by cycle.
     pub actuations: BTreeMap<u64, Actuation>,
     /// Measurements the recorded observer did not answer (not stepped).
     pub observer_skipped: u64,
 }
 
-fn input(e: impl std::fmt::Display) -> CliError {
-    CliError::Input(format!("replay: {e}"))
+fn input(e: impl std::fmt::Display) -> ReplayError {
+    ReplayError::Input(format!("replay: {e}"))
 }
 
 /// Replay `log`: its own laws (`law` None) or `law` for the controller in
@@ -54,7 +57,7 @@ pub fn replay(
     schedule: &Schedule<Box<Trajectory>>,
     law: Option<Law>,
     cbf: Option<CbfForm>,
-) -> Result<Replayed, CliError> {
+) -> Result<Replayed, ReplayError> {
     let (estimates, observer_skipped) = observer(log)?;
     let commands = match law {
         None => controllers_as_recorded(log, schedule, &estimates)?,
@@ -82,9 +85,8 @@ fn first_active(log: &Log) -> u32 {
         .unwrap_or(1)
 }
 
-fn observer(log: &Log) -> Result<(BTreeMap<u64, Estimate>, u64), CliError> {
-    let mut eso = make_eso(&log.scenario).map_err(input)?;
-    let dt = dt(log);
+fn observer(log: &Log) -> Result<(BTreeMap<u64, Estimate>, u64), ReplayError> {
+    let mut observer = make_observer(&log.scenario).map_err(input)?;
     let follow = !log.estimates.is_empty();
     let (mut out, mut skipped) = (BTreeMap::new(), 0);
     for (&k, m) in &log.measurements {
@@ -94,7 +96,8 @@ fn observer(log: &Log) -> Result<(BTreeMap<u64, Estimate>, u64), CliError> {
             continue;
         }
         let q = Q4::new(m.q[0], m.q[1], m.q[2], m.q[3]);
-        let e = eso.step(dt, q, Input::new(m.u_applied[0], m.u_applied[1]));
+        let u_applied = Input::new(m.u_applied[0], m.u_applied[1]);
+        let e = observer.step(k, ObserverIn { q, u_applied });
         out.insert(
             k,
             Estimate {
@@ -123,7 +126,7 @@ fn controllers_as_recorded(
     log: &Log,
     schedule: &Schedule<Box<Trajectory>>,
     est: &BTreeMap<u64, Estimate>,
-) -> Result<Vec<Command>, CliError> {
+) -> Result<Vec<Command>, ReplayError> {
     let dt = dt(log);
     let active = first_active(log);
     let mut stages: Vec<(u32, ControllerStage, Option<Applied>)> = Vec::new();
@@ -163,7 +166,12 @@ fn controllers_as_recorded(
         }
         let t = c.seq as f64 * dt;
         let r = schedule.at(t);
-        if let Some(o) = stage.step(&estimate_of(e), &r, dt, *last_act) {
+        let input = ControllerIn {
+            est: &estimate_of(e),
+            r: &r,
+            applied: *last_act,
+        };
+        if let Some(o) = stage.step(c.seq, input) {
             out.push(command(c, t, o.u, o.u_law));
         }
     }
@@ -175,7 +183,7 @@ fn controller_alone(
     schedule: &Schedule<Box<Trajectory>>,
     est: &BTreeMap<u64, Estimate>,
     law: Law,
-) -> Result<Vec<Command>, CliError> {
+) -> Result<Vec<Command>, ReplayError> {
     let dt = dt(log);
     let id = first_active(log);
     let mut stage = make_stage(&log.scenario, law, id, Phase::Active).map_err(input)?;
@@ -190,7 +198,12 @@ fn controller_alone(
     for (&k, e) in est {
         let t = k as f64 * dt;
         let r = schedule.at(t);
-        let Some(o) = stage.step(&estimate_of(e), &r, dt, None) else {
+        let input = ControllerIn {
+            est: &estimate_of(e),
+            r: &r,
+            applied: None,
+        };
+        let Some(o) = stage.step(k, input) else {
             continue;
         };
         let base = stamps.get(&k).map_or(
@@ -222,7 +235,7 @@ fn gate(
     commands: &[Command],
     cbf: Option<CbfForm>,
     swaps: bool,
-) -> Result<BTreeMap<u64, Actuation>, CliError> {
+) -> Result<BTreeMap<u64, Actuation>, ReplayError> {
     let dt = dt(log);
     let mut gate = make_gate(&log.scenario, cbf, log.realtime).map_err(input)?;
     let by_key: BTreeMap<(u32, u64), &Command> = commands
@@ -247,10 +260,9 @@ fn gate(
                 _ => {}
             }
         }
+        let mut estimate = None;
         if b.estimate != NO_ESTIMATE && fed.is_none_or(|f| b.estimate > f) {
-            if let Some(e) = est.get(&b.estimate) {
-                gate.on_estimate(b.estimate, estimate_of(e));
-            }
+            estimate = est.get(&b.estimate).map(|e| (b.estimate, estimate_of(e)));
             fed = Some(b.estimate);
         }
         // The commands the filter had collected; with another law, the one
@@ -269,8 +281,15 @@ fn gate(
                 }
             }
         }
-        gate.set_reference(schedule.at(k as f64 * dt));
-        let d = gate.decide(k, now, &cmds);
+        let d = gate.step(
+            k,
+            SafetyIn {
+                estimate,
+                r: schedule.at(k as f64 * dt),
+                now_ns: now,
+                cmds: &cmds,
+            },
+        );
         out.insert(k, actuation_of(k, dt, &d, &cmds, fed, rec.chain));
     }
     Ok(out)
